@@ -1,0 +1,33 @@
+"""``acgpr bench``: FDTD throughput on this machine (CPU backends, and CUDA when present)."""
+
+from __future__ import annotations
+
+import typer
+
+from pipelines.physics.bench import bench_engine
+
+from .errors import user_errors
+
+
+@user_errors
+def bench(
+    traces: int = typer.Option(60, help="Traces in the benchmark B-scan."),
+    repeat: int = typer.Option(3, help="Timed runs per backend (best is reported)."),
+    torch_cpu: bool = typer.Option(True, help="Also time the PyTorch CPU backend."),
+) -> None:
+    """Time the 60-trace cylinder_Bscan_2D model (120 x 105 cells, 637 iterations)."""
+    import torch
+
+    runs = [("cpu", "native")]
+    if torch_cpu:
+        runs.append(("cpu", "torch"))
+    if torch.cuda.is_available():
+        runs.append(("cuda", "torch"))
+    typer.echo(f"{'device':<8}{'backend':<9}{'traces':>7}{'seconds':>10}{'Mcells/s':>11}")
+    for device, backend in runs:
+        try:
+            r = bench_engine(device, backend, traces, repeat)
+        except Exception as exc:  # a backend that cannot run here is reported, not fatal
+            typer.echo(f"{device:<8}{backend:<9}  unavailable: {exc}")
+            continue
+        typer.echo(f"{r.device:<8}{r.backend:<9}{r.traces:>7}{r.seconds:>10.3f}{r.mcells_per_second:>11.0f}")

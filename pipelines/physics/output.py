@@ -1,0 +1,28 @@
+"""The engine's output file: an .npz with traces, dt, positions and title."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..artefacts import load_npz, save_npz
+from .simulate import SimulationResult
+
+OUTPUT_KEYS = ("traces", "dt", "src_positions", "rx_positions", "title")
+
+
+def write_result(path: str | Path, result: SimulationResult) -> Path:
+    """Write ``traces`` (float32, n_traces x iterations, Ez in V/m), ``hx``, ``hy`` (A/m),
+    ``dt`` (s), ``src_positions``/``rx_positions`` ((n_traces, 2) m) and ``title``."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    return save_npz(path, traces=result.traces, hx=result.hx, hy=result.hy,
+                    dt=np.float64(result.dt), src_positions=result.src_positions,
+                    rx_positions=result.rx_positions, title=np.str_(result.title))
+
+
+def read_result(path: str | Path) -> dict[str, np.ndarray]:
+    """Load an engine output file, checking that its arrays are there."""
+    return load_npz(path, required=OUTPUT_KEYS)

@@ -1,0 +1,137 @@
+"""Run models: the public entry point of the FDTD engine.
+
+``simulate(model, n_traces)`` runs a B-scan (or an A-scan for one trace) with all traces in
+one batched run; ``simulate_many(models, n_traces)`` batches several models of the same grid
+size together. Batches are split into chunks that fit a memory budget.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .compiled import CompiledModel, TraceSet, compile_model, trace_set
+from .model import Model, ModelError
+
+Backend = Literal["auto", "native", "torch"]
+
+
+@dataclass
+class SimulationResult:
+    """Receiver output of one model.
+
+    traces: float32 (n_traces, iterations), Ez at the receiver (V/m); hx, hy likewise (A/m).
+    dt: time step (s); src_positions, rx_positions: (n_traces, 2) metres.
+    """
+
+    title: str
+    traces: np.ndarray
+    hx: np.ndarray
+    hy: np.ndarray
+    dt: float
+    src_positions: np.ndarray
+    rx_positions: np.ndarray
+    cells: int
+    seconds: float
+
+    @property
+    def iterations(self) -> int:
+        return self.traces.shape[1]
+
+    @property
+    def mcells_per_second(self) -> float:
+        """Cell updates per second / 1e6 (gprMax's throughput metric)."""
+        return self.traces.size * self.cells / max(self.seconds, 1e-12) / 1e6
+
+
+def resolve_backend(device: str, backend: Backend) -> str:
+    """The backend that will run: native (CPU kernel) where possible, else torch."""
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise ModelError(f"unknown device '{device}' (use cpu or cuda)")
+    if device != "cpu":
+        if backend == "native":
+            raise ModelError("the native backend runs on the CPU only; use --backend torch for CUDA")
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ModelError(f"device '{device}' requested but PyTorch sees no CUDA GPU")
+        return "torch"
+    if backend in ("auto", "native"):
+        from .solver_native import native_available
+
+        if native_available():
+            return "native"
+        if backend == "native":
+            raise ModelError("the native CPU kernel could not be built (is a C compiler installed?)")
+    return "torch"
+
+
+def bytes_per_trace(cm: CompiledModel) -> int:
+    """Working memory of one trace: fields, Debye histories, PML histories, output."""
+    nodes = (cm.nx + 1) * (cm.ny + 1)
+    poles = len(cm.coeffs.eqt) if cm.coeffs.dispersive else 0
+    pml = 4 * cm.model.pml_cells * (cm.nx + cm.ny)
+    return 4 * ((3 + poles) * nodes + pml + 3 * cm.iterations) + 16 * nodes
+
+
+def _run(models: list[CompiledModel], traces: TraceSet, device: str, backend: str) -> dict:
+    if backend == "native":
+        from .solver_native import run_native
+
+        return run_native(models, traces)
+    from .solver_torch import run_torch
+
+    return run_torch(models, traces, device)
+
+
+def _subset(ts: TraceSet, sel: slice) -> TraceSet:
+    return TraceSet(ts.model_index[sel], ts.src[sel], ts.rx[sel], ts.src_values[sel],
+                    ts.src_pos[sel], ts.rx_pos[sel])
+
+
+def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
+                  backend: Backend = "auto", memory_budget: int = 2 << 30,
+                  check_resolution: bool = True) -> list[SimulationResult]:
+    """Simulate each model's ``n_traces``-trace B-scan; models of equal grid share batches."""
+    if n_traces < 1:
+        raise ModelError(f"the number of traces must be at least 1 (got {n_traces})")
+    which = resolve_backend(device, backend)
+    compiled = [compile_model(m, check_resolution) for m in models]
+    results: list[SimulationResult | None] = [None] * len(models)
+    groups: dict[tuple, list[int]] = {}
+    for k, cm in enumerate(compiled):
+        key = (cm.nx, cm.ny, cm.dx, cm.dy, cm.iterations, cm.model.pml_cells,
+               tuple(cm.coeffs.eqt.tolist()) if cm.coeffs.dispersive else ())
+        groups.setdefault(key, []).append(k)
+    for members in groups.values():
+        group = [compiled[k] for k in members]
+        ts = trace_set(group, n_traces)
+        per_chunk = max(1, memory_budget // bytes_per_trace(group[0]))
+        parts: dict[str, list[np.ndarray]] = {"Ez": [], "Hx": [], "Hy": []}
+        start = time.perf_counter()
+        for lo in range(0, len(ts.model_index), per_chunk):
+            sub = _subset(ts, slice(lo, lo + per_chunk))
+            used = sorted(set(sub.model_index.tolist()))
+            remap = np.searchsorted(used, sub.model_index)
+            sub.model_index = remap
+            out = _run([group[u] for u in used], sub, device, which)
+            for name in parts:
+                parts[name].append(out[name])
+        seconds = time.perf_counter() - start
+        full = {name: np.concatenate(v) for name, v in parts.items()}
+        for pos, k in enumerate(members):
+            sel = slice(pos * n_traces, (pos + 1) * n_traces)
+            cm = compiled[k]
+            results[k] = SimulationResult(cm.title, full["Ez"][sel], full["Hx"][sel], full["Hy"][sel],
+                                          cm.dt, ts.src_pos[sel], ts.rx_pos[sel], cm.cells,
+                                          seconds * n_traces / len(ts.model_index))
+    return results  # type: ignore[return-value]
+
+
+def simulate(model: Model, n_traces: int = 1, device: str = "cpu", backend: Backend = "auto",
+             memory_budget: int = 2 << 30, check_resolution: bool = True) -> SimulationResult:
+    """Simulate one model: an A-scan (n_traces = 1) or an n_traces B-scan in one batch."""
+    return simulate_many([model], n_traces, device, backend, memory_budget, check_resolution)[0]

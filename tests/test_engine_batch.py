@@ -1,0 +1,61 @@
+"""Batching: a B-scan run as one batch equals the same traces run one by one."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from pipelines.physics.examples import cylinder_bscan_2d
+from pipelines.physics.model import Material
+from pipelines.physics.simulate import simulate, simulate_many
+from pipelines.physics.solver_native import native_available
+
+BACKENDS = ["torch"] + (["native"] if native_available() else [])
+
+
+def _single(model, n):
+    m = replace(model, sources=[replace(model.sources[0], x=model.sources[0].x + n * model.src_step[0])],
+                receivers=[replace(model.receivers[0], x=model.receivers[0].x + n * model.rx_step[0])],
+                src_step=(0.0, 0.0), rx_step=(0.0, 0.0))
+    return m
+
+
+# 60 traces on the fast backend; the slower torch CPU backend checks 8 of them.
+@pytest.mark.parametrize("backend,n", [(b, 60 if b == "native" else 8) for b in BACKENDS])
+def test_batched_bscan_equals_single_runs(backend, n):
+    model = cylinder_bscan_2d()
+    batch = simulate(model, n_traces=n, backend=backend)
+    assert batch.traces.shape == (n, 637)
+    singles = np.stack([simulate(_single(model, k), backend=backend).traces[0] for k in range(n)])
+    assert np.array_equal(batch.traces, singles)
+    np.testing.assert_allclose(batch.src_positions[:, 0], 0.040 + 0.002 * np.arange(n))
+    # the cylinder's echo moves with the antenna: late-time samples differ between traces
+    late = batch.traces[:, 400:]
+    assert np.abs(np.diff(late, axis=0)).max() > 1e-3 * np.abs(batch.traces).max()
+
+
+@pytest.mark.skipif(not native_available(), reason="native kernel unavailable")
+def test_native_and_torch_backends_agree():
+    model = cylinder_bscan_2d()
+    a = simulate(model, n_traces=5, backend="native").traces
+    b = simulate(model, n_traces=5, backend="torch").traces
+    assert np.abs(a - b).max() < 1e-5 * np.abs(b).max()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_models_of_equal_grid_share_a_batch(backend):
+    m1 = cylinder_bscan_2d()
+    m2 = cylinder_bscan_2d()
+    m2.materials["half_space"] = Material("half_space", 9.0, 0.002)
+    together = simulate_many([m1, m2], n_traces=3, backend=backend)
+    alone = [simulate(m, n_traces=3, backend=backend) for m in (m1, m2)]
+    for t, a in zip(together, alone):
+        np.testing.assert_array_equal(t.traces, a.traces)
+    assert np.abs(together[0].traces - together[1].traces).max() > 0.1 * np.abs(together[0].traces).max()
+
+
+def test_memory_budget_chunks_give_the_same_traces():
+    model = cylinder_bscan_2d()
+    whole = simulate(model, n_traces=7)
+    chunked = simulate(model, n_traces=7, memory_budget=1)  # one trace per chunk
+    np.testing.assert_array_equal(whole.traces, chunked.traces)
