@@ -34,8 +34,9 @@ static int run_trace(int nx, int ny, int n_iter, const float *ca, const float *c
     float *hy = calloc(N, sizeof(float));
     float *tz = P > 0 ? calloc((size_t)P * N, sizeof(float)) : NULL;
     float *phi = T > 0 ? calloc(nphi, sizeof(float)) : NULL;
-    if (!ez || !hx || !hy || (P > 0 && !tz) || (T > 0 && !phi)) {
-        free(ez); free(hx); free(hy); free(tz); free(phi);
+    float *phirow = calloc((size_t)ny + 1, sizeof(float));
+    if (!ez || !hx || !hy || !phirow || (P > 0 && !tz) || (T > 0 && !phi)) {
+        free(ez); free(hx); free(hy); free(tz); free(phi); free(phirow);
         return 1;
     }
     /* phi blocks: x0 E, x0 H, xmax E, xmax H (T x ny each), y0 E, y0 H, ymax E, ymax H (nx x T) */
@@ -54,12 +55,12 @@ static int run_trace(int nx, int ny, int n_iter, const float *ca, const float *c
 
         /* H update */
         for (int i = 0; i <= nx; i++) {
-            float *hxr = hx + IDX(i, 0);
-            const float *ezr = ez + IDX(i, 0);
+            float *restrict hxr = hx + IDX(i, 0);
+            const float *restrict ezr = ez + IDX(i, 0);
             for (int j = 0; j < ny; j++) hxr[j] -= dby * (ezr[j + 1] - ezr[j]);
             if (i < nx) {
-                float *hyr = hy + IDX(i, 0);
-                const float *ezn = ez + IDX(i + 1, 0);
+                float *restrict hyr = hy + IDX(i, 0);
+                const float *restrict ezn = ez + IDX(i + 1, 0);
                 for (int j = 0; j <= ny; j++) hyr[j] += dbx * (ezn[j] - ezr[j]);
             }
         }
@@ -97,23 +98,29 @@ static int run_trace(int nx, int ny, int n_iter, const float *ca, const float *c
         /* E update (with Debye part A) */
         for (int i = 1; i < nx; i++) {
             const size_t o = IDX(i, 0);
-            float *ezr = ez + o;
-            const float *hyr = hy + o, *hyp = hy + IDX(i - 1, 0), *hxr = hx + o;
-            const float *car = ca + o, *cbxr = cbx + o, *cbyr = cby + o;
+            float *restrict ezr = ez + o;
+            const float *restrict hyr = hy + o, *restrict hyp = hy + IDX(i - 1, 0), *restrict hxr = hx + o;
+            const float *restrict car = ca + o, *restrict cbxr = cbx + o, *restrict cbyr = cby + o;
             if (P == 0) {
                 for (int j = 1; j < ny; j++)
                     ezr[j] = car[j] * ezr[j] + cbxr[j] * (hyr[j] - hyp[j]) - cbyr[j] * (hxr[j] - hxr[j - 1]);
             } else {
-                const float *cbr = cb + o;
-                for (int j = 1; j < ny; j++) {
-                    float ph = 0.0f;
-                    for (int p = 0; p < P; p++) {
-                        float *t = tz + (size_t)p * N + o + j;
-                        ph += e0eqt2[p] * *t;
-                        *t = eqt[p] * *t + zt[(size_t)p * N + o + j] * ezr[j];
+                /* pole-major passes over the row keep every loop vectorisable */
+                const float *restrict cbr = cb + o;
+                for (int j = 1; j < ny; j++) phirow[j] = 0.0f;
+                for (int p = 0; p < P; p++) {
+                    float *restrict t = tz + (size_t)p * N + o;
+                    const float *restrict z = zt + (size_t)p * N + o;
+                    float *restrict pr = phirow;
+                    const float *restrict e = ezr;
+                    const float ep = e0eqt2[p], eq = eqt[p];
+                    for (int j = 1; j < ny; j++) {
+                        pr[j] += ep * t[j];
+                        t[j] = eq * t[j] + z[j] * e[j];
                     }
-                    ezr[j] = car[j] * ezr[j] + cbxr[j] * (hyr[j] - hyp[j]) - cbyr[j] * (hxr[j] - hxr[j - 1]) - cbr[j] * ph;
                 }
+                for (int j = 1; j < ny; j++)
+                    ezr[j] = car[j] * ezr[j] + cbxr[j] * (hyr[j] - hyp[j]) - cbyr[j] * (hxr[j] - hxr[j - 1]) - cbr[j] * phirow[j];
             }
         }
         /* E PML */
@@ -150,15 +157,16 @@ static int run_trace(int nx, int ny, int n_iter, const float *ca, const float *c
         /* source, then Debye part B */
         ez[s_ez] -= src_values[n];
         for (int p = 0; p < P; p++) {
-            float *t = tz + (size_t)p * N;
-            const float *z = zt + (size_t)p * N;
+            float *restrict t = tz + (size_t)p * N;
+            const float *restrict z = zt + (size_t)p * N;
+            const float *restrict e = ez;
             for (int i = 1; i < nx; i++) {
                 const size_t o = IDX(i, 0);
-                for (int j = 1; j < ny; j++) t[o + j] -= z[o + j] * ez[o + j];
+                for (int j = 1; j < ny; j++) t[o + j] -= z[o + j] * e[o + j];
             }
         }
     }
-    free(ez); free(hx); free(hy); free(tz); free(phi);
+    free(ez); free(hx); free(hy); free(tz); free(phi); free(phirow);
     return 0;
 }
 
