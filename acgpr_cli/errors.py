@@ -9,9 +9,10 @@ import warnings
 import typer
 
 from pipelines.artefacts import ArtefactError
+from pipelines.config import ConfigError
 from pipelines.physics.model import ModelError
 
-USER_ERRORS = (ModelError, ArtefactError, FileNotFoundError, IsADirectoryError, PermissionError)
+USER_ERRORS = (ConfigError, ModelError, ArtefactError, FileNotFoundError, IsADirectoryError, PermissionError)
 
 
 def user_errors(fn):

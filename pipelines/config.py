@@ -37,7 +37,10 @@ class GenerateConfig:
     """
 
     scenes_per_material: int = 100
-    frequencies: tuple[float, float, float] = (300e6, 500e6, 800e6)
+    # quick: 250/400/600 MHz keeps 300 scenes x 3 frequencies near 7 min of engine time on
+    # 2 cores (~1.4 s a scene at ~1.2 Gcells/s on Debye soils); 300/500/800 MHz would take
+    # ~16 min (cost grows as f^3). The smoke and paper presets set their own frequencies.
+    frequencies: tuple[float, float, float] = (250e6, 400e6, 600e6)
     n_traces: int = 24
     n_samples: int = 256
     line_length: float = 0.8

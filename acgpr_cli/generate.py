@@ -1,0 +1,51 @@
+"""``acgpr generate``: simulate the scene dataset into data/<run>/scenes (resumable)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from pipelines.config import ConfigError, apply_overrides, load_overrides, preset as get_preset
+from pipelines.generate import format_summary, run_generate
+from pipelines.generate.shards import parse_shard
+
+from .errors import user_errors
+
+
+def parse_sets(items: list[str]) -> dict[str, str]:
+    """``section.field=value`` strings -> overrides; ConfigError names a malformed one."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects section.field=value (got '{item}')")
+        out[key.strip()] = value.strip()
+    return out
+
+
+@user_errors
+def generate(
+    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    run: Optional[str] = typer.Option(None, help="Run name: writes DATA_DIR/RUN/scenes (default: the preset name)."),
+    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    workers: int = typer.Option(1, help="Worker processes (the CPU threads are split between them)."),
+    device: str = typer.Option("cpu", help="cpu or cuda."),
+    shard: Optional[str] = typer.Option(None, help="Do only job K of N (K/N, 1-based), for job arrays."),
+    executor: str = typer.Option("local", help="local (process pool) or ray (one Ray task per shard)."),
+    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[generate] overrides (repeatable)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a field: generate.field=value (repeatable)."),
+    force: bool = typer.Option(False, "--force", help="Discard what is there and regenerate."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Generate the B-scan dataset: npz shards, manifest.json, scenes.csv, card.md, examples.png."""
+    overrides: dict = {}
+    for path in config:
+        overrides.update(load_overrides(path))
+    overrides.update(parse_sets(set_))
+    cfg = apply_overrides(get_preset(preset), overrides)
+    summary = run_generate(cfg, data_dir / (run or preset), workers=workers, device=device,
+                           shard=parse_shard(shard), executor=executor, progress=progress, force=force,
+                           log=lambda msg: typer.echo(msg, err=True))
+    typer.echo(format_summary(summary))

@@ -1,0 +1,556 @@
+"""The ``generate`` stage: sample scenes, simulate them, write shards, manifest and card.
+
+``run_generate(cfg, run_dir)`` writes ``run_dir/scenes/``:
+
+- ``shard-00000.npz`` ... (see :mod:`pipelines.generate.shards` for the layout);
+- ``shards.json``: the index of completed shards (sha256, size, scene range, measured cost);
+- ``scenes.csv``: one row per scene with every factor, its split and shard;
+- ``manifest.json``: the resolved config and its hash, package versions, counts, checksums,
+  cost per scene (engine seconds and cell updates), timings, and the paper-preset estimate;
+- ``card.md`` and ``examples.png``: the dataset card.
+
+Resume: shards recorded in ``shards.json`` whose file still has the recorded size and
+sha256 are kept; missing ones, files not recorded (a run killed between writing and
+recording) and corrupt or truncated ones (named in a message) are simulated again. The
+data are a pure function of the config, so a resumed run ends with the same shard hashes
+as an uninterrupted one. The manifest and card are written once every shard is complete
+(by whichever ``--shard K/N`` job completes the set).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import hashlib
+import importlib
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..artefacts import ArtefactError, save_json
+from ..config import ConfigError, GenerateConfig, PipelineConfig, config_dict, preset
+from ..scenes.spec import SceneSpec
+from . import shards
+from .executors import EXECUTORS, run_tasks
+from .resample import resample_traces, stored_dt
+
+#: Assumed sustained throughput of one modern GPU for the paper-preset estimate (cell updates/s).
+ASSUMED_GPU_CELLS_PER_SECOND = 20e9
+STORE_DTYPES = ("float16", "float32")
+MANIFEST_NAME = "manifest.json"
+CSV_NAME = "scenes.csv"
+CARD_NAME = "card.md"
+EXAMPLES_NAME = "examples.png"
+
+
+def _scenes():
+    """The scene module (imported lazily; tests may replace this function)."""
+    return importlib.import_module("pipelines.scenes")
+
+
+# --- config -----------------------------------------------------------------------------------
+
+def config_hash(gcfg: GenerateConfig) -> str:
+    """sha256 of the generate section: the dataset is a pure function of it."""
+    text = json.dumps(config_dict(gcfg), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_generate_config(gcfg: GenerateConfig) -> None:
+    """The checks of the stage itself (the sampler checks the scene ranges)."""
+    if gcfg.store_dtype not in STORE_DTYPES:
+        raise ConfigError(f"generate.store_dtype must be one of {', '.join(STORE_DTYPES)} "
+                          f"(got '{gcfg.store_dtype}')")
+    for name in ("n_samples", "n_traces", "shard_size", "scenes_per_material"):
+        if getattr(gcfg, name) < (2 if name == "n_samples" else 1):
+            raise ConfigError(f"generate.{name} must be at least {2 if name == 'n_samples' else 1} "
+                              f"(got {getattr(gcfg, name)})")
+    if not gcfg.time_window > 0:
+        raise ConfigError(f"generate.time_window must be positive (got {gcfg.time_window})")
+    if not gcfg.frequencies or any(not f > 0 for f in gcfg.frequencies):
+        raise ConfigError(f"generate.frequencies must be positive (got {gcfg.frequencies})")
+
+
+# --- computing one shard (runs in a worker) -------------------------------------------------
+
+@dataclass
+class ShardTask:
+    index: int
+    lo: int
+    hi: int
+    specs: list[SceneSpec]
+    cfg: GenerateConfig
+    config_hash: str
+    device: str = "cpu"
+
+
+@dataclass
+class ShardResult:
+    index: int
+    arrays: dict[str, np.ndarray]
+    seconds: list[float]          # measured engine seconds per scene (all frequencies)
+    cell_updates: list[int]       # cells x iterations x traces per scene (all frequencies)
+
+
+def _truth_dict(truth: Any) -> dict[str, np.ndarray]:
+    if dataclasses.is_dataclass(truth):
+        items = dataclasses.asdict(truth)
+    elif isinstance(truth, dict):
+        items = truth
+    else:
+        raise TypeError(f"ground truth of type {type(truth).__name__} is neither a dataclass nor a dict")
+    return {k: np.asarray(v) for k, v in items.items()}
+
+
+def simulate_scene(spec: SceneSpec, cfg: GenerateConfig, device: str = "cpu") -> dict[str, Any]:
+    """Simulate one scene at every frequency; resampled traces, truth and costs."""
+    from ..physics.simulate import simulate_many
+
+    sc = _scenes()
+    models = sc.build_scene_models(spec, cfg)
+    if len(models) != len(cfg.frequencies):
+        raise RuntimeError(f"scene {spec.scene_id}: {len(models)} models for {len(cfg.frequencies)} frequencies")
+    # the scene planner sizes the cells for the medium (see pipelines.scenes.grid); the engine's
+    # generic check would also count thin water troughs and grass, so it is left to the planner
+    results = simulate_many(models, cfg.n_traces, device=device, check_resolution=False)
+    out: dict[str, Any] = {"traces": [], "truth": [], "dt_native": [], "iterations_native": [],
+                           "dx_native": [], "cells_native": [], "cell_updates": [], "seconds": [],
+                           "src_positions": [], "rx_positions": []}
+    for f, model, r in zip(cfg.frequencies, models, results):
+        out["traces"].append(resample_traces(r.traces, r.dt, cfg.n_samples, cfg.time_window))
+        out["truth"].append(_truth_dict(sc.ground_truth(spec, cfg, f)))
+        out["dt_native"].append(r.dt)
+        out["iterations_native"].append(r.iterations)
+        out["dx_native"].append(float(model.cell[0]))
+        out["cells_native"].append(int(r.cells))
+        out["cell_updates"].append(int(r.cells) * int(r.traces.size))
+        out["seconds"].append(float(r.seconds))
+        out["src_positions"].append(np.asarray(r.src_positions, dtype=np.float64))
+        out["rx_positions"].append(np.asarray(r.rx_positions, dtype=np.float64))
+    return out
+
+
+def _to_store(traces: np.ndarray, dtype: str, first_scene: int) -> np.ndarray:
+    if dtype == "float16":
+        peak = float(np.max(np.abs(traces))) if traces.size else 0.0
+        if not np.isfinite(peak):
+            raise ArtefactError(f"scenes from {first_scene}: the simulation produced non-finite values")
+        if peak > float(np.finfo(np.float16).max):
+            raise ArtefactError(f"scenes from {first_scene}: |Ez| reaches {peak:.3g}, beyond float16; "
+                                "set generate.store_dtype=float32")
+    return traces.astype(dtype)
+
+
+def spec_arrays(specs: list[SceneSpec]) -> dict[str, np.ndarray]:
+    """Every SceneSpec field as an array (strings fixed-width unicode)."""
+    out = {}
+    for name in shards.SPEC_FIELDS:
+        values = [getattr(s, name) for s in specs]
+        if all(isinstance(v, str) for v in values):
+            width = max([1] + [len(v) for v in values])
+            out[name] = np.array(values, dtype=f"<U{width}")
+        elif all(isinstance(v, (bool, np.bool_)) for v in values):
+            out[name] = np.array(values, dtype=bool)
+        elif all(isinstance(v, (int, np.integer)) for v in values):
+            out[name] = np.array(values, dtype=np.int64)
+        else:
+            out[name] = np.array(values, dtype=np.float64)
+    return out
+
+
+def compute_shard(task: ShardTask, on_scene: Callable[[float], None] | None = None) -> ShardResult:
+    """Simulate the scenes of one shard and assemble its arrays (deterministic)."""
+    cfg = task.cfg
+    per_scene = []
+    for spec in task.specs:
+        per_scene.append(simulate_scene(spec, cfg, task.device))
+        if on_scene is not None:
+            on_scene(sum(per_scene[-1]["seconds"]))
+    arrays: dict[str, np.ndarray] = {
+        "traces": _to_store(np.stack([np.stack(s["traces"]) for s in per_scene]), cfg.store_dtype, task.lo),
+        "frequencies": np.asarray(cfg.frequencies, dtype=np.float64),
+        "dt": np.float64(stored_dt(cfg.time_window, cfg.n_samples)),
+        "time_window": np.float64(cfg.time_window),
+        "scene_range": np.array([task.lo, task.hi], dtype=np.int64),
+        "shard_index": np.int64(task.index),
+        "config_hash": np.str_(task.config_hash),
+        "format_version": np.int64(shards.FORMAT_VERSION),
+    }
+    for key, dtype in (("dt_native", np.float64), ("iterations_native", np.int64), ("dx_native", np.float64),
+                       ("cells_native", np.int64), ("cell_updates", np.int64),
+                       ("src_positions", np.float64), ("rx_positions", np.float64)):
+        arrays[key] = np.asarray([s[key] for s in per_scene], dtype=dtype)
+    arrays.update(spec_arrays(task.specs))
+    truth_keys = list(per_scene[0]["truth"][0]) if per_scene else []
+    for key in truth_keys:
+        arrays[f"truth_{key}"] = np.asarray([[t[key] for t in s["truth"]] for s in per_scene])
+    return ShardResult(task.index, arrays, [sum(s["seconds"]) for s in per_scene],
+                       [sum(s["cell_updates"]) for s in per_scene])
+
+
+# --- the stage --------------------------------------------------------------------------------
+
+@dataclass
+class GenerateSummary:
+    """What a ``run_generate`` call did."""
+
+    scenes_dir: Path
+    n_scenes: int
+    n_bscans: int
+    n_shards: int
+    selected: list[int]
+    computed: list[int] = field(default_factory=list)
+    kept: list[int] = field(default_factory=list)
+    redone: dict[str, str] = field(default_factory=dict)    # shard name -> why it was redone
+    complete: bool = False
+    skipped: bool = False                                    # the complete dataset was current
+    wall_seconds: float = 0.0
+    seconds_per_scene: float | None = None
+    cell_updates_per_scene: float | None = None
+    cells_per_second: float | None = None
+    paper_estimate: dict | None = None
+    manifest: Path | None = None
+    messages: list[str] = field(default_factory=list)
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("acgpr", "numpy", "scipy", "torch", "matplotlib", "tqdm"):
+        try:
+            from importlib.metadata import version
+
+            out[name] = version(name)
+        except Exception:
+            out[name] = "not installed"
+    return out
+
+
+def _probe_writable(scenes_dir: Path) -> None:
+    try:
+        scenes_dir.mkdir(parents=True, exist_ok=True)
+        probe = scenes_dir / f".write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ArtefactError(f"cannot write to the output directory {scenes_dir}: "
+                            f"{exc.strerror or exc}") from None
+
+
+def _clear(scenes_dir: Path, shard_indices: list[int] | None) -> None:
+    """Remove generated files (all, or only these shards' files plus the summary files)."""
+    for name in (MANIFEST_NAME, CARD_NAME, EXAMPLES_NAME):
+        (scenes_dir / name).unlink(missing_ok=True)
+    if shard_indices is None:
+        for name in shards.shard_names_on_disk(scenes_dir):
+            (scenes_dir / name).unlink(missing_ok=True)
+        for p in scenes_dir.glob(".shard-*.part"):
+            p.unlink(missing_ok=True)
+        (scenes_dir / shards.INDEX_NAME).unlink(missing_ok=True)
+    else:
+        for k in shard_indices:
+            (scenes_dir / shards.shard_name(k)).unlink(missing_ok=True)
+            shards.record_shard(scenes_dir, shards.shard_name(k), None)
+
+
+def _write_shard(scenes_dir: Path, result: ShardResult, lo: int, hi: int) -> dict:
+    name = shards.shard_name(result.index)
+    path = scenes_dir / name
+    try:
+        shards.write_npz(path, result.arrays)
+    except OSError as exc:
+        what = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise ArtefactError(f"{path}: could not write the shard ({what}); the shards already "
+                            "complete are kept, free space and rerun to resume") from None
+    record = {"sha256": shards.sha256_file(path), "bytes": path.stat().st_size, "scenes": [lo, hi],
+              "cost_seconds": [round(s, 6) for s in result.seconds], "cell_updates": result.cell_updates,
+              "completed": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    try:
+        shards.record_shard(scenes_dir, name, record)
+    except OSError as exc:
+        raise ArtefactError(f"{scenes_dir / shards.INDEX_NAME}: could not record {name} "
+                            f"({exc.strerror or exc}); rerun to resume") from None
+    return record
+
+
+def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, device: str = "cpu",
+                 shard: tuple[int, int] | None = None, executor: str = "local", progress: bool = True,
+                 force: bool = False, log: Callable[[str], None] | None = None) -> GenerateSummary:
+    """Generate (or resume, or check) the dataset of ``cfg.generate`` under ``run_dir/scenes``."""
+    t_start = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    gcfg = cfg.generate
+    check_generate_config(gcfg)
+    if executor not in EXECUTORS:
+        raise ConfigError(f"unknown executor '{executor}' (known: {', '.join(EXECUTORS)})")
+    if workers < 1:
+        raise ConfigError(f"--workers must be at least 1 (got {workers})")
+    if shard is not None and not 1 <= shard[0] <= shard[1]:
+        raise ConfigError(f"--shard must be K/N with 1 <= K <= N (got {shard[0]}/{shard[1]})")
+    if device != "cpu":
+        from ..physics.simulate import resolve_backend
+
+        resolve_backend(device, "auto")  # clear error when CUDA is not there
+    messages: list[str] = []
+
+    def say(msg: str) -> None:
+        messages.append(msg)
+        if log is not None:
+            log(msg)
+
+    specs = list(_scenes().sample_scenes(gcfg))
+    if not specs:
+        raise ConfigError("the generate config yields no scenes")
+    _warn_resolution(specs, gcfg, say)
+    h = config_hash(gcfg)
+    scenes_dir = Path(run_dir) / "scenes"
+    _probe_writable(scenes_dir)
+    ranges = shards.shard_ranges(len(specs), gcfg.shard_size)
+    selected = shards.select_shards(len(ranges), shard)
+    summary = GenerateSummary(scenes_dir, len(specs), len(specs) * len(gcfg.frequencies), len(ranges), selected,
+                              messages=messages)
+
+    index = shards.read_index(scenes_dir)
+    reset = False
+    if index is not None and index.get("config_hash") != h:
+        if not force:
+            raise ConfigError(f"{scenes_dir} holds a dataset of another config (hash {str(index.get('config_hash'))[:12]}, "
+                              f"this one {h[:12]}): use --force to replace it, or another --run")
+        reset = True
+    if force:
+        _clear(scenes_dir, None if (reset or shard is None) else selected)
+        say(f"--force: cleared {'the dataset' if reset or shard is None else 'the selected shards'} in {scenes_dir}")
+    index = shards.init_index(scenes_dir, h, len(specs), gcfg.shard_size, len(ranges),
+                              reset=reset or (force and shard is None))
+
+    # which of our shards need (re)computing
+    shards.remove_partial_files(scenes_dir, selected)
+    todo = []
+    for k in selected:
+        name = shards.shard_name(k)
+        rec = index["shards"].get(name)
+        problem = shards.shard_problem(scenes_dir, name, rec)
+        if rec is not None and problem is None:
+            summary.kept.append(k)
+            continue
+        if problem is not None:
+            summary.redone[name] = problem
+            say(f"{scenes_dir / name}: {problem}; simulating it again")
+            if rec is not None:
+                shards.record_shard(scenes_dir, name, None)
+        todo.append(k)
+
+    manifest_path = scenes_dir / MANIFEST_NAME
+    others_bad = None
+    if not todo and manifest_path.exists() and _manifest_current(manifest_path, h, len(ranges)):
+        others_bad = shards.verify_shards(scenes_dir)  # the shards of other --shard jobs too
+    if others_bad == []:
+        summary.complete = summary.skipped = True
+        summary.manifest = manifest_path
+        summary.wall_seconds = time.perf_counter() - t_start
+        _fill_costs(summary, shards.read_index(scenes_dir))
+        say(f"{scenes_dir}: dataset complete and current ({len(specs)} scenes, {summary.n_bscans} B-scans); "
+            "nothing to do (--force regenerates it)")
+        return summary
+
+    for name, problem in others_bad or []:
+        say(f"{scenes_dir / name}: {problem} (the manifest is withdrawn until it is redone)")
+    if todo or others_bad:  # the dataset is not complete: no manifest or card may claim it is
+        for name in (MANIFEST_NAME, CARD_NAME, EXAMPLES_NAME):
+            (scenes_dir / name).unlink(missing_ok=True)
+    if summary.kept:
+        say(f"resuming: {len(summary.kept)} of {len(selected)} shard(s) already complete")
+    tasks = [ShardTask(k, *ranges[k], specs[ranges[k][0]:ranges[k][1]], gcfg, h, device) for k in todo]
+    n_todo_scenes = sum(t.hi - t.lo for t in tasks)
+    n_sel_scenes = sum(ranges[k][1] - ranges[k][0] for k in selected)
+    t_compute = time.perf_counter()
+    computed_cells = 0
+    computed_seconds = 0.0
+    if tasks:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_sel_scenes, initial=n_sel_scenes - n_todo_scenes, unit="scene", desc="generate",
+                   disable=not progress, file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+        in_process = executor == "local" and (workers == 1 or len(tasks) <= 1)
+
+        def on_scene(sec: float) -> None:
+            bar.update(1)
+            bar.set_postfix_str(f"{sec:.2f} s/scene")
+
+        fn = (lambda t: compute_shard(t, on_scene)) if in_process else compute_shard
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("once")
+                for task, result in run_tasks(fn, tasks, executor, workers, device):
+                    _write_shard(scenes_dir, result, task.lo, task.hi)
+                    summary.computed.append(task.index)
+                    computed_cells += sum(result.cell_updates)
+                    computed_seconds += sum(result.seconds)
+                    if not in_process:
+                        bar.update(task.hi - task.lo)
+                        bar.set_postfix_str(f"{sum(result.seconds) / max(1, task.hi - task.lo):.2f} s/scene")
+        finally:
+            bar.close()
+    compute_wall = time.perf_counter() - t_compute
+
+    index = shards.read_index(scenes_dir)
+    bad = shards.verify_shards(scenes_dir, full=False)  # cheap: are all shards there?
+    if not bad:
+        bad = shards.verify_shards(scenes_dir)  # once, before the manifest vouches for them
+        for name, problem in bad:
+            say(f"{scenes_dir / name}: {problem}; rerun to simulate it again")
+    summary.wall_seconds = time.perf_counter() - t_start
+    throughput = computed_cells / compute_wall if computed_cells and compute_wall > 0 else None
+    _fill_costs(summary, index, throughput)
+    if bad:
+        missing = [n for n, _ in bad]
+        say(f"{len(ranges) - len(bad)} of {len(ranges)} shards complete; the manifest and card are written "
+            f"when all are (still to do: {', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''})")
+        return summary
+
+    summary.complete = True
+    summary.paper_estimate = paper_estimate(summary.cells_per_second)
+    summary.manifest = _finalise(cfg, scenes_dir, specs, ranges, index, h, summary,
+                                 dict(started=started, workers=workers, device=device, executor=executor,
+                                      shard=f"{shard[0]}/{shard[1]}" if shard else None,
+                                      compute_wall_seconds=round(compute_wall, 3),
+                                      computed_engine_seconds=round(computed_seconds, 3)))
+    return summary
+
+
+def _warn_resolution(specs: list[SceneSpec], gcfg: GenerateConfig, say: Callable[[str], None]) -> None:
+    plan_fn = getattr(_scenes(), "scene_grid", None)
+    if plan_fn is None:
+        return
+    f = max(gcfg.frequencies)
+    worst = min((getattr(plan_fn(s, gcfg, f), "cells_per_wavelength", 10.0), s.scene_id) for s in specs[:64])
+    if worst[0] < 9.99:
+        say(f"warning: scene {worst[1]} has {worst[0]:.1f} cells per wavelength at {f / 1e6:g} MHz "
+            "(gprMax advises at least 10); expect numerical dispersion")
+
+
+def _manifest_current(path: Path, h: str, n_shards: int) -> bool:
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return m.get("config_hash") == h and len(m.get("checksums", {}).get("shards", {})) == n_shards
+
+
+def _fill_costs(summary: GenerateSummary, index: dict | None, throughput: float | None = None) -> None:
+    if not index:
+        return
+    secs = [s for rec in index["shards"].values() for s in rec.get("cost_seconds", [])]
+    cells = [c for rec in index["shards"].values() for c in rec.get("cell_updates", [])]
+    if secs:
+        summary.seconds_per_scene = float(np.mean(secs))
+        summary.cell_updates_per_scene = float(np.mean(cells))
+        summary.cells_per_second = throughput or (float(np.sum(cells)) / max(float(np.sum(secs)), 1e-9))
+
+
+def _plan_cell_updates(plan: Any, n_traces: int) -> float:
+    """Cell updates of one B-scan from a scene plan (cells x iterations x traces)."""
+    for name in ("cell_updates", "cost", "cost_cells"):
+        v = getattr(plan, name, None)
+        if isinstance(v, (int, float, np.integer, np.floating)):
+            return float(v)
+    cells = getattr(plan, "cells", None)
+    if cells is None:
+        cells = plan.nx * plan.ny
+    return float(cells) * float(plan.iterations) * n_traces
+
+
+def paper_estimate(cells_per_second: float | None, max_scenes: int = 240) -> dict:
+    """The paper preset's cost by the cost model (cells x iterations x traces of its grids,
+    from ``scene_grid`` on an even subsample of its scenes), and its time on this machine's
+    measured throughput and on a GPU at an assumed throughput."""
+    pcfg = preset("paper").generate
+    sc = _scenes()
+    specs = list(sc.sample_scenes(pcfg))
+    step = max(1, len(specs) // max_scenes)
+    sample = specs[::step]
+    per_scene = [sum(_plan_cell_updates(sc.scene_grid(s, pcfg, f), pcfg.n_traces) for f in pcfg.frequencies)
+                 for s in sample]
+    total = float(np.mean(per_scene)) * len(specs)
+    out = {"scenes": len(specs), "bscans": len(specs) * len(pcfg.frequencies),
+           "cell_updates": total, "cell_updates_per_scene": float(np.mean(per_scene)),
+           "sampled_scenes": len(sample),
+           "assumed_gpu_cells_per_second": ASSUMED_GPU_CELLS_PER_SECOND,
+           "gpu_hours": total / ASSUMED_GPU_CELLS_PER_SECOND / 3600}
+    if cells_per_second:
+        out["cpu_cells_per_second"] = cells_per_second
+        out["cpu_hours"] = total / cells_per_second / 3600
+    return out
+
+
+def _finalise(cfg: PipelineConfig, scenes_dir: Path, specs: list[SceneSpec], ranges, index: dict, h: str,
+              summary: GenerateSummary, run_info: dict) -> Path:
+    from . import card
+
+    csv_path = card.write_scenes_csv(scenes_dir / CSV_NAME, specs, cfg.generate)
+    counts = card.factor_counts(specs, cfg.generate)
+    per_scene = []
+    for k, (lo, hi) in enumerate(ranges):
+        rec = index["shards"][shards.shard_name(k)]
+        for i, sid in enumerate(range(lo, hi)):
+            per_scene.append({"scene_id": sid, "seconds": rec["cost_seconds"][i],
+                              "cell_updates": rec["cell_updates"][i]})
+    secs = np.array([p["seconds"] for p in per_scene])
+    cost = {"per_scene": per_scene, "mean_seconds": float(secs.mean()), "min_seconds": float(secs.min()),
+            "max_seconds": float(secs.max()), "total_engine_seconds": float(secs.sum()),
+            "mean_cell_updates": summary.cell_updates_per_scene,
+            "cells_per_second": summary.cells_per_second,
+            "note": "seconds: measured engine time per scene (all frequencies) in the run that made its shard; "
+                    "cell_updates: cells x iterations x traces",
+            "paper_estimate": summary.paper_estimate}
+    manifest = {
+        "stage": "generate", "format": shards.FORMAT_VERSION,
+        "config": config_dict(cfg), "config_hash": h,
+        "config_hash_of": "the generate section (the dataset depends on nothing else)",
+        "versions": _versions(),
+        "counts": {"scenes": len(specs), "bscans": len(specs) * len(cfg.generate.frequencies),
+                   "shards": len(ranges), "frequencies": len(cfg.generate.frequencies),
+                   "traces_per_bscan": cfg.generate.n_traces, "samples_per_trace": cfg.generate.n_samples,
+                   **counts},
+        "checksums": {"shards": {shards.shard_name(k): index["shards"][shards.shard_name(k)]["sha256"]
+                                 for k in range(len(ranges))},
+                      CSV_NAME: shards.sha256_file(csv_path)},
+        "cost": cost,
+        "timings": {**run_info, "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    "wall_seconds": round(summary.wall_seconds, 3)},
+    }
+    card.write_card(scenes_dir / CARD_NAME, cfg, specs, manifest)
+    card.plot_examples(scenes_dir, specs, cfg.generate, scenes_dir / EXAMPLES_NAME)
+    manifest["checksums"][CARD_NAME] = shards.sha256_file(scenes_dir / CARD_NAME)
+    path = save_json(scenes_dir / MANIFEST_NAME, manifest)
+    return path
+
+
+def format_summary(s: GenerateSummary) -> str:
+    """The lines the CLI prints at the end of a run."""
+    lines = []
+    done = "complete" if s.complete else "incomplete"
+    lines.append(f"{s.scenes_dir}: {s.n_scenes} scenes, {s.n_bscans} B-scans in {s.n_shards} shard(s), {done}; "
+                 f"this run: {len(s.computed)} shard(s) simulated, {len(s.kept)} kept, {len(s.redone)} redone, "
+                 f"{s.wall_seconds:.1f} s")
+    if s.seconds_per_scene is not None:
+        lines.append(f"cost per scene: {s.seconds_per_scene:.2f} s engine time, "
+                     f"{s.cell_updates_per_scene:.3g} cell updates"
+                     + (f" ({s.cells_per_second / 1e6:.0f} Mcells/s)" if s.cells_per_second else ""))
+    p = s.paper_estimate
+    if p:
+        cpu = f"{p['cpu_hours']:.1f} h on this machine's CPU" if "cpu_hours" in p else "CPU time unknown"
+        lines.append(f"paper preset estimate ({p['bscans']} B-scans, {p['cell_updates']:.3g} cell updates): {cpu}, "
+                     f"{p['gpu_hours']:.1f} h on one GPU at an assumed "
+                     f"{p['assumed_gpu_cells_per_second'] / 1e9:.0f} Gcells/s")
+    if s.manifest:
+        lines.append(f"manifest: {s.manifest}")
+    return "\n".join(lines)
