@@ -76,3 +76,81 @@ def load_npz(path: str | Path, required: tuple[str, ...] = ()) -> dict[str, np.n
     if missing:
         raise ArtefactError(f"{path}: missing array(s) {', '.join(missing)}")
     return out
+
+
+def sha256_of(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def config_hash(obj: Any) -> str:
+    """Stable hex sha256 of a JSON-ready config (dicts with sorted keys)."""
+    import hashlib
+
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=_jsonable).encode()).hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that decide a stage's numbers."""
+    import importlib.metadata as md
+    import platform
+
+    out = {"python": platform.python_version()}
+    for name in ("acgpr", "numpy", "scipy", "torch", "opencv-python-headless", "gymnasium"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+MANIFEST_NAME = "manifest.json"
+
+
+def write_stage_manifest(stage_dir: str | Path, stage: str, config: dict, inputs: dict[str, str],
+                         outputs: list[str], **extra: Any) -> Path:
+    """Record a finished stage: its resolved config and hash, the sha256 of every input
+    artefact it read (``inputs``: name -> sha256), the sha256 of its ``outputs`` (file names in
+    ``stage_dir``), package versions and any ``extra`` (timings, counts, metrics)."""
+    stage_dir = Path(stage_dir)
+    manifest = {"stage": stage, "config": config, "config_hash": config_hash(config),
+                "inputs": inputs, "outputs": {name: sha256_of(stage_dir / name) for name in outputs},
+                "versions": package_versions(), **extra}
+    return save_json(stage_dir / MANIFEST_NAME, manifest)
+
+
+def stage_is_current(stage_dir: str | Path, config: dict, inputs: dict[str, str]) -> bool:
+    """True when ``stage_dir`` holds a manifest for the same config and inputs whose outputs
+    are all present with their recorded hashes (then the stage can be skipped)."""
+    path = Path(stage_dir) / MANIFEST_NAME
+    if not path.exists():
+        return False
+    try:
+        m = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    if m.get("config_hash") != config_hash(config) or m.get("inputs") != inputs:
+        return False
+    for name, digest in m.get("outputs", {}).items():
+        f = Path(stage_dir) / name
+        if not f.exists() or sha256_of(f) != digest:
+            return False
+    return True
+
+
+def read_stage_manifest(stage_dir: str | Path, stage: str, run_hint: str) -> dict:
+    """The manifest of an upstream stage, or ArtefactError telling which command makes it."""
+    path = Path(stage_dir) / MANIFEST_NAME
+    if not path.exists():
+        raise ArtefactError(f"{stage_dir}: stage '{stage}' has not been run (no {MANIFEST_NAME}); "
+                            f"run `acgpr {stage} {run_hint}` first")
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable manifest ({exc})") from exc

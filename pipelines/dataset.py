@@ -1,0 +1,95 @@
+"""Read a generated B-scan dataset (``data/<run>/scenes``) lazily, shard by shard.
+
+Downstream stages (build-roi, train-classifier, the survey environment) use this module only;
+it checks that the dataset is complete (its manifest exists and vouches for every shard) and
+names the stage to run when it is not.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from .artefacts import ArtefactError
+
+SCENES_DIR = "scenes"
+MANIFEST = "manifest.json"
+
+
+@dataclass
+class BScanRecord:
+    """One stored B-scan of one scene at one antenna frequency.
+
+    bscan: float32 (n_traces, n_samples), Ez after resampling; dt: stored sample period (s);
+    scene: the SceneSpec fields (str/float/int); truth: the ground-truth arrays for this
+    frequency (keys without the ``truth_`` prefix), see ``pipelines.scenes.truth``.
+    """
+
+    scene: dict
+    freq_index: int
+    frequency: float
+    bscan: np.ndarray
+    dt: float
+    truth: dict
+
+
+class Dataset:
+    """A complete generated dataset; ``run_dir`` is ``data/<run>``."""
+
+    def __init__(self, run_dir: str | Path):
+        self.run_dir = Path(run_dir)
+        self.scenes_dir = self.run_dir / SCENES_DIR
+        path = self.scenes_dir / MANIFEST
+        if not path.exists():
+            raise ArtefactError(f"{self.scenes_dir}: no complete dataset (no {MANIFEST}); run "
+                                f"`acgpr generate --run {self.run_dir.name}` first")
+        try:
+            self.manifest = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ArtefactError(f"{path}: unreadable manifest ({exc})") from exc
+        self.manifest_sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+        self.config = self.manifest["config"]
+        self.config_hash = self.manifest["config_hash"]
+        self.shards = sorted(self.manifest.get("checksums", {}).get("shards", {}))
+        if not self.shards:
+            raise ArtefactError(f"{path}: the manifest lists no shards")
+
+    @property
+    def frequencies(self) -> list[float]:
+        return [float(f) for f in self.config["generate"]["frequencies"]]
+
+    def iter_shards(self) -> Iterator[dict[str, np.ndarray]]:
+        from .generate.shards import load_shard
+
+        for name in self.shards:
+            yield load_shard(self.scenes_dir / name)
+
+    def records(self, split: str | None = None, freq_index: int | None = None) -> Iterator[BScanRecord]:
+        """Every B-scan (optionally of one split and one frequency), shard by shard."""
+        from .generate.shards import SPEC_FIELDS
+
+        for data in self.iter_shards():
+            dt = float(data["dt"])
+            truth_keys = [k for k in data if k.startswith("truth_")]
+            for pos in range(data["scene_id"].shape[0]):
+                if split is not None and str(data["split"][pos]) != split:
+                    continue
+                scene = {k: data[k][pos].item() for k in SPEC_FIELDS}
+                for k in range(data["traces"].shape[1]):
+                    if freq_index is not None and k != freq_index:
+                        continue
+                    yield BScanRecord(scene, k, float(data["frequencies"][k]),
+                                      data["traces"][pos, k].astype(np.float32), dt,
+                                      {t[6:]: data[t][pos, k] for t in truth_keys})
+
+    def count(self, split: str | None = None) -> int:
+        """Number of scenes (of a split)."""
+        counts = self.manifest["counts"]
+        if split is None:
+            return int(counts["scenes"])
+        return int(counts.get("per_split", {}).get(split, 0))
