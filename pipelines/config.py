@@ -66,11 +66,48 @@ class GenerateConfig:
 
 
 @dataclass(frozen=True)
+class RoiConfig:
+    """The build-roi stage: the grid searched to calibrate the detector on the training split.
+
+    alphas: Renyi entropy orders tried; smooth_samples / smooth_traces: entropy-curve smoothing
+    windows tried; gains: time-varying gain kinds tried ("none", "exp", "power");
+    max_train_bscans: cap on training B-scans used for calibration (0 = all); seed.
+    """
+
+    alphas: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)
+    smooth_samples: tuple[int, ...] = (5, 9, 15)
+    smooth_traces: tuple[int, ...] = (3, 5)
+    gains: tuple[str, ...] = ("none", "power")
+    max_train_bscans: int = 600
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ClassifierConfig:
+    """The train-classifier stage (paper Table II; Adam lr 1e-3, batch 64).
+
+    epochs: maximum epochs; patience: early-stopping epochs without validation improvement;
+    crop_source: "detected" (the calibrated RoI detector's box, as the agent sees it) or
+    "truth" (the ground-truth box); augment: random flips/shifts of training crops; seed.
+    """
+
+    epochs: int = 30
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    patience: int = 6
+    crop_source: str = "detected"
+    augment: bool = True
+    seed: int = 0
+
+
+@dataclass(frozen=True)
 class PipelineConfig:
     """All stages' configurations; more stages join as they are built."""
 
     preset: str = "quick"
     generate: GenerateConfig = field(default_factory=GenerateConfig)
+    roi: RoiConfig = field(default_factory=RoiConfig)
+    classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
 
 
 PRESETS: dict[str, PipelineConfig] = {
