@@ -3,7 +3,7 @@
 The values (here: an entropy curve) are binned into ``bins`` equal bins over [min, max];
 ``classes`` contiguous groups of bins are chosen to maximise the between-class variance
 sum_c w_c (mu_c - mu)^2, with w_c the class's probability mass and mu_c its mean bin centre.
-The search is exact: a dynamic programme over all partitions of the bins into contiguous
+The search is exact: a dynamic programme (vectorised over bins) over all partitions of the bins into contiguous
 classes (for three classes it visits the same optima as an exhaustive search over bin pairs).
 """
 
@@ -47,26 +47,25 @@ def _best_splits(p: np.ndarray, centres: np.ndarray, classes: int) -> tuple[int,
     W = np.concatenate([[0.0], np.cumsum(p)])  # W[k] = mass of bins 0..k-1
     M = np.concatenate([[0.0], np.cumsum(p * c)])
 
-    def gain(a: np.ndarray, b: int) -> np.ndarray:
-        """m^2 / w of the class made of bins a..b (a array, b scalar), 0 when empty."""
-        w = W[b + 1] - W[a]
-        m = M[b + 1] - M[a]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(w > 0.0, m * m / np.where(w > 0.0, w, 1.0), 0.0)
-
     # F[k][b]: best score of bins 0..b split into k+1 classes; arg[k][b]: first bin of the last class
     F = np.full((classes, nb), -np.inf)
     arg = np.zeros((classes, nb), dtype=np.int64)
     w0, m0 = W[1:], M[1:]
     with np.errstate(divide="ignore", invalid="ignore"):
         F[0] = np.where(w0 > 0.0, m0 * m0 / np.where(w0 > 0.0, w0, 1.0), 0.0)
+    a_idx = np.arange(nb)[:, None]  # first bin of the last class
+    b_idx = np.arange(nb)[None, :]  # last bin of the last class
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = W[b_idx + 1] - W[a_idx]
+        m = M[b_idx + 1] - M[a_idx]
+        last = np.where(w > 0.0, m * m / np.where(w > 0.0, w, 1.0), 0.0)  # (a, b)
     for k in range(1, classes):
-        for b in range(k, nb):
-            a = np.arange(k, b + 1)  # first bin of the last class; at least one bin per earlier class
-            score = F[k - 1][a - 1] + gain(a, b)
-            i = int(np.argmax(score))
-            F[k][b] = score[i]
-            arg[k][b] = a[i]
+        prev = np.concatenate([[-np.inf], F[k - 1][:-1]])[:, None]  # F[k-1][a-1]
+        score = np.where((a_idx >= k) & (a_idx <= b_idx), prev + last, -np.inf)
+        best = np.argmax(score, axis=0)  # first maximiser, as an ascending scan finds
+        F[k] = score[best, np.arange(nb)]
+        arg[k] = best
+        F[k][:k] = -np.inf
     splits = []
     b = nb - 1
     for k in range(classes - 1, 0, -1):
@@ -97,7 +96,7 @@ def multi_otsu_thresholds(values: np.ndarray, classes: int = 3, bins: int = 256)
     if not np.all(np.isfinite(v)):
         raise ValueError("Otsu thresholds need finite values")
     lo, hi = float(v.min()), float(v.max())
-    if hi == lo:
+    if hi - lo <= 1e-12 * max(1.0, abs(hi)):  # flat up to round-off: nothing to split
         return tuple([lo] * (classes - 1))
     p, edges = histogram(v, bins)
     centres = 0.5 * (edges[:-1] + edges[1:])

@@ -1,0 +1,595 @@
+"""The AC-GPR survey environment (paper sections III-B and IV-A; DESIGN section 7).
+
+A mobile GPR moves over a square survey area [0, A]^2 above a buried pipe (a
+:class:`~pipelines.survey.sites.Site`), records traces along its path, and decides where to
+go, how fast, and at which antenna frequency, until it declares a detection.
+
+Actions: ``Discrete(n_directions * n_speeds * n_frequencies + 1)``. Action
+``a = (direction * n_speeds + speed) * n_frequencies + freq`` (see :meth:`SurveyEnv.decode_action`)
+is the paper's a_t = (xi_t, v_t, p_t): heading xi = 2 pi direction / n_directions (from +x,
+counter-clockwise), speed v = ``speeds[speed]`` (metres per step: the paper's v dT with
+dT = one step) and configuration p = antenna frequency ``freq``. The platform moves
+X_t = X_{t-1} + v dT e^{j xi} and records a trace every ``trace_spacing`` metres of the path
+with that frequency. The *last* action, ``declare_action``, moves nothing: the agent stops
+and reports the current line's RoI and material. It is an action of its own because DESIGN
+says the episode is "terminated when the agent declares a detection": declaring is the
+agent's decision, and the success test (RoI contains the true apex, material right) judges it.
+(``auto_declare=True`` instead declares as soon as the perceptor is confident, the paper's
+"terminate the episode early if it detected the subsurface object".)
+
+Survey lines. Moving on in the same direction with the same frequency extends the current
+line (a change of speed does not break it; the trace spacing is fixed); a new direction or a
+new frequency starts a new line, i.e. a new B-scan, whose first trace is recorded where
+the platform stands. The observed B-scan is the last ``max_line_traces`` (W) traces of the
+line.
+
+Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 + F + D,)))``:
+
+* ``bscan``: the line's last W traces, preprocessed as the detector preprocesses them,
+  mapped to grey levels symmetrically about zero (0.5 = no signal; the classifier's
+  :func:`~pipelines.classifier.crops.to_grayscale`), placed in W columns with the newest
+  trace on the right (columns of traces not recorded yet stay 0.5, so one column is always
+  the same number of traces) and resized to S x S (``image_size``), time down the rows;
+* ``platform`` (:attr:`SurveyEnv.platform_fields`): x / A, y / A, remaining battery
+  fraction, elapsed steps / max_steps, line length / A (at most sqrt 2), the frequency
+  one-hot (F) and the current line's heading one-hot (D; all zero before the first move).
+
+Perception after every move: with at least ``min_line_traces`` traces on the window the
+RoI detector runs on it (r_i = its reward, 0 without a box) and the classifier on the RoI's
+crop (p, r_m = confidence log N - H(p), or the paper's literal H(p) with
+``rm_form="literal"``; r_m = 0 without a box); fewer traces: r_i = r_m = 0.
+
+Rewards (``reward``), with Phi_t = eta r_i + rho r_m of the current window:
+
+* ``"roi"`` r_i, ``"class"`` r_m, ``"combined"`` Phi_t: the paper's per-step rewards (eq. 1);
+* ``"gain"`` (default, **beyond the paper**): Phi_t - Phi_{t-1} - step_cost, Phi_0 = 0. It
+  is potential-based shaping: summed over an episode it telescopes to Phi_T minus the
+  steps' cost, so dawdling on a good line earns nothing, while the paper's per-step reward
+  pays the agent for every step it postpones the detection;
+* on a declaration every variant adds ``success_bonus`` on success or subtracts
+  ``failure_penalty`` on failure (for the paper's variants too: without it their
+  declaration would carry no signal at all). The declare step itself adds the variant's value
+  of the unchanged window (``gain``: 0 - step_cost).
+
+Success (paper: the success rate w / (w + l)) = the declared RoI contains the true apex of the
+current window and the predicted material is right (and the top probability is at least
+``detect_threshold``). The true apex on the window is its trace nearest the pipe crossing
+(least perpendicular distance to the axis) at the site's ground-truth apex sample of the
+line's frequency; a window that does not cross the axis (``info["crossed"]`` False: the
+distance keeps its sign, or stays constant when moving along the pipe) has no apex, and a
+declaration on it fails.
+
+Episode end: ``terminated`` on a declaration; otherwise ``truncated`` when the platform
+would leave the area (the move stops at the boundary, traces up to it are recorded), the
+battery is empty (capacity drained by ``drain_per_metre`` and ``drain_per_trace``; the move
+that empties it completes), the episode's trace limit ``max_traces`` is reached (recording
+stops at it), or after ``max_steps`` steps. ``info["truncation_reason"]`` says which.
+The environment applies its own step limit: register/make it without ``max_episode_steps``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import asdict, dataclass, fields
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pipelines.classifier.crops import to_grayscale
+from pipelines.classifier.reward import confidence_reward, entropy_reward_literal
+from pipelines.roi.metrics import apex_hit
+
+from .perception import Percept, Perception
+from .sites import Site, make_sites, perpendicular_distance, traces_at
+
+__all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
+
+REWARD_KINDS: tuple[str, ...] = ("roi", "class", "combined", "gain")
+RM_FORMS: tuple[str, ...] = ("confidence", "literal")
+START_MODES: tuple[str, ...] = ("random", "centre")
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class SurveyConfig:
+    """Parameters of :class:`SurveyEnv` (the paper gives none of them; units in brackets).
+
+    area: side A of the survey area [m], used by :func:`make_survey_env` to lay out sites
+    (a given :class:`Site` carries its own). central: the pipe axis passes through the
+    central square of side central x A.
+    n_directions: headings evenly spaced over 2 pi. speeds: distance per step [m].
+    trace_spacing: [m] between recorded traces; None: each site's bank spacing.
+    image_size: S of the S x S observation. max_line_traces: W, traces in the observed window.
+    min_line_traces: fewest traces on the window before the perceptor runs.
+    battery_capacity [units], drain_per_metre [units/m], drain_per_trace [units/trace]:
+    with the defaults, 100 steps at 0.25 m (25 m, ~700 traces at 3.5 cm) need ~64 units of 50,
+    so moving fast all the time empties the battery before ``max_steps``; slow moves do not.
+    max_steps: steps per episode. max_traces: traces per episode (the paper's "B-scan with a
+    predefined number of traces").
+    reward: one of :data:`REWARD_KINDS` (module doc). eta, rho: weights of r_i and r_m.
+    success_bonus, failure_penalty: added / subtracted on a declaration. step_cost: per step
+    (``gain`` only).
+    rm_form: "confidence" (log N - H, acgpr) or "literal" (H, the paper's eq. 12).
+    detect_threshold: smallest top class probability a successful declaration needs (and the
+    confidence that triggers ``auto_declare``).
+    auto_declare: declare automatically once the window has an RoI classified with
+    confidence >= detect_threshold.
+    start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
+    start_freq: the configuration (frequency index) before the first move.
+    """
+
+    area: float = 3.0
+    central: float = 0.5
+    n_directions: int = 8
+    speeds: tuple[float, ...] = (0.1, 0.25)
+    trace_spacing: float | None = None
+    image_size: int = 64
+    max_line_traces: int = 64
+    min_line_traces: int = 4
+    battery_capacity: float = 50.0
+    drain_per_metre: float = 2.0
+    drain_per_trace: float = 0.02
+    max_steps: int = 100
+    max_traces: int = 2000
+    reward: str = "gain"
+    eta: float = 1.0
+    rho: float = 1.0
+    success_bonus: float = 10.0
+    failure_penalty: float = 2.0
+    step_cost: float = 0.02
+    rm_form: str = "confidence"
+    detect_threshold: float = 0.5
+    auto_declare: bool = False
+    start: str = "random"
+    start_margin: float = 0.1
+    start_freq: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "speeds", tuple(float(v) for v in self.speeds))
+        if self.reward not in REWARD_KINDS:
+            raise ValueError(f"survey reward must be one of {', '.join(REWARD_KINDS)} (got {self.reward!r})")
+        if self.rm_form not in RM_FORMS:
+            raise ValueError(f"survey rm_form must be one of {', '.join(RM_FORMS)} (got {self.rm_form!r})")
+        if self.start not in START_MODES:
+            raise ValueError(f"survey start must be one of {', '.join(START_MODES)} (got {self.start!r})")
+        if not self.speeds or not all(v > 0 for v in self.speeds):
+            raise ValueError(f"survey speeds must be positive distances per step (got {self.speeds})")
+        for name in ("area", "battery_capacity"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"survey {name} must be positive (got {getattr(self, name)})")
+        if self.trace_spacing is not None and not self.trace_spacing > 0:
+            raise ValueError(f"survey trace_spacing must be positive (got {self.trace_spacing})")
+        for name in ("n_directions", "image_size", "max_line_traces", "max_steps", "max_traces"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"survey {name} must be at least 1 (got {getattr(self, name)})")
+        if self.min_line_traces < 2:
+            raise ValueError(f"survey min_line_traces must be at least 2 (got {self.min_line_traces})")
+        for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"survey {name} must be >= 0 (got {getattr(self, name)})")
+        if not 0 <= self.start_margin < 0.5:
+            raise ValueError(f"survey start_margin must be in [0, 0.5) (got {self.start_margin})")
+        if not 0 < self.central <= 1:
+            raise ValueError(f"survey central must be in (0, 1] (got {self.central})")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SurveyConfig":
+        known = {f.name for f in fields(cls)}
+        extra = set(d) - known
+        if extra:
+            raise ValueError(f"unknown survey config field(s): {', '.join(sorted(extra))}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["speeds"] = list(self.speeds)
+        return d
+
+
+class SurveyEnv(gym.Env):
+    """The survey environment (module doc). Registered as ``acgpr/Survey-v0``.
+
+    sites: the sites to survey (e.g. :func:`~pipelines.survey.sites.make_sites`); or
+    run_dir (+ split, n_sites, seed) to make them from a generated dataset.
+    config: a :class:`SurveyConfig` or a dict of its fields (None: defaults).
+    perception: a :class:`~pipelines.survey.perception.Perception`; None: loaded from
+    ``run_dir`` (:meth:`Perception.from_run`); the string "untrained": default detector and
+    an untrained CNN (tests, demos).
+    render_mode: None or "rgb_array" (area map with pipe and path beside the observed B-scan).
+    seed: seeds the site layout when sites are made from ``run_dir`` (episodes are seeded by
+    ``reset(seed=...)``).
+
+    reset(seed=..., options=...): options "site" (index into ``sites``; default: drawn with
+    the env's seeded RNG), "position" ((x, y) start; default per ``config.start``),
+    "freq" (the configuration before the first move).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, sites: list[Site] | None = None, config: SurveyConfig | dict | None = None,
+                 perception: Perception | str | None = None, run_dir=None, split: str = "train",
+                 n_sites: int | None = None, seed: int = 0, render_mode: str | None = None):
+        if config is None:
+            config = SurveyConfig()
+        elif isinstance(config, dict):
+            config = SurveyConfig.from_dict(config)
+        self.config: SurveyConfig = config
+        if sites is None:
+            if run_dir is None:
+                raise ValueError("SurveyEnv needs sites or a run_dir to make them from")
+            sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
+        self.sites: list[Site] = list(sites)
+        if not self.sites:
+            raise ValueError("SurveyEnv needs at least one site")
+        n_f = {s.n_frequencies for s in self.sites}
+        if len(n_f) != 1:
+            raise ValueError(f"all sites must have the same number of frequencies (got {sorted(n_f)})")
+        self.n_frequencies = n_f.pop()
+        if not 0 <= config.start_freq < self.n_frequencies:
+            raise ValueError(f"survey start_freq {config.start_freq} is not one of the sites' "
+                             f"{self.n_frequencies} configurations")
+        if perception is None:
+            if run_dir is None:
+                raise ValueError("SurveyEnv needs a perception, or a run_dir to load one from")
+            perception = Perception.from_run(run_dir)
+        elif isinstance(perception, str):
+            if perception != "untrained":
+                raise ValueError(f"perception must be a Perception, None or 'untrained' (got {perception!r})")
+            perception = Perception.untrained()
+        self.perception: Perception = perception
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+
+        c = config
+        self.n_directions, self.n_speeds = int(c.n_directions), len(c.speeds)
+        self.n_move_actions = self.n_directions * self.n_speeds * self.n_frequencies
+        self.declare_action = self.n_move_actions
+        self.action_space = spaces.Discrete(self.n_move_actions + 1)
+        self.platform_fields: tuple[str, ...] = (
+            ("x", "y", "battery", "time", "line_length")
+            + tuple(f"freq_{k}" for k in range(self.n_frequencies))
+            + tuple(f"heading_{k}" for k in range(self.n_directions)))
+        high = np.ones(len(self.platform_fields), dtype=np.float32)
+        high[4] = np.float32(math.sqrt(2.0))
+        self._platform_high = high
+        s = int(c.image_size)
+        self.observation_space = spaces.Dict({
+            "bscan": spaces.Box(0.0, 1.0, (1, s, s), np.float32),
+            "platform": spaces.Box(np.zeros_like(high), high, (len(high),), np.float32),
+        })
+        self._site: Site | None = None
+        self._site_index = -1
+
+    # --- actions -----------------------------------------------------------------------
+
+    def decode_action(self, action: int) -> tuple[int, int, int] | None:
+        """(direction, speed index, frequency index) of a move action; None for declare."""
+        a = int(action)
+        if not 0 <= a <= self.declare_action:
+            raise ValueError(f"action {action} is outside the action space (0..{self.declare_action})")
+        if a == self.declare_action:
+            return None
+        freq = a % self.n_frequencies
+        rest = a // self.n_frequencies
+        return rest // self.n_speeds, rest % self.n_speeds, freq
+
+    def encode_action(self, direction: int, speed: int, freq: int) -> int:
+        """The move action of (direction, speed index, frequency index)."""
+        if not (0 <= direction < self.n_directions and 0 <= speed < self.n_speeds and 0 <= freq < self.n_frequencies):
+            raise ValueError(f"no move action ({direction}, {speed}, {freq})")
+        return (direction * self.n_speeds + speed) * self.n_frequencies + freq
+
+    def heading(self, direction: int) -> float:
+        """Heading xi (rad) of a direction index."""
+        return 2.0 * math.pi * int(direction) / self.n_directions
+
+    # --- state access (read-only views for tests, baselines and rendering) --------------
+
+    @property
+    def site(self) -> Site:
+        if self._site is None:
+            raise RuntimeError("call reset() first")
+        return self._site
+
+    @property
+    def position(self) -> np.ndarray:
+        return self._pos.copy()
+
+    def line_bscan(self) -> np.ndarray:
+        """The observed window of the current line: float32 (n, n_samples), n <= W traces."""
+        if not self._line_traces:
+            return np.zeros((0, self.site.n_samples), dtype=np.float32)
+        return np.stack(self._line_traces)
+
+    def line_points(self) -> np.ndarray:
+        """Ground points (n, 2) of the window's traces."""
+        if not self._line_points:
+            return np.zeros((0, 2))
+        return np.stack(self._line_points)
+
+    # --- Gymnasium API -----------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"site", "position", "freq"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s): {', '.join(sorted(unknown))}")
+        c = self.config
+        if options.get("site") is not None:
+            k = int(options["site"])
+            if not 0 <= k < len(self.sites):
+                raise IndexError(f"site {k} out of range (the env has {len(self.sites)} sites)")
+        else:
+            k = int(self.np_random.integers(len(self.sites)))
+        self._site_index, self._site = k, self.sites[k]
+        A = self._site.area
+        if options.get("position") is not None:
+            pos = np.asarray(options["position"], dtype=np.float64).reshape(2)
+            if not np.all((pos >= 0) & (pos <= A)):
+                raise ValueError(f"start position {tuple(pos)} is outside the area [0, {A}]^2")
+        elif c.start == "centre":
+            pos = np.array([A / 2.0, A / 2.0])
+        else:
+            m = c.start_margin * A
+            pos = self.np_random.uniform(m, A - m, size=2)
+        freq = int(options.get("freq", c.start_freq))
+        if not 0 <= freq < self.n_frequencies:
+            raise IndexError(f"freq {freq} out of range ({self.n_frequencies} configurations)")
+        self._pos = pos.astype(np.float64)
+        self._freq = freq
+        self._heading: int | None = None
+        self._spacing = float(c.trace_spacing) if c.trace_spacing is not None else self._site.spacing
+        self._battery = float(c.battery_capacity)
+        self._steps = 0
+        self._traces = 0
+        self._distance = 0.0
+        self._line_traces: deque = deque(maxlen=int(c.max_line_traces))
+        self._line_points: deque = deque(maxlen=int(c.max_line_traces))
+        self._line_length = 0.0
+        self._line_count = 0
+        self._s_next = 0.0
+        self._percept = Percept.empty(self.perception.n_classes)
+        self._r_i = self._r_m = 0.0
+        self._phi = 0.0
+        self._path = [self._pos.copy()]
+        obs = self._observation()
+        return obs, self._info(declared=False, success=False, reason=None)
+
+    def step(self, action):
+        if self._site is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"invalid action {action!r} for {self.action_space}")
+        c = self.config
+        self._steps += 1
+        move = self.decode_action(int(action))
+        left = limit_hit = False
+        if move is not None:
+            left, limit_hit = self._move(*move)
+            self._perceive()
+        phi = c.eta * self._r_i + c.rho * self._r_m
+        if c.reward == "roi":
+            reward = self._r_i
+        elif c.reward == "class":
+            reward = self._r_m
+        elif c.reward == "combined":
+            reward = phi
+        else:
+            reward = phi - self._phi - c.step_cost
+        self._phi = phi
+        declared = move is None or (c.auto_declare and self._percept.classified
+                                    and self._percept.confidence >= c.detect_threshold)
+        success = False
+        if declared:
+            success = self._judge()
+            reward += c.success_bonus if success else -c.failure_penalty
+        reason = None
+        if not declared:
+            if left:
+                reason = "left the area"
+            elif self._battery <= 0.0:
+                reason = "battery empty"
+            elif limit_hit or self._traces >= c.max_traces:
+                reason = "trace limit"
+            elif self._steps >= c.max_steps:
+                reason = "step limit"
+        terminated, truncated = bool(declared), reason is not None
+        obs = self._observation()
+        return obs, float(reward), terminated, truncated, self._info(declared, success, reason)
+
+    # --- mechanics ---------------------------------------------------------------------
+
+    def _move(self, direction: int, speed: int, freq: int) -> tuple[bool, bool]:
+        """Move one step; returns (left the area, trace limit reached)."""
+        c = self.config
+        if direction != self._heading or freq != self._freq:
+            self._heading, self._freq = direction, freq
+            self._line_traces.clear()
+            self._line_points.clear()
+            self._line_length = 0.0
+            self._line_count = 0
+            self._s_next = 0.0
+        xi = self.heading(direction)
+        u = np.array([math.cos(xi), math.sin(xi)])
+        u[np.abs(u) < 1e-12] = 0.0
+        length = float(c.speeds[speed])
+        room = _distance_to_boundary(self._pos, u, self._site.area)
+        left = length > room + _EPS
+        if left:
+            length = max(room, 0.0)
+        # traces at arc lengths s_next, s_next + spacing, ... <= line_length + length
+        end = self._line_length + length
+        n = int(math.floor((end - self._s_next) / self._spacing + _EPS)) + 1 if end + _EPS >= self._s_next else 0
+        n = max(n, 0)
+        n_allowed = max(int(c.max_traces) - self._traces, 0)
+        limit_hit = n >= n_allowed
+        n = min(n, n_allowed)
+        if n:
+            s = self._s_next + self._spacing * np.arange(n)
+            pts = self._pos[None, :] + (s - self._line_length)[:, None] * u[None, :]
+            tr = traces_at(self._site, pts, freq)
+            self._line_traces.extend(tr)
+            self._line_points.extend(pts)
+            self._s_next = float(s[-1] + self._spacing)
+            self._line_count += n
+            self._traces += n
+        self._pos = self._pos + length * u
+        if left:  # land exactly on the boundary despite round-off
+            self._pos = np.clip(self._pos, 0.0, self._site.area)
+        self._line_length = end
+        self._distance += length
+        self._battery = max(0.0, self._battery - c.drain_per_metre * length - c.drain_per_trace * n)
+        self._path.append(self._pos.copy())
+        return left, limit_hit
+
+    def _perceive(self) -> None:
+        c = self.config
+        n_cls = self.perception.n_classes
+        if len(self._line_traces) < c.min_line_traces:
+            self._percept = Percept.empty(n_cls)
+        else:
+            self._percept = self.perception.perceive(self.line_bscan(), self._site.dt)
+        p = self._percept
+        self._r_i = float(p.r_i)
+        if not p.classified:
+            self._r_m = 0.0
+        elif c.rm_form == "confidence":
+            self._r_m = float(confidence_reward(p.probabilities))
+        else:
+            self._r_m = float(entropy_reward_literal(p.probabilities))
+
+    def _apex(self) -> tuple[bool, int | None, float]:
+        """(window crosses the pipe axis, its apex trace index or None, the apex sample)."""
+        apex_sample = float(self._site.apex_samples[self._freq])
+        if len(self._line_points) < 2:
+            return False, None, apex_sample
+        d = perpendicular_distance(self.line_points(), self._site.axis_point, self._site.axis_angle)
+        crossed = bool(d.min() <= 0.0 <= d.max() and d.max() - d.min() > _EPS)
+        return crossed, (int(np.argmin(np.abs(d))) if crossed else None), apex_sample
+
+    def _judge(self) -> bool:
+        """Success of a declaration on the current window (module doc)."""
+        p = self._percept
+        crossed, apex_trace, apex_sample = self._apex()
+        if not (crossed and p.classified and p.box is not None):
+            return False
+        if p.confidence < self.config.detect_threshold:
+            return False
+        right = self.perception.classes[p.predicted_index] == self._site.material
+        return bool(right and apex_hit(p.box, apex_trace, apex_sample))
+
+    # --- observation and info ----------------------------------------------------------
+
+    def _image(self) -> np.ndarray:
+        c = self.config
+        W, S = int(c.max_line_traces), int(c.image_size)
+        n_s = self._site.n_samples
+        canvas = np.full((n_s, W), 0.5, dtype=np.float32)
+        n = len(self._line_traces)
+        if n:
+            grey = to_grayscale(self.perception.prepare(self.line_bscan(), self._site.dt))  # (n, n_samples)
+            canvas[:, W - n:] = grey.T
+        import cv2
+
+        img = cv2.resize(canvas, (S, S), interpolation=cv2.INTER_AREA)
+        return np.clip(img, 0.0, 1.0).astype(np.float32)[None]
+
+    def _platform(self) -> np.ndarray:
+        A = self._site.area
+        v = np.zeros(len(self.platform_fields), dtype=np.float32)
+        v[0:2] = self._pos / A
+        v[2] = self._battery / self.config.battery_capacity
+        v[3] = self._steps / self.config.max_steps
+        v[4] = self._line_length / A
+        v[5 + self._freq] = 1.0
+        if self._heading is not None:
+            v[5 + self.n_frequencies + self._heading] = 1.0
+        return np.clip(v, 0.0, self._platform_high)
+
+    def _observation(self) -> dict:
+        return {"bscan": self._image(), "platform": self._platform()}
+
+    def _info(self, declared: bool, success: bool, reason: str | None) -> dict:
+        p = self._percept
+        crossed, apex_trace, apex_sample = self._apex()
+        return {
+            "detected_box": p.box,
+            "predicted_material": None if p.predicted_index is None else self.perception.classes[p.predicted_index],
+            "probabilities": np.asarray(p.probabilities, dtype=np.float64).copy(),
+            "confidence": p.confidence,
+            "true_material": self._site.material,
+            "declared": bool(declared),
+            "success": bool(success),
+            "distance_m": float(self._distance),
+            "traces": int(self._traces),
+            "battery": float(self._battery / self.config.battery_capacity),
+            "steps": int(self._steps),
+            "crossed": crossed,
+            "apex_trace": apex_trace,
+            "apex_sample": apex_sample,
+            "r_i": float(self._r_i),
+            "r_m": float(self._r_m),
+            "position": self._pos.copy(),
+            "frequency_index": int(self._freq),
+            "line_traces": len(self._line_traces),
+            "line_length": float(self._line_length),
+            "site": int(self._site_index),
+            "scene_id": int(self._site.scene_id),
+            "truncation_reason": reason,
+        }
+
+    # --- rendering ---------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._site is None:
+            return None
+        import cv2
+
+        size = 256
+        A = self._site.area
+        canvas = np.full((size, size, 3), 235, dtype=np.uint8)
+
+        def px(p):
+            return int(round(p[0] / A * (size - 1))), int(round((1.0 - p[1] / A) * (size - 1)))
+
+        a = np.asarray(self._site.axis_point)
+        u = self._site.axis_direction
+        cv2.line(canvas, px(a - 2 * A * u), px(a + 2 * A * u), (150, 90, 40), 2)
+        pts = np.array([px(p) for p in self._path], dtype=np.int32)
+        if len(pts) > 1:
+            cv2.polylines(canvas, [pts], False, (40, 40, 200), 1)
+        cv2.circle(canvas, px(self._pos), 4, (200, 30, 30), -1)
+        img = (self._image()[0] * 255).astype(np.uint8)
+        img = cv2.resize(img, (size, size), interpolation=cv2.INTER_NEAREST)
+        return np.concatenate([canvas, np.repeat(img[:, :, None], 3, axis=2)], axis=1)
+
+
+def _distance_to_boundary(pos: np.ndarray, u: np.ndarray, area: float) -> float:
+    """How far from ``pos`` along the unit vector ``u`` the square [0, area]^2 extends."""
+    room = math.inf
+    for i in range(2):
+        if u[i] > 0:
+            room = min(room, (area - pos[i]) / u[i])
+        elif u[i] < 0:
+            room = min(room, -pos[i] / u[i])
+    return room
+
+
+def make_survey_env(run_dir, split: str = "train", config: SurveyConfig | dict | None = None,
+                    perception: Perception | str | None = None, n_sites: int | None = None, seed: int = 0,
+                    render_mode: str | None = None) -> SurveyEnv:
+    """A :class:`SurveyEnv` over sites of ``run_dir``'s dataset (``split`` "train" for training,
+    "test" for held-out sites: the test split, or val when there is none), with the run's
+    calibrated detector and trained classifier unless ``perception`` is given."""
+    if config is None:
+        config = SurveyConfig()
+    elif isinstance(config, dict):
+        config = SurveyConfig.from_dict(config)
+    sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
+    if perception is None:
+        perception = Perception.from_run(run_dir)
+    return SurveyEnv(sites=sites, config=config, perception=perception, render_mode=render_mode)

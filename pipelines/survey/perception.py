@@ -1,0 +1,187 @@
+"""The survey platform's perceptor: RoI detector + material classifier on the current line.
+
+:class:`Perception` bundles what the survey environment needs to turn a line's B-scan
+(n_traces, n_samples) into the paper's two sub-rewards: the calibrated Renyi/Otsu detector
+(``build-roi``: config and the r_i weights a, b), the trained :class:`MaterialCNN`
+(``train-classifier``) and the preprocessing both were built with. Load it from a run
+directory (:meth:`Perception.from_run`) or build it by hand / inject a stand-in (tests:
+:meth:`Perception.untrained`, or any ``classifier`` callable crop (64, 64) -> probabilities).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+import numpy as np
+
+from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi, roi_reward
+
+__all__ = ["Percept", "Perception", "CLASSES"]
+
+CLASSES: tuple[str, ...] = ("metal", "pvc", "concrete")
+
+
+@dataclass(frozen=True, eq=False)
+class Percept:
+    """What the perceptor made of one B-scan.
+
+    box: the RoI (trace0, sample0, trace1, sample1), exclusive ends, or None.
+    r_i: the RoI reward (0 without a box). probabilities: float64 (N,) class probabilities
+    of the RoI crop; uniform (1/N) when there is no box (nothing was classified).
+    classified: whether the classifier ran. result: the detector's full result (None when
+    the detector was not run, e.g. too few traces).
+    """
+
+    box: tuple[int, int, int, int] | None
+    r_i: float
+    probabilities: np.ndarray
+    classified: bool
+    result: RoiResult | None = None
+
+    @property
+    def predicted_index(self) -> int | None:
+        return int(np.argmax(self.probabilities)) if self.classified else None
+
+    @property
+    def confidence(self) -> float:
+        """The top class probability (0 when nothing was classified)."""
+        return float(np.max(self.probabilities)) if self.classified else 0.0
+
+    @staticmethod
+    def empty(n_classes: int) -> "Percept":
+        return Percept(None, 0.0, np.full(n_classes, 1.0 / n_classes), False, None)
+
+
+class Perception:
+    """RoI detector + classifier + preprocessing.
+
+    detector: the :class:`RoiDetectorConfig` used to find the RoI (default: its defaults).
+    a, b: the weights of r_i (default: ``detector.a``, ``detector.b``).
+    classifier: a :class:`torch.nn.Module` returning logits for (batch, 1, 64, 64) crops in
+    [0, 1] (e.g. a :class:`MaterialCNN`; it is put in eval mode), or any callable mapping one
+    crop (64, 64) float32 to N class probabilities; None: an untrained MaterialCNN (seed 0).
+    classes: the class names in the classifier's output order.
+    crop_detector: the detector config whose preprocessing the classifier's crops were made
+    with (``classifier.json``'s; default: ``detector``).
+    device: where the classifier runs. threads: torch intra-op threads for the one-crop CPU
+    inference of each step (the previous setting is restored after it; None: leave torch's
+    setting). One crop is far too small to share among threads: on a 2-core machine with
+    other work running, 2 threads made a step 5x slower (70 vs 14 ms) than 1.
+    """
+
+    def __init__(self, detector: RoiDetectorConfig | None = None, a: float | None = None, b: float | None = None,
+                 classifier=None, classes=CLASSES, crop_detector: RoiDetectorConfig | None = None,
+                 device: str = "cpu", threads: int | None = 1):
+        self.detector = detector if detector is not None else RoiDetectorConfig()
+        self.a = float(self.detector.a if a is None else a)
+        self.b = float(self.detector.b if b is None else b)
+        self.crop_detector = crop_detector if crop_detector is not None else self.detector
+        self.classes = tuple(str(c) for c in classes)
+        self.device = device
+        self.threads = threads
+        if classifier is None:
+            classifier = _untrained_cnn(len(self.classes), 0)
+        self.classifier = classifier
+        self._is_module = _is_torch_module(classifier)
+        if self._is_module:
+            self.classifier = classifier.to(device).eval()
+
+    # --- construction ------------------------------------------------------------------
+
+    @classmethod
+    def from_run(cls, run_dir: str | Path, device: str = "cpu", threads: int | None = 1) -> "Perception":
+        """The calibrated detector (``roi/roi.json``) and the trained classifier
+        (``classifier/``) of ``run_dir``; raises ArtefactError naming the missing stage."""
+        from pipelines.classifier.stage import load_classifier
+        from pipelines.roi.stage import load_roi_detector
+
+        detector, a, b = load_roi_detector(run_dir)
+        model, meta = load_classifier(run_dir)
+        return cls(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
+                   device=device, threads=threads)
+
+    @classmethod
+    def untrained(cls, seed: int = 0, detector: RoiDetectorConfig | None = None) -> "Perception":
+        """Default detector and a randomly initialised MaterialCNN (seeded; the global torch
+        RNG is left as it was): for tests and demos without trained artefacts."""
+        return cls(detector, classifier=_untrained_cnn(len(CLASSES), seed))
+
+    # --- use ---------------------------------------------------------------------------
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.classes)
+
+    def prepare(self, bscan: np.ndarray, dt: float) -> np.ndarray:
+        """The B-scan preprocessed as the detector preprocesses it (float64, same shape)."""
+        from pipelines.roi.preprocess import preprocess
+
+        b = np.asarray(bscan, dtype=np.float64)
+        pre = self.detector.preprocess
+        return preprocess(b, dt, pre) if pre is not None and b.shape[0] > 0 else b
+
+    def detect(self, bscan: np.ndarray, dt: float) -> RoiResult:
+        return detect_roi(bscan, dt, self.detector)
+
+    def classify(self, bscan: np.ndarray, dt: float, box) -> np.ndarray:
+        """Class probabilities float64 (N,) of the crop ``box`` of ``bscan`` (the classifier's
+        own input pipeline: :func:`pipelines.classifier.data.classifier_input`)."""
+        from pipelines.classifier.data import classifier_input
+
+        crop, _, _ = classifier_input(bscan, dt, self.crop_detector, box)
+        if self._is_module:
+            import torch
+
+            x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.float32))[None, None].to(self.device)
+            old = torch.get_num_threads()
+            switch = self.threads is not None and self.device == "cpu" and old != self.threads
+            if switch:
+                torch.set_num_threads(int(self.threads))
+            try:
+                with torch.inference_mode():
+                    p = torch.softmax(self.classifier(x), dim=1)[0].double().cpu().numpy()
+            finally:
+                if switch:
+                    torch.set_num_threads(old)
+        else:
+            p = np.asarray(self.classifier(crop), dtype=np.float64).reshape(-1)
+        if p.shape != (self.n_classes,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"the classifier returned {p.shape} probabilities, expected {self.n_classes} finite ones")
+        return p
+
+    def perceive(self, bscan: np.ndarray, dt: float) -> Percept:
+        """Detect the RoI of ``bscan`` (n_traces, n_samples) and classify its crop."""
+        try:
+            result = self.detect(bscan, dt)
+        except ValueError as exc:
+            # Work-around: the multi-Otsu histogram refuses an entropy curve whose range is
+            # round-off (e.g. every trace a multiple of one shape: a line inside one bank
+            # interval). Such a curve is flat: no RoI.
+            if "bins" not in str(exc):
+                raise
+            return Percept.empty(self.n_classes)
+        if result.box is None:
+            return Percept(None, 0.0, np.full(self.n_classes, 1.0 / self.n_classes), False, result)
+        r_i = roi_reward(result, a=self.a, b=self.b)
+        return Percept(tuple(int(v) for v in result.box), float(r_i), self.classify(bscan, dt, result.box), True,
+                       result)
+
+
+def _is_torch_module(obj) -> bool:
+    try:
+        from torch import nn
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        return False
+    return isinstance(obj, nn.Module)
+
+
+def _untrained_cnn(n_classes: int, seed: int):
+    import torch
+
+    from pipelines.classifier.model import MaterialCNN
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        model = MaterialCNN(n_classes=n_classes)
+    return model.eval()
+
