@@ -70,15 +70,24 @@ class RoiConfig:
     """The build-roi stage: the grid searched to calibrate the detector on the training split.
 
     alphas: Renyi entropy orders tried; smooth_samples / smooth_traces: entropy-curve smoothing
-    windows tried; gains: time-varying gain kinds tried ("none", "exp", "power");
-    max_train_bscans: cap on training B-scans used for calibration (0 = all); seed.
+    windows tried (samples / traces); gains: time-varying gains tried ("none", "power" = t/T,
+    "power:P" = (t/T)^P, "exp" = +40 dB over the record, "exp:DB"); thresholds: which Otsu
+    threshold bounds the run ("upper", the paper's, and/or "lower"); max_train_bscans: cap on
+    training B-scans used for calibration (0 = all); seed: of that sample.
+
+    Defaults (192 configurations x 300 B-scans, one to two minutes on 2 cores): on 120
+    training B-scans of the quick dataset a wider search put the optimum at alpha 0.5-1,
+    E(tau) window 31-61, E(w) window 9-13, gain (t/T)^2-(t/T)^3 (mean IoU 0.42-0.43, against
+    0.23 for the detector's defaults and 0.37 for a linear gain); the "lower" threshold reached
+    0.13 only. "none" keeps the detector's defaults in the grid (alpha 2, windows 9 and 5).
     """
 
     alphas: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)
-    smooth_samples: tuple[int, ...] = (5, 9, 15)
-    smooth_traces: tuple[int, ...] = (3, 5)
-    gains: tuple[str, ...] = ("none", "power")
-    max_train_bscans: int = 600
+    smooth_samples: tuple[int, ...] = (9, 15, 31, 61)
+    smooth_traces: tuple[int, ...] = (3, 5, 9, 13)
+    gains: tuple[str, ...] = ("none", "power:2", "power:3")
+    thresholds: tuple[str, ...] = ("upper",)
+    max_train_bscans: int = 300
     seed: int = 0
 
 
@@ -88,16 +97,139 @@ class ClassifierConfig:
 
     epochs: maximum epochs; patience: early-stopping epochs without validation improvement;
     crop_source: "detected" (the calibrated RoI detector's box, as the agent sees it) or
-    "truth" (the ground-truth box); augment: random flips/shifts of training crops; seed.
+    "truth" (the ground-truth box); augment: random flips/shifts of training crops;
+    shift_pixels: largest random shift (crop pixels, each axis) of the augmentation;
+    dropout, hidden: the Table II network's dropout rate and dense width;
+    threads: CPU threads torch uses while training (0 = torch's default; 1 is fastest for
+    this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed.
     """
 
-    epochs: int = 30
+    # epochs / patience chosen on the quick preset's val split: with 30 / 6 training stopped
+    # near epoch 10 at chance level (val accuracy 0.33-0.38); the best val epochs were 35-85.
+    epochs: int = 100
     batch_size: int = 64
     learning_rate: float = 1e-3
-    patience: int = 6
+    patience: int = 25
     crop_source: str = "detected"
     augment: bool = True
+    shift_pixels: int = 4
+    dropout: float = 0.3
+    hidden: int = 256
+    threads: int = 1
     seed: int = 0
+
+
+@dataclass(frozen=True)
+class SurveyStageConfig:
+    """The survey environment of the train-agent stage (DESIGN section 7; the fields of
+    :class:`pipelines.survey.SurveyConfig` except ``reward``, which ``train-agent --reward``
+    picks) and its sites.
+
+    trace_spacing: metres between traces (0 = each site's bank spacing).
+    n_train_sites / n_test_sites: sites laid out from the train / test split's scenes (scenes
+    are reused under new random pipe axes when there are more sites than scenes; 0 = one per
+    scene); site_seed: seeds the layouts (test sites use site_seed + 1).
+    The other fields are SurveyConfig's (see its docstring).
+    """
+
+    area: float = 3.0
+    central: float = 0.5
+    n_directions: int = 8
+    speeds: tuple[float, ...] = (0.1, 0.25)
+    trace_spacing: float = 0.0
+    image_size: int = 64
+    max_line_traces: int = 64
+    min_line_traces: int = 4
+    battery_capacity: float = 50.0
+    drain_per_metre: float = 2.0
+    drain_per_trace: float = 0.02
+    max_steps: int = 100
+    max_traces: int = 2000
+    eta: float = 1.0
+    rho: float = 1.0
+    success_bonus: float = 10.0
+    failure_penalty: float = 2.0
+    step_cost: float = 0.02
+    rm_form: str = "confidence"
+    detect_threshold: float = 0.5
+    auto_declare: bool = False
+    start: str = "random"
+    start_margin: float = 0.1
+    start_freq: int = 1
+    n_train_sites: int = 1000
+    n_test_sites: int = 0
+    site_seed: int = 0
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The train-agent stage (DESIGN section 8; the paper's Algorithm 1 and Table III).
+
+    Budget: ``total_steps`` env steps per training run (every policy: DQN, Q-learning, SB3's
+    DQN and the random baseline get the same number); ``total_episodes`` (0 = no episode
+    limit; the paper preset: 15,000).
+    DQN: ``dqn`` "ours" (pipelines.agents.DQNConfig defaults: light CNN, Double DQN, Huber loss)
+    or "paper" (DQNConfig.paper(): Table II network, Table III values; meant for a GPU); the
+    other DQN fields override DQNConfig's (network, learning_rate, gamma, buffer_size,
+    batch_size, learning_starts, train_frequency, target_update, double_dqn, dueling).
+    Exploration (``train-agent --epsilon``): "decay" multiplies epsilon by ``epsilon_decay``
+    per ``epsilon_decay_unit`` from ``epsilon_start`` down to ``epsilon_end``; "fixed" is
+    ``epsilon_fixed`` (the paper's 0.001); "random" is epsilon = 1.
+    Q-learning (the paper's comparison): ``q_learning_rate``, and the discretised state
+    (``q_grid`` x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
+    ``q_roi_threshold``).
+    SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
+    ``normalize_images=False``): same budget, replay size, batch, learning rate, gamma,
+    train frequency, target update and learning start as ours; linear exploration from
+    epsilon_start to epsilon_end over ``sb3_exploration_fraction`` of the budget ("decay").
+    Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test site
+    i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
+    Baselines: ``raster_spacing`` (m between the conventional survey's parallel lines),
+    ``raster_window`` (traces per window its offline processing runs the detector on, at
+    half-window strides; 64 = the agent's window W, 0 = whole lines);
+    the heuristic's ``heuristic_slow_ri`` (slow down when r_i >= it), ``heuristic_pass_m``
+    (declare once the RoI's centre lies this far behind the newest trace),
+    ``heuristic_shift_m`` (shift between its sweep lines), ``heuristic_declare_ri`` (the
+    smallest r_i it declares on).
+    Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
+    ``device``.
+    """
+
+    total_steps: int = 20_000
+    total_episodes: int = 0
+    dqn: str = "ours"
+    network: str = "auto"
+    learning_rate: float = 5e-4
+    gamma: float = 0.99
+    buffer_size: int = 20_000
+    batch_size: int = 32
+    learning_starts: int = 1_000
+    train_frequency: int = 4
+    target_update: int = 1_000
+    double_dqn: bool = True
+    dueling: bool = False
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay: float = 0.9997
+    epsilon_decay_unit: str = "step"
+    epsilon_fixed: float = 0.001
+    q_learning_rate: float = 0.1
+    q_grid: int = 4
+    q_battery_bins: int = 3
+    q_roi_threshold: float = 0.3
+    sb3_exploration_fraction: float = 0.75
+    eval_episodes: int = 100
+    eval_seed: int = 10_000
+    raster_spacing: float = 0.5
+    raster_window: int = 64
+    heuristic_slow_ri: float = 0.3
+    heuristic_pass_m: float = 0.3
+    heuristic_shift_m: float = 0.5
+    heuristic_declare_ri: float = 0.3
+    checkpoint_every: int = 50
+    threads: int = 1
+    seed: int = 0
+    device: str = "cpu"
 
 
 @dataclass(frozen=True)
@@ -108,19 +240,31 @@ class PipelineConfig:
     generate: GenerateConfig = field(default_factory=GenerateConfig)
     roi: RoiConfig = field(default_factory=RoiConfig)
     classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
+    survey: SurveyStageConfig = field(default_factory=SurveyStageConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
 
 
 PRESETS: dict[str, PipelineConfig] = {
     "smoke": PipelineConfig("smoke", GenerateConfig(scenes_per_material=4, n_traces=12, n_samples=128,
                                                     frequencies=(200e6, 300e6, 400e6), depth=(0.1, 0.3),
                                                     diameter=(0.05, 0.2), time_window=10e-9,
-                                                    line_length=0.6, shard_size=4)),
-    "quick": PipelineConfig("quick", GenerateConfig()),
+                                                    line_length=0.6, shard_size=4),
+                            survey=SurveyStageConfig(n_train_sites=0),
+                            agent=AgentConfig(total_steps=300, buffer_size=2_000, batch_size=32, learning_starts=100,
+                                              target_update=100, epsilon_decay=0.99, eval_episodes=6,
+                                              checkpoint_every=5)),
+    "quick": PipelineConfig("quick", GenerateConfig(), survey=SurveyStageConfig(), agent=AgentConfig()),
     "paper": PipelineConfig("paper", GenerateConfig(scenes_per_material=4480, n_traces=64, n_samples=512,
                                                     frequencies=(400e6, 900e6, 1600e6),
                                                     depth=(0.1, 0.8), diameter=(0.02, 0.3),
                                                     line_length=1.2, time_window=25e-9,
-                                                    shard_size=64)),
+                                                    shard_size=64),
+                            survey=SurveyStageConfig(n_train_sites=0),
+                            agent=AgentConfig(dqn="paper", total_steps=0, total_episodes=15_000,
+                                              buffer_size=50_000, batch_size=32, learning_rate=0.01,
+                                              target_update=5, double_dqn=False, epsilon_end=0.001,
+                                              epsilon_decay=0.99975, epsilon_decay_unit="episode",
+                                              eval_episodes=500, device="auto")),
 }
 
 
@@ -131,7 +275,7 @@ def preset(name: str) -> PipelineConfig:
     return PRESETS[name]
 
 
-def _coerce(value: Any, template: Any, where: str) -> Any:
+def _coerce(value: Any, template: Any, where: str, fixed_length: bool = False) -> Any:
     if isinstance(template, bool):
         if isinstance(value, str):
             if value.lower() in ("true", "1", "yes"):
@@ -148,7 +292,7 @@ def _coerce(value: Any, template: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected a list, got {value!r}")
         proto = template[0] if template else ""
         out = tuple(_coerce(v, proto, where) for v in items)
-        if template and len(template) in (2, 3) and not isinstance(proto, str) and len(out) != len(template):
+        if fixed_length and len(out) != len(template):
             raise ConfigError(f"{where}: expected {len(template)} values, got {len(out)}")
         return out
     try:
@@ -177,7 +321,9 @@ def apply_overrides(cfg: PipelineConfig, overrides: dict[str, Any]) -> PipelineC
         known = {f.name for f in fields(current)}
         if name not in known:
             raise ConfigError(f"unknown field '{name}' of [{section}] (known: {', '.join(sorted(known))})")
-        new_sections[section] = replace(current, **{name: _coerce(value, getattr(current, name), key)})
+        ftype = str(next(f.type for f in fields(current) if f.name == name))
+        fixed = ftype.startswith("tuple[") and "..." not in ftype  # tuple[float, float] vs tuple[str, ...]
+        new_sections[section] = replace(current, **{name: _coerce(value, getattr(current, name), key, fixed)})
     return replace(cfg, **new_sections)
 
 

@@ -46,6 +46,7 @@ def test_native_and_torch_backends_agree():
 def test_models_of_equal_grid_share_a_batch(backend):
     m1 = cylinder_bscan_2d()
     m2 = cylinder_bscan_2d()
+    m1.time_window = m2.time_window = 2e-9  # the cylinder echo arrives by then; keeps torch quick
     m2.materials["half_space"] = Material("half_space", 9.0, 0.002)
     together = simulate_many([m1, m2], n_traces=3, backend=backend)
     alone = [simulate(m, n_traces=3, backend=backend) for m in (m1, m2)]

@@ -1,0 +1,42 @@
+"""``acgpr build-roi``: calibrate the RoI detector on the training split, score it, draw Fig. 5."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from pipelines.config import apply_overrides, load_overrides, preset as get_preset
+
+from .errors import user_errors
+from .generate import parse_sets
+
+
+@user_errors
+def build_roi(
+    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper (the one `acgpr generate` used)."),
+    run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes, writes DATA_DIR/RUN/roi "
+                                                 "(default: the preset name)."),
+    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    workers: int = typer.Option(0, help="Processes for the calibration grid (0: one per CPU core, at most 8)."),
+    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[roi] (and \\[generate]) overrides "
+                                                           "(repeatable)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a field: roi.field=value (repeatable)."),
+    force: bool = typer.Option(False, "--force", help="Redo the stage even when its artefacts are current."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
+) -> None:
+    """Calibrate the Renyi/Otsu RoI detector and reward weights on the training split; score it on the
+    test split: roi.json, metrics.json, fig5_examples.png, hit_rate_by_medium_material.png."""
+    from pipelines.roi.stage import format_summary, run_build_roi
+
+    overrides: dict = {}
+    for path in config:
+        overrides.update(load_overrides(path))
+    overrides.update(parse_sets(set_))
+    cfg = apply_overrides(get_preset(preset), overrides)
+    n = workers if workers > 0 else max(1, min(8, os.cpu_count() or 1))
+    summary = run_build_roi(cfg, data_dir / (run or preset), force=force, workers=n, progress=progress,
+                            log=lambda msg: typer.echo(msg, err=True))
+    typer.echo(format_summary(summary))

@@ -1,0 +1,68 @@
+"""``acgpr train-agent``: train a survey policy on the train sites -> data/<run>/agent/<policy>-<reward>-<epsilon>;
+``--compare``: the headline comparison on the test sites -> data/<run>/agent/comparison.{json,md}."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from pipelines.agents.stage import EPSILONS, POLICIES, REWARDS, run_comparison, run_train_agent
+from pipelines.config import ConfigError, apply_overrides, load_overrides, preset as get_preset
+
+from .errors import user_errors
+from .generate import parse_sets
+
+
+def _choice(kind: str, value: str, known: tuple[str, ...]) -> str:
+    if value not in known:
+        raise ConfigError(f"unknown {kind} '{value}' (known: {', '.join(known)})")
+    return value
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+@user_errors
+def train_agent(
+    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/{scenes,roi,classifier}, writes "
+                                                 "DATA_DIR/RUN/agent (default: the preset name)."),
+    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    policy: str = typer.Option("dqn", help=f"Policy to train: {', '.join(POLICIES)}."),
+    reward: str = typer.Option("gain", help=f"Reward: {', '.join(REWARDS)}."),
+    epsilon: str = typer.Option("decay", help=f"Exploration: {', '.join(EPSILONS)}."),
+    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[survey]/\\[agent] overrides (repeatable)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a field: agent.field=value or survey.field=value "
+                                                     "(repeatable)."),
+    force: bool = typer.Option(False, "--force", help="Retrain from scratch even when the stage is current."),
+    resume: bool = typer.Option(True, "--resume/--no-resume", help="Continue from the checkpoint if there is one."),
+    compare: bool = typer.Option(False, "--compare", help="Then compare DQN, SB3, Q-learning, random, heuristic and "
+                                                          "the raster survey on the test sites."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Print progress."),
+) -> None:
+    """Train a survey agent (DQN of the paper's Algorithm 1, tabular Q-learning, SB3's DQN, random)."""
+    _choice("policy", policy, POLICIES)
+    _choice("reward", reward, REWARDS)
+    _choice("epsilon policy", epsilon, EPSILONS)
+    overrides: dict = {}
+    for path in config:
+        overrides.update(load_overrides(path))
+    overrides.update(parse_sets(set_))
+    cfg = apply_overrides(get_preset(preset), overrides)
+    run_dir = data_dir / (run or preset)
+    log = (lambda msg: typer.echo(msg, err=True)) if progress else None
+    s = run_train_agent(cfg, run_dir, policy, reward, epsilon, force=force, resume=resume, log=log)
+    state = "skipped (current)" if s["skipped"] else f"trained in {s['timings'].get('train_s', 0):.1f} s"
+    typer.echo(f"train-agent: {s['stage_dir']} {state}: {s.get('steps')} steps, {s.get('episodes')} episodes")
+    if compare:
+        r = run_comparison(cfg, run_dir, reward, epsilon, log=log)
+        typer.echo(f"comparison on {r['test_sites']} {r['test_split']} sites, {r['eval_episodes']} episodes each:")
+        for m in r["methods"]:
+            sm = m["summary"]
+            typer.echo(f"  {m['label']:<32} success {_pct(sm['success_rate']):>8}  material {_pct(sm['material_accuracy']):>8}"
+                       f"  steps {sm['mean_steps']:6.1f}  distance {sm['mean_distance_m']:6.2f} m"
+                       f"  traces {sm['mean_traces']:6.0f}  battery {_pct(sm['mean_battery_used']):>8}")
+        typer.echo(f"  wrote {run_dir / 'agent' / 'comparison.md'}")

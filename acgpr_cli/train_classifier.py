@@ -1,0 +1,51 @@
+"""``acgpr train-classifier``: train the Table II material CNN on RoI crops -> data/<run>/classifier."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from pipelines.classifier.stage import run_train_classifier
+from pipelines.config import apply_overrides, load_overrides, preset as get_preset
+
+from .errors import user_errors
+from .generate import parse_sets
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+@user_errors
+def train_classifier(
+    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes and roi, writes "
+                                                 "DATA_DIR/RUN/classifier (default: the preset name)."),
+    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[classifier] overrides (repeatable)."),
+    set_: List[str] = typer.Option([], "--set", help="Override a field: classifier.field=value (repeatable)."),
+    force: bool = typer.Option(False, "--force", help="Retrain even when the stage is current."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Print per-epoch progress."),
+) -> None:
+    """Train the material classifier: model.pt, classifier.json, history.csv, metrics.json, figures."""
+    overrides: dict = {}
+    for path in config:
+        overrides.update(load_overrides(path))
+    overrides.update(parse_sets(set_))
+    cfg = apply_overrides(get_preset(preset), overrides)
+    log = (lambda msg: typer.echo(msg, err=True)) if progress else None
+    summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log)
+    m = summary["metrics"]
+    state = "skipped (current)" if summary["skipped"] else f"trained in {summary['timings'].get('total_s', 0):.1f} s"
+    typer.echo(f"train-classifier: {summary['stage_dir']} {state}")
+    typer.echo(f"  {m['evaluated_split']} split, n = {m['n']}: accuracy {_pct(m['accuracy'])}, "
+               f"metal vs non-metal {_pct(m['metal_vs_nonmetal_accuracy'])}, "
+               f"PVC vs concrete {_pct(m['pvc_vs_concrete_accuracy'])}")
+    if m.get("on_truth_crops"):
+        t = m["on_truth_crops"]
+        typer.echo(f"  same model on truth-box crops: accuracy {_pct(t['accuracy'])}, "
+                   f"metal vs non-metal {_pct(t['metal_vs_nonmetal_accuracy'])}")
+    if m["evaluated_split"] != "test":
+        typer.echo(f"  note: {m['note']}")

@@ -1,0 +1,749 @@
+"""Deep Q-network (the paper's Algorithm 1) with Double-DQN and dueling options, CleanRL style:
+every hyperparameter is a field of :class:`DQNConfig`, and :func:`train_dqn` reads top to bottom.
+
+Algorithm 1, as implemented:
+
+1. replay memory D of capacity L (:class:`pipelines.agents.replay.ReplayMemory`);
+2-3. evaluation network Q(theta) and target network Q^(theta^ = theta);
+per step: epsilon-greedy action (line 7-8), env step, store (s, a, r, s', terminated) (line 12),
+every ``train_frequency`` steps (the paper: every step) sample B transitions (line 13) and take
+one Adam step on the TD loss (15) with the target of line 15
+
+    y = r + gamma * (1 - terminated) * max_a' Q^(s', a')
+
+and every H steps copy theta into theta^ (line 18).
+
+**Bootstrapping.** Gymnasium separates ``terminated`` (the MDP reached a terminal state: the
+survey agent declared a detection) from ``truncated`` (a time/battery/area limit cut the episode
+short). Only ``terminated`` zeroes the bootstrap term; a truncated transition is stored with
+``terminated=False`` and its ``next_obs`` is the real final observation returned by
+``env.step`` (the next episode's reset observation never enters a transition). Algorithm 1's
+"if terminal s_{j+1}" is the ``terminated`` flag.
+
+**Double DQN** (van Hasselt et al. 2016, beyond the paper): the online network picks the next
+action, the target network values it: y = r + gamma (1 - terminated) Q^(s', argmax_a' Q(s', a')).
+
+**Epsilon schedules** (the paper's Fig. 10 / Table IV compare three):
+
+- ``"decay"``: epsilon = max(epsilon_end, epsilon_start * epsilon_decay ** n), i.e. multiplied
+  by ``epsilon_decay`` (0.99975) once per unit, n counted in ``epsilon_decay_unit`` ("step" or
+  "episode"). The paper does not say which unit; ``paper()`` decays per **episode**: the
+  paper's training is counted in episodes (M = 15,000) and 0.99975 ** 15,000 = 0.024, so the
+  decay spans the whole run, whereas per step it would reach 0.01 after 18,400 steps. Table
+  III's values (L = 5e4, decay 0.99975, target update 5, Conv2D 256 k3 + pool + dropout) are those
+  of a widely copied Keras DQN tutorial template, which multiplies epsilon by 0.99975 at the end
+  of every episode down to 0.001 - the floor Fig. 10 labels "epsilon = 1 - 0.001".
+- ``"fixed"``: epsilon = ``epsilon_fixed`` (the paper's 0.001).
+- ``"random"``: epsilon = 1 (a uniform random policy that still fills D and trains).
+- ``"linear"``: epsilon_start -> epsilon_end linearly over ``epsilon_decay_steps`` steps
+  (CleanRL's schedule; our tuned default).
+
+**Target update unit.** Table III ("number of time steps before the target network is updated")
+and Algorithm 1 line 18 ("every H steps") say steps; section IV-B's text says "after every H
+episodes" (as the tutorial template does). ``paper()`` follows the table and the algorithm
+(``target_update_unit="step"``); ``"episode"`` is available.
+
+**Checkpoints** (``torch.save``, loadable with ``torch.load(path, weights_only=True)``: tensors
+and plain Python values only): both networks, the optimiser, the step / episode / update
+counters, the exploration generator, torch's and Python's RNG states, the config as a dict and
+the observation/action space signature. Loading a checkpoint made with another config raises a
+ValueError naming the fields that differ (the training budget, the device and
+``checkpoint_replay`` may change between runs). The replay memory is **not** in the checkpoint
+unless ``checkpoint_replay`` is set (it is ~0.8 GB for the survey at L = 5e4): after a resume
+without it, learning pauses until D again holds ``min(learning_starts, L)`` fresh transitions,
+while the step counter, the epsilon schedule and the target-update clock continue.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import math
+import os
+import random
+import time
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from .networks import NETWORK_KINDS, QNetwork, check_space, count_parameters, make_q_network, network_input
+from .replay import IMAGE_STORAGE, Batch, ReplayMemory
+
+CHECKPOINT_FORMAT = "acgpr-dqn-1"
+CHECKPOINT_NAME = "last.pt"
+REPLAY_NAME = "replay.npz"
+LOG_NAME = "episodes.csv"
+EPSILON_SCHEDULES = ("linear", "decay", "fixed", "random")
+UNITS = ("step", "episode")
+LOSSES = ("huber", "mse")
+PAPER_EPISODES = 15_000
+#: Config fields that may differ between a checkpoint and the run that resumes it.
+RESUMABLE_FIELDS = frozenset({"total_steps", "total_episodes", "device", "checkpoint_replay"})
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Every hyperparameter of the DQN agent and its training loop.
+
+    Network: ``network`` ("auto", "mlp", "light", "paper"; see :mod:`.networks`), ``mlp_hidden``
+    (widths of the MLP encoder), ``head_hidden`` (hidden widths of the light network's head),
+    ``dueling`` (V + A - mean A head), ``double_dqn`` (online argmax, target value).
+
+    Optimisation: Adam(``learning_rate``), discount ``gamma``, ``loss`` ("huber" = smooth L1
+    with beta 1, "mse" = the paper's squared TD error (15)), ``max_grad_norm`` (global gradient
+    norm clip; 0 = none), replay capacity ``buffer_size`` (L), minibatch ``batch_size`` (B),
+    ``learning_starts`` (env steps before the first update), ``train_frequency`` (env steps per
+    update round), ``gradient_steps`` (Adam steps per round), ``target_update`` (H) in
+    ``target_update_unit`` ("step" or "episode"), ``tau`` (1 = hard copy; < 1 = Polyak
+    theta^ <- tau theta + (1 - tau) theta^ at each target update).
+
+    Exploration: ``epsilon_schedule`` ("linear", "decay", "fixed", "random"), ``epsilon_start``,
+    ``epsilon_end`` (end of "linear", floor of "decay"), ``epsilon_decay_steps`` ("linear"),
+    ``epsilon_decay`` and ``epsilon_decay_unit`` ("decay"), ``epsilon_fixed`` ("fixed").
+
+    Budget: ``total_steps`` / ``total_episodes`` (0 = unset; the arguments of :func:`train_dqn`
+    override them; training stops at the first one reached, counted over all resumed runs).
+
+    Other: ``image_storage`` of the replay memory ("float16", "uint8", "float32"),
+    ``checkpoint_replay`` (also checkpoint the replay memory), ``seed``, ``device`` ("cpu",
+    "cuda", "auto").
+
+    The defaults are our tuned values (double DQN, Huber loss, linear exploration; checked on
+    CartPole-v1, see ``benchmarks/dqn_cartpole.py``); :meth:`paper` gives the paper's Table III.
+    """
+
+    network: str = "auto"
+    mlp_hidden: tuple[int, ...] = (120, 84)
+    head_hidden: tuple[int, ...] = (128,)
+    dueling: bool = False
+    double_dqn: bool = True
+    learning_rate: float = 2.5e-4
+    gamma: float = 0.99
+    loss: str = "huber"
+    max_grad_norm: float = 10.0
+    buffer_size: int = 50_000
+    batch_size: int = 64
+    learning_starts: int = 1_000
+    train_frequency: int = 4
+    gradient_steps: int = 1
+    target_update: int = 1_000
+    target_update_unit: str = "step"
+    tau: float = 1.0
+    epsilon_schedule: str = "linear"
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay_steps: int = 50_000
+    epsilon_decay: float = 0.99975
+    epsilon_decay_unit: str = "step"
+    epsilon_fixed: float = 0.001
+    total_steps: int = 0
+    total_episodes: int = 0
+    image_storage: str = "float16"
+    checkpoint_replay: bool = False
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self):
+        def bad(name: str, why: str):
+            raise ValueError(f"DQNConfig.{name} = {getattr(self, name)!r}: {why}")
+
+        if self.network not in NETWORK_KINDS:
+            bad("network", f"choose one of {NETWORK_KINDS}")
+        if self.epsilon_schedule not in EPSILON_SCHEDULES:
+            bad("epsilon_schedule", f"choose one of {EPSILON_SCHEDULES}")
+        for name in ("target_update_unit", "epsilon_decay_unit"):
+            if getattr(self, name) not in UNITS:
+                bad(name, f"choose one of {UNITS}")
+        if self.loss not in LOSSES:
+            bad("loss", f"choose one of {LOSSES}")
+        if self.image_storage not in IMAGE_STORAGE:
+            bad("image_storage", f"choose one of {IMAGE_STORAGE}")
+        for name in ("buffer_size", "batch_size", "train_frequency", "gradient_steps", "target_update",
+                     "epsilon_decay_steps"):
+            if int(getattr(self, name)) < 1:
+                bad(name, "must be >= 1")
+        for name in ("learning_starts", "total_steps", "total_episodes"):
+            if int(getattr(self, name)) < 0:
+                bad(name, "must be >= 0")
+        if not 0.0 <= self.gamma <= 1.0:
+            bad("gamma", "must be in [0, 1]")
+        if not 0.0 < self.tau <= 1.0:
+            bad("tau", "must be in (0, 1]")
+        for name in ("epsilon_start", "epsilon_end", "epsilon_fixed", "epsilon_decay"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                bad(name, "must be in [0, 1]")
+        if self.learning_rate <= 0:
+            bad("learning_rate", "must be > 0")
+        if self.max_grad_norm < 0:
+            bad("max_grad_norm", "must be >= 0 (0 = no clipping)")
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> "DQNConfig":
+        """The paper's Table III (and Table II's network): Adam lr 0.01, gamma 0.99, L = 5e4,
+        B = 32, epsilon 1 decayed by 0.99975 per episode to 0.001, target update every H = 5
+        steps, M = 15,000 episodes, squared TD loss, no gradient clipping, plain (not double)
+        DQN, one update per step from the first full minibatch on (Algorithm 1 samples from D at
+        every step). ``overrides`` replace fields (e.g. ``epsilon_schedule="fixed"``)."""
+        base = cls(
+            network="paper", dueling=False, double_dqn=False, learning_rate=0.01, gamma=0.99, loss="mse",
+            max_grad_norm=0.0, buffer_size=50_000, batch_size=32, learning_starts=32, train_frequency=1,
+            gradient_steps=1, target_update=5, target_update_unit="step", tau=1.0, epsilon_schedule="decay",
+            epsilon_start=1.0, epsilon_end=0.001, epsilon_decay=0.99975, epsilon_decay_unit="episode",
+            epsilon_fixed=0.001, total_episodes=PAPER_EPISODES,
+        )
+        return replace(base, **overrides)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (tuples kept), as stored in checkpoints."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "DQNConfig":
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
+        names = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise ValueError(f"unknown DQNConfig fields {unknown}")
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**kw)
+
+
+def epsilon_at(config: DQNConfig, step: int, episode: int) -> float:
+    """The exploration probability after ``step`` env steps and ``episode`` finished episodes."""
+    s = config.epsilon_schedule
+    if s == "random":
+        return 1.0
+    if s == "fixed":
+        return float(config.epsilon_fixed)
+    if s == "linear":
+        frac = min(1.0, step / config.epsilon_decay_steps)
+        return float(config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start))
+    n = step if config.epsilon_decay_unit == "step" else episode
+    return float(max(config.epsilon_end, config.epsilon_start * config.epsilon_decay ** n))
+
+
+def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q_target: torch.Tensor, gamma: float,
+              next_q_online: torch.Tensor | None = None) -> torch.Tensor:
+    """Algorithm 1 line 15: y = r + gamma (1 - terminated) max_a' Q^(s', a'). With
+    ``next_q_online`` (Double DQN) the action is argmax_a' Q(s', a') and its value is read from
+    the target network. Shapes: rewards/terminated (B,), next_q_* (B, |A|)."""
+    if next_q_online is None:
+        v = next_q_target.max(dim=1).values
+    else:
+        v = next_q_target.gather(1, next_q_online.argmax(dim=1, keepdim=True)).squeeze(1)
+    return rewards + gamma * (1.0 - terminated) * v
+
+
+def resolve_device(device: str) -> torch.device:
+    """"auto" -> cuda if available, else cpu."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def space_signature(space: spaces.Space) -> str:
+    """A canonical string of a space's structure (shapes, dtypes, sizes; not the bounds)."""
+    if isinstance(space, spaces.Dict):
+        return "Dict(" + ", ".join(f"{k}: {space_signature(s)}" for k, s in sorted(space.spaces.items())) + ")"
+    if isinstance(space, spaces.Discrete):
+        return f"Discrete({int(space.n)}, start={int(space.start)})"
+    if isinstance(space, spaces.Box):
+        return f"Box({tuple(int(n) for n in space.shape)}, {np.dtype(space.dtype).name})"
+    return repr(space)
+
+
+def config_differences(saved: dict[str, Any], current: dict[str, Any],
+                       ignore: frozenset[str] = RESUMABLE_FIELDS) -> list[str]:
+    """``"name: checkpoint X, current Y"`` for each field that differs (lists and tuples equal)."""
+    def norm(v):
+        return list(v) if isinstance(v, (list, tuple)) else v
+
+    out = []
+    for name in sorted(set(saved) | set(current)):
+        if name in ignore:
+            continue
+        a, b = saved.get(name, "<missing>"), current.get(name, "<missing>")
+        if norm(a) != norm(b):
+            out.append(f"{name}: checkpoint {a!r}, current {b!r}")
+    return out
+
+
+def _atomic_torch_save(obj: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+class DQNAgent:
+    """Evaluation and target Q-networks, the Adam optimiser, counters and the exploration RNG.
+
+    ``act(obs, epsilon)`` -> an env action; ``update(batch)`` -> the loss of one Adam step;
+    ``save(path)`` / ``load(path)`` checkpoints. ``global_step`` (env steps), ``episode``
+    (finished episodes) and ``updates`` (Adam steps) are advanced by :func:`train_dqn`.
+    """
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, config: DQNConfig = DQNConfig()):
+        check_space(observation_space)
+        if not isinstance(action_space, spaces.Discrete):
+            raise TypeError(f"DQN needs a Discrete action space, got {action_space!r}")
+        self.config = config
+        self.observation_space = observation_space
+        self.action_space = action_space
+        self.n_actions = int(action_space.n)
+        self.action_start = int(action_space.start)
+        self.device = resolve_device(config.device)
+        torch.manual_seed(config.seed)
+        random.seed(config.seed)
+        self.q: QNetwork = make_q_network(observation_space, self.n_actions, config.network, config.dueling,
+                                          config.mlp_hidden, config.head_hidden).to(self.device)
+        self.q.eval()  # train mode (dropout) only inside update(), and only if there is dropout
+        self._has_dropout = any(isinstance(m, nn.Dropout) for m in self.q.modules())
+        self.target: QNetwork = copy.deepcopy(self.q)
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.q.parameters(), lr=config.learning_rate, foreach=True)
+        self.rng = np.random.default_rng(config.seed)
+        self.global_step = 0
+        self.episode = 0
+        self.updates = 0
+        self.train_time = 0.0
+
+    # ---- acting ---------------------------------------------------------------------------
+
+    @property
+    def n_parameters(self) -> int:
+        return count_parameters(self.q)
+
+    def epsilon(self) -> float:
+        """The schedule's epsilon at the current counters."""
+        return epsilon_at(self.config, self.global_step, self.episode)
+
+    @torch.no_grad()
+    def q_values(self, obs: Any, batched: bool = False) -> np.ndarray:
+        """Q(s, .) of one observation (|A|,) or a batch (B, |A|), evaluation network in eval mode."""
+        q = self.q(network_input(self.q, self.observation_space, obs, self.device, batched))
+        q = q.cpu().numpy()
+        return q if batched else q[0]
+
+    def act(self, obs: Any, epsilon: float | None = None) -> int:
+        """Epsilon-greedy env action (Algorithm 1 lines 7-8); ``epsilon`` None = the schedule's."""
+        eps = self.epsilon() if epsilon is None else float(epsilon)
+        if eps > 0.0 and self.rng.random() < eps:
+            a = int(self.rng.integers(self.n_actions))
+        else:
+            a = int(np.argmax(self.q_values(obs)))
+        return a + self.action_start
+
+    # ---- learning -------------------------------------------------------------------------
+
+    def _tensors(self, batch: Batch):
+        dev = self.device
+        x = network_input(self.q, self.observation_space, batch.obs, dev)
+        nx = network_input(self.q, self.observation_space, batch.next_obs, dev)
+        a = torch.as_tensor(np.asarray(batch.actions, np.int64), device=dev)
+        r = torch.as_tensor(np.asarray(batch.rewards, np.float32), device=dev)
+        d = torch.as_tensor(np.asarray(batch.terminated, np.float32), device=dev)
+        return x, a, r, nx, d
+
+    @torch.no_grad()
+    def compute_targets(self, batch: Batch) -> torch.Tensor:
+        """TD targets y (B,) of a batch (both networks in eval mode)."""
+        _, _, r, nx, d = self._tensors(batch)
+        return self._targets(r, nx, d)
+
+    @torch.no_grad()
+    def _targets(self, r: torch.Tensor, nx: dict, d: torch.Tensor) -> torch.Tensor:
+        next_q_target = self.target(nx)
+        next_q_online = self.q(nx) if self.config.double_dqn else None
+        return td_target(r, d, next_q_target, self.config.gamma, next_q_online)
+
+    def update(self, batch: Batch) -> float:
+        """One Adam step on the TD loss (15) of ``batch``; returns the loss value."""
+        x, a, r, nx, d = self._tensors(batch)
+        y = self._targets(r, nx, d)
+        if self._has_dropout:
+            self.q.train()
+        q_sa = self.q(x).gather(1, a.unsqueeze(1)).squeeze(1)
+        if self._has_dropout:
+            self.q.eval()
+        if self.config.loss == "mse":
+            loss = nn.functional.mse_loss(q_sa, y)
+        else:
+            loss = nn.functional.smooth_l1_loss(q_sa, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.config.max_grad_norm > 0:
+            nn.utils.clip_grad_norm_(self.q.parameters(), self.config.max_grad_norm)
+        self.optimizer.step()
+        self.updates += 1
+        return float(loss.item())
+
+    @torch.no_grad()
+    def sync_target(self) -> None:
+        """theta^ <- theta (tau = 1) or tau theta + (1 - tau) theta^ (Algorithm 1 line 18)."""
+        tau = self.config.tau
+        for pt, p in zip(self.target.parameters(), self.q.parameters()):
+            if tau >= 1.0:
+                pt.copy_(p)
+            else:
+                pt.mul_(1.0 - tau).add_(p, alpha=tau)
+        for bt, b in zip(self.target.buffers(), self.q.buffers()):
+            bt.copy_(b)
+
+    # ---- checkpoints ----------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything :meth:`load_state_dict` needs, as tensors and plain Python values."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "observation_space": space_signature(self.observation_space),
+            "action_space": space_signature(self.action_space),
+            "q": self.q.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "counters": {"global_step": self.global_step, "episode": self.episode, "updates": self.updates,
+                         "train_time": self.train_time},
+            "rng": {"agent": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
+                    "python": random.getstate()},
+        }
+
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        """Write a checkpoint atomically (``extra``: more plain values to store, e.g. the
+        replay sampler state)."""
+        state = self.state_dict()
+        state["extra"] = dict(extra or {})
+        path = Path(path)
+        _atomic_torch_save(state, path)
+        return path
+
+    def check_checkpoint(self, ckpt: dict[str, Any], where: str = "checkpoint") -> None:
+        """Raise ValueError if ``ckpt`` was made with another config, space or format."""
+        if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{where} is not an acgpr DQN checkpoint (format {CHECKPOINT_FORMAT})")
+        diffs = config_differences(ckpt["config"], self.config.to_dict())
+        if diffs:
+            raise ValueError(f"{where} was made with a different DQNConfig; differing fields: " + "; ".join(diffs))
+        for key, space in (("observation_space", self.observation_space), ("action_space", self.action_space)):
+            if ckpt[key] != space_signature(space):
+                raise ValueError(f"{where} was made for {key} {ckpt[key]}, this agent has {space_signature(space)}")
+
+    def load_state_dict(self, ckpt: dict[str, Any], where: str = "checkpoint") -> None:
+        self.check_checkpoint(ckpt, where)
+        self.q.load_state_dict(ckpt["q"])
+        self.target.load_state_dict(ckpt["target"])
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        c = ckpt["counters"]
+        self.global_step, self.episode, self.updates = int(c["global_step"]), int(c["episode"]), int(c["updates"])
+        self.train_time = float(c["train_time"])
+        self.rng.bit_generator.state = ckpt["rng"]["agent"]
+        torch.set_rng_state(ckpt["rng"]["torch"])
+        random.setstate(ckpt["rng"]["python"])
+
+    def load(self, path: str | Path) -> dict[str, Any]:
+        """Restore from a checkpoint file (``torch.load(weights_only=True)``); returns its ``extra``."""
+        ckpt = torch.load(Path(path), map_location=self.device, weights_only=True)
+        self.load_state_dict(ckpt, where=f"checkpoint {path}")
+        return dict(ckpt.get("extra", {}))
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, observation_space: spaces.Space, action_space: spaces.Space,
+                        device: str | None = None) -> "DQNAgent":
+        """An agent built with the config stored in the checkpoint (``device`` overrides it)."""
+        ckpt = torch.load(Path(path), map_location="cpu", weights_only=True)
+        if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"checkpoint {path} is not an acgpr DQN checkpoint")
+        config = DQNConfig.from_dict(ckpt["config"])
+        if device is not None:
+            config = replace(config, device=device)
+        agent = cls(observation_space, action_space, config)
+        agent.load(path)
+        return agent
+
+
+# --------------------------------------------------------------------------------------------
+# Training loop
+# --------------------------------------------------------------------------------------------
+
+
+class StopTraining(Exception):
+    """Raise from an episode callback to end :func:`train_dqn` cleanly (a checkpoint is saved)."""
+
+
+#: callback(record, final_info, agent) -> extra columns for the record, or None.
+EpisodeCallback = Callable[[dict, dict, Any], "dict | None"]
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_dqn` returns: the agent, its replay memory, the per-episode records
+    (including the resumed run's earlier ones, read back from the log), where training resumed
+    from (finished episodes, None for a fresh start) and the checkpoint / log paths."""
+
+    agent: Any
+    memory: ReplayMemory | None = None
+    history: list[dict] = field(default_factory=list)
+    resumed_from_episode: int | None = None
+    checkpoint_path: Path | None = None
+    log_path: Path | None = None
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.array([h["return"] for h in self.history], dtype=np.float64)
+
+
+def _parse_cell(v: str) -> Any:
+    if v in ("True", "False"):
+        return v == "True"
+    for conv in (int, float):
+        try:
+            return conv(v)
+        except ValueError:
+            pass
+    return v
+
+
+class EpisodeLog:
+    """Per-episode CSV log. Columns are fixed by the first record (later unknown keys are
+    dropped, missing ones left empty); on resume the rows after the checkpoint are discarded."""
+
+    def __init__(self, path: Path | None):
+        self.path = path
+        self.fieldnames: list[str] | None = None
+
+    def restore(self, n_episodes: int) -> list[dict]:
+        """Keep (and return, parsed) the first ``n_episodes`` rows of an existing log."""
+        if self.path is None or not self.path.exists():
+            return []
+        with open(self.path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            self.fieldnames = list(reader.fieldnames or [])
+            rows = [r for r in reader if r.get("episode") and int(r["episode"]) <= n_episodes]
+        self._rewrite(rows)
+        return [{k: _parse_cell(v) for k, v in r.items()} for r in rows]
+
+    def _rewrite(self, rows: list[dict]) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=self.fieldnames, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        os.replace(tmp, self.path)
+
+    def append(self, record: dict) -> None:
+        if self.path is None:
+            return
+        new = self.fieldnames is None
+        if new:
+            self.fieldnames = list(record)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "w" if new else "a", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=self.fieldnames, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(record)
+
+
+def _save_replay(memory: ReplayMemory, path: Path, global_step: int) -> None:
+    state = memory.state_dict()
+    arrays = {k.replace("/", "__"): v for k, v in state.items() if isinstance(v, np.ndarray)}
+    meta = {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}
+    meta["global_step"] = global_step
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, __meta__=np.array(json.dumps(meta)), **arrays)
+    os.replace(tmp, path)
+
+
+def _load_replay(memory: ReplayMemory, path: Path, global_step: int) -> bool:
+    if not path.exists():
+        return False
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["__meta__"]))
+        if int(meta.pop("global_step")) != global_step:
+            return False  # from another checkpoint: ignore it
+        state = dict(meta)
+        state.update({k.replace("__", "/"): z[k] for k in z.files if k != "__meta__"})
+    memory.load_state_dict(state)
+    return True
+
+
+def train_dqn(
+    env,
+    config: DQNConfig = DQNConfig(),
+    total_steps: int | None = None,
+    episodes: int | None = None,
+    callback: EpisodeCallback | None = None,
+    checkpoint_dir: str | Path | None = None,
+    checkpoint_every: int = 100,
+    resume: bool = True,
+    log_path: str | Path | None = None,
+    info_keys: tuple[str, ...] = (),
+    print_every: int = 0,
+) -> TrainResult:
+    """Train a :class:`DQNAgent` on a Gymnasium ``env`` (single, not vectorised).
+
+    Budget: ``total_steps`` env steps and/or ``episodes`` finished episodes (None: from the
+    config; at least one must be set), counted over all runs of a resumed training; a step
+    budget can stop in the middle of an episode, which is then not logged.
+
+    Per episode a record ``{episode, step, return, length, epsilon, loss, updates, terminated,
+    truncated, time_s}`` is logged (``loss``: mean loss of the episode's updates, NaN if none;
+    ``epsilon``: at the episode's last step; ``time_s``: training seconds so far), plus the
+    final step's ``info[k]`` for ``k`` in ``info_keys`` (where present), plus whatever
+    ``callback(record, info, agent)`` returns (a dict; it may raise :class:`StopTraining`).
+
+    Checkpoints: with ``checkpoint_dir`` the agent is saved to ``checkpoint_dir/last.pt`` every
+    ``checkpoint_every`` episodes, at the end and on KeyboardInterrupt / StopTraining, and the
+    log goes to ``checkpoint_dir/episodes.csv`` (unless ``log_path`` says otherwise). With
+    ``resume`` and an existing checkpoint, training continues from it (module docstring: the
+    config must match). Episode e (0-based, over all runs) starts with ``env.reset(seed=seed + e)``
+    for the first episode of each run and an unseeded reset afterwards.
+    """
+    total_steps = total_steps if total_steps is not None else (config.total_steps or None)
+    episodes = episodes if episodes is not None else (config.total_episodes or None)
+    if total_steps is None and episodes is None:
+        raise ValueError("give total_steps or episodes (or set DQNConfig.total_steps / total_episodes)")
+    ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    ckpt_path = ckpt_dir / CHECKPOINT_NAME if ckpt_dir else None
+    if log_path is None and ckpt_dir is not None:
+        log_path = ckpt_dir / LOG_NAME
+    log = EpisodeLog(Path(log_path) if log_path is not None else None)
+
+    agent = DQNAgent(env.observation_space, env.action_space, config)
+    memory = ReplayMemory(env.observation_space, config.buffer_size, seed=config.seed,
+                          image_storage=config.image_storage)
+    history: list[dict] = []
+    resumed_from = None
+    if ckpt_path is not None and resume and ckpt_path.exists():
+        extra = agent.load(ckpt_path)
+        resumed_from = agent.episode
+        if config.checkpoint_replay:
+            _load_replay(memory, ckpt_dir / REPLAY_NAME, agent.global_step)
+        elif "replay_rng" in extra:
+            memory.rng.bit_generator.state = extra["replay_rng"]
+        history = log.restore(agent.episode)
+    elif log.path is not None and log.path.exists():
+        log.path.unlink()  # a fresh run starts a fresh log
+
+    # Updates wait until D holds min(learning_starts, L) transitions (and B at least): on a fresh
+    # run that is the same as waiting learning_starts steps; after a resume without the replay
+    # memory it refills D before learning again.
+    warmup = max(config.batch_size, min(config.learning_starts, config.buffer_size))
+
+    def checkpoint() -> None:
+        if ckpt_path is None:
+            return
+        if config.checkpoint_replay:
+            _save_replay(memory, ckpt_dir / REPLAY_NAME, agent.global_step)
+        agent.save(ckpt_path, extra={"replay_rng": memory.rng.bit_generator.state})
+
+    def done() -> bool:
+        return ((total_steps is not None and agent.global_step >= total_steps)
+                or (episodes is not None and agent.episode >= episodes))
+
+    t0 = time.perf_counter()
+    time_before = agent.train_time
+    obs, info = env.reset(seed=config.seed + agent.episode)
+    ep_return, ep_len, ep_losses = 0.0, 0, []
+    logged_episode = agent.episode  # the last episode in the log (what a checkpoint may claim)
+    try:
+        while not done():
+            # ALGO LOGIC: epsilon-greedy action (lines 7-8)
+            epsilon = agent.epsilon()
+            action = agent.act(obs, epsilon)
+            # execute it (line 9-10)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            ep_return += float(reward)
+            ep_len += 1
+            agent.global_step += 1
+
+            # store (s, a, r, s', terminated) (line 12): next_obs is the real final observation
+            # on truncation too, and only `terminated` stops the bootstrap
+            memory.add(obs, action - agent.action_start, reward, next_obs, bool(terminated))
+            obs = next_obs
+
+            # ALGO LOGIC: training (lines 13-17)
+            if (agent.global_step >= config.learning_starts and len(memory) >= warmup
+                    and agent.global_step % config.train_frequency == 0):
+                for _ in range(config.gradient_steps):
+                    ep_losses.append(agent.update(memory.sample(config.batch_size)))
+
+            # target network update every H steps (line 18)
+            if config.target_update_unit == "step" and agent.global_step % config.target_update == 0:
+                agent.sync_target()
+
+            if terminated or truncated:
+                agent.episode += 1
+                if config.target_update_unit == "episode" and agent.episode % config.target_update == 0:
+                    agent.sync_target()
+                agent.train_time = time_before + time.perf_counter() - t0
+                record = {
+                    "episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
+                    "epsilon": epsilon, "loss": float(np.mean(ep_losses)) if ep_losses else math.nan,
+                    "updates": agent.updates, "terminated": bool(terminated), "truncated": bool(truncated),
+                    "time_s": round(agent.train_time, 3),
+                }
+                for k in info_keys:
+                    if k in info:
+                        v = info[k]
+                        record[k] = v.item() if isinstance(v, np.generic) else v
+                stop = False
+                if callback is not None:
+                    try:
+                        extra = callback(record, info, agent)
+                    except StopTraining:
+                        extra, stop = None, True
+                    if extra:
+                        record.update(extra)
+                history.append(record)
+                log.append(record)
+                logged_episode = agent.episode
+                if print_every and agent.episode % print_every == 0:
+                    recent = [h["return"] for h in history[-print_every:]]
+                    print(f"episode {agent.episode} step {agent.global_step} mean return {np.mean(recent):.2f} "
+                          f"epsilon {epsilon:.3f} loss {record['loss']:.4g}", flush=True)
+                if stop:
+                    break
+                if ckpt_path is not None and agent.episode % checkpoint_every == 0:
+                    checkpoint()
+                obs, info = env.reset()
+                ep_return, ep_len, ep_losses = 0.0, 0, []
+    except KeyboardInterrupt:
+        # an interruption between the end of an episode and its log line: that episode's steps
+        # stay counted, but the checkpoint claims only the logged episodes, so the log has no gap
+        agent.episode = logged_episode
+        agent.train_time = time_before + time.perf_counter() - t0
+        checkpoint()
+        raise
+    agent.train_time = time_before + time.perf_counter() - t0
+    checkpoint()
+    return TrainResult(agent=agent, memory=memory, history=history, resumed_from_episode=resumed_from,
+                       checkpoint_path=ckpt_path, log_path=log.path)
+
+
+def evaluate_agent(env, agent: Any, episodes: int = 20, seed: int = 10_000, epsilon: float = 0.0,
+                   max_steps: int | None = None) -> np.ndarray:
+    """Returns (episodes,) of ``agent.act(obs, epsilon)`` on ``env``; episode i starts with
+    ``env.reset(seed=seed + i)``. Works for any agent of this package (an agent with
+    ``wants_info``, e.g. a Q-table over :class:`~pipelines.agents.tabular.SurveyDiscretiser`
+    states, also gets the last ``info``)."""
+    wants_info = bool(getattr(agent, "wants_info", False))
+    returns = []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        total, steps, end = 0.0, 0, False
+        while not end:
+            action = agent.act(obs, epsilon, info) if wants_info else agent.act(obs, epsilon)
+            obs, r, term, trunc, info = env.step(action)
+            total += float(r)
+            steps += 1
+            end = term or trunc or (max_steps is not None and steps >= max_steps)
+        returns.append(total)
+    return np.asarray(returns, dtype=np.float64)

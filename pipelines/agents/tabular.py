@@ -1,0 +1,266 @@
+"""Tabular Q-learning over a small discretised state: the paper's comparison baseline
+(section V-B, Fig. 10 (d): "a Q-Learning-based method ... considering a fairly small state
+space").
+
+Watkins' update, with the same bootstrap rule as the DQN (only ``terminated`` stops it):
+
+    Q(s, a) <- Q(s, a) + lr * (r + gamma * (1 - terminated) * max_a' Q(s', a') - Q(s, a))
+
+States come from ``discretise(obs) -> int``. For a Discrete observation space the identity is
+the default; for the survey env's Dict observation :class:`SurveyDiscretiser` is (a coarse
+position grid x battery bins x the current configuration x whether the RoI reward is above a
+threshold). Unvisited states have Q = 0 (the table is a dict, grown as states are met; ties in
+the greedy choice are broken uniformly at random, so an untrained table acts randomly).
+Exploration uses the DQN's schedules (:func:`pipelines.agents.dqn.epsilon_at`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from gymnasium import spaces
+
+from .dqn import DQNConfig, EpisodeCallback, EpisodeLog, StopTraining, epsilon_at
+
+
+@dataclass(frozen=True)
+class QLearningConfig:
+    """learning_rate (alpha), gamma, the epsilon schedule (as :class:`DQNConfig`:
+    "linear" over ``epsilon_decay_steps`` steps, "decay" by ``epsilon_decay`` per
+    ``epsilon_decay_unit`` down to ``epsilon_end``, "fixed" at ``epsilon_fixed``, "random"),
+    ``initial_q`` (value of unvisited entries; > 0 = optimistic exploration) and ``seed``."""
+
+    learning_rate: float = 0.1
+    gamma: float = 0.99
+    epsilon_schedule: str = "decay"
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.01
+    epsilon_decay_steps: int = 10_000
+    epsilon_decay: float = 0.99975
+    epsilon_decay_unit: str = "episode"
+    epsilon_fixed: float = 0.001
+    initial_q: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if not 0.0 < self.learning_rate <= 1.0:
+            raise ValueError(f"QLearningConfig.learning_rate = {self.learning_rate!r}: must be in (0, 1]")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"QLearningConfig.gamma = {self.gamma!r}: must be in [0, 1]")
+        self._schedule()  # validates the schedule fields
+
+    def _schedule(self) -> DQNConfig:
+        return DQNConfig(epsilon_schedule=self.epsilon_schedule, epsilon_start=self.epsilon_start,
+                         epsilon_end=self.epsilon_end, epsilon_decay_steps=self.epsilon_decay_steps,
+                         epsilon_decay=self.epsilon_decay, epsilon_decay_unit=self.epsilon_decay_unit,
+                         epsilon_fixed=self.epsilon_fixed)
+
+    def epsilon(self, step: int, episode: int) -> float:
+        return epsilon_at(self._schedule(), step, episode)
+
+
+class SurveyDiscretiser:
+    """Default discretiser of the survey env's Dict observation ``{"bscan", "platform"}``.
+
+    state = (position cell, battery bin, configuration, RoI flag) flattened to one int:
+
+    - position: ``platform[position_slice]`` (x, y) on a ``grid x grid`` lattice between
+      ``position_low`` and ``position_high`` (default: the platform Box's bounds of those
+      entries where finite, else [0, 1]);
+    - battery: ``platform[battery_index]`` in ``battery_bins`` equal bins of [0, 1];
+    - configuration: argmax of ``platform[config_slice]`` (the one-hot); ``n_configs`` values;
+    - RoI flag: whether the current RoI reward is above ``roi_threshold``. The reward is read
+      from ``info[roi_info_key]`` when the env puts it there (the training loop passes ``info``
+      because this class sets ``wants_info``), else computed as ``roi_fn(obs)`` when given, else
+      the flag is 0.
+
+    The default layout, platform = [x, y, battery, one-hot configuration (n_configs), line
+    length], follows DESIGN section 7's Psi = (position, battery, configuration, line length);
+    pass the slices if the env orders it otherwise. ``n_states`` = grid^2 x battery_bins x
+    n_configs x 2 (288 with the defaults grid 4, battery_bins 3, n_configs 3).
+    """
+
+    wants_info = True
+
+    def __init__(self, observation_space: spaces.Dict | None = None, grid: int = 4, battery_bins: int = 3,
+                 n_configs: int = 3, roi_threshold: float = 0.5, roi_info_key: str = "roi_reward",
+                 roi_fn: Callable[[Any], float] | None = None, platform_key: str = "platform",
+                 position_slice: tuple[int, int] = (0, 2), battery_index: int = 2,
+                 config_slice: tuple[int, int] | None = None,
+                 position_low: tuple[float, float] | None = None, position_high: tuple[float, float] | None = None):
+        self.grid, self.battery_bins, self.n_configs = int(grid), int(battery_bins), int(n_configs)
+        self.roi_threshold, self.roi_info_key, self.roi_fn = float(roi_threshold), roi_info_key, roi_fn
+        self.platform_key = platform_key
+        self.position_slice = slice(*position_slice)
+        self.battery_index = int(battery_index)
+        self.config_slice = slice(*(config_slice or (battery_index + 1, battery_index + 1 + self.n_configs)))
+        low, high = np.zeros(2), np.ones(2)
+        if observation_space is not None:
+            box = observation_space.spaces[platform_key]
+            bl = np.asarray(box.low, np.float64).reshape(-1)[self.position_slice]
+            bh = np.asarray(box.high, np.float64).reshape(-1)[self.position_slice]
+            ok = np.isfinite(bl) & np.isfinite(bh) & (bh > bl)
+            low, high = np.where(ok, bl, low), np.where(ok, bh, high)
+        self.low = np.asarray(position_low if position_low is not None else low, np.float64)
+        self.high = np.asarray(position_high if position_high is not None else high, np.float64)
+
+    @property
+    def n_states(self) -> int:
+        return self.grid * self.grid * self.battery_bins * self.n_configs * 2
+
+    def __call__(self, obs: Any, info: dict | None = None) -> int:
+        p = np.asarray(obs[self.platform_key], np.float64).reshape(-1)
+        frac = (p[self.position_slice] - self.low) / (self.high - self.low)
+        cell = np.clip((frac * self.grid).astype(int), 0, self.grid - 1)
+        pos = int(cell[0]) * self.grid + int(cell[1])
+        bat = int(np.clip(int(p[self.battery_index] * self.battery_bins), 0, self.battery_bins - 1))
+        cfg = int(np.argmax(p[self.config_slice])) % self.n_configs
+        if info is not None and self.roi_info_key in info:
+            score = float(info[self.roi_info_key])
+        elif self.roi_fn is not None:
+            score = float(self.roi_fn(obs))
+        else:
+            score = -math.inf
+        roi = int(score > self.roi_threshold)
+        return ((pos * self.battery_bins + bat) * self.n_configs + cfg) * 2 + roi
+
+
+def default_discretiser(observation_space: spaces.Space) -> Callable[..., int]:
+    """Identity for Discrete spaces, :class:`SurveyDiscretiser` for a Dict with "platform";
+    anything else needs an explicit ``discretise``."""
+    if isinstance(observation_space, spaces.Discrete):
+        start = int(observation_space.start)
+        return lambda obs: int(obs) - start
+    if isinstance(observation_space, spaces.Dict) and "platform" in observation_space.spaces:
+        return SurveyDiscretiser(observation_space)
+    raise ValueError(f"no default discretiser for {observation_space!r}: pass discretise(obs) -> int")
+
+
+class QLearningAgent:
+    """A Q-table ``{state: np.ndarray(|A|)}`` with epsilon-greedy acting and Watkins' update."""
+
+    def __init__(self, action_space: spaces.Discrete, config: QLearningConfig = QLearningConfig(),
+                 discretise: Callable[..., int] | None = None, observation_space: spaces.Space | None = None):
+        if not isinstance(action_space, spaces.Discrete):
+            raise TypeError(f"Q-learning needs a Discrete action space, got {action_space!r}")
+        self.config = config
+        self.n_actions = int(action_space.n)
+        self.action_start = int(action_space.start)
+        if discretise is None:
+            if observation_space is None:
+                raise ValueError("give discretise or observation_space")
+            discretise = default_discretiser(observation_space)
+        self.discretise = discretise
+        self.wants_info = bool(getattr(discretise, "wants_info", False))
+        self.table: dict[int, np.ndarray] = {}
+        self.rng = np.random.default_rng(config.seed)
+        self.global_step = 0
+        self.episode = 0
+
+    def state(self, obs: Any, info: dict | None = None) -> int:
+        return int(self.discretise(obs, info) if self.wants_info else self.discretise(obs))
+
+    def row(self, s: int) -> np.ndarray:
+        r = self.table.get(s)
+        if r is None:
+            r = self.table[s] = np.full(self.n_actions, self.config.initial_q, np.float64)
+        return r
+
+    def greedy(self, s: int) -> int:
+        q = self.row(s)
+        best = np.flatnonzero(q == q.max())
+        return int(best[0] if len(best) == 1 else self.rng.choice(best))
+
+    def act_state(self, s: int, epsilon: float | None = None) -> int:
+        """Epsilon-greedy env action in discrete state ``s``; ``epsilon`` None = the schedule's."""
+        eps = self.config.epsilon(self.global_step, self.episode) if epsilon is None else float(epsilon)
+        if eps > 0.0 and self.rng.random() < eps:
+            return int(self.rng.integers(self.n_actions)) + self.action_start
+        return self.greedy(s) + self.action_start
+
+    def act(self, obs: Any, epsilon: float | None = None, info: dict | None = None) -> int:
+        """Epsilon-greedy env action for an observation (``info`` feeds a discretiser that
+        ``wants_info``)."""
+        return self.act_state(self.state(obs, info), epsilon)
+
+    def update(self, s: int, a: int, r: float, s_next: int, terminated: bool) -> float:
+        """One Watkins update (a 0-based); returns the TD error."""
+        target = r + (0.0 if terminated else self.config.gamma * float(self.row(s_next).max()))
+        q = self.row(s)
+        td = target - q[a]
+        q[a] += self.config.learning_rate * td
+        return float(td)
+
+    def policy(self) -> dict[int, int]:
+        """Greedy action (0-based, first maximum) of every visited state."""
+        return {s: int(np.argmax(q)) for s, q in self.table.items()}
+
+
+@dataclass
+class TabularResult:
+    agent: QLearningAgent
+    history: list[dict] = field(default_factory=list)
+
+    @property
+    def returns(self) -> np.ndarray:
+        return np.array([h["return"] for h in self.history], dtype=np.float64)
+
+
+def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes: int = 1000,
+                     discretise: Callable[..., int] | None = None, callback: EpisodeCallback | None = None,
+                     log_path: str | Path | None = None, info_keys: tuple[str, ...] = (),
+                     total_steps: int | None = None) -> TabularResult:
+    """Tabular Q-learning on ``env`` for ``episodes`` episodes (or until ``total_steps``).
+    Logs the same per-episode record as :func:`pipelines.agents.dqn.train_dqn` (``loss`` = mean
+    squared TD error); the first episode resets with ``seed=config.seed``."""
+    agent = QLearningAgent(env.action_space, config, discretise, env.observation_space)
+    log = EpisodeLog(None if log_path is None else Path(log_path))
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    obs, info = env.reset(seed=config.seed)
+    s = agent.state(obs, info)
+    while agent.episode < episodes and (total_steps is None or agent.global_step < total_steps):
+        ep_return, ep_len, sq = 0.0, 0, []
+        while True:
+            epsilon = config.epsilon(agent.global_step, agent.episode)
+            action = agent.act_state(s, epsilon)
+            obs, reward, terminated, truncated, info = env.step(action)
+            s_next = agent.state(obs, info)
+            td = agent.update(s, action - agent.action_start, float(reward), s_next, bool(terminated))
+            sq.append(td * td)
+            s = s_next
+            ep_return += float(reward)
+            ep_len += 1
+            agent.global_step += 1
+            if terminated or truncated or (total_steps is not None and agent.global_step >= total_steps):
+                break
+        if not (terminated or truncated):
+            break  # step budget hit mid-episode: not logged
+        agent.episode += 1
+        record = {"episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
+                  "epsilon": epsilon, "loss": float(np.mean(sq)), "updates": agent.global_step,
+                  "terminated": bool(terminated), "truncated": bool(truncated),
+                  "time_s": round(time.perf_counter() - t0, 3)}
+        for k in info_keys:
+            if k in info:
+                record[k] = info[k].item() if isinstance(info[k], np.generic) else info[k]
+        stop = False
+        if callback is not None:
+            try:
+                extra = callback(record, info, agent)
+            except StopTraining:
+                extra, stop = None, True
+            if extra:
+                record.update(extra)
+        history.append(record)
+        log.append(record)
+        if stop:
+            break
+        obs, info = env.reset()
+        s = agent.state(obs, info)
+    return TabularResult(agent, history)

@@ -1,0 +1,210 @@
+"""The classifier's crop dataset: every B-scan of a generated dataset -> one 64 x 64 RoI crop.
+
+For each stored B-scan (``pipelines.dataset.BScanRecord``, (n_traces, n_samples)):
+
+1. preprocess it exactly as the RoI detector does (``detector.preprocess``: DC and
+   background removal, gain, ... as calibrated by ``build-roi``);
+2. pick the box: ``crop_source="detected"`` runs :func:`pipelines.roi.detect_roi` (what the
+   agent sees in the field); when the detector finds no RoI the ground-truth box is used
+   instead and ``fallback`` is recorded; ``crop_source="truth"`` uses the ground-truth box
+   (``truth["box_index"]`` = [trace0, trace1, sample0, sample1], inclusive, converted here
+   to the (trace0, sample0, trace1, sample1) exclusive-end convention of the detector);
+3. cut and resize with :func:`pipelines.classifier.crops.roi_crop` -> float32 (64, 64) in [0, 1].
+
+Labels are indices into :data:`CLASSES` = ("metal", "pvc", "concrete").
+
+The dataset is read shard by shard (``Dataset.records``) in a single pass and only the crops
+(4 KB each at 64 x 64 float32) and a few metadata scalars per crop are kept, so a dataset
+larger than memory works (the paper's 40,320 B-scans are ~165 MB of crops).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+
+import numpy as np
+
+from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi
+from pipelines.roi.metrics import apex_hit, box_iou
+from pipelines.roi.preprocess import PreprocessConfig, preprocess
+
+from .crops import CROP_SIZE, roi_crop
+
+CLASSES: tuple[str, ...] = ("metal", "pvc", "concrete")
+CROP_SOURCES: tuple[str, ...] = ("detected", "truth")
+
+Box = tuple[int, int, int, int]
+
+# Per-crop metadata columns (numpy arrays of length N), in the order they are written.
+META_COLUMNS: tuple[str, ...] = (
+    "scene_id", "split", "medium", "material", "fill", "surface", "frequency", "freq_index",
+    "depth", "diameter", "sand", "clay", "in_window",
+    "box_trace0", "box_sample0", "box_trace1", "box_sample1",  # the box cropped (exclusive ends)
+    "box_traces", "box_samples", "box_area",  # its width (traces), height (samples), area (cells)
+    "box_source",  # "detected" or "truth"
+    "detector_found",  # the detector returned a box (False also when crop_source == "truth")
+    "fallback",  # crop_source was "detected" but the detector found none: the truth box was used
+    "apex_hit",  # the detector's box contains the true apex (False when it found none)
+    "iou",  # IoU of the detector's box with the truth box (0 when none)
+)
+
+
+def truth_box(truth: dict) -> Box:
+    """The ground-truth box as (trace0, sample0, trace1, sample1), exclusive ends, from the
+    dataset's inclusive ``truth["box_index"]`` = [trace0, trace1, sample0, sample1]."""
+    t0, t1, s0, s1 = (int(v) for v in np.asarray(truth["box_index"]).ravel()[:4])
+    return (t0, s0, t1 + 1, s1 + 1)
+
+
+def prepared_bscan(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig) -> np.ndarray:
+    """The B-scan preprocessed as ``detector`` preprocesses it (float64, same shape)."""
+    b = np.asarray(bscan, dtype=np.float64)
+    return preprocess(b, dt, detector.preprocess) if detector.preprocess is not None else b
+
+
+def classifier_input(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig, box: Box | None = None,
+                     size: int = CROP_SIZE) -> tuple[np.ndarray, Box | None, RoiResult | None]:
+    """What the classifier sees for one B-scan (n_traces, n_samples), sample interval dt (s).
+
+    With ``box=None`` the detector is run and its box used; pass ``box`` (exclusive ends) to
+    crop a given one instead. Returns (crop float32 (size, size) in [0, 1], the box used or
+    None when the detector found none (then the crop is None too), the detector's result or
+    None when a box was given). Use this in every consumer (training, ``acgpr detect``, the
+    survey environment) so they all see the same crops.
+    """
+    result = None
+    if box is None:
+        result = detect_roi(bscan, dt, detector)
+        box = result.box
+        if box is None:
+            return None, None, result
+    crop = roi_crop(prepared_bscan(bscan, dt, detector), box, size)
+    return crop, box, result
+
+
+@dataclass
+class CropSet:
+    """Crops of one split: ``crops`` float32 (N, size, size) in [0, 1], ``labels`` int64 (N,)
+    indices into :data:`CLASSES`, ``meta`` a dict of (N,) arrays (:data:`META_COLUMNS`);
+    ``truth_crops``: the same B-scans cut with the truth box (only when asked for)."""
+
+    crops: np.ndarray
+    labels: np.ndarray
+    meta: dict[str, np.ndarray] = field(default_factory=dict)
+    truth_crops: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.labels.shape[0])
+
+    def subset(self, mask: np.ndarray) -> "CropSet":
+        return CropSet(self.crops[mask], self.labels[mask], {k: v[mask] for k, v in self.meta.items()},
+                       None if self.truth_crops is None else self.truth_crops[mask])
+
+
+class _Builder:
+    """Accumulates crops and metadata rows of one split."""
+
+    def __init__(self, keep_truth: bool = False):
+        self.keep_truth = keep_truth
+        self.truth_crops: list[np.ndarray] = []
+        self.crops: list[np.ndarray] = []
+        self.labels: list[int] = []
+        self.rows: dict[str, list] = {k: [] for k in META_COLUMNS}
+
+    def add(self, crop: np.ndarray, label: int, row: dict, truth_crop: np.ndarray | None = None) -> None:
+        self.crops.append(crop.astype(np.float32, copy=False))
+        if self.keep_truth:
+            self.truth_crops.append(truth_crop.astype(np.float32, copy=False))
+        self.labels.append(label)
+        for k in META_COLUMNS:
+            self.rows[k].append(row[k])
+
+    def finish(self, size: int) -> CropSet:
+        crops = np.stack(self.crops) if self.crops else np.zeros((0, size, size), np.float32)
+        meta = {k: np.asarray(v) for k, v in self.rows.items()}
+        truth = None
+        if self.keep_truth:
+            truth = np.stack(self.truth_crops) if self.truth_crops else np.zeros((0, size, size), np.float32)
+        return CropSet(crops, np.asarray(self.labels, dtype=np.int64), meta, truth)
+
+
+def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detected",
+                splits: Iterable[str] = ("train", "val", "test"), size: int = CROP_SIZE,
+                on_record: Callable[[], None] | None = None,
+                truth_crops_for: Iterable[str] = ()) -> dict[str, CropSet]:
+    """Crops of every B-scan of ``dataset`` (a :class:`pipelines.dataset.Dataset`) in ``splits``,
+    in one pass over the shards. Returns split -> :class:`CropSet` (empty ones included).
+
+    detector: the (calibrated) detector config; crop_source: "detected" or "truth" (module
+    doc); on_record: called once per B-scan read (progress); truth_crops_for: splits whose
+    :class:`CropSet` also keeps the truth-box crop of every B-scan (``truth_crops``), to tell
+    the classifier's errors from the detector's.
+    """
+    if crop_source not in CROP_SOURCES:
+        raise ValueError(f"crop_source must be one of {', '.join(CROP_SOURCES)}, got {crop_source!r}")
+    keep = set(truth_crops_for)
+    builders = {s: _Builder(s in keep) for s in splits}
+    for rec in dataset.records():
+        if on_record is not None:
+            on_record()
+        split = str(rec.scene["split"])
+        if split not in builders:
+            continue
+        material = str(rec.scene["material"])
+        if material not in CLASSES:
+            raise ValueError(f"scene {rec.scene['scene_id']}: unknown material {material!r} "
+                             f"(the classifier knows {', '.join(CLASSES)})")
+        tbox = truth_box(rec.truth)
+        result = detect_roi(rec.bscan, rec.dt, detector)
+        found = result.box is not None
+        if crop_source == "detected" and found:
+            box, source = result.box, "detected"
+        else:
+            box, source = tbox, "truth"
+        image = prepared_bscan(rec.bscan, rec.dt, detector)
+        crop = roi_crop(image, box, size)
+        truth_crop = None
+        if split in keep:
+            truth_crop = crop if box == tbox else roi_crop(image, tbox, size)
+        t0, s0, t1, s1 = (int(v) for v in box)
+        row = {
+            "scene_id": int(rec.scene["scene_id"]), "split": split, "medium": str(rec.scene["medium"]),
+            "material": material, "fill": str(rec.scene["fill"]), "surface": str(rec.scene["surface"]),
+            "frequency": float(rec.frequency), "freq_index": int(rec.freq_index),
+            "depth": float(rec.scene["depth"]), "diameter": float(rec.scene["diameter"]),
+            "sand": float(rec.scene["sand"]), "clay": float(rec.scene["clay"]),
+            "in_window": bool(rec.truth.get("in_window", True)),
+            "box_trace0": t0, "box_sample0": s0, "box_trace1": t1, "box_sample1": s1,
+            "box_traces": t1 - t0, "box_samples": s1 - s0, "box_area": (t1 - t0) * (s1 - s0),
+            "box_source": source, "detector_found": found,
+            "fallback": crop_source == "detected" and not found,
+            "apex_hit": apex_hit(result.box, float(rec.truth["apex_trace"]), float(rec.truth["apex_sample"])),
+            "iou": box_iou(result.box, tbox),
+        }
+        builders[split].add(crop, CLASSES.index(material), row, truth_crop)
+    return {s: b.finish(size) for s, b in builders.items()}
+
+
+def detector_config_from_dict(d: dict) -> RoiDetectorConfig:
+    """Rebuild a :class:`RoiDetectorConfig` from ``dataclasses.asdict`` output (e.g. the
+    ``detector`` entry of classifier.json); unknown keys are an error."""
+    d = dict(d)
+    pre = d.pop("preprocess", None)
+    known = {f.name for f in dataclasses.fields(RoiDetectorConfig)}
+    extra = set(d) - known
+    if extra:
+        raise ValueError(f"unknown detector field(s): {', '.join(sorted(extra))}")
+    pre_cfg = None
+    if pre is not None:
+        pknown = {f.name for f in dataclasses.fields(PreprocessConfig)}
+        pextra = set(pre) - pknown
+        if pextra:
+            raise ValueError(f"unknown preprocess field(s): {', '.join(sorted(pextra))}")
+        pre_cfg = PreprocessConfig(**pre)
+    return RoiDetectorConfig(**d, preprocess=pre_cfg)
+
+
+__all__ = ["CLASSES", "CROP_SOURCES", "META_COLUMNS", "CropSet", "build_crops", "classifier_input",
+           "detector_config_from_dict", "prepared_bscan", "truth_box"]

@@ -1,0 +1,498 @@
+"""The ``train-classifier`` stage: data/<run>/scenes + data/<run>/roi/roi.json -> data/<run>/classifier/.
+
+Outputs (DESIGN sections 2 and 6):
+
+- ``model.pt``: ``torch.save`` of the :class:`MaterialCNN` state_dict only (load it with
+  :func:`load_classifier`, which uses ``torch.load(..., weights_only=True)``);
+- ``classifier.json``: class names, crop size, network sizes, the detector config used for
+  the crops, the training config, the dataset manifest's sha256, the selected epoch;
+- ``history.csv``: per epoch train/val loss and accuracy;
+- ``metrics.json``: on the test split (the val split when the dataset has no test scenes,
+  said in ``evaluated_split`` and ``note``): accuracy, per-class precision/recall, confusion
+  matrix, metal-vs-non-metal accuracy, accuracy per medium / material / frequency / fill /
+  surface, accuracy versus RoI size per medium and material (the paper's Fig. 9), PVC vs
+  concrete accuracy per burial-depth bin, and the detector's hit rates on the crops;
+- ``confusion.png``, ``fig9_accuracy_vs_roi.png``;
+- ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
+  timings and counts. A current manifest skips the stage; ``force`` redoes it.
+
+The scenes are split train/val/test by ``generate`` (by scene, stratified): every B-scan of a
+scene, at every frequency, is in that scene's split. The epoch is selected on val only.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
+                                 write_stage_manifest)
+from pipelines.config import ConfigError, PipelineConfig, config_dict
+from pipelines.dataset import Dataset
+from pipelines.roi.detector import RoiDetectorConfig
+
+from .crops import CROP_SIZE
+from .data import CLASSES, CROP_SOURCES, build_crops, detector_config_from_dict
+from .model import MaterialCNN
+from .train import evaluate, train_classifier
+
+STAGE = "train-classifier"
+STAGE_DIR = "classifier"
+ROI_JSON = Path("roi") / "roi.json"
+MODEL = "model.pt"
+META = "classifier.json"
+HISTORY = "history.csv"
+METRICS = "metrics.json"
+CONFUSION_PNG = "confusion.png"
+FIG9_PNG = "fig9_accuracy_vs_roi.png"
+OUTPUTS = (MODEL, META, HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG)
+
+# Tests only: with this variable set to 1 and no roi.json, the stage uses RoiDetectorConfig()
+# defaults (recorded as such in classifier.json and the manifest). Never set it for real runs.
+TEST_DEFAULT_ROI_ENV = "ACGPR_TEST_DEFAULT_ROI"
+
+AREA_BINS = 4  # Fig. 9: RoI-size bins (quantiles of the evaluated crops' box areas)
+DEPTH_BINS = 4  # PVC vs concrete: equal bins over the generated depth range
+
+
+# --- the detector --------------------------------------------------------------------------
+
+def load_detector(run_dir: Path, dataset_sha256: str | None = None) -> tuple[RoiDetectorConfig, float, float, str]:
+    """(detector config, a, b, roi.json sha256) of ``run_dir``'s build-roi stage; a detector
+    calibrated on another dataset than ``dataset_sha256`` (the manifest's sha) is refused."""
+    path = run_dir / ROI_JSON
+    if not path.exists():
+        if os.environ.get(TEST_DEFAULT_ROI_ENV) == "1":
+            d = RoiDetectorConfig()
+            return d, d.a, d.b, "defaults (test)"
+        raise ArtefactError(f"{path}: no calibrated RoI detector; run `acgpr build-roi --run {run_dir.name}` first")
+    try:
+        from pipelines.roi.stage import load_roi_detector
+    except ImportError as exc:
+        raise ArtefactError(f"{path} exists but this acgpr cannot read it (no build-roi stage: {exc})") from exc
+    detector, a, b = load_roi_detector(run_dir, dataset_sha256=dataset_sha256)
+    return detector, float(a), float(b), sha256_of(path)
+
+
+# --- metrics -------------------------------------------------------------------------------
+
+def _acc(correct: np.ndarray) -> float | None:
+    return float(correct.mean()) if correct.size else None
+
+
+def _group_accuracy(correct: np.ndarray, keys: np.ndarray) -> dict[str, dict]:
+    out = {}
+    for k in sorted(set(keys.tolist()), key=str):
+        m = keys == k
+        out[str(k)] = {"accuracy": _acc(correct[m]), "n": int(m.sum())}
+    return out
+
+
+def _freq_label(f: float) -> str:
+    return f"{f / 1e6:g} MHz"
+
+
+def _bin_labels(edges: np.ndarray, fmt: str) -> list[str]:
+    return [f"[{fmt.format(lo)}, {fmt.format(hi)}{']' if i == len(edges) - 2 else ')'}"
+            for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+
+
+def _digitize(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Bin index in [0, len(edges) - 2] (the last bin is closed)."""
+    return np.clip(np.searchsorted(edges, values, side="right") - 1, 0, len(edges) - 2)
+
+
+def area_edges(areas: np.ndarray, n_bins: int = AREA_BINS) -> np.ndarray:
+    """Bin edges of RoI areas (stored trace x sample cells): quantiles, duplicates dropped."""
+    if areas.size == 0:
+        return np.array([0.0, 1.0])
+    edges = np.unique(np.round(np.quantile(areas.astype(np.float64), np.linspace(0, 1, n_bins + 1))))
+    if edges.size < 2:
+        edges = np.array([edges[0], edges[0] + 1.0])
+    return edges
+
+
+def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str, np.ndarray],
+                           depth_range: tuple[float, float], media: tuple[str, ...] | None = None,
+                           n_area_bins: int = AREA_BINS, n_depth_bins: int = DEPTH_BINS) -> dict:
+    """All metrics of the module doc for probabilities (N, 3) against labels (N,); ``media``:
+    the media of the Fig. 9 panels (default: those present), absent ones with n = 0."""
+    n = int(labels.shape[0])
+    pred = probs.argmax(1)
+    correct = pred == labels
+    k = len(CLASSES)
+    cm = np.zeros((k, k), dtype=np.int64)
+    np.add.at(cm, (labels, pred), 1)
+    per_class = {}
+    for i, name in enumerate(CLASSES):
+        tp, support, predicted = int(cm[i, i]), int(cm[i].sum()), int(cm[:, i].sum())
+        precision = tp / predicted if predicted else None
+        recall = tp / support if support else None
+        f1 = (2 * precision * recall / (precision + recall)
+              if precision is not None and recall is not None and precision + recall > 0 else None)
+        per_class[name] = {"precision": precision, "recall": recall, "f1": f1, "support": support}
+    metal = CLASSES.index("metal")
+    metal_ok = (pred == metal) == (labels == metal)
+
+    medium, material = meta["medium"], meta["material"]
+    areas = meta["box_area"].astype(np.float64)
+    edges = area_edges(areas, n_area_bins)
+    area_bin = _digitize(areas, edges)
+    fig9: dict[str, dict] = {}
+    for med in (list(media) if media is not None else sorted(set(medium.tolist()))):
+        fig9[med] = {}
+        for mat in CLASSES:
+            m = (medium == med) & (material == mat)
+            fig9[med][mat] = [{"bin": j, "accuracy": _acc(correct[m & (area_bin == j)]),
+                               "n": int((m & (area_bin == j)).sum())} for j in range(len(edges) - 1)]
+
+    # PVC vs concrete: among PVC and concrete crops, the more probable of the two classes.
+    ip, ic = CLASSES.index("pvc"), CLASSES.index("concrete")
+    nm = (labels == ip) | (labels == ic)
+    binary_pred = np.where(probs[:, ip] >= probs[:, ic], ip, ic)
+    pc_ok = binary_pred == labels
+    d_edges = np.linspace(float(depth_range[0]), float(depth_range[1]), n_depth_bins + 1)
+    depth = meta["depth"].astype(np.float64)
+    d_bin = _digitize(depth, d_edges)
+    pvc_concrete_depth = []
+    for j in range(n_depth_bins):
+        m = nm & (d_bin == j)
+        pvc_concrete_depth.append({"depth_m": [float(d_edges[j]), float(d_edges[j + 1])],
+                                   "accuracy": _acc(pc_ok[m]), "n": int(m.sum()),
+                                   "three_class_accuracy": _acc(correct[m])})
+    pvc_concrete_depth_freq = {}
+    for f in sorted(set(meta["frequency"].tolist())):
+        rows = []
+        for j in range(n_depth_bins):
+            m = nm & (d_bin == j) & (meta["frequency"] == f)
+            rows.append({"depth_m": [float(d_edges[j]), float(d_edges[j + 1])], "accuracy": _acc(pc_ok[m]),
+                         "n": int(m.sum())})
+        pvc_concrete_depth_freq[_freq_label(f)] = rows
+
+    freq_labels = np.array([_freq_label(f) for f in meta["frequency"]]) if n else np.array([], dtype=str)
+    detected = meta["box_source"] == "detected"
+    return {
+        "n": n,
+        "accuracy": _acc(correct),
+        "metal_vs_nonmetal_accuracy": _acc(metal_ok),
+        "pvc_vs_concrete_accuracy": _acc(pc_ok[nm]),
+        "per_class": per_class,
+        "confusion_matrix": {"classes": list(CLASSES), "rows": "true class", "columns": "predicted class",
+                             "counts": cm.tolist()},
+        "per_medium": _group_accuracy(correct, medium),
+        "per_material": _group_accuracy(correct, material),
+        "per_frequency": _group_accuracy(correct, freq_labels),
+        "per_fill": _group_accuracy(correct, meta["fill"]),
+        "per_surface": _group_accuracy(correct, meta["surface"]),
+        "per_medium_material": {med: _group_accuracy(correct[medium == med], material[medium == med])
+                                for med in sorted(set(medium.tolist()))},
+        "per_medium_frequency": {med: _group_accuracy(correct[medium == med], freq_labels[medium == med])
+                                 for med in sorted(set(medium.tolist()))},
+        "metal_vs_nonmetal_per_medium": _group_accuracy(metal_ok, medium),
+        "in_window": _group_accuracy(correct, np.where(meta["in_window"], "apex in window",
+                                                       "apex after the window")),
+        "by_crop": _group_accuracy(correct, np.where(detected & meta["apex_hit"], "detected, apex inside",
+                                                     np.where(detected, "detected, apex outside",
+                                                              "truth box (fallback or crop_source=truth)"))),
+        "fig9_accuracy_vs_roi": {"dimension": "RoI box area in stored cells (traces x samples)",
+                                 "bin_edges": edges.tolist(), "bin_labels": _bin_labels(edges, "{:g}"),
+                                 "per_medium": fig9},
+        "pvc_vs_concrete_per_depth": pvc_concrete_depth,
+        "pvc_vs_concrete_per_depth_frequency": pvc_concrete_depth_freq,
+        "detector": {"found_rate": _acc(meta["detector_found"]), "apex_hit_rate": _acc(meta["apex_hit"]),
+                     "fallback_rate": _acc(meta["fallback"]),
+                     "mean_iou": float(meta["iou"].mean()) if n else None},
+    }
+
+
+# --- figures -------------------------------------------------------------------------------
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_confusion(cm: np.ndarray, path: Path, title: str) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.2, 3.8), dpi=120)
+    rows = cm.sum(1, keepdims=True)
+    frac = np.divide(cm, rows, out=np.zeros(cm.shape, float), where=rows > 0)
+    ax.imshow(frac, cmap="Blues", vmin=0, vmax=1)
+    for i in range(cm.shape[0]):
+        for j in range(cm.shape[1]):
+            ax.text(j, i, f"{cm[i, j]}\n{frac[i, j]:.0%}", ha="center", va="center",
+                    color="white" if frac[i, j] > 0.6 else "black", fontsize=9)
+    ax.set_xticks(range(len(CLASSES)), CLASSES)
+    ax.set_yticks(range(len(CLASSES)), CLASSES)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    _savefig(fig, path)
+    plt.close(fig)
+
+
+def plot_fig9(metrics: dict, path: Path, title: str) -> None:
+    """Accuracy versus RoI size: one panel per medium (paper order), one line per material."""
+    plt = _pyplot()
+    f9 = metrics["fig9_accuracy_vs_roi"]
+    order = [m for m in ("dry_sand", "wet_sand", "pavement", "heterogeneous") if m in f9["per_medium"]]
+    order += [m for m in f9["per_medium"] if m not in order]
+    panels = max(4, len(order))
+    cols = 2
+    fig, axes = plt.subplots(math.ceil(panels / cols), cols, figsize=(9, 6.5), dpi=110, sharex=True, sharey=True)
+    axes = np.atleast_1d(axes).ravel()
+    edges = np.asarray(f9["bin_edges"], dtype=float)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    for ax_i, ax in enumerate(axes):
+        if ax_i >= len(order):
+            ax.set_visible(ax_i < 4)
+            ax.set_title("(no crops)", fontsize=9)
+            continue
+        med = order[ax_i]
+        empty = not any(r["n"] for mat in CLASSES for r in f9["per_medium"][med][mat])
+        if empty:
+            ax.text(0.5, 0.5, "no crops", transform=ax.transAxes, ha="center", va="center", color="grey")
+        for mat, marker in zip(CLASSES, ("o", "s", "^")):
+            rows = f9["per_medium"][med][mat]
+            x = [centres[r["bin"]] for r in rows if r["accuracy"] is not None]
+            y = [100 * r["accuracy"] for r in rows if r["accuracy"] is not None]
+            ax.plot(x, y, marker=marker, label=mat)
+        ax.set_title(f"({'abcdefgh'[ax_i]}) {med.replace('_', ' ')}", fontsize=10)
+        ax.set_ylim(-5, 105)
+        ax.set_xlim(edges[0], edges[-1])
+        ax.set_xlabel(f9["dimension"], fontsize=8)
+        ax.set_ylabel("accuracy (%)")
+        ax.grid(alpha=0.3)
+        if not empty:
+            ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    _savefig(fig, path)
+    plt.close(fig)
+
+
+def _savefig(fig, path: Path) -> None:
+    """Atomic PNG write."""
+    tmp = path.with_name(f".{path.name}.part")
+    fig.savefig(tmp, format="png")
+    os.replace(tmp, path)
+
+
+def _write_history(history: list[dict], path: Path) -> None:
+    buf = io.StringIO()
+    cols = ["epoch", "train_loss", "train_acc", "val_loss", "val_acc", "seconds", "improved"]
+    w = csv.DictWriter(buf, fieldnames=cols)
+    w.writeheader()
+    for row in history:
+        w.writerow({k: (f"{row[k]:.6g}" if isinstance(row[k], float) else row[k]) for k in cols})
+    tmp = path.with_name(f".{path.name}.part")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)
+
+
+# --- the stage -----------------------------------------------------------------------------
+
+def _check_config(ccfg) -> None:
+    if ccfg.crop_source not in CROP_SOURCES:
+        raise ConfigError(f"classifier.crop_source must be one of {', '.join(CROP_SOURCES)} "
+                          f"(got '{ccfg.crop_source}')")
+    for name in ("epochs", "batch_size", "patience", "hidden"):
+        if getattr(ccfg, name) < 1:
+            raise ConfigError(f"classifier.{name} must be at least 1 (got {getattr(ccfg, name)})")
+    if not ccfg.learning_rate > 0:
+        raise ConfigError(f"classifier.learning_rate must be positive (got {ccfg.learning_rate})")
+    if not 0 <= ccfg.dropout < 1:
+        raise ConfigError(f"classifier.dropout must be in [0, 1) (got {ccfg.dropout})")
+    if ccfg.shift_pixels < 0 or ccfg.shift_pixels >= CROP_SIZE // 2:
+        raise ConfigError(f"classifier.shift_pixels must be in [0, {CROP_SIZE // 2}) (got {ccfg.shift_pixels})")
+
+
+def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
+                         log: Callable[[str], None] | None = None) -> dict:
+    """Run the stage for ``run_dir`` (= data/<run>); returns a summary dict (``skipped``,
+    ``metrics``, ``stage_dir``, timings, counts). Raises ArtefactError / ConfigError with one
+    clear sentence for a missing or bad input."""
+    say = log or (lambda msg: None)
+    run_dir = Path(run_dir)
+    ccfg = cfg.classifier
+    _check_config(ccfg)
+    dataset = Dataset(run_dir)
+    detector, a, b, roi_sha = load_detector(run_dir, dataset.manifest_sha256)
+    stage_dir = run_dir / STAGE_DIR
+    config = config_dict(ccfg)
+    inputs = {"dataset_manifest": dataset.manifest_sha256, "roi": roi_sha}
+    if not force and stage_is_current(stage_dir, config, inputs):
+        metrics = json.loads((stage_dir / METRICS).read_text())
+        manifest = read_stage_manifest(stage_dir, STAGE, f"--run {run_dir.name}")
+        say(f"{stage_dir}: current (same config and inputs); skipped (use --force to redo)")
+        return {"skipped": True, "stage_dir": str(stage_dir), "metrics": metrics,
+                "timings": manifest.get("timings", {}), "counts": manifest.get("counts", {})}
+
+    t_start = time.perf_counter()
+    n_bscans = int(dataset.manifest.get("counts", {}).get("bscans", 0))
+    seen = [0]
+
+    def tick() -> None:
+        seen[0] += 1
+        if n_bscans and (seen[0] % 500 == 0 or seen[0] == n_bscans):
+            say(f"crops: {seen[0]}/{n_bscans} B-scans")
+
+    sets = build_crops(dataset, detector, ccfg.crop_source, on_record=tick,
+                       truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else ())
+    t_crops = time.perf_counter() - t_start
+    train, val, test = sets["train"], sets["val"], sets["test"]
+    counts = {s: len(c) for s, c in sets.items()}
+    say(f"crops ({ccfg.crop_source} boxes): train {counts['train']}, val {counts['val']}, "
+        f"test {counts['test']} in {t_crops:.1f} s")
+    if not len(train):
+        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has no training scenes; regenerate it "
+                            "with a larger generate.scenes_per_material or generate.split[0] > 0")
+    if len(test):
+        eval_split, eval_set, note = "test", test, "evaluated on the held-out test split"
+    elif len(val):
+        eval_split, eval_set = "val", val
+        note = ("the dataset has no test split: metrics are on the validation split, which also "
+                "selected the epoch, so they are optimistic")
+        say(f"warning: {note}")
+    else:
+        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has neither test nor validation scenes, "
+                            "so the classifier cannot be evaluated; regenerate it with generate.split "
+                            "giving val/test a share")
+
+    t1 = time.perf_counter()
+    model, history = train_classifier(train.crops, train.labels, val.crops, val.labels, ccfg,
+                                      n_classes=len(CLASSES), log=say)
+    t_train = time.perf_counter() - t1
+    best = max(history, key=lambda r: (r["val_acc"], -r["val_loss"]) if len(val)
+               else (r["train_acc"], -r["train_loss"]))
+    _, _, probs = evaluate(model, eval_set.crops, eval_set.labels)
+    depth_range = tuple(dataset.config["generate"]["depth"])
+    media = tuple(dataset.config["generate"].get("media", ())) or None
+    metrics = classification_metrics(probs, eval_set.labels, eval_set.meta, depth_range, media)
+    val_metrics = None
+    if len(val) and eval_split != "val":
+        vl, va, vp = evaluate(model, val.crops, val.labels)
+        val_metrics = {"accuracy": va, "loss": vl,
+                       "metal_vs_nonmetal_accuracy": float(((vp.argmax(1) == CLASSES.index("metal"))
+                                                              == (val.labels == CLASSES.index("metal"))).mean())}
+    on_truth = None
+    if eval_set.truth_crops is not None:
+        _, _, tp = evaluate(model, eval_set.truth_crops, eval_set.labels)
+        tpred = tp.argmax(1)
+        im = CLASSES.index("metal")
+        on_truth = {"what": "the same model on truth-box crops of the same B-scans (tells classifier "
+                            "errors from detector errors)",
+                    "accuracy": float((tpred == eval_set.labels).mean()),
+                    "metal_vs_nonmetal_accuracy": float(((tpred == im) == (eval_set.labels == im)).mean())}
+    metrics = {"evaluated_split": eval_split, "note": note, "crop_source": ccfg.crop_source,
+               "selected_epoch": best["epoch"], "epochs_run": len(history),
+               "selected_by": "validation accuracy" if len(val) else "training accuracy (no validation split)",
+               "val": val_metrics, "on_truth_crops": on_truth, "counts": counts, **metrics}
+
+    stage_dir.mkdir(parents=True, exist_ok=True)
+    tmp = stage_dir / f".{MODEL}.part"
+    torch.save(model.state_dict(), tmp)
+    os.replace(tmp, stage_dir / MODEL)
+    meta = {
+        "classes": list(CLASSES),
+        "crop_size": CROP_SIZE,
+        "model": {"architecture": "MaterialCNN (paper Table II)", "n_classes": len(CLASSES),
+                  "dropout": ccfg.dropout, "hidden": ccfg.hidden, "input": [1, CROP_SIZE, CROP_SIZE],
+                  "output": "logits (softmax for probabilities)"},
+        "crop": {"source": ccfg.crop_source, "input": "pipelines.classifier.data.classifier_input",
+                 "grayscale": "x / (2 max|x|) + 0.5 of the preprocessed box, resized with cv2 INTER_AREA"},
+        "detector": asdict(detector), "detector_a": a, "detector_b": b, "roi_sha256": roi_sha,
+        "training": config,
+        "dataset_manifest_sha256": dataset.manifest_sha256,
+        "dataset_config_hash": dataset.config_hash,
+        "selected_epoch": best["epoch"],
+        "evaluated_split": eval_split,
+    }
+    save_json(stage_dir / META, meta)
+    _write_history(history, stage_dir / HISTORY)
+    save_json(stage_dir / METRICS, metrics)
+    title = f"{run_dir.name}: {eval_split} split, {ccfg.crop_source} RoIs, n = {metrics['n']}"
+    plot_confusion(np.asarray(metrics["confusion_matrix"]["counts"]), stage_dir / CONFUSION_PNG,
+                   f"{title}\naccuracy {metrics['accuracy']:.1%}")
+    plot_fig9(metrics, stage_dir / FIG9_PNG, f"Classification accuracy vs RoI size ({title})")
+    timings = {"crops_s": t_crops, "train_s": t_train, "total_s": time.perf_counter() - t_start}
+    write_stage_manifest(stage_dir, STAGE, config, inputs, list(OUTPUTS), timings=timings,
+                         counts={**counts, "fallbacks": {s: int(c.meta["fallback"].sum()) if len(c) else 0
+                                                         for s, c in sets.items()}},
+                         metrics={"evaluated_split": eval_split, "accuracy": metrics["accuracy"],
+                                  "metal_vs_nonmetal_accuracy": metrics["metal_vs_nonmetal_accuracy"]})
+    say(f"wrote {stage_dir} in {timings['total_s']:.1f} s")
+    return {"skipped": False, "stage_dir": str(stage_dir), "metrics": metrics, "timings": timings,
+            "counts": counts}
+
+
+# --- loading -------------------------------------------------------------------------------
+
+def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
+    """(the trained :class:`MaterialCNN` in eval mode, the classifier.json dict) of ``run_dir``.
+
+    ``meta["detector_config"]`` is the :class:`RoiDetectorConfig` the crops were made with
+    (feed it to :func:`pipelines.classifier.data.classifier_input`). Raises ArtefactError for a
+    missing model, a corrupt file, or a state_dict that does not fit the recorded architecture.
+    """
+    run_dir = Path(run_dir)
+    stage_dir = run_dir / STAGE_DIR
+    model_path, meta_path = stage_dir / MODEL, stage_dir / META
+    hint = f"run `acgpr train-classifier --run {run_dir.name}` first"
+    if not model_path.exists():
+        raise ArtefactError(f"{model_path}: no trained classifier; {hint}")
+    if not meta_path.exists():
+        raise ArtefactError(f"{meta_path}: missing (the classifier stage did not finish); {hint}")
+    try:
+        meta = json.loads(meta_path.read_text())
+        spec = meta["model"]
+        n_classes, dropout, hidden = int(spec["n_classes"]), float(spec["dropout"]), int(spec["hidden"])
+        classes = list(meta["classes"])
+        crop_size = int(meta["crop_size"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ArtefactError(f"{meta_path}: unreadable or incomplete classifier metadata ({exc})") from exc
+    if crop_size != CROP_SIZE or len(classes) != n_classes:
+        raise ArtefactError(f"{meta_path}: crop size {crop_size} / {len(classes)} classes do not fit "
+                            f"this acgpr's {CROP_SIZE} x {CROP_SIZE} MaterialCNN with {n_classes} outputs")
+    try:
+        state = torch.load(model_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, pickle refused, garbage bytes
+        raise ArtefactError(f"{model_path}: corrupt or not a PyTorch state_dict ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0] if str(exc) else ''}); {hint} --force") from exc
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ArtefactError(f"{model_path}: not a state_dict of tensors; {hint} --force")
+    model = MaterialCNN(n_classes=n_classes, dropout=dropout, hidden=hidden)
+    expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in state.items()}
+    if expected != got:
+        missing = sorted(set(expected) - set(got))
+        bad = sorted(k for k in set(expected) & set(got) if expected[k] != got[k])
+        what = (f"shape of {bad[0]} is {got[bad[0]]}, expected {expected[bad[0]]}" if bad
+                else f"missing {missing[0]}" if missing else f"unexpected {sorted(set(got) - set(expected))[0]}")
+        raise ArtefactError(f"{model_path}: checkpoint from another config (does not match the MaterialCNN "
+                            f"of {meta_path.name}: {what}); {hint} --force")
+    model.load_state_dict(state)
+    model.eval()
+    try:
+        meta["detector_config"] = detector_config_from_dict(meta["detector"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ArtefactError(f"{meta_path}: bad detector entry ({exc})") from exc
+    return model, meta
+
+
+__all__ = ["STAGE", "classification_metrics", "load_classifier", "load_detector", "run_train_classifier"]

@@ -1,0 +1,644 @@
+"""RoI detection + material classification on recorded B-scans, and the P-GPR evaluation.
+
+Two parts (DESIGN sections 5, 6 and 9, "Real data"):
+
+- :func:`detect_and_classify` runs the calibrated detector (:func:`~pipelines.roi.detector.detect_rois`,
+  several hyperbolas) on one B-scan, cuts each RoI with :func:`~pipelines.classifier.crops.roi_crop`
+  and gives the classifier's probabilities, its confidence r_m
+  (:func:`~pipelines.classifier.reward.confidence_reward`) and the RoI reward r_i;
+  :func:`plot_detection` draws it like the paper's Fig. 5. ``acgpr detect`` is these two.
+- :func:`evaluate_pgpr` scores the simulation-calibrated detector and the simulation-trained
+  classifier on P-GPR (real 1.6 GHz B-scans, YOLO boxes of class 0 = steel (rebar), 1 = pipe).
+  Nothing is fitted or chosen on P-GPR: it is a test set. :func:`plot_pgpr_examples` draws
+  a few images with their labelled and detected boxes.
+
+Crops are cut from the B-scan preprocessed as the classifier's training crops were
+(:func:`crop_image`), so a real crop is made as a simulated one was.
+
+The classifier is any ``torch.nn.Module`` mapping (batch, 1, 64, 64) crops in [0, 1] to
+logits over ``meta["classes"]`` (acgpr's: "metal", "pvc", "concrete"); pipe-vs-steel on
+P-GPR reads "metal" as steel and every other material as pipe (P-GPR's pipes are PPR and
+PVC, i.e. non-metal).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..artefacts import ArtefactError
+from ..config import ConfigError
+from .detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
+from .inputs import IMAGE_SUFFIXES, load_bscan
+from .metrics import apex_hit, box_iou
+from .preprocess import preprocess
+
+__all__ = [
+    "PGPR_CLASSES",
+    "PGPR_TIME_WINDOW",
+    "IOU_MATCH",
+    "RoiFinding",
+    "Findings",
+    "nominal_dt",
+    "crop_image",
+    "class_probabilities",
+    "detect_and_classify",
+    "plot_detection",
+    "yolo_box",
+    "read_yolo_labels",
+    "pgpr_files",
+    "evaluate_pgpr",
+    "plot_pgpr_examples",
+]
+
+Box = tuple[int, int, int, int]
+
+PGPR_CLASSES = ("steel", "pipe")  # YOLO class ids 0 and 1 (P-GPR data.yaml)
+PGPR_TIME_WINDOW = 8e-9  # s: P-GPR's 8 ns record over the image height (its README)
+IOU_MATCH = 0.3  # IoU at which a detected box matches a labelled one
+METAL = "metal"
+
+
+# ----------------------------------------------------------------------------- one B-scan
+
+
+def nominal_dt(dt: float | None, n_samples: int, config: RoiDetectorConfig) -> float:
+    """The sample interval to run the detector with: ``dt`` when the file gave one.
+
+    An image has no time axis. The detector uses dt only in the time-varying gain; a power
+    gain with its default reference (the record length) does not depend on it, so any dt
+    will do and the record is taken as 1 s long (dt = 1 / n_samples). An exponential gain,
+    or a power gain with a reference time, needs the real dt: ConfigError then.
+    """
+    if dt is not None:
+        return float(dt)
+    p = config.preprocess
+    if p is not None and (p.gain_kind == "exp" or (p.gain_kind == "power" and p.gain_t_ref is not None)):
+        raise ConfigError(f"the detector's {p.gain_kind} gain needs the image's time axis: give the record "
+                          f"length (--time-window NS)")
+    return 1.0 / max(1, int(n_samples))
+
+
+def crop_image(bscan: np.ndarray, dt: float, detector_config: RoiDetectorConfig, meta: dict | None) -> np.ndarray:
+    """The array the classifier's crops are cut from: the B-scan preprocessed as the crops it
+    was trained on were (:func:`pipelines.classifier.data.prepared_bscan` with
+    ``meta["detector_config"]``, the detector recorded in classifier.json, which
+    ``load_classifier`` puts there), or with ``detector_config`` when the metadata has none.
+    float64, same shape as ``bscan``."""
+    from ..classifier.data import prepared_bscan
+
+    det = (meta or {}).get("detector_config")
+    return prepared_bscan(bscan, dt, det if isinstance(det, RoiDetectorConfig) else detector_config)
+
+
+def class_probabilities(classifier, crops: np.ndarray, batch: int = 256) -> np.ndarray:
+    """Softmax of ``classifier`` on crops (n, 64, 64) in [0, 1]; float64 (n, n_classes).
+    The module is run in eval mode and left in the mode it was in."""
+    import torch
+
+    x = np.asarray(crops, dtype=np.float32)
+    if x.shape[0] == 0:
+        return np.zeros((0, 0))
+    was = classifier.training
+    classifier.eval()
+    out = []
+    try:
+        with torch.no_grad():
+            for i in range(0, x.shape[0], batch):
+                logits = classifier(torch.from_numpy(x[i : i + batch, None]))
+                out.append(torch.softmax(logits.float(), dim=1).cpu().numpy().astype(np.float64))
+    finally:
+        classifier.train(was)
+    return np.concatenate(out, axis=0)
+
+
+def _crops(image: np.ndarray, boxes: list[Box]) -> np.ndarray:
+    from ..classifier.crops import CROP_SIZE, roi_crop
+
+    if not boxes:
+        return np.zeros((0, CROP_SIZE, CROP_SIZE), dtype=np.float32)
+    return np.stack([roi_crop(image, b) for b in boxes])
+
+
+@dataclass(frozen=True)
+class RoiFinding:
+    """One RoI: its box (trace0, sample0, trace1, sample1; ends exclusive), the detector's
+    result (curves, thresholds), r_i, and, with a classifier, the class probabilities
+    (class name -> p), the most likely material and the confidence r_m = log N - H(p)."""
+
+    box: Box
+    result: RoiResult
+    r_i: float
+    probabilities: dict[str, float] | None = None
+    material: str | None = None
+    confidence: float | None = None
+
+    def summary(self) -> dict:
+        """JSON-ready: box as x0, y0, x1, y1 with x = trace and y = sample (x1, y1 exclusive)."""
+        tr0, s0, tr1, s1 = self.box
+        return {"box": {"x0": tr0, "y0": s0, "x1": tr1, "y1": s1}, "material": self.material,
+                "probabilities": self.probabilities, "confidence": self.confidence, "r_i": self.r_i,
+                "delta_time": self.result.delta_time, "delta_trace": self.result.delta_trace}
+
+
+@dataclass(frozen=True)
+class Findings:
+    """Everything :func:`detect_and_classify` found on one B-scan.
+
+    bscan: the input (n_traces, n_samples); processed: after the detector's preprocessing;
+    dt: the sample interval used; rois: the RoIs, strongest first (may be empty);
+    overview: single-RoI :func:`detect_roi` on the whole image (its curves are what
+    Fig. 5 shows when no RoI was found); classes: the classifier's class names (or ()).
+    """
+
+    bscan: np.ndarray
+    processed: np.ndarray
+    dt: float
+    rois: list[RoiFinding]
+    overview: RoiResult
+    classes: tuple[str, ...] = ()
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def detect_and_classify(
+    bscan: np.ndarray,
+    dt: float,
+    config: RoiDetectorConfig,
+    a: float = 1.0,
+    b: float = 1.0,
+    classifier=None,
+    meta: dict | None = None,
+    max_rois: int = 5,
+) -> Findings:
+    """RoIs of ``bscan`` (n_traces, n_samples) with ``config`` (up to ``max_rois``, see
+    :func:`detect_rois`), r_i with weights a, b, and, when ``classifier`` is given, each RoI's
+    material probabilities over ``meta["classes"]`` and confidence r_m."""
+    x = np.asarray(bscan, dtype=np.float64)
+    if x.ndim != 2 or min(x.shape) < 2:
+        raise ValueError(f"RoI detection needs a B-scan of at least 2 traces x 2 samples, got shape {x.shape}")
+    processed = preprocess(x, dt, config.preprocess) if config.preprocess is not None else x
+    results = detect_rois(x, dt, config, max_rois=max_rois)
+    overview = detect_roi(x, dt, config)
+    classes: tuple[str, ...] = tuple((meta or {}).get("classes", ()))
+    probs = None
+    if classifier is not None and results:
+        image = crop_image(x, dt, config, meta)
+        probs = class_probabilities(classifier, _crops(image, [r.box for r in results]))
+        if not classes:
+            classes = tuple(f"class{i}" for i in range(probs.shape[1]))
+        if probs.shape[1] != len(classes):
+            raise ArtefactError(f"the classifier gives {probs.shape[1]} classes but its metadata names "
+                                f"{len(classes)} ({', '.join(classes)})")
+    from ..classifier.reward import confidence_reward
+
+    rois = []
+    for i, r in enumerate(results):
+        ri = roi_reward(r, a=a, b=b)
+        if probs is None:
+            rois.append(RoiFinding(r.box, r, ri))  # type: ignore[arg-type]
+        else:
+            p = probs[i]
+            rois.append(RoiFinding(r.box, r, ri, {c: float(v) for c, v in zip(classes, p)},  # type: ignore[arg-type]
+                                   classes[int(np.argmax(p))], float(confidence_reward(p))))
+    return Findings(x, processed, float(dt), rois, overview, classes)
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save_png(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _show_bscan(ax, img: np.ndarray) -> None:
+    n_traces, n_samples = img.shape
+    lim = float(np.percentile(np.abs(img), 99.5)) if img.size else 1.0
+    lim = lim if lim > 0 else 1.0
+    ax.imshow(img.T, aspect="auto", cmap="gray", vmin=-lim, vmax=lim, interpolation="nearest",
+              extent=(-0.5, n_traces - 0.5, n_samples - 0.5, -0.5))
+
+
+def _rect(ax, box: Box, color: str, style: str = "-", lw: float = 1.5, label: str | None = None) -> None:
+    from matplotlib.patches import Rectangle
+
+    tr0, s0, tr1, s1 = box
+    ax.add_patch(Rectangle((tr0 - 0.5, s0 - 0.5), tr1 - tr0, s1 - s0, fill=False, edgecolor=color,
+                           linestyle=style, linewidth=lw))
+    if label:
+        n_samples = abs(ax.get_ylim()[0] - ax.get_ylim()[1])
+        n_traces = abs(ax.get_xlim()[1] - ax.get_xlim()[0])
+        above = s0 > 0.08 * n_samples  # room above the box; else write inside its top edge
+        right = tr0 > 0.7 * n_traces  # near the right edge: align the label with the box's right side
+        ax.text(tr1 - 0.5 if right else tr0 - 0.5, s0 - 1.0 if above else s0 + 1.0, label,
+                va="bottom" if above else "top", ha="right" if right else "left", color="white", fontsize=7,
+                clip_on=True,
+                bbox={"facecolor": color, "alpha": 0.75, "pad": 1, "edgecolor": "none"})
+
+
+_COLOURS = ("tab:red", "tab:orange", "gold", "tab:pink", "tab:purple", "tab:brown", "tab:olive")
+
+
+def plot_detection(found: Findings, out: str | Path, title: str = "", dt_known: bool = True) -> Path:
+    """The paper's Fig. 5 for one B-scan: (A) E(w) over traces with its two Otsu thresholds,
+    (B) E(tau) over time (one curve per RoI, each on its RoI's traces, with its two
+    thresholds; the whole image's when there is no RoI), (C) the preprocessed B-scan with the
+    RoI boxes (material and confidence when classified). dt_known=False (an image without a
+    time axis) labels the time axis in rows instead of dt. Returns the PNG path."""
+    n_traces, n_samples = found.bscan.shape
+    fig = _figure(10.0, 6.5)
+    gs = fig.add_gridspec(2, 2, width_ratios=(4, 1.3), height_ratios=(1.2, 3), hspace=0.08, wspace=0.06)
+    ax_w = fig.add_subplot(gs[0, 0])
+    ax_b = fig.add_subplot(gs[1, 0], sharex=ax_w)
+    ax_t = fig.add_subplot(gs[1, 1], sharey=ax_b)
+    ax_info = fig.add_subplot(gs[0, 1])
+    ax_info.set_axis_off()
+
+    ov = found.overview
+    w_curve = found.rois[0].result.entropy_trace if found.rois else ov.entropy_trace
+    w_thr = found.rois[0].result.thresholds_trace if found.rois else ov.thresholds_trace
+    ax_w.plot(np.arange(n_traces), w_curve, color="black", lw=1.0)
+    for t, style in zip(w_thr, ("--", "-")):
+        ax_w.axhline(t, color="tab:blue", ls=style, lw=0.9)
+    ax_w.set_ylabel("E(w) (nats)", fontsize=8)
+    ax_w.set_title("(A) Renyi entropy over the scan axis; Otsu thresholds t1 (dashed), t2 (solid)", fontsize=8)
+    ax_w.tick_params(labelbottom=False, labelsize=7)
+
+    _show_bscan(ax_b, found.processed)
+    items = found.rois or []
+    for i, roi in enumerate(items):
+        c = _COLOURS[i % len(_COLOURS)]
+        lab = f"#{i + 1}" + (f" {roi.material} {max(roi.probabilities.values()):.2f}" if roi.material else "")
+        _rect(ax_b, roi.box, c, label=lab)  # r_m and r_i are in the panel beside the entropy curve
+        ax_w.axvspan(roi.box[0] - 0.5, roi.box[2] - 0.5, color=c, alpha=0.15)
+        r = roi.result
+        ax_t.plot(r.entropy_time, np.arange(n_samples), color=c, lw=1.0)
+        for t, style in zip(r.thresholds_time, ("--", "-")):
+            ax_t.axvline(t, color=c, ls=style, lw=0.8)
+    if not items:
+        ax_t.plot(ov.entropy_time, np.arange(n_samples), color="black", lw=1.0)
+        for t, style in zip(ov.thresholds_time, ("--", "-")):
+            ax_t.axvline(t, color="tab:blue", ls=style, lw=0.8)
+        ax_b.text(0.5, 0.5, "no RoI", color="tab:red", transform=ax_b.transAxes, ha="center", fontsize=14)
+    ax_b.set_xlim(-0.5, n_traces - 0.5)
+    ax_b.set_ylim(n_samples - 0.5, -0.5)
+    ax_b.set_xlabel("trace", fontsize=8)
+    ax_b.set_ylabel(f"time sample (dt = {found.dt * 1e12:.4g} ps)" if dt_known else "time sample (image row)",
+                    fontsize=8)
+    ax_b.tick_params(labelsize=7)
+    ax_b.set_title("(C) preprocessed B-scan with the RoI boxes", fontsize=8, loc="left")
+    ax_t.set_xlabel("E(tau) (nats)", fontsize=8)
+    ax_t.set_title("(B) entropy over time", fontsize=8)
+    ax_t.tick_params(labelleft=False, labelsize=7)
+    lines = [title] if title else []
+    lines.append(f"{n_traces} traces x {n_samples} samples")
+    lines.append(f"{len(items)} RoI(s)")
+    for i, roi in enumerate(items[:6]):
+        tr0, s0, tr1, s1 = roi.box
+        s = f"#{i + 1}: x {tr0}-{tr1}, y {s0}-{s1}, r_i {roi.r_i:.2f}"
+        if roi.material is not None:
+            s += f"\n    {roi.material} p {max(roi.probabilities.values()):.2f}, r_m {roi.confidence:.2f}"
+        lines.append(s)
+    ax_info.text(0.02, 0.98, "\n".join(lines), va="top", ha="left", fontsize=7, transform=ax_info.transAxes,
+                 family="monospace")
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.95, bottom=0.08)
+    return _save_png(fig, Path(out))
+
+
+# ----------------------------------------------------------------------------- P-GPR
+
+
+def yolo_box(cx: float, cy: float, w: float, h: float, width: int, height: int) -> Box:
+    """A YOLO box (centre and size, normalised to the image) as (trace0, sample0, trace1,
+    sample1) in pixels, ends exclusive: traces = columns (x), samples = rows (y). Edges are
+    rounded outwards and clipped to the image; the box keeps at least one pixel."""
+    eps = 1e-6  # pixels: 0.55 * 200 is 110.00000000000001, not a reason to widen the box
+    x0 = max(0, min(width - 1, int(math.floor((cx - w / 2) * width + eps))))
+    y0 = max(0, min(height - 1, int(math.floor((cy - h / 2) * height + eps))))
+    x1 = max(x0 + 1, min(width, int(math.ceil((cx + w / 2) * width - eps))))
+    y1 = max(y0 + 1, min(height, int(math.ceil((cy + h / 2) * height - eps))))
+    return x0, y0, x1, y1
+
+
+def read_yolo_labels(path: str | Path, width: int, height: int) -> list[tuple[int, Box, tuple[float, float]]]:
+    """Labels of one image: (class id, box in pixels (:func:`yolo_box`), centre (trace, sample)
+    in pixels). A missing file means no labels; a malformed line raises ArtefactError."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        parts = line.split()
+        if not parts:
+            continue
+        try:
+            cls = int(float(parts[0]))
+            cx, cy, w, h = (float(v) for v in parts[1:5])
+            if len(parts) != 5 or not all(math.isfinite(v) for v in (cx, cy, w, h)):
+                raise ValueError
+        except ValueError:
+            raise ArtefactError(f"{path}:{n}: not a YOLO label line 'class cx cy w h': {line!r}") from None
+        if cls not in (0, 1):
+            raise ArtefactError(f"{path}:{n}: class {cls} is neither 0 (steel) nor 1 (pipe)")
+        out.append((cls, yolo_box(cx, cy, w, h, width, height), (cx * width, cy * height)))
+    return out
+
+
+def pgpr_files(root: str | Path, split: str = "val") -> list[tuple[Path, Path]]:
+    """(image, label file) pairs of a P-GPR split ("train", "val", "test") or "all" of them,
+    sorted by name."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ArtefactError(f"{root}: no P-GPR dataset directory here")
+    splits = [s for s in ("train", "val", "test") if (root / s / "images").is_dir()] if split == "all" else [split]
+    if not splits:
+        raise ArtefactError(f"{root}: no train/val/test image folders (not a P-GPR root?)")
+    pairs = []
+    for s in splits:
+        images = root / s / "images"
+        if not images.is_dir():
+            raise ArtefactError(f"{images}: no such P-GPR split folder (split '{s}')")
+        for img in sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
+            pairs.append((img, root / s / "labels" / (img.stem + ".txt")))
+    if not pairs:
+        raise ArtefactError(f"{root}: no images in split '{split}'")
+    return pairs
+
+
+def _rate(hits: list[bool]) -> float | None:
+    return float(np.mean(hits)) if hits else None
+
+
+def _auc(scores_pos: np.ndarray, scores_neg: np.ndarray) -> float | None:
+    """Area under the ROC curve of ``scores`` ranking positives above negatives (ties 1/2)."""
+    if scores_pos.size == 0 or scores_neg.size == 0:
+        return None
+    from scipy.stats import rankdata
+
+    ranks = rankdata(np.concatenate([scores_pos, scores_neg]))
+    n_p, n_n = scores_pos.size, scores_neg.size
+    return float((ranks[:n_p].sum() - n_p * (n_p + 1) / 2) / (n_p * n_n))
+
+
+def _match_stats(labels: list[tuple[int, Box, tuple[float, float]]], boxes: list[Box], iou_threshold: float) -> dict:
+    """Per label: found by centre / by IoU, best IoU; per detected box: matched by centre / IoU
+    and the classes it matched."""
+    lab_centre, lab_iou, lab_best = [], [], []
+    for _, lb, (cx, cy) in labels:
+        ious = [box_iou(d, lb) for d in boxes]
+        lab_centre.append(any(apex_hit(d, cx, cy) for d in boxes))
+        lab_iou.append(any(v >= iou_threshold for v in ious))
+        lab_best.append(max(ious) if ious else 0.0)
+    det_centre, det_iou, det_cls_centre, det_cls_iou = [], [], [], []
+    for d in boxes:
+        c = {cls for cls, _, (cx, cy) in labels if apex_hit(d, cx, cy)}
+        i = {cls for cls, lb, _ in labels if box_iou(d, lb) >= iou_threshold}
+        det_centre.append(bool(c))
+        det_iou.append(bool(i))
+        det_cls_centre.append(c)
+        det_cls_iou.append(i)
+    return {"lab_centre": lab_centre, "lab_iou": lab_iou, "lab_best": lab_best, "det_centre": det_centre,
+            "det_iou": det_iou, "det_cls_centre": det_cls_centre, "det_cls_iou": det_cls_iou}
+
+
+def _random_boxes(boxes: list[Box], width: int, height: int, rng: np.random.Generator) -> list[Box]:
+    """The same boxes (sizes) at uniformly random positions in the image: the chance level."""
+    out = []
+    for tr0, s0, tr1, s1 in boxes:
+        w, h = tr1 - tr0, s1 - s0
+        x = int(rng.integers(0, width - w + 1))
+        y = int(rng.integers(0, height - h + 1))
+        out.append((x, y, x + w, y + h))
+    return out
+
+
+def _detection_summary(records: list[dict], iou_threshold: float) -> dict:
+    """Hit rates (per class and all), precision and detection counts over image records."""
+    def labs(key, cls=None):
+        return [h for r in records for (c, _, _), h in zip(r["labels"], r["stats"][key]) if cls is None or c == cls]
+
+    def dets(key):
+        return [h for r in records for h in r["stats"][key]]
+
+    out: dict[str, Any] = {"n_images": len(records), "n_detections": sum(len(r["boxes"]) for r in records),
+                           "images_without_detection": sum(1 for r in records if not r["boxes"])}
+    out["detections_per_image"] = out["n_detections"] / max(1, len(records))
+    for name, key in (("hit_rate_centre", "lab_centre"), ("hit_rate_iou", "lab_iou"), ("mean_best_iou", "lab_best")):
+        out[name] = {"all": _rate(labs(key)), **{PGPR_CLASSES[c]: _rate(labs(key, c)) for c in (0, 1)}}
+    for name, key, ckey in (("precision_centre", "det_centre", "det_cls_centre"),
+                            ("precision_iou", "det_iou", "det_cls_iou")):
+        n_det = out["n_detections"]
+        sets = dets(ckey)
+        out[name] = {"all": _rate(dets(key)),
+                     **{f"matches_{PGPR_CLASSES[c]}": (sum(1 for s in sets if c in s) / n_det if n_det else None)
+                        for c in (0, 1)}}
+    out["iou_threshold"] = iou_threshold
+    return out
+
+
+def evaluate_pgpr(
+    root: str | Path,
+    detector_config: RoiDetectorConfig,
+    classifier,
+    meta: dict | None,
+    split: str = "val",
+    max_rois: int = 5,
+    a: float = 1.0,
+    b: float = 1.0,
+    iou_threshold: float = IOU_MATCH,
+    limit: int | None = None,
+    chance_draws: int = 20,
+    seed: int = 0,
+    keep_images: bool = True,
+) -> dict:
+    """Score the detector and the classifier on a P-GPR split (module doc); nothing is tuned.
+
+    root: the P-GPR directory (``train/``, ``val/`` with ``images/`` and ``labels/``);
+    detector_config, a, b: the calibrated detector and its reward weights (``build-roi``);
+    classifier, meta: the trained classifier and its metadata (``meta["classes"]``); None
+    skips classification. split: "train", "val", "test" or "all"; limit: first N images only.
+    Each image is read with :func:`~pipelines.roi.inputs.load_bscan` (columns = traces,
+    rows = samples; global-median zero) with dt = 8 ns / height, and searched for up to
+    ``max_rois`` RoIs with :func:`~pipelines.roi.detector.detect_rois`.
+
+    Detection: a labelled box is *found by centre* when some detected box contains its
+    centre, *found by IoU* when some detected box has IoU >= ``iou_threshold`` with it;
+    hit rates per class (steel, pipe) and overall. Precision: the fraction of detected boxes
+    that contain some label's centre (or reach the IoU), with the fractions matching a steel
+    and a pipe label. ``chance``: the same metrics for the same detected boxes placed at
+    uniformly random positions in their images (mean of ``chance_draws`` seeded draws): what
+    the box sizes alone would score.
+
+    Classification: every labelled box's crop (cut as in training, :func:`crop_image`)
+    is classified; predicted "metal" = steel, any other material = pipe. Accuracy,
+    balanced accuracy, per-class recall, the majority-class baseline, the AUC of p(metal)
+    for steel against pipe (threshold-free), the 2 x 2 confusion matrix (rows true
+    steel/pipe, columns predicted steel/pipe) and the 2 x N matrix over the classifier's
+    materials. ``per_source``: the same headline numbers per file-name prefix (P-GPR's two
+    devices are "AIR" and "IECAS"). Returns a JSON-ready dict (``images`` holds per-image
+    labels and detections when ``keep_images``).
+    """
+    start = time.perf_counter()
+    pairs = pgpr_files(root, split)
+    if limit is not None:
+        pairs = pairs[: int(limit)]
+    classes: tuple[str, ...] = tuple((meta or {}).get("classes", ()))
+    if classifier is not None and METAL not in classes:
+        raise ArtefactError(f"the classifier's classes ({', '.join(classes) or 'none'}) have no '{METAL}': "
+                            f"pipe-vs-steel needs it")
+    rng = np.random.default_rng(seed)
+    records: list[dict] = []
+    chance_records: list[list[dict]] = [[] for _ in range(chance_draws)]
+    crops, crop_true, crop_rec = [], [], []
+    for img_path, lab_path in pairs:
+        bscan, _, _ = load_bscan(img_path)
+        width, height = bscan.shape  # traces = columns, samples = rows
+        labels = read_yolo_labels(lab_path, width, height)
+        dt = PGPR_TIME_WINDOW / height
+        results = detect_rois(bscan, dt, detector_config, max_rois=max_rois)
+        boxes = [r.box for r in results]
+        rec = {"file": str(img_path), "source": img_path.stem.split("_")[0], "width": width, "height": height,
+               "labels": labels, "boxes": boxes, "r_i": [roi_reward(r, a=a, b=b) for r in results],
+               "stats": _match_stats(labels, boxes, iou_threshold), "predicted": []}
+        records.append(rec)
+        for k in range(chance_draws):
+            rb = _random_boxes(boxes, width, height, rng)
+            chance_records[k].append({"labels": labels, "boxes": rb, "stats": _match_stats(labels, rb, iou_threshold)})
+        if classifier is not None and labels:
+            x = crop_image(bscan, dt, detector_config, meta)
+            crops.append(_crops(x, [lb for _, lb, _ in labels]))
+            crop_true += [c for c, _, _ in labels]
+            crop_rec += [len(records) - 1] * len(labels)
+
+    detection = _detection_summary(records, iou_threshold)
+    if chance_draws:
+        draws = [_detection_summary(cr, iou_threshold) for cr in chance_records]
+        detection["chance"] = {k: {kk: (float(np.mean([d[k][kk] for d in draws])) if draws[0][k][kk] is not None
+                                        else None) for kk in draws[0][k]}
+                               for k in ("hit_rate_centre", "hit_rate_iou", "precision_centre", "precision_iou")}
+        detection["chance"]["draws"] = chance_draws
+    n_lab = {PGPR_CLASSES[c]: sum(1 for r in records for (cc, _, _) in r["labels"] if cc == c) for c in (0, 1)}
+    n_lab["all"] = n_lab["steel"] + n_lab["pipe"]
+    out: dict[str, Any] = {
+        "dataset": "P-GPR", "root": str(root), "split": split, "n_images": len(records), "n_labels": n_lab,
+        "max_rois": max_rois, "time_window_s": PGPR_TIME_WINDOW, "detection": detection,
+    }
+
+    classification = None
+    pred_pipe = np.zeros(0, dtype=bool)
+    true = np.asarray(crop_true, dtype=np.int64)
+    if classifier is not None and crops:
+        probs = class_probabilities(classifier, np.concatenate(crops))
+        if probs.shape[1] != len(classes):
+            raise ArtefactError(f"the classifier gives {probs.shape[1]} classes but its metadata names "
+                                f"{len(classes)} ({', '.join(classes)})")
+        metal = classes.index(METAL)
+        arg = probs.argmax(axis=1)
+        pred_pipe = arg != metal
+        for i, r in enumerate(crop_rec):
+            records[r]["predicted"].append({"material": classes[int(arg[i])], "p_metal": float(probs[i, metal])})
+        classification = _classification_summary(true, pred_pipe, probs, arg, classes, metal)
+    out["classification"] = classification
+
+    per_source: dict[str, Any] = {}
+    for src in sorted({r["source"] for r in records}):
+        sub = [r for r in records if r["source"] == src]
+        d = _detection_summary(sub, iou_threshold)
+        entry = {"n_images": len(sub), "hit_rate_centre": d["hit_rate_centre"], "hit_rate_iou": d["hit_rate_iou"],
+                 "precision_centre": d["precision_centre"]["all"], "precision_iou": d["precision_iou"]["all"]}
+        if classification is not None:
+            idx = np.array([records[r]["source"] == src for r in crop_rec])
+            if idx.any():
+                correct = pred_pipe[idx] == (true[idx] == 1)
+                entry["pipe_vs_steel_accuracy"] = float(correct.mean())
+                entry["n_crops"] = int(idx.sum())
+        per_source[src] = entry
+    out["per_source"] = per_source
+    if keep_images:
+        out["images"] = [{"file": r["file"], "width": r["width"], "height": r["height"],
+                          "labels": [{"class": PGPR_CLASSES[c], "box": list(bx)} for c, bx, _ in r["labels"]],
+                          "detections": [{"box": list(bx), "r_i": ri} for bx, ri in zip(r["boxes"], r["r_i"])],
+                          "predicted": r["predicted"]} for r in records]
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def _classification_summary(true: np.ndarray, pred_pipe: np.ndarray, probs: np.ndarray, arg: np.ndarray,
+                            classes: tuple[str, ...], metal: int) -> dict:
+    is_pipe = true == 1
+    conf = [[int(np.sum(~is_pipe & ~pred_pipe)), int(np.sum(~is_pipe & pred_pipe))],
+            [int(np.sum(is_pipe & ~pred_pipe)), int(np.sum(is_pipe & pred_pipe))]]
+    recall = {"steel": _rate(list(~pred_pipe[~is_pipe])), "pipe": _rate(list(pred_pipe[is_pipe]))}
+    valid = [v for v in recall.values() if v is not None]
+    mat = [[int(np.sum((true == t) & (arg == j))) for j in range(len(classes))] for t in (0, 1)]
+    from ..classifier.reward import confidence_reward
+
+    r_m = np.asarray(confidence_reward(probs))
+    return {
+        "n": int(true.size),
+        "accuracy": float(np.mean(pred_pipe == is_pipe)),
+        "balanced_accuracy": float(np.mean(valid)) if valid else None,
+        "recall": recall,
+        "majority_baseline": float(max(is_pipe.mean(), 1 - is_pipe.mean())),
+        "auc_p_metal_steel_vs_pipe": _auc(probs[~is_pipe, metal], probs[is_pipe, metal]),
+        "confusion": {"rows_true": list(PGPR_CLASSES), "columns_predicted": list(PGPR_CLASSES), "matrix": conf},
+        "material_confusion": {"rows_true": list(PGPR_CLASSES), "columns_predicted": list(classes), "matrix": mat},
+        "mean_p_metal": {"steel": float(probs[~is_pipe, metal].mean()) if (~is_pipe).any() else None,
+                         "pipe": float(probs[is_pipe, metal].mean()) if is_pipe.any() else None},
+        "mean_confidence_r_m": float(r_m.mean()),
+        "mapping": f"predicted '{METAL}' = steel, any other material = pipe",
+    }
+
+
+def plot_pgpr_examples(result: dict, out: str | Path, n: int = 4) -> Path:
+    """A few P-GPR images of an :func:`evaluate_pgpr` result (kept ``images``), evenly spread
+    over its list: labelled steel boxes (cyan, dashed), labelled pipe boxes (lime) and
+    detected RoIs (red). The images are shown as read (global-median zero)."""
+    images = result.get("images") or []
+    if not images:
+        raise ValueError("the result holds no per-image records (run evaluate_pgpr with keep_images=True)")
+    n = max(1, min(int(n), len(images)))
+    picks = [images[int(i)] for i in np.linspace(0, len(images) - 1, n).round().astype(int)]
+    fig = _figure(11.0, 2.6 * n + 0.4)
+    axes = fig.subplots(n, 1, squeeze=False)[:, 0]
+    for ax, rec in zip(axes, picks):
+        bscan, _, _ = load_bscan(rec["file"])
+        _show_bscan(ax, bscan)
+        for lab in rec["labels"]:
+            steel = lab["class"] == "steel"
+            _rect(ax, tuple(lab["box"]), "cyan" if steel else "lime", "--" if steel else "-", lw=1.2)
+        for det in rec["detections"]:
+            _rect(ax, tuple(det["box"]), "red", "-", lw=1.6)
+        ax.set_xlim(-0.5, rec["width"] - 0.5)
+        ax.set_ylim(rec["height"] - 0.5, -0.5)
+        n_pipe = sum(1 for lab in rec["labels"] if lab["class"] == "pipe")
+        ax.set_title(f"{Path(rec['file']).name}: {len(rec['labels']) - n_pipe} steel (cyan dashed), {n_pipe} pipe "
+                     f"(lime) labels; {len(rec['detections'])} detected RoI(s) (red)", fontsize=8)
+        ax.tick_params(labelsize=6)
+        ax.set_ylabel("sample", fontsize=7)
+    axes[-1].set_xlabel("trace (image column)", fontsize=7)
+    fig.tight_layout()
+    return _save_png(fig, Path(out))

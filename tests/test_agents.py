@@ -1,0 +1,428 @@
+"""Agents (pipelines/agents): bootstrap rule, Double DQN, dueling head, replay memory, epsilon
+schedules, learning on CartPole and on a chain, checkpoints and resume. Fast (< 60 s)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from pipelines.agents.networks import network_input
+from pipelines.agents import (
+    Batch,
+    DQNAgent,
+    DQNConfig,
+    QHead,
+    QLearningConfig,
+    ReplayMemory,
+    StopTraining,
+    SurveyDiscretiser,
+    count_parameters,
+    epsilon_at,
+    evaluate_agent,
+    make_q_network,
+    obs_to_tensor,
+    paper_flatten_size,
+    run_random,
+    td_target,
+    train_dqn,
+    train_q_learning,
+)
+
+# --------------------------------------------------------------------------------------------
+# Small envs
+# --------------------------------------------------------------------------------------------
+
+
+class ChainEnv(gym.Env):
+    """States 0..n-1 in a row, start at 0; action 1 moves right, 0 left (walls hold). Reaching
+    n-1 terminates with reward +1; every other step costs 0.01; truncated after ``limit`` steps.
+    Optimal policy: always right; optimal return 1 - 0.01 (n - 2)."""
+
+    def __init__(self, n: int = 6, limit: int = 30):
+        self.n, self.limit = n, limit
+        self.observation_space = spaces.Discrete(n)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s, self.t = 0, 0
+        return self.s, {}
+
+    def step(self, action):
+        self.t += 1
+        self.s = min(self.s + 1, self.n - 1) if action == 1 else max(self.s - 1, 0)
+        terminated = self.s == self.n - 1
+        reward = 1.0 if terminated else -0.01
+        return self.s, reward, terminated, self.t >= self.limit and not terminated, {}
+
+
+class CounterEnv(gym.Env):
+    """Box obs = [t] (the step count); never terminates, truncated after ``limit`` steps."""
+
+    def __init__(self, limit: int = 5):
+        self.limit = limit
+        self.observation_space = spaces.Box(-np.inf, np.inf, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.array([0.0], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.array([float(self.t)], np.float32), 0.0, False, self.t >= self.limit, {"t": self.t}
+
+
+class FakeSurveyEnv(gym.Env):
+    """The survey env's observation and action shapes with trivial dynamics: reward 1 for
+    action 0, episodes of 8 steps."""
+
+    def __init__(self):
+        self.observation_space = spaces.Dict({
+            "bscan": spaces.Box(0.0, 1.0, (1, 64, 64), np.float32),
+            "platform": spaces.Box(-np.inf, np.inf, (7,), np.float32),
+        })
+        self.action_space = spaces.Discrete(48)
+
+    def _obs(self):
+        return {"bscan": self.np_random.random((1, 64, 64), dtype=np.float32),
+                "platform": np.array([self.t / 8, 0.5, 1 - self.t / 8, 1, 0, 0, 0.1], np.float32)}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {"roi_reward": 0.0}
+
+    def step(self, action):
+        self.t += 1
+        return self._obs(), float(action == 0), False, self.t >= 8, {"roi_reward": 0.7}
+
+
+class FixedQ(nn.Module):
+    """A 'network' whose Q-values are the observation vector itself times ``scale``."""
+
+    kind = "mlp"  # inputs are laid out as one vector
+
+    def __init__(self, scale: float = 1.0):
+        super().__init__()
+        self.scale = scale
+
+    def forward(self, x):
+        return x["vector"] * self.scale
+
+
+def _box_agent(**kw) -> DQNAgent:
+    space = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+    return DQNAgent(space, spaces.Discrete(2), DQNConfig(network="mlp", mlp_hidden=(8,), **kw))
+
+
+# --------------------------------------------------------------------------------------------
+# Targets
+# --------------------------------------------------------------------------------------------
+
+
+def test_bootstrap_terminated_gives_reward_truncated_bootstraps():
+    agent = _box_agent(gamma=0.9, double_dqn=False)
+    agent.target = FixedQ()  # Q^(s', .) = s'
+    batch = Batch(
+        obs=np.zeros((3, 2), np.float32),
+        actions=np.array([0, 1, 0]),
+        rewards=np.array([0.5, 1.0, -2.0], np.float32),
+        next_obs=np.array([[1.0, 3.0], [2.0, 5.0], [7.0, -1.0]], np.float32),
+        terminated=np.array([1.0, 0.0, 0.0], np.float32),  # 2nd and 3rd: not terminal (e.g. truncated)
+    )
+    y = agent.compute_targets(batch).numpy()
+    assert y[0] == pytest.approx(0.5, abs=0)          # terminated: exactly r
+    assert y[1] == pytest.approx(1.0 + 0.9 * 5.0)     # bootstraps on max_a' Q^ = 5
+    assert y[2] == pytest.approx(-2.0 + 0.9 * 7.0)
+
+
+def test_truncated_transition_stores_real_final_obs_and_not_terminal():
+    env = CounterEnv(limit=5)
+    cfg = DQNConfig(network="mlp", mlp_hidden=(8,), learning_starts=10_000, buffer_size=100)
+    res = train_dqn(env, cfg, episodes=2)
+    m = res.memory
+    assert len(m) == 10
+    # transition 4 is the last of episode 1: s = [4], s' = the final obs [5] (not the reset [0])
+    assert m.obs[""][4, 0] == 4.0 and m.next_obs[""][4, 0] == 5.0
+    assert m.terminated[4] == 0.0 and m.terminated[:10].sum() == 0
+    assert m.obs[""][5, 0] == 0.0  # the next episode starts from the reset observation
+    assert [h["truncated"] for h in res.history] == [True, True]
+
+
+def test_double_dqn_uses_online_argmax_and_target_value():
+    agent = _box_agent(gamma=1.0, double_dqn=True)
+    agent.q = FixedQ(1.0)      # online: Q(s', .) = s'  -> argmax = 1 for s' = [1, 2]
+    agent.target = FixedQ(-1.0)  # target: Q^(s', .) = -s' -> value of action 1 = -2
+    batch = Batch(np.zeros((1, 2), np.float32), np.array([0]), np.array([0.0], np.float32),
+                  np.array([[1.0, 2.0]], np.float32), np.array([0.0], np.float32))
+    assert agent.compute_targets(batch).item() == pytest.approx(-2.0)
+    # vanilla DQN would take max_a' Q^ = -1
+    assert td_target(torch.zeros(1), torch.zeros(1), torch.tensor([[-1.0, -2.0]]), 1.0).item() == pytest.approx(-1.0)
+    # and terminated zeroes the bootstrap in the double form too
+    y = td_target(torch.tensor([3.0]), torch.ones(1), torch.tensor([[-1.0, -2.0]]), 1.0, torch.tensor([[1.0, 2.0]]))
+    assert y.item() == 3.0
+
+
+def test_dueling_head_is_value_plus_centred_advantage():
+    torch.manual_seed(0)
+    head = QHead(5, 4, hidden=(6,), dueling=True)
+    f = torch.randn(3, 5)
+    v, a = head.value(f), head.advantage(f)
+    assert torch.allclose(head(f), v + a - a.mean(dim=1, keepdim=True))
+    # mean over actions of Q equals V
+    assert torch.allclose(head(f).mean(dim=1, keepdim=True), v, atol=1e-6)
+
+
+def test_update_reduces_loss():
+    agent = _box_agent(learning_rate=1e-2)
+    rng = np.random.default_rng(0)
+    b = Batch(rng.normal(size=(32, 2)).astype(np.float32), rng.integers(0, 2, 32), np.ones(32, np.float32),
+              rng.normal(size=(32, 2)).astype(np.float32), np.ones(32, np.float32))
+    first = agent.update(b)
+    for _ in range(50):
+        last = agent.update(b)
+    assert last < first and agent.updates == 51
+
+
+# --------------------------------------------------------------------------------------------
+# Networks
+# --------------------------------------------------------------------------------------------
+
+
+def test_networks_shapes_and_sizes():
+    env = FakeSurveyEnv()
+    sp = env.observation_space
+    obs = sp.sample()
+    assert paper_flatten_size(64, 64) == 14 * 14 * 256 == 50_176
+    sizes = {}
+    for kind in ("light", "paper", "mlp"):
+        for dueling in (False, True):
+            net = make_q_network(sp, 48, kind, dueling)
+            q = net(network_input(net, sp, obs, "cpu", batched=False))
+            assert q.shape == (1, 48)
+            sizes[kind, dueling] = count_parameters(net)
+    x = obs_to_tensor(sp, obs, batched=False)
+    assert x["image"].shape == (1, 1, 64, 64) and x["vector"].shape == (1, 7)
+    assert 150_000 < sizes["light", False] < 300_000
+    # Table II: conv 2,560 + conv 590,080 + Dense((50,176 + 7) -> 48)
+    assert sizes["paper", False] == 2_560 + 590_080 + (50_176 + 7) * 48 + 48
+    img = spaces.Box(0.0, 1.0, (1, 64, 64), np.float32)
+    assert make_q_network(img, 48, "paper").encoder.out_features == 50_176
+    with pytest.raises(ValueError, match="needs an image"):
+        make_q_network(spaces.Box(-1, 1, (4,), np.float32), 2, "light")
+
+
+# --------------------------------------------------------------------------------------------
+# Replay memory
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("storage", ["float16", "uint8", "float32"])
+def test_replay_shapes_box_and_dict(storage):
+    vec = spaces.Box(-np.inf, np.inf, (4,), np.float32)
+    img = spaces.Box(0.0, 1.0, (1, 64, 64), np.float32)
+    dct = FakeSurveyEnv().observation_space
+    for sp in (vec, img, dct):
+        sp.seed(0)
+        m = ReplayMemory(sp, capacity=10, seed=1, image_storage=storage)
+        first = None
+        for i in range(13):
+            o, n = sp.sample(), sp.sample()
+            first = first if first is not None else o
+            m.add(o, i % 3, float(i), n, i % 2 == 0)
+        assert len(m) == 10 and m.pos == 3  # ring buffer wrapped
+        b = m.sample(32)
+        assert b.actions.shape == (32,) and b.actions.dtype == np.int64
+        assert b.rewards.shape == (32,) and b.terminated.shape == (32,)
+        assert set(np.unique(b.rewards)) <= set(map(float, range(3, 13)))  # the oldest 3 were overwritten
+        if isinstance(sp, spaces.Dict):
+            assert b.obs["bscan"].shape == (32, 1, 64, 64) and b.obs["platform"].shape == (32, 7)
+            assert b.obs["bscan"].dtype == np.float32 and b.next_obs["platform"].dtype == np.float32
+        else:
+            assert b.obs.shape == (32, *sp.shape) and b.next_obs.dtype == np.float32
+    # images round-trip within the storage's precision
+    m = ReplayMemory(img, 4, image_storage=storage)
+    x = img.sample()
+    m.add(x, 0, 0.0, x, False)
+    tol = {"float32": 0.0, "float16": 5e-4, "uint8": 1 / 510 + 1e-6}[storage]
+    assert np.max(np.abs(m.sample(1).obs[0] - x)) <= tol
+
+
+def test_replay_sampling_is_seeded():
+    sp = spaces.Box(-1, 1, (3,), np.float32)
+    mems = [ReplayMemory(sp, 50, seed=7) for _ in range(2)]
+    for i in range(50):
+        for m in mems:
+            m.add(np.full(3, i, np.float32), 0, i, np.zeros(3, np.float32), False)
+    assert np.array_equal(mems[0].sample(16).rewards, mems[1].sample(16).rewards)
+
+
+# --------------------------------------------------------------------------------------------
+# Epsilon schedules
+# --------------------------------------------------------------------------------------------
+
+
+def test_epsilon_schedules():
+    d = DQNConfig(epsilon_schedule="decay", epsilon_decay=0.99975, epsilon_end=0.001, epsilon_decay_unit="step")
+    assert epsilon_at(d, 0, 0) == 1.0
+    assert epsilon_at(d, 1, 0) == pytest.approx(0.99975)
+    assert epsilon_at(d, 1000, 7) == pytest.approx(0.99975 ** 1000)  # 0.7788
+    assert epsilon_at(d, 10 ** 6, 0) == 0.001  # floor
+    p = DQNConfig.paper()
+    assert p.epsilon_decay_unit == "episode"
+    assert epsilon_at(p, 10 ** 6, 0) == 1.0 and epsilon_at(p, 0, 4000) == pytest.approx(0.99975 ** 4000)
+    assert epsilon_at(p, 0, 15_000) == pytest.approx(math.exp(15_000 * math.log(0.99975)))  # 0.0235
+    f = DQNConfig(epsilon_schedule="fixed", epsilon_fixed=0.001)
+    assert epsilon_at(f, 0, 0) == 0.001 == epsilon_at(f, 123_456, 99)
+    r = DQNConfig(epsilon_schedule="random")
+    assert epsilon_at(r, 0, 0) == 1.0 == epsilon_at(r, 10 ** 7, 10 ** 4)
+    lin = DQNConfig(epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.05, epsilon_decay_steps=1000)
+    assert [epsilon_at(lin, s, 0) for s in (0, 500, 1000, 5000)] == pytest.approx([1.0, 0.525, 0.05, 0.05])
+
+
+def test_paper_config_is_table_iii():
+    p = DQNConfig.paper()
+    assert (p.learning_rate, p.gamma, p.buffer_size, p.batch_size, p.epsilon_decay, p.target_update,
+            p.total_episodes, p.network) == (0.01, 0.99, 50_000, 32, 0.99975, 5, 15_000, "paper")
+    assert DQNConfig.paper(epsilon_schedule="fixed").epsilon_schedule == "fixed"
+    with pytest.raises(ValueError, match="epsilon_schedule"):
+        DQNConfig(epsilon_schedule="sometimes")
+
+
+# --------------------------------------------------------------------------------------------
+# Learning
+# --------------------------------------------------------------------------------------------
+
+
+def test_dqn_learns_cartpole_quickly():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a small MLP: one thread is fastest
+    cfg = DQNConfig(network="mlp", mlp_hidden=(64, 64), learning_rate=1e-3, batch_size=64, buffer_size=10_000,
+                    learning_starts=1_000, train_frequency=2, target_update=250, epsilon_decay_steps=5_000, seed=0)
+    try:
+        res = train_dqn(gym.make("CartPole-v1"), cfg, total_steps=8_000)
+    finally:
+        torch.set_num_threads(threads)
+    env = gym.make("CartPole-v1")
+    trained = evaluate_agent(env, res.agent, episodes=10).mean()
+    random_mean = run_random(env, episodes=20, seed=0).returns.mean()
+    # measured: 176 (seeds 0-3 gave 176-256) vs random ~22
+    assert random_mean < 40
+    print(f"CartPole after 8k steps: {trained:.1f} (random {random_mean:.1f})")
+    assert trained > 80, trained
+
+
+def test_tabular_q_learning_solves_chain():
+    env = ChainEnv(n=6, limit=30)
+    cfg = QLearningConfig(learning_rate=0.5, gamma=0.95, epsilon_schedule="linear", epsilon_start=1.0,
+                          epsilon_end=0.05, epsilon_decay_steps=2_000, seed=0)
+    res = train_q_learning(env, cfg, episodes=300)
+    policy = res.agent.policy()
+    assert all(policy[s] == 1 for s in range(5)), policy  # always right
+    assert evaluate_agent(env, res.agent, episodes=3).tolist() == pytest.approx([1.0 - 0.01 * 4] * 3)
+
+
+def test_dict_observation_end_to_end_and_survey_discretiser():
+    env = FakeSurveyEnv()
+    cfg = DQNConfig(network="light", batch_size=8, learning_starts=16, train_frequency=4, buffer_size=100,
+                    target_update=8, epsilon_decay_steps=40, image_storage="uint8")
+    res = train_dqn(env, cfg, total_steps=48, info_keys=("roi_reward",))
+    assert res.agent.updates == 9 and len(res.history) == 6
+    assert all(h["roi_reward"] == 0.7 for h in res.history)
+    # one update of the paper's Table II network on the same observations
+    paper = DQNAgent(env.observation_space, env.action_space, DQNConfig.paper())
+    loss = paper.update(res.memory.sample(2))
+    assert np.isfinite(loss) and not paper.q.training  # back in eval mode (dropout off when acting)
+    disc = SurveyDiscretiser(env.observation_space, grid=4, battery_bins=3, n_configs=3, roi_threshold=0.5)
+    obs, info = env.reset(seed=0)
+    s0 = disc(obs, info)
+    s1 = disc(obs, {"roi_reward": 0.9})
+    assert s1 == s0 + 1 and 0 <= s0 < disc.n_states == 288
+    tab = train_q_learning(env, QLearningConfig(seed=0), episodes=3)
+    assert len(tab.history) == 3 and len(tab.agent.table) >= 1
+
+
+# --------------------------------------------------------------------------------------------
+# Checkpoints and resume
+# --------------------------------------------------------------------------------------------
+
+
+def _small_cfg(**kw) -> DQNConfig:
+    base = dict(network="mlp", mlp_hidden=(16,), batch_size=16, learning_starts=50, train_frequency=2,
+                buffer_size=500, target_update=20, epsilon_decay_steps=400, seed=3)
+    base.update(kw)
+    return DQNConfig(**base)
+
+
+def test_checkpoint_round_trip_and_config_refusal(tmp_path):
+    env = gym.make("CartPole-v1")
+    res = train_dqn(env, _small_cfg(), total_steps=300, checkpoint_dir=tmp_path)
+    path = res.checkpoint_path
+    raw = torch.load(path, weights_only=True)  # only tensors and plain types
+    assert raw["counters"]["global_step"] == 300 and raw["config"]["seed"] == 3
+    fresh = DQNAgent(env.observation_space, env.action_space, _small_cfg())
+    fresh.load(path)
+    obs, _ = env.reset(seed=1)
+    assert np.allclose(fresh.q_values(obs), res.agent.q_values(obs))
+    for a, b in zip(fresh.target.parameters(), res.agent.target.parameters()):
+        assert torch.equal(a, b)
+    assert (fresh.global_step, fresh.episode, fresh.updates) == (300, res.agent.episode, res.agent.updates)
+    assert fresh.rng.random() == res.agent.rng.random()  # exploration RNG restored
+    other = DQNAgent(env.observation_space, env.action_space, _small_cfg(learning_rate=1e-2, batch_size=32))
+    with pytest.raises(ValueError, match="batch_size.*learning_rate"):
+        other.load(path)
+    # the budget and the device may change between runs
+    DQNAgent(env.observation_space, env.action_space, _small_cfg(total_steps=10 ** 6)).load(path)
+    again = DQNAgent.from_checkpoint(path, env.observation_space, env.action_space)
+    assert again.config == _small_cfg()
+    assert (tmp_path / "episodes.csv").exists()
+
+
+def test_resume_continues_step_count_and_schedule(tmp_path):
+    env = gym.make("CartPole-v1")
+    cfg = _small_cfg()
+
+    def interrupt(record, info, agent):
+        if record["episode"] == 8:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_dqn(env, cfg, total_steps=2_000, callback=interrupt, checkpoint_dir=tmp_path, checkpoint_every=5)
+    # interrupted inside episode 8's callback: episode 8 was never logged, so the checkpoint
+    # claims the 7 logged episodes (episode 8's steps stay counted)
+    saved = torch.load(tmp_path / "last.pt", weights_only=True)["counters"]
+    assert saved["episode"] == 7
+    res = train_dqn(env, cfg, total_steps=1_000, checkpoint_dir=tmp_path)
+    assert res.resumed_from_episode == 7
+    assert res.agent.global_step == 1_000
+    h = res.history
+    assert [r["episode"] for r in h] == list(range(1, len(h) + 1))  # the log continues without gaps
+    assert h[7]["step"] == saved["global_step"] + h[7]["length"]     # steps continue from the checkpoint
+    assert h[7]["epsilon"] == pytest.approx(epsilon_at(cfg, h[7]["step"] - 1, 7))  # schedule continues
+    # no replay in the checkpoint: updates pause until D holds learning_starts fresh transitions
+    assert res.agent.updates > saved["updates"]
+    # a later call with the same budget has nothing left to do
+    assert train_dqn(env, cfg, total_steps=1_000, checkpoint_dir=tmp_path).agent.global_step == 1_000
+
+
+def test_stop_training_and_replay_checkpoint(tmp_path):
+    env = gym.make("CartPole-v1")
+    cfg = _small_cfg(checkpoint_replay=True)
+
+    def stop(record, info, agent):
+        if record["episode"] == 3:
+            raise StopTraining
+        return {"double_return": 2 * record["return"]}
+
+    res = train_dqn(env, cfg, episodes=100, callback=stop, checkpoint_dir=tmp_path)
+    assert len(res.history) == 3 and res.history[0]["double_return"] == 2 * res.history[0]["return"]
+    resumed = train_dqn(env, cfg, episodes=4, checkpoint_dir=tmp_path)
+    assert len(resumed.memory) == len(res.memory) + resumed.history[-1]["length"]

@@ -1,0 +1,255 @@
+"""The ``train-agent`` stage, the baselines and the evaluation (pipelines/agents/{baselines,evaluate,stage}).
+
+Fast parts use hand-made synthetic sites and a stub classifier; the stage and the CLI run on a
+tiny smoke dataset made in a temporary directory (generate -> build-roi -> train-classifier
+with one epoch), trained for a few hundred steps.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from pipelines.agents.baselines import RandomPolicy, RasterSurvey, SweepHeuristic, battery_used
+from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
+from pipelines.agents.stage import agent_dir, run_comparison, run_train_agent, sb3_available
+from pipelines.artefacts import ArtefactError
+from pipelines.config import apply_overrides, preset
+from pipelines.survey import ENV_ID, Perception, SurveyConfig, SurveyEnv, synthetic_site
+
+
+def stub(probs=(0.9, 0.05, 0.05)) -> Perception:
+    """Default detector and a classifier that always returns ``probs``."""
+    p = np.asarray(probs, dtype=np.float64)
+    return Perception(classifier=lambda crop: p)
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "ACGPR_TEST_DEFAULT_ROI"}
+    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+# --- stable-baselines3 on the registered env, unchanged ---------------------------------------
+
+@pytest.mark.skipif(not sb3_available(), reason="stable-baselines3 is not installed (optional extra 'sb3')")
+def test_sb3_dqn_trains_on_the_registered_survey_env():
+    from stable_baselines3 import DQN
+
+    env = gym.make(ENV_ID, sites=[synthetic_site(axis_angle=1.0)], perception="untrained")
+    model = DQN("MultiInputPolicy", env, buffer_size=500, learning_starts=50, batch_size=16, train_freq=4,
+                target_update_interval=100, policy_kwargs={"normalize_images": False}, seed=0, verbose=0)
+    model.learn(total_timesteps=300)
+    assert model.num_timesteps >= 300
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(int(action))
+
+
+# --- the conventional raster survey ------------------------------------------------------------
+
+def test_raster_covers_the_area_and_its_accounting_adds_up():
+    site = synthetic_site(axis_point=(1.4, 1.6), axis_angle=math.pi / 2)  # a pipe along y: every line crosses
+    cfg = SurveyConfig()
+    env = SurveyEnv(sites=[site], config=cfg, perception=stub())
+    spacing = 0.5
+    row = RasterSurvey(spacing=spacing).run_episode(env, site=0, seed=0)
+    A = site.area
+    n = row["lines"]
+    assert n == 6
+    offsets = np.asarray(row["line_offsets"])
+    np.testing.assert_allclose(offsets, spacing / 2 + spacing * np.arange(n), atol=1e-9)
+    # coverage: no point of the area is farther than spacing / 2 from a line
+    assert offsets[0] <= spacing / 2 + 1e-9 and A - offsets[-1] <= spacing / 2 + 1e-9
+    assert np.all(np.diff(offsets) <= spacing + 1e-9)
+    np.testing.assert_allclose(row["line_lengths"], A)
+    # distance = the lines + the shifts between them
+    assert row["distance_m"] == pytest.approx(sum(row["line_lengths"]) + row["turn_distance_m"])
+    assert row["turn_distance_m"] == pytest.approx((n - 1) * spacing)
+    # traces every `spacing` metres of path, plus the first trace of each new segment
+    segments = n + (n - 1)
+    assert abs(row["traces"] - row["distance_m"] / site.spacing) <= segments + 1
+    # steps at the fast speed
+    fast = max(cfg.speeds)
+    assert row["steps"] == n * round(A / fast) + (n - 1) * round(spacing / fast)
+    # battery from the env's drain rates, not truncated: a full raster exceeds the agent's battery
+    assert row["battery_used"] == pytest.approx(battery_used(cfg, row["distance_m"], row["traces"]))
+    assert row["battery_used"] > 1.0
+    # the offline processing finds the pipe on every crossing line and declares a success
+    assert row["lines_crossing"] == n and row["declared"] and row["success"]
+    assert row["predicted_material"] == "metal" and row["material_correct"]
+
+
+def test_raster_fails_with_the_wrong_material_and_reports_it():
+    site = synthetic_site(axis_point=(1.4, 1.6), axis_angle=math.pi / 2, material="pvc")
+    env = SurveyEnv(sites=[site], perception=stub())
+    res = evaluate_policy(env, RasterSurvey(), n_episodes=1, seed=0)
+    s = res["summary"]
+    assert s["success_rate"] == 0.0 and s["material_accuracy"] == 0.0 and s["losses"] == 1
+
+
+# --- the heuristic, random and the evaluation protocol ------------------------------------------
+
+def test_heuristic_and_random_run_and_rows_carry_scene_factors():
+    sites = [synthetic_site(axis_point=(1.4, 1.6), axis_angle=a) for a in (0.4, 1.3, 2.5)]
+    env = SurveyEnv(sites=sites, perception=stub())
+    for policy in (SweepHeuristic(), RandomPolicy(seed=3)):
+        res = evaluate_policy(env, policy, n_episodes=6, seed=0)
+        s = res["summary"]
+        assert s["episodes"] == 6 and s["wins"] + s["losses"] == 6
+        assert s["success_rate"] == pytest.approx(s["wins"] / 6)
+        for key in ("material_accuracy", "mean_steps", "mean_distance_m", "mean_traces", "mean_battery_used"):
+            assert key in s
+        rows = res["episodes"]
+        assert [r["site"] for r in rows] == [0, 1, 2, 0, 1, 2]  # the same sites for every policy
+        for r in rows:
+            assert set(ROW_FIELDS) <= set(r)
+            assert r["material"] == sites[r["site"]].material and r["medium"] == "synthetic"
+            assert r["declared"] or r["truncated"]
+            # the move that empties the battery completes, so only then can the use pass 100 %
+            assert r["battery_used"] >= 0.0
+            assert r["battery_used"] <= 1.0 or r["truncation_reason"] == "battery empty"
+    # the heuristic moves in straight sweeps at the middle frequency
+    assert {r["frequency_index"] for r in evaluate_policy(env, SweepHeuristic(), 3, seed=0)["episodes"]} == {1}
+
+
+def test_truncations_count_as_losses():
+    env = SurveyEnv(sites=[synthetic_site()], config=SurveyConfig(max_steps=3), perception=stub())
+
+    def never_declares(obs, info):
+        return env.encode_action(0, 0, 1)  # slowly east, never declares
+
+    res = evaluate_policy(env, never_declares, n_episodes=2, seed=0)
+    assert res["summary"]["success_rate"] == 0.0 and res["summary"]["truncations"] == 2
+    assert res["summary"]["material_accuracy"] is None  # nothing declared
+
+
+# --- the stage and the CLI on a tiny smoke run ------------------------------------------------
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    """generate -> build-roi (a small grid) -> train-classifier (one epoch), in process."""
+    from pipelines.classifier.stage import run_train_classifier
+    from pipelines.generate import run_generate
+    from pipelines.roi.stage import run_build_roi
+
+    data = tmp_path_factory.mktemp("agent")
+    cfg = apply_overrides(preset("smoke"), {"roi.alphas": "1,2", "roi.gains": "none,power:2",
+                                            "classifier.epochs": 1})
+    threads = torch.get_num_threads()
+    try:
+        run_generate(cfg, data / "s", progress=False)
+        run_build_roi(cfg, data / "s")
+        run_train_classifier(cfg, data / "s")
+    finally:
+        torch.set_num_threads(threads)
+    return data
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """One torch thread: the nets are tiny, and a second thread on a busy 2-core machine is
+    many times slower."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_cli_trains_dqn_and_writes_its_artefacts(smoke_run):
+    args = ("train-agent", "--preset", "smoke", "--run", "s", "--data-dir", str(smoke_run), "--no-progress",
+            "--set", "agent.total_steps=200")
+    r = run_cli(*args)
+    assert r.returncode == 0, r.stderr
+    out = smoke_run / "s" / "agent" / "dqn-gain-decay"
+    for name in ("model.pt", "episodes.csv", "learning_curve.png", "manifest.json", "checkpoints/last.pt"):
+        assert (out / name).is_file(), name
+    with open(out / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and {"episode", "return", "length", "success", "distance", "traces", "battery", "epsilon",
+                     "loss"} <= set(rows[0])
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["inputs"]) == {"scenes/manifest.json", "roi/roi.json", "classifier/model.pt"}
+    assert manifest["counts"]["steps"] == 200
+    ckpt = torch.load(out / "model.pt", map_location="cpu", weights_only=True)
+    assert ckpt["counters"]["global_step"] == 200
+    r2 = run_cli(*args)
+    assert r2.returncode == 0 and "skipped (current)" in r2.stdout
+    # a checkpoint from another config is refused, naming the field
+    r3 = run_cli(*args, "--set", "agent.learning_rate=0.002")
+    assert r3.returncode == 2 and "checkpoint from another config" in r3.stderr and "learning_rate" in r3.stderr
+    assert "Traceback" not in r3.stderr
+    # Q-learning writes its table (in process: the same call the CLI makes)
+    cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 200})
+    s = run_train_agent(cfg, smoke_run / "s", "qlearning")
+    assert s["steps"] == 200 and (smoke_run / "s" / "agent" / "qlearning-gain-decay" / "q_table.npz").is_file()
+
+
+def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
+    cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
+                                            "agent.learning_starts": 50})
+    run_dir = smoke_run / "s"
+    seen = []
+
+    def interrupt(record, info, agent):
+        seen.append(record["step"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_train_agent(cfg, run_dir, "dqn", "roi", "fixed", force=True, callback=interrupt)
+    out = agent_dir(run_dir, "dqn", "roi", "fixed")
+    saved = torch.load(out / "checkpoints" / "last.pt", map_location="cpu", weights_only=True)
+    step0, ep0 = saved["counters"]["global_step"], saved["counters"]["episode"]
+    # the interruption came before the third episode's log line: the checkpoint claims the two
+    # logged episodes and every step taken
+    assert step0 == seen[-1] and ep0 == 2
+    first = []
+    s = run_train_agent(cfg, run_dir, "dqn", "roi", "fixed", callback=lambda r, i, a: first.append(r))
+    assert s["resumed_from_episode"] == ep0 and s["steps"] == 240
+    assert first[0]["episode"] == ep0 + 1 and first[0]["step"] > step0
+    assert first[0]["step"] - first[0]["length"] == step0  # the first resumed episode starts at the checkpoint
+    with open(out / "episodes.csv", newline="") as fh:
+        eps = [int(r["episode"]) for r in csv.DictReader(fh)]
+    assert eps == sorted(set(eps)) and eps[-1] == s["episodes"]
+
+
+def test_comparison_runs_every_method(smoke_run):
+    cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 120, "agent.eval_episodes": 2,
+                                            "agent.learning_starts": 50})
+    res = run_comparison(cfg, smoke_run / "s", reward="gain", epsilon="random")
+    keys = [m["key"] for m in res["methods"]]
+    expected = ["dqn", "sb3", "qlearning", "random", "heuristic", "raster"]
+    if not sb3_available():
+        expected.remove("sb3")
+        assert any("SB3" in n for n in res["notes"])
+    assert keys == expected
+    for m in res["methods"]:
+        assert m["summary"]["episodes"] == 2
+    md = (smoke_run / "s" / "agent" / "comparison.md").read_text()
+    assert "success rate" in md and "conventional raster" in md
+    assert (smoke_run / "s" / "agent" / "comparison_episodes.csv").is_file()
+
+
+def test_cli_user_errors(smoke_run, tmp_path):
+    # missing roi.json: names the stage to run
+    scenes = tmp_path / "noroi" / "scenes"
+    scenes.parent.mkdir(parents=True)
+    os.symlink(smoke_run / "s" / "scenes", scenes)
+    r = run_cli("train-agent", "--preset", "smoke", "--run", "noroi", "--data-dir", str(tmp_path), "--no-progress")
+    assert r.returncode == 2 and "acgpr build-roi" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("train-agent", "--preset", "smoke", "--run", "s", "--data-dir", str(smoke_run), "--no-progress",
+                "--policy", "ppo")
+    assert r.returncode == 2 and "unknown policy 'ppo'" in r.stderr
+    with pytest.raises(ValueError, match="unknown reward 'bogus'"):
+        run_train_agent(preset("smoke"), smoke_run / "s", reward="bogus")
+    with pytest.raises(ArtefactError, match="acgpr generate"):
+        run_train_agent(preset("smoke"), tmp_path / "empty")

@@ -1,0 +1,219 @@
+"""The ``train-classifier`` stage: training loop, crop dataset, CLI artefacts, skip, and its errors.
+
+The smoke dataset has train and val scenes but no test split, so the stage evaluates on val
+(and says so). Without a roi.json the CLI runs here use the detector's defaults through the
+test-only variable ``ACGPR_TEST_DEFAULT_ROI=1``; without it a missing roi.json is an error.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pipelines.artefacts import ArtefactError
+from pipelines.classifier.data import CLASSES, build_crops, classifier_input, truth_box
+from pipelines.classifier.model import MaterialCNN
+from pipelines.classifier.stage import TEST_DEFAULT_ROI_ENV, load_classifier
+from pipelines.classifier.train import augment_batch, train_classifier
+from pipelines.config import ClassifierConfig
+from pipelines.dataset import Dataset
+from pipelines.roi.detector import RoiDetectorConfig
+
+
+def run_cli(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """The real ``acgpr`` console script in a subprocess."""
+    full_env = {k: v for k, v in os.environ.items() if k != TEST_DEFAULT_ROI_ENV}
+    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout,
+                          env={**full_env, **(env or {})})
+
+
+DEFAULT_ROI = {TEST_DEFAULT_ROI_ENV: "1"}
+
+
+# --- the training loop ---------------------------------------------------------------------
+
+def _synthetic_crops(n_per_class: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Three separable kinds of 64 x 64 crops on a 0.5 background with noise: a bright arc,
+    a dark arc, a bright-over-dark doublet; random position, left-right symmetric shapes."""
+    yy, xx = np.mgrid[0:64, 0:64].astype(np.float32)
+    xs, ys = [], []
+    for label in range(3):
+        for _ in range(n_per_class):
+            cx, cy = rng.uniform(24, 40), rng.uniform(16, 40)
+            arc = np.exp(-(((yy - cy) - 0.02 * (xx - cx) ** 2) ** 2) / 24.0)
+            if label == 0:
+                img = 0.5 + 0.4 * arc
+            elif label == 1:
+                img = 0.5 - 0.4 * arc
+            else:
+                below = np.exp(-(((yy - cy - 8) - 0.02 * (xx - cx) ** 2) ** 2) / 24.0)
+                img = 0.5 + 0.3 * arc - 0.3 * below
+            img = img + rng.normal(0, 0.05, img.shape)
+            xs.append(np.clip(img, 0, 1).astype(np.float32))
+            ys.append(label)
+    order = rng.permutation(len(ys))
+    return np.stack(xs)[order], np.asarray(ys, dtype=np.int64)[order]
+
+
+def test_training_loop_learns_a_separable_crop_set_in_a_few_epochs():
+    rng = np.random.default_rng(1)
+    tx, ty = _synthetic_crops(100, rng)
+    vx, vy = _synthetic_crops(20, rng)
+    cfg = ClassifierConfig(epochs=12, patience=4, seed=3)
+    model, history = train_classifier(tx, ty, vx, vy, cfg)
+    assert len(history) <= 12
+    assert {"epoch", "train_loss", "train_acc", "val_loss", "val_acc", "seconds", "improved"} <= set(history[0])
+    assert max(r["val_acc"] for r in history) >= 0.95
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+    assert not model.training
+    # The returned weights are the best epoch's: re-evaluating gives its validation accuracy.
+    with torch.no_grad():
+        acc = float((model(torch.from_numpy(vx).unsqueeze(1)).argmax(1).numpy() == vy).mean())
+    assert acc == pytest.approx(max(r["val_acc"] for r in history))
+    # Seeded: the same config gives the same history.
+    _, again = train_classifier(tx, ty, vx, vy, cfg)
+    assert [r["val_loss"] for r in again] == pytest.approx([r["val_loss"] for r in history])
+
+
+def test_augmentation_flips_and_shifts_with_neutral_fill():
+    x = np.full((64, 16, 16), 0.5, np.float32)
+    x[:, 8, 3] = 1.0
+    out = augment_batch(x, np.random.default_rng(0), shift_pixels=2)
+    assert out.shape == x.shape and out.dtype == np.float32
+    assert np.all((out == 0.5) | (out == 1.0)) and np.all((out == 1.0).sum(axis=(1, 2)) == 1)
+    where = np.array([np.argwhere(o == 1.0)[0] for o in out])
+    assert np.all(np.abs(where[:, 0] - 8) <= 2)
+    plain, mirrored = np.abs(where[:, 1] - 3) <= 2, np.abs(where[:, 1] - 12) <= 2
+    assert np.all(plain | mirrored) and plain.any() and mirrored.any()
+    assert len({tuple(w) for w in where}) > 5  # shifted, not a constant offset
+    assert np.array_equal(augment_batch(x, np.random.default_rng(0), 0)[~mirrored], x[~mirrored])
+
+
+# --- the crop dataset from a generated smoke dataset ----------------------------------------
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> Path:
+    """A fresh smoke dataset: data/s/scenes with 9 train and 3 val scenes, 3 frequencies."""
+    data = tmp_path_factory.mktemp("clf")
+    r = run_cli("generate", "--preset", "smoke", "--data-dir", str(data), "--run", "s", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    return data
+
+
+def test_build_crops_shapes_labels_and_metadata(smoke):
+    ds = Dataset(smoke / "s")
+    det = RoiDetectorConfig()
+    sets = build_crops(ds, det, "detected")
+    assert {s: len(c) for s, c in sets.items()} == {"train": 27, "val": 9, "test": 0}
+    for c in sets.values():
+        assert c.crops.shape == (len(c), 64, 64) and c.crops.dtype == np.float32
+        assert c.labels.dtype == np.int64
+        if len(c):
+            assert c.crops.min() >= 0.0 and c.crops.max() <= 1.0
+            assert all(CLASSES[k] == m for k, m in zip(c.labels, c.meta["material"]))
+            assert all(v.shape == (len(c),) for v in c.meta.values())
+    tr = sets["train"]
+    assert set(tr.meta["frequency"].tolist()) == {200e6, 300e6, 400e6}
+    assert np.all(tr.meta["box_area"] == tr.meta["box_traces"] * tr.meta["box_samples"])
+    # A "detected" crop comes from the detector's box unless it found none (then the truth box).
+    assert np.array_equal(tr.meta["fallback"], ~tr.meta["detector_found"])
+    assert np.array_equal(tr.meta["box_source"] == "truth", tr.meta["fallback"])
+    # The same crop as the shared entry point used by `detect` and the environment.
+    rec = next(ds.records(split="train"))
+    crop, box, result = classifier_input(rec.bscan, rec.dt, det)
+    if box is not None:
+        assert np.array_equal(crop, tr.crops[0]) and tuple(box) == (
+            tr.meta["box_trace0"][0], tr.meta["box_sample0"][0], tr.meta["box_trace1"][0], tr.meta["box_sample1"][0])
+    # "truth": every crop is cut from the inclusive truth box_index, converted to exclusive ends.
+    truth = build_crops(ds, det, "truth", splits=("val",))["val"]
+    recs = list(ds.records(split="val"))
+    assert len(truth) == len(recs) and np.all(truth.meta["box_source"] == "truth")
+    for i, r in enumerate(recs):
+        t0, t1, s0, s1 = (int(v) for v in r.truth["box_index"])
+        assert truth_box(r.truth) == (t0, s0, t1 + 1, s1 + 1)
+        assert (truth.meta["box_traces"][i], truth.meta["box_samples"][i]) == (t1 - t0 + 1, s1 - s0 + 1)
+
+
+# --- the CLI --------------------------------------------------------------------------------
+
+def _train_args(data: Path, run: str = "s", *extra: str) -> list[str]:
+    return ["train-classifier", "--preset", "smoke", "--run", run, "--data-dir", str(data),
+            "--set", "classifier.epochs=2", "--no-progress", *extra]
+
+
+@pytest.fixture(scope="module")
+def trained(smoke) -> Path:
+    r = run_cli(*_train_args(smoke), env=DEFAULT_ROI)
+    assert r.returncode == 0, r.stderr
+    assert "val split" in r.stdout and "no test split" in r.stdout
+    return smoke / "s" / "classifier"
+
+
+def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
+    for name in ("model.pt", "classifier.json", "history.csv", "metrics.json", "confusion.png",
+                 "fig9_accuracy_vs_roi.png", "manifest.json"):
+        assert (trained / name).is_file(), name
+    for png in ("confusion.png", "fig9_accuracy_vs_roi.png"):
+        assert (trained / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    m = json.loads((trained / "metrics.json").read_text())
+    assert m["evaluated_split"] == "val" and "no test split" in m["note"]
+    assert m["n"] == 9
+    for key in ("accuracy", "metal_vs_nonmetal_accuracy"):
+        assert math.isfinite(m[key]) and 0.0 <= m[key] <= 1.0
+    assert np.asarray(m["confusion_matrix"]["counts"]).sum() == 9
+    assert set(m["per_class"]) == set(CLASSES)
+    assert set(m["fig9_accuracy_vs_roi"]["per_medium"]) == {"dry_sand", "wet_sand", "pavement", "heterogeneous"}
+    assert len(m["pvc_vs_concrete_per_depth"]) == 4
+    assert set(m["per_frequency"]) == {"200 MHz", "300 MHz", "400 MHz"}
+    history = (trained / "history.csv").read_text().splitlines()
+    assert history[0].startswith("epoch,train_loss,train_acc,val_loss,val_acc") and len(history) == 3
+    meta = json.loads((trained / "classifier.json").read_text())
+    assert meta["classes"] == list(CLASSES) and meta["crop_size"] == 64
+    assert meta["roi_sha256"] == "defaults (test)" and meta["training"]["epochs"] == 2
+    manifest = json.loads((trained / "manifest.json").read_text())
+    assert manifest["inputs"]["dataset_manifest"] == Dataset(smoke / "s").manifest_sha256
+
+    stamp = (trained / "model.pt").stat().st_mtime_ns
+    again = run_cli(*_train_args(smoke), env=DEFAULT_ROI)
+    assert again.returncode == 0, again.stderr
+    assert "skipped" in again.stdout and (trained / "model.pt").stat().st_mtime_ns == stamp
+
+    model, meta = load_classifier(smoke / "s")
+    assert isinstance(model, MaterialCNN) and not model.training
+    assert meta["detector_config"] == RoiDetectorConfig()
+    assert model(torch.zeros(2, 1, 64, 64)).shape == (2, 3)
+
+
+def test_missing_roi_json_names_build_roi(smoke):
+    r = run_cli(*_train_args(smoke))
+    assert r.returncode == 2
+    assert "acgpr build-roi --run s" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_load_classifier_refuses_other_architecture_corrupt_and_missing(trained, smoke, tmp_path):
+    run = tmp_path / "copy"
+    (run / "classifier").mkdir(parents=True)
+    (run / "classifier" / "classifier.json").write_text((trained / "classifier.json").read_text())
+    with pytest.raises(ArtefactError, match="no trained classifier.*acgpr train-classifier"):
+        load_classifier(run)
+    torch.save(MaterialCNN(hidden=128).state_dict(), run / "classifier" / "model.pt")
+    with pytest.raises(ArtefactError, match="checkpoint from another config"):
+        load_classifier(run)
+    (run / "classifier" / "model.pt").write_bytes((trained / "model.pt").read_bytes()[:200])
+    with pytest.raises(ArtefactError, match="corrupt"):
+        load_classifier(run)
+
+
+def test_empty_splits_are_a_clear_error(smoke):
+    r = run_cli("generate", "--preset", "smoke", "--data-dir", str(smoke), "--run", "e", "--no-progress",
+                "--set", "generate.scenes_per_material=1", "--set", "generate.split=1,0,0")
+    assert r.returncode == 0, r.stderr
+    r = run_cli(*_train_args(smoke, "e"), env=DEFAULT_ROI)
+    assert r.returncode == 2 and "neither test nor validation" in r.stderr and "Traceback" not in r.stderr
