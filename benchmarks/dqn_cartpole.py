@@ -1,17 +1,26 @@
 """DQN on CartPole-v1: the correctness check of DESIGN section 8.
 
-Trains :func:`pipelines.agents.train_dqn` for ``--steps`` env steps (default 100,000) and prints
-the mean return of ``--eval-episodes`` greedy evaluation episodes (goal >= 475; the maximum is
-500) and the wall time, per seed.
+Trains :func:`pipelines.agents.train_dqn` for ``--steps`` env steps (default 50,000, the goal
+being >= 475 within 100,000) and prints, per seed, the mean return of ``--eval-episodes``
+greedy evaluation episodes (the maximum is 500) and the wall time.
 
-Settings (:data:`CARTPOLE`): CleanRL's dqn.py CartPole values (gamma 0.99, buffer 1e4,
-target update 500, batch 128, MLP 120-84, epsilon linear 1 -> 0.05) adapted to a 5x smaller
-budget: learning from step 1,000 instead of 10,000, an update every 2 steps instead of 10,
-lr 5e-4 instead of 2.5e-4, exploration over 25k steps, plus Double DQN, a Huber loss and
-gradient-norm clipping at 10 (our defaults). ``--set name=value`` overrides any DQNConfig field.
+Settings (:data:`CARTPOLE`): the RL Baselines3 Zoo's tuned CartPole-v1 DQN values (lr 2.3e-3,
+batch 64, buffer 1e5, learning from step 1,000, 128 Adam steps every 256 env steps, target
+copy every 10 env steps, epsilon 1 -> 0.04 over the first 8,000 steps, MLP 256-256, gamma
+0.99, Huber loss, gradient-norm clip 10, plain DQN). stable-baselines3's DQN with the same
+values reaches 500 on seeds 0-2 at 50k steps on this machine, as ours does.
 
-    python benchmarks/dqn_cartpole.py                      # seed 0
-    python benchmarks/dqn_cartpole.py --seeds 0 1 2 --set learning_rate=2.5e-4
+Measured on this (shared, 2-core) machine, 50k steps, seeds 0, 1, 2: 500.0, 500.0, 500.0
+(every evaluation episode hits the 500 limit), 97-123 s each; stable-baselines3 2.9.2 with the
+same settings: 500.0 x 3, 178-208 s each. Trained on to 100k steps, the same settings collapse
+(22.6 / 102.1 / 500.0): DQN on CartPole is known to degrade once solved, as the replay memory
+fills with 500-step episodes and the failure states are forgotten. CleanRL's CartPole
+settings (lr 2.5e-4, an update every 10 steps, learning from 10k) need ~500k steps; adapted
+to 100k (learning from 1k, an update every 2 steps, lr 5e-4) they gave 107 / 405 / 500.
+``--set name=value`` overrides any DQNConfig field.
+
+    python benchmarks/dqn_cartpole.py                      # seed 0, 50k steps
+    python benchmarks/dqn_cartpole.py --seeds 0 1 2 --steps 100000 --set double_dqn=True
 """
 
 from __future__ import annotations
@@ -28,11 +37,11 @@ import torch
 from pipelines.agents import DQNConfig, evaluate_agent, train_dqn
 
 CARTPOLE = DQNConfig(
-    network="mlp", mlp_hidden=(120, 84), dueling=False, double_dqn=True,
-    learning_rate=5e-4, gamma=0.99, loss="huber", max_grad_norm=10.0,
-    buffer_size=10_000, batch_size=128, learning_starts=1_000, train_frequency=2, gradient_steps=1,
-    target_update=500, target_update_unit="step", tau=1.0,
-    epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.05, epsilon_decay_steps=25_000,
+    network="mlp", mlp_hidden=(256, 256), dueling=False, double_dqn=False,
+    learning_rate=2.3e-3, gamma=0.99, loss="huber", max_grad_norm=10.0,
+    buffer_size=100_000, batch_size=64, learning_starts=1_000, train_frequency=256, gradient_steps=128,
+    target_update=10, target_update_unit="step", tau=1.0,
+    epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.04, epsilon_decay_steps=8_000,
 )
 
 
@@ -45,7 +54,7 @@ def _value(text: str):
 
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--eval-episodes", type=int, default=20)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest for this small MLP)")

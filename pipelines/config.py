@@ -193,6 +193,11 @@ class AgentConfig:
     smallest r_i it declares on).
     Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
     ``device``.
+
+    The defaults are the quick preset's: 20,000 env steps took 436 s for our DQN (light CNN,
+    batch 32, an Adam step every 4 env steps; 46 steps/s), 157 s for SB3's DQN and 41 s for
+    Q-learning on the 2-core machine (shared with other jobs), i.e. the DQN stays under the
+    10-minute budget; epsilon decays by 0.9997 per step, reaching 0.05 after ~10,000 steps.
     """
 
     total_steps: int = 20_000

@@ -774,8 +774,8 @@ def _diagnostics(methods: dict, run_dir: Path) -> dict:
         crossing = sum(r["lines_crossing"] for r in rows)
         hits = sum(r["lines_apex_hit"] for r in rows)
         out["raster lines crossing the pipe"] = f"{crossing} of {sum(r['lines'] for r in rows)}"
-        out["detector apex hit rate on raster lines that cross the pipe (whole-line B-scans)"] = (
-            f"{hits / crossing:.1%}" if crossing else "n/a")
+        out["raster lines whose B-scan (some processed window of it) has the true apex inside a detected RoI, "
+            "among lines crossing the pipe"] = f"{hits / crossing:.1%}" if crossing else "n/a"
         out["raster: declared line crosses the pipe"] = f"{sum(r['declared_line_crosses'] for r in rows)} of {len(rows)}"
         out["raster: material right on the declared line"] = (
             f"{sum(bool(r['material_correct']) for r in rows)} of {len(rows)}")
