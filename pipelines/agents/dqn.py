@@ -115,8 +115,11 @@ class DQNConfig:
     ``checkpoint_replay`` (also checkpoint the replay memory), ``seed``, ``device`` ("cpu",
     "cuda", "auto").
 
-    The defaults are our tuned values (double DQN, Huber loss, linear exploration; checked on
-    CartPole-v1, see ``benchmarks/dqn_cartpole.py``); :meth:`paper` gives the paper's Table III.
+    The defaults are generic values in the CleanRL / stable-baselines3 style (double DQN, Huber
+    loss, gradient clip 10, linear exploration over 50k steps, an update every 4 steps). On
+    CartPole-v1 they learn (greedy return 112 and 131 after 100k steps, seeds 0 and 1, against
+    22 for random) without solving it; ``benchmarks/dqn_cartpole.py`` holds the settings that
+    solve CartPole. Tuning for the survey env is separate. :meth:`paper` gives Table III.
     """
 
     network: str = "auto"
@@ -288,6 +291,8 @@ class DQNAgent:
     ``act(obs, epsilon)`` -> an env action; ``update(batch)`` -> the loss of one Adam step;
     ``save(path)`` / ``load(path)`` checkpoints. ``global_step`` (env steps), ``episode``
     (finished episodes) and ``updates`` (Adam steps) are advanced by :func:`train_dqn`.
+    Construction seeds torch's and Python's global RNGs with ``config.seed`` (as CleanRL does)
+    so that the network initialisation is reproducible.
     """
 
     def __init__(self, observation_space: spaces.Space, action_space: spaces.Space, config: DQNConfig = DQNConfig()):

@@ -158,7 +158,8 @@ def obs_to_tensor(space: spaces.Space, obs: Any, device: torch.device | str = "c
     return _encode(space, lay, obs, device, batched)
 
 
-def _encode(space: spaces.Space, lay: ObsLayout, obs: Any, device: torch.device, batched: bool) -> dict[str, torch.Tensor]:
+def _encode(space: spaces.Space, lay: ObsLayout, obs: Any, device: torch.device,
+            batched: bool) -> dict[str, torch.Tensor]:
     def get(key: str):
         v = obs if key == "" else obs[key]
         v = np.asarray(v)
