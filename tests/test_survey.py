@@ -1,10 +1,14 @@
 """The survey environment (pipelines/survey; DESIGN section 7): sites, geometry, motion,
-limits, rewards, Gymnasium conformance. Fast: data/smoke and hand-made synthetic sites, the
+limits, rewards, Gymnasium conformance. Fast: a smoke dataset generated once and hand-made synthetic sites, the
 default RoI detector and an untrained (or stub) classifier, no trained artefacts."""
 
 from __future__ import annotations
 
+import atexit
+import functools
 import math
+import shutil
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -20,7 +24,20 @@ from pipelines.roi.preprocess import remove_background
 from pipelines.survey import (ENV_ID, Perception, Site, SurveyConfig, SurveyEnv, make_sites, make_survey_env,
                               perpendicular_distance, synthetic_site, trace_at, traces_at)
 
-SMOKE = Path(__file__).resolve().parents[1] / "data" / "smoke"
+
+
+@functools.lru_cache(maxsize=1)
+def smoke() -> Path:
+    """A smoke-preset dataset generated once per test session into a temporary directory
+    (a clean clone has no data/; the stage is deterministic, so this is the same dataset)."""
+    from pipelines.config import preset
+    from pipelines.generate.stage import run_generate
+
+    root = Path(tempfile.mkdtemp(prefix="acgpr-smoke-"))
+    atexit.register(shutil.rmtree, root, True)
+    run_generate(preset("smoke"), root / "smoke", progress=False, log=lambda _msg: None)
+    return root / "smoke"
+
 INFO_KEYS = {"detected_box", "predicted_material", "probabilities", "true_material", "success", "distance_m",
              "traces", "battery", "steps", "crossed", "r_i", "r_m", "declared", "truncation_reason"}
 EAST, NORTH = 0, 2  # direction indices with 8 directions
@@ -33,7 +50,7 @@ def untrained():
 
 @pytest.fixture(scope="module")
 def smoke_sites():
-    return make_sites(SMOKE, "train", n_sites=4, area=3.0, seed=0)
+    return make_sites(smoke(), "train", n_sites=4, area=3.0, seed=0)
 
 
 def stub(probs) -> Perception:
@@ -82,7 +99,7 @@ def test_trace_lookup_interpolates_and_clamps():
 
 
 def test_make_sites_from_smoke():
-    ds = Dataset(SMOKE)
+    ds = Dataset(smoke())
     train = make_sites(ds, "train", area=4.0, seed=1)
     with pytest.warns(UserWarning, match="val"):
         test = make_sites(ds, "test", area=4.0, seed=1)  # smoke has no test split: val
@@ -300,7 +317,7 @@ def test_check_env(smoke_sites, untrained):
 
 
 def test_registered_id_and_render():
-    env = gym.make(ENV_ID, run_dir=str(SMOKE), perception="untrained", n_sites=3, render_mode="rgb_array")
+    env = gym.make(ENV_ID, run_dir=str(smoke()), perception="untrained", n_sites=3, render_mode="rgb_array")
     check_env(env.unwrapped)
     obs, info = env.reset(seed=3)
     frame = env.render()
@@ -356,7 +373,7 @@ def test_observation_and_info_layout(untrained):
 
 def test_make_survey_env_factory(untrained):
     with pytest.warns(UserWarning, match="val"):
-        env = make_survey_env(SMOKE, "test", config={"area": 2.0, "max_steps": 5}, perception=untrained,
+        env = make_survey_env(smoke(), "test", config={"area": 2.0, "max_steps": 5}, perception=untrained,
                               n_sites=2, seed=0)
     assert len(env.sites) == 2 and all(s.split == "val" and s.area == 2.0 for s in env.sites)
     obs, info = env.reset(seed=0)
