@@ -8,10 +8,9 @@ from typing import List, Optional
 
 import typer
 
-from pipelines.config import apply_overrides, load_overrides, preset as get_preset
+from pipelines.config import resolve_config
 
 from .errors import user_errors
-from .generate import parse_sets
 
 
 @user_errors
@@ -31,11 +30,7 @@ def build_roi(
     test split: roi.json, metrics.json, fig5_examples.png, hit_rate_by_medium_material.png."""
     from pipelines.roi.stage import format_summary, run_build_roi
 
-    overrides: dict = {}
-    for path in config:
-        overrides.update(load_overrides(path))
-    overrides.update(parse_sets(set_))
-    cfg = apply_overrides(get_preset(preset), overrides)
+    cfg = resolve_config(preset, config, set_)
     n = workers if workers > 0 else max(1, min(8, os.cpu_count() or 1))
     summary = run_build_roi(cfg, data_dir / (run or preset), force=force, workers=n, progress=progress,
                             log=lambda msg: typer.echo(msg, err=True))

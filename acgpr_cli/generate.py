@@ -7,22 +7,11 @@ from typing import List, Optional
 
 import typer
 
-from pipelines.config import ConfigError, apply_overrides, load_overrides, preset as get_preset
+from pipelines.config import resolve_config
 from pipelines.generate import format_summary, run_generate
 from pipelines.generate.shards import parse_shard
 
 from .errors import user_errors
-
-
-def parse_sets(items: list[str]) -> dict[str, str]:
-    """``section.field=value`` strings -> overrides; ConfigError names a malformed one."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set expects section.field=value (got '{item}')")
-        out[key.strip()] = value.strip()
-    return out
 
 
 @user_errors
@@ -40,11 +29,7 @@ def generate(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Generate the B-scan dataset: npz shards, manifest.json, scenes.csv, card.md, examples.png."""
-    overrides: dict = {}
-    for path in config:
-        overrides.update(load_overrides(path))
-    overrides.update(parse_sets(set_))
-    cfg = apply_overrides(get_preset(preset), overrides)
+    cfg = resolve_config(preset, config, set_)
     summary = run_generate(cfg, data_dir / (run or preset), workers=workers, device=device,
                            shard=parse_shard(shard), executor=executor, progress=progress, force=force,
                            log=lambda msg: typer.echo(msg, err=True))

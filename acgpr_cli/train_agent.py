@@ -9,10 +9,9 @@ from typing import List, Optional
 import typer
 
 from pipelines.agents.stage import EPSILONS, POLICIES, REWARDS, run_comparison, run_train_agent
-from pipelines.config import ConfigError, apply_overrides, load_overrides, preset as get_preset
+from pipelines.config import ConfigError, resolve_config
 
 from .errors import user_errors
-from .generate import parse_sets
 
 
 def _choice(kind: str, value: str, known: tuple[str, ...]) -> str:
@@ -47,11 +46,7 @@ def train_agent(
     _choice("policy", policy, POLICIES)
     _choice("reward", reward, REWARDS)
     _choice("epsilon policy", epsilon, EPSILONS)
-    overrides: dict = {}
-    for path in config:
-        overrides.update(load_overrides(path))
-    overrides.update(parse_sets(set_))
-    cfg = apply_overrides(get_preset(preset), overrides)
+    cfg = resolve_config(preset, config, set_)
     run_dir = data_dir / (run or preset)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
     s = run_train_agent(cfg, run_dir, policy, reward, epsilon, force=force, resume=resume, log=log)

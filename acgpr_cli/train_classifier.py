@@ -8,10 +8,9 @@ from typing import List, Optional
 import typer
 
 from pipelines.classifier.stage import run_train_classifier
-from pipelines.config import apply_overrides, load_overrides, preset as get_preset
+from pipelines.config import resolve_config
 
 from .errors import user_errors
-from .generate import parse_sets
 
 
 def _pct(x) -> str:
@@ -30,11 +29,7 @@ def train_classifier(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print per-epoch progress."),
 ) -> None:
     """Train the material classifier: model.pt, classifier.json, history.csv, metrics.json, figures."""
-    overrides: dict = {}
-    for path in config:
-        overrides.update(load_overrides(path))
-    overrides.update(parse_sets(set_))
-    cfg = apply_overrides(get_preset(preset), overrides)
+    cfg = resolve_config(preset, config, set_)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
     summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log)
     m = summary["metrics"]

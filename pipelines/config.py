@@ -354,3 +354,23 @@ def load_overrides(path: str | Path) -> dict[str, Any]:
 def config_dict(cfg: Any) -> dict:
     """A JSON-ready dict of a config dataclass (tuples become lists)."""
     return dataclasses.asdict(cfg)
+
+
+def parse_sets(items: list[str]) -> dict[str, str]:
+    """``section.field=value`` strings -> overrides; ConfigError names a malformed one."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects section.field=value (got '{item}')")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def resolve_config(preset_name: str, config_files: list[str | Path] = (), sets: list[str] = ()) -> PipelineConfig:
+    """The preset, then each TOML file's overrides in order, then the ``--set`` overrides."""
+    overrides: dict[str, Any] = {}
+    for path in config_files:
+        overrides.update(load_overrides(path))
+    overrides.update(parse_sets(list(sets)))
+    return apply_overrides(preset(preset_name), overrides)
