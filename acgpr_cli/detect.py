@@ -41,7 +41,7 @@ def detect(
     trained material CNN; print boxes, materials, probabilities, r_m and r_i; draw the overlay."""
     from pipelines.classifier.stage import load_classifier
     from pipelines.roi.inputs import load_bscan
-    from pipelines.roi.realdata import detect_and_classify, nominal_dt, plot_detection
+    from pipelines.evaluate.realdata import detect_and_classify, nominal_dt, plot_detection
     from pipelines.roi.stage import load_roi_detector
 
     if max_rois < 1:

@@ -9,6 +9,7 @@ from . import train_classifier
 from . import build_roi
 from . import detect
 from . import train_agent
+from . import evaluate, run
 from .errors import show_warnings_plainly
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -21,6 +22,8 @@ app.command("build-roi")(build_roi.build_roi)
 app.command("train-classifier")(train_classifier.train_classifier)
 app.command("detect")(detect.detect)
 app.command("train-agent")(train_agent.train_agent)
+app.command("evaluate")(evaluate.evaluate)
+app.command("run")(run.run)
 
 
 @app.callback()

@@ -54,6 +54,20 @@ def save_json(path: str | Path, obj: Any) -> Path:
     return path
 
 
+def save_png(fig: Any, path: str | Path, **savefig_kwargs: Any) -> Path:
+    """Write a matplotlib figure as PNG atomically (temporary file + rename); creates the parent."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        fig.savefig(tmp, format="png", **savefig_kwargs)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
 def _jsonable(o: Any):
     if isinstance(o, np.generic):
         return o.item()

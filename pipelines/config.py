@@ -74,21 +74,35 @@ class RoiConfig:
     "power:P" = (t/T)^P, "exp" = +40 dB over the record, "exp:DB"); thresholds: which Otsu
     threshold bounds the run ("upper", the paper's, and/or "lower"); max_train_bscans: cap on
     training B-scans used for calibration (0 = all); seed: of that sample.
+    refine, refine_mute, refine_onset, refine_before, refine_after, refine_lateral: the box
+    refinement grid (``RoiDetectorConfig.refine``, ours), searched after the entropy grid with
+    its best point on the same B-scans; "none" (the paper's box) competes.
 
-    Defaults (192 configurations x 300 B-scans, one to two minutes on 2 cores): on 120
-    training B-scans of the quick dataset a wider search put the optimum at alpha 0.5-1,
-    E(tau) window 31-61, E(w) window 9-13, gain (t/T)^2-(t/T)^3 (mean IoU 0.42-0.43, against
-    0.23 for the detector's defaults and 0.37 for a linear gain); the "lower" threshold reached
-    0.13 only. "none" keeps the detector's defaults in the grid (alpha 2, windows 9 and 5).
+    Defaults. Entropy grid: a wider search (4 alphas x 4 x 4 windows x 3 gains = 192 points,
+    86 s on 2 cores) put the optimum at alpha 0.5, E(tau) window 61, E(w) window 13, gain
+    (t/T)^2 (train mean IoU 0.427, hit 0.69; detector defaults 0.243); alpha 0.5-1, windows
+    31-61 / 9-13 and gains (t/T)^2-(t/T)^3 were within 0.01 of it and "none" / the "lower"
+    threshold far below, so the default grid is that 2 x 2 x 2 x 2 corner. Refinement: on the
+    same 300 training B-scans of the quick dataset (2026-12-13) the energy refinement raised
+    the mean IoU from 0.427 to 0.751 (hit 0.69 -> 0.92; test 0.426 -> 0.751, hit 0.733 ->
+    0.925); mute 1.25-1.5 periods, onset 0.2, 1 period before and 4 after, lateral 0.02 were
+    best (lateral 0, the entropy run's traces: 0.53; before 0.5: 0.68; after 2: 0.66), so the
+    grid brackets those values.
     """
 
-    alphas: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)
-    smooth_samples: tuple[int, ...] = (9, 15, 31, 61)
-    smooth_traces: tuple[int, ...] = (3, 5, 9, 13)
-    gains: tuple[str, ...] = ("none", "power:2", "power:3")
+    alphas: tuple[float, ...] = (0.5, 1.0)
+    smooth_samples: tuple[int, ...] = (31, 61)
+    smooth_traces: tuple[int, ...] = (9, 13)
+    gains: tuple[str, ...] = ("power:2", "power:3")
     thresholds: tuple[str, ...] = ("upper",)
     max_train_bscans: int = 300
     seed: int = 0
+    refine: tuple[str, ...] = ("none", "energy")
+    refine_mute: tuple[float, ...] = (1.25, 1.5, 1.75)
+    refine_onset: tuple[float, ...] = (0.1, 0.2, 0.3)
+    refine_before: tuple[float, ...] = (1.0, 1.5)
+    refine_after: tuple[float, ...] = (3.0, 4.0, 5.0)
+    refine_lateral: tuple[float, ...] = (0.01, 0.02, 0.05)
 
 
 @dataclass(frozen=True)
@@ -102,6 +116,16 @@ class ClassifierConfig:
     dropout, hidden: the Table II network's dropout rate and dense width;
     threads: CPU threads torch uses while training (0 = torch's default; 1 is fastest for
     this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed.
+
+    Crops (evidence, quick dataset, 3-fold scene-grouped cross-validation on train + val,
+    2026-12-13; three-class / metal-vs-non-metal accuracy): the per-crop symmetric grayscale
+    x / (2 max|x|) + 0.5 of the detector-preprocessed box (kept) 0.529 / 0.801; without
+    background removal 0.537 / 0.791; a second plane with the amplitude relative to the
+    direct wave (signed sqrt) 0.544 / 0.800; ground-truth boxes 0.582 / 0.856. On the val
+    split alone a single-plane crop normalised by the direct wave instead of its own peak
+    fell to 0.39 / 0.62. The differences between the detector-box variants are within the
+    fold spread (+-0.04), so the defaults were left as they were; the energy-refined RoI
+    boxes of build-roi (IoU 0.43 -> 0.75) did not change the accuracy either (0.531 / 0.775).
     """
 
     # epochs / patience chosen on the quick preset's val split: with 30 / 6 training stopped
@@ -130,6 +154,19 @@ class SurveyStageConfig:
     are reused under new random pipe axes when there are more sites than scenes; 0 = one per
     scene); site_seed: seeds the layouts (test sites use site_seed + 1).
     The other fields are SurveyConfig's (see its docstring).
+
+    Changed for the agents (issue #5 item 3; measured on data/quick_agent, 2026-12-13):
+    ``exit_penalty`` 2.0 (= the failure penalty): without it the DQN learned to drive off the
+    area, the cheapest end of an episode under the step cost (278 of its last 300 training
+    episodes, 12 steps in the test evaluation). ``percept_obs`` True: the perceptor's r_i,
+    confidence, line fill, RoI lag and width join the platform vector; on heuristic sweeps
+    over the train sites a declaration succeeds at 18 % of the steps with confidence 0.5-0.6
+    and 69 % with confidence >= 0.9, and at 7 % with the RoI centre < 0.1 W behind the newest
+    trace against 29-33 % beyond 0.2 W, so these numbers carry the declare decision.
+    ``relative_actions`` True: a move's direction and frequency are a turn and a shift, so
+    "straight on" (extending the survey line) is one action per speed for the learner rather
+    than one of 24 that depend on the state; the baselines move the same (heuristic on val:
+    16 % either way).
     """
 
     area: float = 3.0
@@ -150,9 +187,12 @@ class SurveyStageConfig:
     success_bonus: float = 10.0
     failure_penalty: float = 2.0
     step_cost: float = 0.02
+    exit_penalty: float = 2.0
+    percept_obs: bool = True
     rm_form: str = "confidence"
     detect_threshold: float = 0.5
     auto_declare: bool = False
+    relative_actions: bool = True
     start: str = "random"
     start_margin: float = 0.1
     start_freq: int = 1
@@ -194,18 +234,41 @@ class AgentConfig:
     Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
     ``device``.
 
-    The defaults are the quick preset's: 20,000 env steps took 436 s for our DQN (light CNN,
-    batch 32, an Adam step every 4 env steps; 46 steps/s), 157 s for SB3's DQN and 41 s for
-    Q-learning on the 2-core machine (shared with other jobs), i.e. the DQN stays under the
-    10-minute budget; epsilon decays by 0.9997 per step, reaching 0.05 after ~10,000 steps.
+    DQN additions (beyond the paper; pipelines.agents.dqn module doc): ``conv_channels`` of the
+    light CNN; ``explore_repeat`` (an exploratory move is repeated 1..n steps, ez-greedy);
+    ``counterfactual_declare`` (every visited state also teaches Q(s, declare) the payoff a
+    declaration would earn there, an optimal-stopping device); ``loss`` ("mse" or "huber");
+    ``n_step`` (n-step returns). SB3 and Q-learning get the same env, budget and gamma.
+
+    The defaults are the quick preset's, chosen on the val split and the training curves of
+    data/quick_agent (2026-12-13, 2-core machine shared with two other jobs, so wall times are
+    1.5-2x inflated): ``conv_channels`` (16, 32, 32) instead of (32, 64, 64): one Adam step on
+    a batch of 32 costs 12.7 ms instead of 38.6 ms (one thread), 20,000 env steps now take
+    180-260 s (80-110 steps/s) instead of 436 s (46 steps/s). ``explore_repeat`` 16: uniform
+    random moves reach a state where declaring would succeed at 0.23 % of steps, repeated ones
+    (up to 8 / 16 steps) at 1.8 % / 4.7 %. ``counterfactual_declare``: without it the DQN made
+    7-14 random declarations per 100 training episodes, none successful, and learned never to
+    declare (Q(declare) -2.01 on good states vs -2.02 on bad). ``loss`` "mse": fitting
+    Q(declare) to those payoffs offline, Huber separated good from bad states by 0.3 (-1.67 vs
+    -1.96), the squared loss by 2.3 (0.56 vs -1.76) with the same ranking. ``gamma`` 0.9 and
+    ``n_step`` 4 (with relative actions): greedy val success 6 % (75 % declared) against 0 %
+    for gamma 0.99 / 0.95 and for n_step 8, 5 % for gamma 0.8; with gamma 0.99 the greedy
+    policy drove about until the step limit (a bootstrapped truncation makes wandering look
+    as good as a failed declaration). The paper preset keeps Table III's 0.99.
+    Result on the 43 quick test sites (``acgpr train-agent --run quick_agent --policy dqn
+    --compare``, 100 episodes, 20,000 env steps each): DQN 10 % success (95 % CI 6-17 %; 48
+    steps, 7.1 m, 218 traces), SB3's DQN, Q-learning and random 0 %, the sweep heuristic 10 %
+    (16 steps), the offline raster 15 % (82 steps, 20.5 m, 597 traces); DQN training took
+    149 s (134 steps/s), SB3 324 s, Q-learning 74 s.
     """
 
     total_steps: int = 20_000
     total_episodes: int = 0
     dqn: str = "ours"
     network: str = "auto"
+    conv_channels: tuple[int, ...] = (16, 32, 32)
     learning_rate: float = 5e-4
-    gamma: float = 0.99
+    gamma: float = 0.9
     buffer_size: int = 20_000
     batch_size: int = 32
     learning_starts: int = 1_000
@@ -218,6 +281,10 @@ class AgentConfig:
     epsilon_decay: float = 0.9997
     epsilon_decay_unit: str = "step"
     epsilon_fixed: float = 0.001
+    explore_repeat: int = 16
+    counterfactual_declare: bool = True
+    loss: str = "mse"
+    n_step: int = 4
     q_learning_rate: float = 0.1
     q_grid: int = 4
     q_battery_bins: int = 3
@@ -238,6 +305,56 @@ class AgentConfig:
 
 
 @dataclass(frozen=True)
+class EvaluateConfig:
+    """The evaluate stage (DESIGN section 9; the paper's section V). Lengths in metres.
+
+    Controlled-factor test sites (Figs. 7 and 8), each sweep point its own small dataset made
+    by the generate stage (cached under ``evaluate/sweeps/<point>/``) from the run's generate
+    config with one factor pinned and the others held or sampled as stated:
+    ``clay_values`` / ``sand_values``: Fig. 7's fractions, heterogeneous soil, pipe of
+    ``sweep_diameter`` at ``sweep_depth`` (the other fraction sampled in its feasible range,
+    sand + clay <= 1); ``diameter_values`` / ``depth_values``: Fig. 8, in each of
+    ``sweep_media`` (depth held at ``sweep_depth`` / diameter at ``sweep_diameter``).
+    Materials, fills and surfaces are sampled as in the dataset. ``sweep_scenes_per_material``
+    scenes per material and point; ``sweep_sites`` test sites per point (random pipe axes over
+    those scenes) and ``sweep_episodes`` episodes per point and method in ``sweep_methods``.
+
+    Convergence (Fig. 10, Table IV): the DQN under each epsilon policy of
+    ``convergence_epsilons`` and tabular Q-learning, each with each reward of
+    ``convergence_rewards``, trained for ``convergence_steps`` env steps on the train sites.
+    Converged at the first episode after which the moving average of the episode return over
+    ``convergence_window`` episodes stays within ``convergence_tolerance`` x (max - min of the
+    moving average) of its final value.
+
+    ``pgpr_root``: the P-GPR dataset ("" = ``shared/datasets/p-gpr`` beside the checkout; a
+    missing dataset is reported, not an error); ``pgpr_splits``: its splits evaluated (all are
+    test data: nothing is fitted to P-GPR). ``workers``: processes for the independent
+    training runs and sweep evaluations (1 = in process). ``seed``: of the sweep scenes/sites.
+    """
+
+    clay_values: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
+    sand_values: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
+    diameter_values: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3)
+    depth_values: tuple[float, ...] = (0.1, 0.2, 0.3, 0.45)
+    sweep_media: tuple[str, ...] = ("dry_sand", "pavement", "heterogeneous")
+    sweep_diameter: float = 0.15
+    sweep_depth: float = 0.3
+    sweep_scenes_per_material: int = 1
+    sweep_sites: int = 6
+    sweep_episodes: int = 12
+    sweep_methods: tuple[str, ...] = ("dqn", "raster")
+    convergence_rewards: tuple[str, ...] = ("roi", "class", "combined")
+    convergence_epsilons: tuple[str, ...] = ("decay", "fixed", "random")
+    convergence_steps: int = 4_000
+    convergence_window: int = 20
+    convergence_tolerance: float = 0.1
+    pgpr_root: str = ""
+    pgpr_splits: tuple[str, ...] = ("val", "train")
+    workers: int = 2
+    seed: int = 7
+
+
+@dataclass(frozen=True)
 class PipelineConfig:
     """All stages' configurations; more stages join as they are built."""
 
@@ -247,6 +364,7 @@ class PipelineConfig:
     classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
     survey: SurveyStageConfig = field(default_factory=SurveyStageConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
 
 
 PRESETS: dict[str, PipelineConfig] = {
@@ -255,6 +373,11 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     diameter=(0.05, 0.2), time_window=10e-9,
                                                     line_length=0.6, shard_size=4),
                             survey=SurveyStageConfig(n_train_sites=0),
+                            evaluate=EvaluateConfig(clay_values=(0.1, 0.9), sand_values=(0.1, 0.9),
+                                                    diameter_values=(0.05, 0.2), depth_values=(0.15, 0.3),
+                                                    sweep_media=("dry_sand",), sweep_diameter=0.1,
+                                                    sweep_depth=0.2, sweep_sites=2, sweep_episodes=2,
+                                                    convergence_steps=150, convergence_window=5, pgpr_splits=("val",)),
                             agent=AgentConfig(total_steps=300, buffer_size=2_000, batch_size=32, learning_starts=100,
                                               target_update=100, epsilon_decay=0.99, eval_episodes=6,
                                               checkpoint_every=5)),
@@ -265,7 +388,14 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     line_length=1.2, time_window=25e-9,
                                                     shard_size=64),
                             survey=SurveyStageConfig(n_train_sites=0),
-                            agent=AgentConfig(dqn="paper", total_steps=0, total_episodes=15_000,
+                            evaluate=EvaluateConfig(diameter_values=(0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3),
+                                                    depth_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
+                                                    clay_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
+                                                    sand_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
+                                                    sweep_diameter=0.05, sweep_scenes_per_material=10,
+                                                    sweep_sites=60, sweep_episodes=100, convergence_steps=20_000,
+                                                    convergence_window=100, workers=4),
+                            agent=AgentConfig(dqn="paper", total_steps=0, total_episodes=15_000, gamma=0.99,
                                               buffer_size=50_000, batch_size=32, learning_rate=0.01,
                                               target_update=5, double_dqn=False, epsilon_end=0.001,
                                               epsilon_decay=0.99975, epsilon_decay_unit="episode",

@@ -4,6 +4,7 @@ schedules, learning on CartPole and on a chain, checkpoints and resume. Fast (< 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -214,6 +215,13 @@ def test_networks_shapes_and_sizes():
     assert 150_000 < sizes["light", False] < 300_000
     # Table II: conv 2,560 + conv 590,080 + Dense((50,176 + 7) -> 48)
     assert sizes["paper", False] == 2_560 + 590_080 + (50_176 + 7) * 48 + 48
+    small = make_q_network(sp, 48, "light", conv_channels=(16, 32, 32))
+    assert small(network_input(small, sp, obs, "cpu", batched=False)).shape == (1, 48)
+    # convolutions 16*25+16 + 32*16*9+32 + 32*32*9+32, Linear(512, 128), vector Linear(7, 64), head
+    assert count_parameters(small) == (416 + 4_640 + 9_248 + 512 * 128 + 128 + 7 * 64 + 64
+                                       + 192 * 128 + 128 + 128 * 48 + 48)
+    with pytest.raises(ValueError, match="three positive"):
+        make_q_network(sp, 48, "light", conv_channels=(16, 32))
     img = spaces.Box(0.0, 1.0, (1, 64, 64), np.float32)
     assert make_q_network(img, 48, "paper").encoder.out_features == 50_176
     with pytest.raises(ValueError, match="needs an image"):
@@ -286,6 +294,137 @@ def test_epsilon_schedules():
     assert epsilon_at(r, 0, 0) == 1.0 == epsilon_at(r, 10 ** 7, 10 ** 4)
     lin = DQNConfig(epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.05, epsilon_decay_steps=1000)
     assert [epsilon_at(lin, s, 0) for s in (0, 500, 1000, 5000)] == pytest.approx([1.0, 0.525, 0.05, 0.05])
+
+
+def test_explore_repeat_repeats_exploratory_actions():
+    runs = []
+    agent = DQNAgent(spaces.Discrete(6), spaces.Discrete(40), DQNConfig(network="mlp", explore_repeat=5, seed=3))
+    acts = [agent.act(0, epsilon=1.0) for _ in range(400)]
+    k = 0
+    for i in range(1, len(acts) + 1):  # lengths of runs of equal actions
+        if i == len(acts) or acts[i] != acts[i - 1]:
+            runs.append(i - k)
+            k = i
+    # runs of 1..5 (two draws of the same action can join: rare with 40 actions), mean ~3
+    assert max(runs) <= 10 and sum(r > 5 for r in runs) <= 3 and 2.5 < np.mean(runs) < 3.6
+    assert {r for r in runs if r <= 5} == {1, 2, 3, 4, 5}
+    # epsilon 0 cancels a pending repeat and acts greedily
+    agent.act(0, epsilon=1.0)
+    greedy = int(np.argmax(agent.q_values(0)))
+    assert all(agent.act(0, epsilon=0.0) == greedy for _ in range(5))
+    # end_episode forgets the repeat
+    agent.act(0, epsilon=1.0)
+    agent.end_episode()
+    assert agent._repeat_left == 0
+    # the repeat is the env's continue_action of the sampled action (relative survey actions:
+    # a sampled turn, then straight on)
+    agent.end_episode()
+    agent.continue_action = lambda act: 39
+    acts = [agent.act(0, epsilon=1.0) for _ in range(200)]
+    starts = [i for i in range(1, 200) if acts[i] != 39 and acts[i - 1] == 39]
+    assert len(starts) > 20 and acts.count(39) > 100
+    # explore_repeat 1 is plain epsilon-greedy: the same draws as before the option existed
+    a1 = DQNAgent(spaces.Discrete(6), spaces.Discrete(40), DQNConfig(network="mlp", seed=3))
+    rng = np.random.default_rng(3)
+    expected = []
+    for _ in range(50):
+        rng.random()
+        expected.append(int(rng.integers(40)))
+    assert [a1.act(0, epsilon=1.0) for _ in range(50)] == expected
+    with pytest.raises(ValueError, match="explore_repeat"):
+        DQNConfig(explore_repeat=0)
+
+
+class StopEnv(gym.Env):
+    """Discrete states 0..3 walked by action 0 (wraps); action 1 stops (terminates) and pays
+    ``payoff[state]``, reported beforehand in ``info["declare_reward"]``; truncated after 6 steps."""
+
+    payoff = (-1.0, 0.5, -0.5, 2.0)
+    declare_action = 1
+
+    def __init__(self):
+        self.observation_space = spaces.Discrete(4)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.s, self.t = 0, 0
+        return self.s, {"declare_reward": self.payoff[self.s]}
+
+    def step(self, action):
+        self.t += 1
+        if action == 1:
+            return self.s, self.payoff[self.s], True, False, {"declare_reward": self.payoff[self.s]}
+        self.s = (self.s + 1) % 4
+        return self.s, 0.0, False, self.t >= 6, {"declare_reward": self.payoff[self.s]}
+
+
+def test_counterfactual_declare_stores_the_stopping_payoff_of_every_state():
+    cfg = DQNConfig(network="mlp", counterfactual_declare=True, learning_starts=10_000, seed=0,
+                    epsilon_schedule="random")
+    res = train_dqn(StopEnv(), cfg, total_steps=40)
+    m = res.memory
+    n = len(m)
+    real = m.actions[:n] == 0
+    cf = (m.actions[:n] == 1) & (m.terminated[:n] == 1.0)
+    n_declared = 40 - int(real.sum())  # the real declarations
+    assert real.sum() >= 10 and n == 40 + int(real.sum())  # one counterfactual beside every real move
+    assert cf.sum() == real.sum() + n_declared
+    states = m.obs[""][:n]
+    np.testing.assert_array_equal(m.rewards[:n][cf], np.array(StopEnv.payoff, np.float32)[states[cf]])
+    np.testing.assert_array_equal(m.next_obs[""][:n][cf], states[cf])
+    assert np.all(m.terminated[:n][real] == 0.0)
+    # learning from them: the greedy policy walks to state 3 and stops there
+    cfg = DQNConfig(network="mlp", mlp_hidden=(32,), counterfactual_declare=True, learning_starts=64,
+                    batch_size=32, train_frequency=1, target_update=50, learning_rate=5e-3, seed=0,
+                    epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.1, epsilon_decay_steps=1_000,
+                    gamma=0.9)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a small MLP: one thread is fastest
+    try:
+        agent = train_dqn(StopEnv(), cfg, total_steps=2_000).agent
+    finally:
+        torch.set_num_threads(threads)
+    q = agent.q_values(3)
+    assert int(np.argmax(agent.q_values(3))) == 1 and q[1] == pytest.approx(2.0, abs=0.3)
+    assert int(np.argmax(agent.q_values(0))) == 0
+    with pytest.raises(ValueError, match="declare_action"):
+        train_dqn(ChainEnv(), cfg, total_steps=5)
+
+
+def test_n_step_returns_and_their_discounts():
+    gamma, n = 0.9, 3
+    cfg = DQNConfig(network="mlp", n_step=n, gamma=gamma, learning_starts=10_000, seed=0,
+                    epsilon_schedule="random")
+    mem = train_dqn(ChainEnv(n=4, limit=7), cfg, total_steps=60).memory
+    k = len(mem)
+    obs, act, rew, nxt = mem.obs[""][:k], mem.actions[:k], mem.rewards[:k], mem.next_obs[""][:k]
+    term, disc = mem.terminated[:k], mem.discounts[:k]
+    assert k > 40 and np.all(np.isclose(disc[:, None], [gamma, gamma ** 2, gamma ** 3]).any(axis=1))
+    full = np.isclose(disc, gamma ** n)
+    assert full.any() and (~full).any()  # n-step ones, and shorter ones at episode ends
+    # a full 3-step transition that does not reach the goal costs -0.01 (1 + gamma + gamma^2)
+    for i in np.where(full & (term == 0))[0]:
+        assert rew[i] == pytest.approx(-0.01 * (1 + gamma + gamma ** 2), abs=1e-6)
+    # a transition that ends in the goal: terminal, and its return ends with +1 discounted
+    ends = np.where(term == 1.0)[0]
+    assert len(ends) and all(nxt[i] == 3 for i in ends)
+    for i in ends:
+        m = int(round(math.log(disc[i]) / math.log(gamma)))
+        assert rew[i] == pytest.approx(-0.01 * sum(gamma ** j for j in range(m - 1)) + gamma ** (m - 1), abs=1e-6)
+    # the TD target uses each transition's discount
+    agent = DQNAgent(spaces.Discrete(4), spaces.Discrete(2), cfg)
+    b = mem.sample(16)
+    y = agent.compute_targets(b).numpy()
+    with torch.no_grad():
+        v = agent.target(network_input(agent.q, spaces.Discrete(4), b.next_obs, "cpu"))
+        a_star = agent.q(network_input(agent.q, spaces.Discrete(4), b.next_obs, "cpu")).argmax(1)
+        v = v.gather(1, a_star[:, None])[:, 0].numpy()
+    np.testing.assert_allclose(y, b.rewards + b.discounts * (1 - b.terminated) * v, rtol=1e-5, atol=1e-6)
+    # n_step 1 stores the agent's gamma (NaN) and one-step rewards
+    mem1 = train_dqn(ChainEnv(n=4, limit=7), replace(cfg, n_step=1), total_steps=20).memory
+    assert np.all(np.isnan(mem1.discounts[:len(mem1)]))
+    assert np.all(np.isclose(mem1.rewards[:len(mem1), None], [-0.01, 1.0]).any(axis=1))
 
 
 def test_paper_config_is_table_iii():

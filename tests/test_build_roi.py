@@ -135,8 +135,12 @@ def test_build_roi_writes_artefacts_and_is_cached(smoke_run):
     cfg, a, b = load_roi_detector(smoke_run / "s", dataset_sha256=dataset_sha)
     assert (a, b) == (roi["a"], roi["b"]) and cfg.alpha == roi["detector"]["alpha"]
     assert roi["calibration"]["best"]["mean_iou"] >= roi["calibration"]["default_detector"]["mean_iou"]
-    assert len(roi["calibration"]["table"]) == 2 * 4 * 4 * 2
+    assert len(roi["calibration"]["table"]) == 2 * 2 * 2 * 2   # alphas x default windows (2 x 2) x gains
     assert roi["calibration"]["best"]["gain"] in ("none", "power:2")
+    ref = roi["calibration"]["refinement"]   # step 1b: "none" + 3 x 3 x 2 x 3 x 3 energy refinements
+    assert ref["n_points"] == len(ref["table"]) == 1 + 3 * 3 * 2 * 3 * 3
+    assert roi["calibration"]["best"]["mean_iou"] >= ref["none"]["mean_iou"]
+    assert cfg.refine == roi["calibration"]["best"]["refine"]
     stamp = (roi_dir / ROI_JSON).stat().st_mtime_ns
     again = run_cli(*args)
     assert again.returncode == 0 and "nothing to do" in again.stderr and "(cached)" in again.stdout
@@ -181,3 +185,42 @@ def test_build_roi_user_errors(smoke_run, tmp_path):
     assert r.returncode == 0, r.stderr
     r = run_cli("build-roi", "--preset", "smoke", "--run", "e", "--data-dir", str(tmp_path), "--no-progress", *sets)
     assert r.returncode == 2 and "test and val splits are empty" in r.stderr and "Traceback" not in r.stderr
+
+
+# --- the box refinement search (step 1b) ----------------------------------------------------------
+
+def test_refinement_scores_match_the_detector_and_the_best_one_is_kept():
+    from pipelines.roi.calibrate import evaluate_refinements, refine_grid
+
+    samples = synthetic_samples(6)
+    base = RoiDetectorConfig(alpha=1.0)
+    points = refine_grid(base, ("none", "energy"), mute=(0.5, 1.0), onset=(0.3,), before=(1.0,), after=(2.0, 3.0),
+                         lateral=(0.0, 0.05))
+    assert len(points) == 1 + 2 * 2 * 2 and points[0][0] == {"refine": "none"}
+    scores = evaluate_refinements(samples, points)
+    for i, s in enumerate(samples):
+        for k, (_, cfg) in enumerate(points):
+            r = detect_roi(s.bscan, s.dt, cfg)
+            np.testing.assert_allclose(scores[i, k, :3], [box_iou(r.box, s.box),
+                                                          float(apex_hit(r.box, s.apex_trace, s.apex_sample)),
+                                                          float(r.detected)])
+    refine = {"kinds": ("none", "energy"), "mute": (0.5, 1.0), "onset": (0.3,), "before": (1.0,),
+              "after": (2.0, 3.0), "lateral": (0.0, 0.05)}
+    cal = calibrate(samples, (1.0,), (9,), (5,), ("none",), refine=refine)
+    ious = [row["mean_iou"] for row in cal.refinement["table"]]
+    assert cal.best["mean_iou"] == pytest.approx(max(ious))
+    assert cal.detector.refine == cal.point["refine"]
+    with pytest.raises(ValueError, match="roi.refine"):
+        refine_grid(base, ("fancy",))
+
+
+def test_detector_files_without_the_refine_fields_load_as_the_papers_box():
+    d = detector_config_to_dict(replace(RoiDetectorConfig(), alpha=0.5))
+    for name in [k for k in d if k.startswith("refine")]:
+        del d[name]
+    cfg = detector_config_from_dict(d)
+    assert cfg.refine == "none" and cfg.alpha == 0.5
+    bad = detector_config_to_dict(RoiDetectorConfig())
+    bad["refine"] = "magic"
+    with pytest.raises(ValueError, match="refine"):
+        detector_config_from_dict(bad)

@@ -55,3 +55,59 @@ def test_cnn_learns_a_separable_pattern():
         opt.step()
     acc = (net.probabilities(xt).argmax(1) == yt).float().mean().item()
     assert acc > 0.95
+
+
+def test_multi_plane_input_and_the_5d_form_of_one_crop():
+    torch.manual_seed(0)
+    net = MaterialCNN(in_channels=2).eval()
+    x = torch.rand(3, 2, 64, 64)
+    assert net(x).shape == (3, 3)
+    # crop[None, None] of a (2, 64, 64) crop, as one-plane callers write it, is the same input
+    torch.testing.assert_close(net(x[:1][:, None]), net(x[:1]))
+    one = MaterialCNN().eval()
+    torch.testing.assert_close(one(x[:, 0]), one(x[:, :1]))  # (B, H, W) is (B, 1, H, W)
+
+
+def test_augment_moves_every_plane_together():
+    from pipelines.classifier.train import as_batch, augment_batch
+
+    x = np.full((4, 2, 8, 8), 0.5, dtype=np.float32)
+    x[:, 0, 2, 3] = 1.0
+    x[:, 1, 2, 3] = 0.0
+    out = augment_batch(x, np.random.default_rng(0), 2)
+    for i in range(4):
+        hot = np.argwhere(out[i, 0] == 1.0)
+        cold = np.argwhere(out[i, 1] == 0.0)
+        assert len(hot) == 1 and np.array_equal(hot, cold)
+    assert as_batch(x).shape == (4, 2, 8, 8) and as_batch(x[:, 0]).shape == (4, 1, 8, 8)
+
+
+def test_crop_features_known_answer():
+    from pipelines.classifier.separability import FEATURES, crop_features
+
+    n_tr, n_s = 10, 200
+    raw = np.zeros((n_tr, n_s))
+    raw[:, 20] = 4.0        # direct wave: +4 at sample 20 in every trace
+    prepared = np.zeros((n_tr, n_s))
+    prepared[5, 100] = -2.0  # the echo: the largest sample has the sign opposite to the direct wave
+    prepared[5, 104] = 1.0
+    f = dict(zip(FEATURES, crop_features(raw, prepared, (0, 80, 10, 140))))
+    raw_dc = raw - raw.mean(axis=1, keepdims=True)
+    ref = abs(raw_dc.mean(axis=0)).max()
+    assert f["log_peak"] == pytest.approx(np.log10(2.0 / ref))
+    assert f["polarity"] == -1.0
+    assert f["lobe_ratio"] == pytest.approx(-2.0)
+    assert f["onset"] == pytest.approx(80 / 200) and f["height"] == pytest.approx(60 / 200)
+    assert f["peak_to_rms"] == pytest.approx(2.0 / np.sqrt(5.0 / 600))
+
+
+def test_logistic_regression_separates_separable_features():
+    from pipelines.classifier.separability import fit_logistic, predict_logistic
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 3))
+    y = np.digitize(x[:, 0], [-0.5, 0.5])  # three classes along feature 0
+    model = fit_logistic(x, y, 3, l2=1e-4, iters=2000)
+    p = predict_logistic(model, x)
+    assert p.shape == (300, 3) and np.allclose(p.sum(1), 1.0)
+    assert (p.argmax(1) == y).mean() > 0.95

@@ -21,7 +21,7 @@ from pipelines.classifier import MaterialCNN
 from pipelines.config import ConfigError
 from pipelines.roi import RoiDetectorConfig, synthetic_hyperbola
 from pipelines.roi.inputs import image_to_bscan, load_bscan
-from pipelines.roi.realdata import (detect_and_classify, evaluate_pgpr, plot_detection, plot_pgpr_examples,
+from pipelines.evaluate.realdata import (detect_and_classify, evaluate_pgpr, plot_detection, plot_pgpr_examples,
                                     read_yolo_labels, yolo_box)
 
 ACGPR = shutil.which("acgpr")

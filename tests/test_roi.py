@@ -435,3 +435,83 @@ def test_synthetic_hyperbola_geometry():
     b2, _ = synthetic_hyperbola(50, 300, 20.0, 100.0, 0.05, 3.0, 0.5, seed=7)
     b3, _ = synthetic_hyperbola(50, 300, 20.0, 100.0, 0.05, 3.0, 0.5, seed=7)
     np.testing.assert_array_equal(b2, b3)
+
+
+# ----------------------------------------------------------------------------- box refinement (ours)
+
+from pipelines.roi.detector import direct_arrival, dominant_period, refine_box  # noqa: E402
+
+
+def test_dominant_period_of_a_tone_and_direct_arrival_of_a_pulse():
+    n = 256
+    k = np.arange(n)
+    tone = np.tile(np.sin(2 * np.pi * k / 32.0), (6, 1))  # 8 whole periods: one FFT bin
+    assert dominant_period(tone) == pytest.approx(32.0, rel=1e-9)
+    assert dominant_period(np.ones((4, n))) == math.inf  # DC only
+    pulse = np.tile(ricker(k - 40.0, 3.0), (5, 1)) + 0.01  # the DC offset is removed first
+    assert direct_arrival(pulse) == 40
+
+
+def _burst_bscan(n_tr=20, n_s=256, start=120, stop=160, traces=range(5, 15), period=16.0):
+    """prepared: a tone burst on ``traces`` between samples start and stop (exclusive)."""
+    b = np.zeros((n_tr, n_s))
+    k = np.arange(start, stop)
+    for t in traces:
+        b[t, start:stop] = np.sin(2 * np.pi * k / period)
+    return b
+
+
+def test_refine_box_known_answer():
+    prepared = _burst_bscan()
+    cfg = replace(RoiDetectorConfig(), refine="energy", refine_mute=1.25, refine_onset=0.3, refine_before=1.0,
+                  refine_after=3.0, refine_lateral=0.0)
+    # period 16 and direct arrival 20 given: the mute ends at 20 + 1.25 * 16 = 40
+    box = refine_box(prepared, prepared, (8, 0, 12, 256), cfg, period=16.0, arrival=20)
+    tr0, s0, tr1, s1 = box
+    assert (tr0, tr1) == (8, 12)  # lateral 0: the entropy box's traces
+    # the smoothed energy crosses 0.3 of its plateau ~2 samples before the burst's first sample
+    onset = s0 + 16
+    assert 116 <= onset <= 121
+    assert s1 == onset + 48
+    # lateral 0.5: the traces whose energy in the new window is at least half the strongest's
+    tr0, _, tr1, _ = refine_box(prepared, prepared, (8, 0, 12, 256), replace(cfg, refine_lateral=0.5),
+                                period=16.0, arrival=20)
+    assert (tr0, tr1) == (5, 15)
+
+
+def test_refine_box_mutes_the_direct_wave_and_keeps_the_box_without_energy():
+    prepared = _burst_bscan()
+    prepared[:, 25:45] += 5 * np.sin(2 * np.pi * np.arange(25, 45) / 16.0)  # strong, but before the mute end
+    cfg = replace(RoiDetectorConfig(), refine="energy", refine_mute=2.0, refine_onset=0.3, refine_before=1.0,
+                  refine_after=3.0)
+    _, s0, _, _ = refine_box(prepared, prepared, (8, 0, 12, 256), cfg, period=16.0, arrival=20)  # mute 52
+    assert 116 <= s0 + 16 <= 121
+    empty = np.zeros((20, 256))
+    assert refine_box(empty, empty, (3, 10, 9, 200), cfg, period=16.0, arrival=20) == (3, 10, 9, 200)
+
+
+def test_detect_roi_with_refinement_tightens_the_time_extent_of_a_flat_hyperbola():
+    """A 24-trace line over a deep pipe: the hyperbola is nearly flat and E(tau) barely dips."""
+    n_tr, n_s, at, asm = 24, 256, 12.0, 150.0
+    b, truth = synthetic_hyperbola(n_tr, n_s, at, asm, 0.01, 4.0, 0.02, 0, direct_wave=5.0, direct_sample=30.0)
+    base = RoiDetectorConfig(preprocess=PreprocessConfig(gain_kind="power", gain_power=2.0))
+    plain = detect_roi(b, DT, base)
+    refined = detect_roi(b, DT, replace(base, refine="energy", refine_lateral=0.02))
+    assert refined.detected and apex_hit(refined.box, at, asm)
+    assert (refined.box[3] - refined.box[1]) < (plain.box[3] - plain.box[1])
+    assert box_iou(refined.box, truth) > 0.6 > 0.2 > box_iou(plain.box, truth)
+    # the entropy bookkeeping is the paper's either way
+    assert refined.delta_time == plain.delta_time and refined.run_time == plain.run_time
+    # detect_rois refines each candidate the same way (one hyperbola: its base case)
+    many = detect_rois(b, DT, replace(base, refine="energy", refine_lateral=0.02))
+    assert many and many[0].box[1:4:2] == refined.box[1:4:2]
+
+
+def test_roi_reward_reads_the_papers_box_when_the_box_is_refined():
+    n_tr, n_s = 24, 256
+    b, _ = synthetic_hyperbola(n_tr, n_s, 12.0, 150.0, 0.01, 4.0, 0.02, 0, direct_wave=5.0, direct_sample=30.0)
+    base = RoiDetectorConfig(preprocess=PreprocessConfig(gain_kind="power", gain_power=2.0))
+    plain = detect_roi(b, DT, base)
+    refined = detect_roi(b, DT, replace(base, refine="energy", refine_lateral=0.02))
+    assert refined.box != plain.box
+    assert roi_reward(refined, a=0.4, b=0.8) == pytest.approx(roi_reward(plain, a=0.4, b=0.8))

@@ -39,7 +39,7 @@ def smoke() -> Path:
     return root / "smoke"
 
 INFO_KEYS = {"detected_box", "predicted_material", "probabilities", "true_material", "success", "distance_m",
-             "traces", "battery", "steps", "crossed", "r_i", "r_m", "declared", "truncation_reason"}
+             "traces", "battery", "steps", "crossed", "r_i", "r_m", "declared", "truncation_reason", "declare_reward"}
 EAST, NORTH = 0, 2  # direction indices with 8 directions
 
 
@@ -188,6 +188,32 @@ def test_lines_break_on_turns_and_frequency_changes(untrained):
     np.testing.assert_allclose(i4["position"], [0.6, 1.1], atol=1e-12)
 
 
+def test_relative_actions_turn_and_shift_from_the_current_heading(untrained):
+    env = SurveyEnv(sites=[crossing_site()], perception=untrained, config=SurveyConfig(relative_actions=True))
+    env.reset(seed=0, options={"position": (1.0, 1.0), "freq": 1})
+    straight_fast = (0 * env.n_speeds + 1) * env.n_frequencies + 0  # relative (turn 0, fast, shift 0)
+    assert env.decode_action(straight_fast) == (0, 1, 1)  # before the first move: east, the same frequency
+    assert env.encode_action(0, 1, 0) == straight_fast + 2  # absolute frequency 0 = a shift of -1 = +2
+    i1 = run(env, [env.encode_action(NORTH, 0, 1)])[-1][4]  # absolute north: a turn of +2 from east
+    np.testing.assert_allclose(i1["position"], [1.0, 1.1], atol=1e-12)
+    straight = straight_fast
+    assert env.continue_action(straight + 2) == straight  # the motion of any fast move continues straight on
+    i2 = run(env, [straight] * 2)[-1][4]
+    assert i2["line_length"] == pytest.approx(0.6) and i2["frequency_index"] == 1  # one line, still north
+    np.testing.assert_allclose(i2["position"], [1.0, 1.6], atol=1e-12)
+    left = (1 * env.n_speeds + 0) * env.n_frequencies + 1  # turn +45 degrees, slow, next frequency
+    assert env.decode_action(left) == (3, 0, 2)
+    i3 = run(env, [left])[-1][4]
+    assert i3["frequency_index"] == 2 and i3["line_traces"] == 6  # a new line
+    np.testing.assert_allclose(i3["position"], [1.0 - 0.1 / math.sqrt(2), 1.6 + 0.1 / math.sqrt(2)], atol=1e-12)
+    for a in range(env.declare_action):  # encode inverts decode in any state
+        assert env.encode_action(*env.decode_action(a)) == a
+    assert env.decode_action(env.declare_action) is None and env.continue_action(env.declare_action) == 48
+    absolute = SurveyEnv(sites=[crossing_site()], perception=untrained)
+    absolute.reset(seed=0)
+    assert absolute.continue_action(17) == 17
+
+
 # --- episode ends ----------------------------------------------------------------------
 
 def test_straight_run_out_of_the_area_truncates(untrained):
@@ -200,6 +226,25 @@ def test_straight_run_out_of_the_area_truncates(untrained):
     np.testing.assert_allclose(info["position"], [3.0, 0.4], atol=1e-12)  # stopped at the boundary
     assert info["distance_m"] == pytest.approx(0.9)  # the last move stopped after 0.15 of its 0.25 m
     assert info["line_traces"] == 46  # traces up to the boundary only
+
+
+def test_leaving_the_area_costs_the_exit_penalty(untrained):
+    rewards = {}
+    for pen in (0.0, 3.0):
+        env = SurveyEnv(sites=[crossing_site()], perception=untrained, config=SurveyConfig(exit_penalty=pen))
+        env.reset(seed=0, options={"position": (2.1, 0.4)})
+        steps = run(env, [env.encode_action(EAST, 1, 0)] * 10)
+        assert steps[-1][4]["truncation_reason"] == "left the area" and steps[-1][3] and not steps[-1][2]
+        rewards[pen] = [r for _, r, *_ in steps]
+    assert rewards[0.0][:-1] == rewards[3.0][:-1]  # the steps inside the area are unchanged
+    assert rewards[3.0][-1] == pytest.approx(rewards[0.0][-1] - 3.0)  # only the leaving step pays it
+    # the other limits do not
+    env = SurveyEnv(sites=[crossing_site()], perception=untrained, config=SurveyConfig(max_steps=2, exit_penalty=5.0))
+    env.reset(seed=0, options={"position": (0.5, 0.5)})
+    steps = run(env, [env.encode_action(NORTH, 0, 0)] * 3)
+    assert steps[-1][4]["truncation_reason"] == "step limit" and steps[-1][1] > -1.0
+    with pytest.raises(ValueError, match="exit_penalty"):
+        SurveyConfig(exit_penalty=-1.0)
 
 
 def test_battery_trace_and_step_limits_truncate(untrained):
@@ -252,6 +297,23 @@ def test_declaration_success_needs_apex_and_material():
         obs, r, term, trunc, info = env.step(env.declare_action)
         assert term and info["success"] is expected, (angle, probs)
         assert r == pytest.approx(-cfg.step_cost + (cfg.success_bonus if expected else -cfg.failure_penalty))
+
+
+@pytest.mark.parametrize("kind", ["gain", "combined"])
+def test_declare_reward_is_what_declaring_earns(kind):
+    cfg = SurveyConfig(reward=kind)
+    for probs, expect_success in (([0.9, 0.05, 0.05], True), ([0.05, 0.9, 0.05], False)):
+        outcomes = []
+        for n_moves in (0, 2, 4):
+            env = SurveyEnv(sites=[crossing_site()], perception=stub(probs), config=cfg)
+            obs, info = env.reset(seed=0, options={"position": (1.0, 1.5), "freq": 1})
+            for _ in range(n_moves):
+                obs, r, term, trunc, info = env.step(env.encode_action(EAST, 1, 1))
+            promised = info["declare_reward"]
+            obs, r, term, trunc, info = env.step(env.declare_action)
+            assert term and r == pytest.approx(promised)
+            outcomes.append(info["success"])
+        assert outcomes == ([False, True, True] if expect_success else [False] * 3)  # metal, once crossed
 
 
 def test_auto_declare_when_confident():
@@ -369,6 +431,37 @@ def test_observation_and_info_layout(untrained):
     img = obs["bscan"][0]
     assert img.shape == (64, 64) and np.all(img[:, :40] == 0.5)  # 13 of 64 slots filled, newest on the right
     assert env.observation_space.contains(obs)
+
+
+def test_percept_fields_of_the_platform_vector():
+    env = SurveyEnv(sites=[crossing_site()], perception=stub([0.2, 0.7, 0.1]))
+    D, F, W = env.n_directions, env.n_frequencies, env.config.max_line_traces
+    assert env.platform_fields[5 + F + D:] == ("r_i", "confidence", "line_fill", "roi_lag", "roi_width")
+    obs, info = env.reset(seed=0, options={"position": (1.0, 1.5), "freq": 1})
+    p = dict(zip(env.platform_fields, obs["platform"]))
+    assert p["r_i"] == p["confidence"] == p["line_fill"] == p["roi_lag"] == p["roi_width"] == 0.0
+    seen_box = False
+    for _ in range(6):  # across the pipe (axis along y through x = 1.5)
+        obs, r, term, trunc, info = env.step(env.encode_action(EAST, 1, 1))
+        p = dict(zip(env.platform_fields, obs["platform"]))
+        n = info["line_traces"]
+        assert p["line_fill"] == pytest.approx(n / W)
+        assert p["r_i"] == pytest.approx(min(info["r_i"], 2.0), rel=1e-6)
+        assert p["confidence"] == pytest.approx(info["confidence"])
+        box = info["detected_box"]
+        if box is None:
+            assert p["roi_lag"] == p["roi_width"] == 0.0
+        else:
+            seen_box = True
+            assert p["confidence"] == pytest.approx(0.7)
+            assert p["roi_width"] == pytest.approx((box[2] - box[0]) / W)
+            assert p["roi_lag"] == pytest.approx((n - 1 - 0.5 * (box[0] + box[2] - 1)) / W)
+        assert env.observation_space.contains(obs)
+    assert seen_box and p["roi_lag"] > 0  # the hyperbola's centre fell behind the newest trace
+    plain = SurveyEnv(sites=[crossing_site()], perception=stub([0.2, 0.7, 0.1]),
+                      config=SurveyConfig(percept_obs=False))
+    assert plain.observation_space["platform"].shape == (5 + F + D,)
+    assert plain.platform_fields == env.platform_fields[:5 + F + D]
 
 
 def test_make_survey_env_factory(untrained):

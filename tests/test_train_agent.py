@@ -194,8 +194,9 @@ def test_cli_trains_dqn_and_writes_its_artefacts(smoke_run):
 
 
 def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
+    # short episodes (a near-greedy policy may circle until the step limit): several per run
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
-                                            "agent.learning_starts": 50})
+                                            "agent.learning_starts": 50, "survey.max_steps": 25})
     run_dir = smoke_run / "s"
     seen = []
 

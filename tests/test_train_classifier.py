@@ -110,8 +110,10 @@ def smoke(tmp_path_factory) -> Path:
 def test_build_crops_shapes_labels_and_metadata(smoke):
     ds = Dataset(smoke / "s")
     det = RoiDetectorConfig()
-    sets = build_crops(ds, det, "detected")
+    sets = build_crops(ds, det, "detected", features=True)
     assert {s: len(c) for s, c in sets.items()} == {"train": 27, "val": 9, "test": 0}
+    assert sets["train"].features.shape == (27, 8) and np.all(np.isfinite(sets["train"].features))
+    assert sets["test"].features is None  # empty split
     for c in sets.values():
         assert c.crops.shape == (len(c), 64, 64) and c.crops.dtype == np.float32
         assert c.labels.dtype == np.int64
@@ -172,6 +174,12 @@ def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
     assert set(m["fig9_accuracy_vs_roi"]["per_medium"]) == {"dry_sand", "wet_sand", "pavement", "heterogeneous"}
     assert len(m["pvc_vs_concrete_per_depth"]) == 4
     assert set(m["per_frequency"]) == {"200 MHz", "300 MHz", "400 MHz"}
+    per_md = m["pvc_vs_concrete_per_medium_depth"]
+    assert all(len(rows) == 4 for rows in per_md.values())
+    assert sum(r["n"] for rows in per_md.values() for r in rows) == sum(r["n"] for r in m["pvc_vs_concrete_per_depth"])
+    sep = m["separability"]  # logistic regression on truth-box features: train -> val, and CV on train
+    assert sep["n"] == 9 and 0.0 <= sep["accuracy"] <= 1.0 and len(sep["features"]) == 8
+    assert sep["cross_validated"]["n"] == 27 and np.asarray(sep["cross_validated"]["confusion_matrix"]["counts"]).sum() == 27
     history = (trained / "history.csv").read_text().splitlines()
     assert history[0].startswith("epoch,train_loss,train_acc,val_loss,val_acc") and len(history) == 3
     meta = json.loads((trained / "classifier.json").read_text())

@@ -23,6 +23,26 @@ short). Only ``terminated`` zeroes the bootstrap term; a truncated transition is
 **Double DQN** (van Hasselt et al. 2016, beyond the paper): the online network picks the next
 action, the target network values it: y = r + gamma (1 - terminated) Q^(s', argmax_a' Q(s', a')).
 
+**n-step returns** (``DQNConfig.n_step``, beyond the paper; Sutton 1988, as in Rainbow): the
+stored transition of step t is (s_t, a_t, r_t + gamma r_{t+1} + ... + gamma^(k-1) r_{t+k-1},
+s_{t+k}, terminated, gamma^k) with k = n, or fewer at an episode's end (the remaining
+steps; the bootstrap from the real final observation stays on a truncation and is dropped
+on a termination, as for one step). The exploratory actions inside the k steps are not
+corrected for (the usual uncorrected n-step DQN). n = 1 is Algorithm 1 exactly.
+
+**Counterfactual declarations** (``DQNConfig.counterfactual_declare``, beyond the paper). The
+survey agent's "declare" is a *stopping* action: it ends the episode with a reward that
+depends on the current state alone (success bonus or failure penalty for the current
+window's RoI and material). Choosing when to declare is an optimal-stopping problem, and
+as in Q-learning for optimal stopping (Tsitsiklis and Van Roy 1999), where the stopping
+payoff is observed at every visited state, the simulator reports the payoff a declaration
+would earn (``info["declare_reward"]``). With the option on, every env step in which the
+agent moved also stores the terminal transition (s, declare, that payoff, s, terminated=True)
+(no bootstrap: s' is not used). Q(s, declare) is then learned from every visited state
+instead of from the few random declarations epsilon-greedy makes (measured on the survey:
+9 random declarations per 100 training episodes, none successful). It uses ground truth at
+training time only, as every reward does; acting never sees it.
+
 **Epsilon schedules** (the paper's Fig. 10 / Table IV compare three):
 
 - ``"decay"``: epsilon = max(epsilon_end, epsilon_start * epsilon_decay ** n), i.e. multiplied
@@ -64,6 +84,7 @@ import math
 import os
 import random
 import time
+from collections import deque
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -94,6 +115,7 @@ class DQNConfig:
 
     Network: ``network`` ("auto", "mlp", "light", "paper"; see :mod:`.networks`), ``mlp_hidden``
     (widths of the MLP encoder), ``head_hidden`` (hidden widths of the light network's head),
+    ``conv_channels`` (the light network's three convolutions' channels),
     ``dueling`` (V + A - mean A head), ``double_dqn`` (online argmax, target value).
 
     Optimisation: Adam(``learning_rate``), discount ``gamma``, ``loss`` ("huber" = smooth L1
@@ -107,6 +129,20 @@ class DQNConfig:
     Exploration: ``epsilon_schedule`` ("linear", "decay", "fixed", "random"), ``epsilon_start``,
     ``epsilon_end`` (end of "linear", floor of "decay"), ``epsilon_decay_steps`` ("linear"),
     ``epsilon_decay`` and ``epsilon_decay_unit`` ("decay"), ``epsilon_fixed`` ("fixed").
+    ``explore_repeat`` (temporally extended epsilon-greedy, "ez-greedy" of Dabney et al. 2021,
+    beyond the paper): an exploratory action is repeated for n steps, n uniform in
+    1..explore_repeat, during which the greedy policy is not consulted; 1 = plain epsilon-greedy.
+    What is repeated is the env's ``continue_action(a)`` when the env has one (the survey env
+    with relative actions: "straight on" after a sampled turn), else ``a``.
+    Random single actions over the survey's 48 moves rarely drive a straight survey line long
+    enough to show a hyperbola; repeated ones do.
+
+    ``n_step``: n-step returns (module doc; 1 = Algorithm 1's one-step target).
+
+    Counterfactual declarations (``counterfactual_declare``, beyond the paper; module doc):
+    for an env with a terminal ``declare_action`` that reports ``info["declare_reward"]``, also
+    store (s, declare, info["declare_reward"], s, terminated) for every state s in which the
+    agent moved instead.
 
     Budget: ``total_steps`` / ``total_episodes`` (0 = unset; the arguments of :func:`train_dqn`
     override them; training stops at the first one reached, counted over all resumed runs).
@@ -125,6 +161,7 @@ class DQNConfig:
     network: str = "auto"
     mlp_hidden: tuple[int, ...] = (120, 84)
     head_hidden: tuple[int, ...] = (128,)
+    conv_channels: tuple[int, ...] = (32, 64, 64)
     dueling: bool = False
     double_dqn: bool = True
     learning_rate: float = 2.5e-4
@@ -146,6 +183,9 @@ class DQNConfig:
     epsilon_decay: float = 0.99975
     epsilon_decay_unit: str = "step"
     epsilon_fixed: float = 0.001
+    explore_repeat: int = 1
+    counterfactual_declare: bool = False
+    n_step: int = 1
     total_steps: int = 0
     total_episodes: int = 0
     image_storage: str = "float16"
@@ -169,7 +209,7 @@ class DQNConfig:
         if self.image_storage not in IMAGE_STORAGE:
             bad("image_storage", f"choose one of {IMAGE_STORAGE}")
         for name in ("buffer_size", "batch_size", "train_frequency", "gradient_steps", "target_update",
-                     "epsilon_decay_steps"):
+                     "epsilon_decay_steps", "explore_repeat", "n_step"):
             if int(getattr(self, name)) < 1:
                 bad(name, "must be >= 1")
         for name in ("learning_starts", "total_steps", "total_episodes"):
@@ -232,11 +272,12 @@ def epsilon_at(config: DQNConfig, step: int, episode: int) -> float:
     return float(max(config.epsilon_end, config.epsilon_start * config.epsilon_decay ** n))
 
 
-def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q_target: torch.Tensor, gamma: float,
-              next_q_online: torch.Tensor | None = None) -> torch.Tensor:
+def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q_target: torch.Tensor,
+              gamma: float | torch.Tensor, next_q_online: torch.Tensor | None = None) -> torch.Tensor:
     """Algorithm 1 line 15: y = r + gamma (1 - terminated) max_a' Q^(s', a'). With
     ``next_q_online`` (Double DQN) the action is argmax_a' Q(s', a') and its value is read from
-    the target network. Shapes: rewards/terminated (B,), next_q_* (B, |A|)."""
+    the target network. Shapes: rewards/terminated (B,), next_q_* (B, |A|); gamma a float or
+    (B,) (n-step returns: gamma ** k per transition)."""
     if next_q_online is None:
         v = next_q_target.max(dim=1).values
     else:
@@ -308,13 +349,18 @@ class DQNAgent:
         torch.manual_seed(config.seed)
         random.seed(config.seed)
         self.q: QNetwork = make_q_network(observation_space, self.n_actions, config.network, config.dueling,
-                                          config.mlp_hidden, config.head_hidden).to(self.device)
+                                          config.mlp_hidden, config.head_hidden,
+                                          tuple(config.conv_channels)).to(self.device)
         self.q.eval()  # train mode (dropout) only inside update(), and only if there is dropout
         self._has_dropout = any(isinstance(m, nn.Dropout) for m in self.q.modules())
         self.target: QNetwork = copy.deepcopy(self.q)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.q.parameters(), lr=config.learning_rate, foreach=True)
         self.rng = np.random.default_rng(config.seed)
+        self._repeat_action, self._repeat_left = 0, 0
+        #: env action -> the env action that continues it (an exploratory repeat repeats that);
+        #: :func:`train_dqn` sets it from the env's ``continue_action`` when it has one
+        self.continue_action: Callable[[int], int] = lambda a: a
         self.global_step = 0
         self.episode = 0
         self.updates = 0
@@ -338,13 +384,28 @@ class DQNAgent:
         return q if batched else q[0]
 
     def act(self, obs: Any, epsilon: float | None = None) -> int:
-        """Epsilon-greedy env action (Algorithm 1 lines 7-8); ``epsilon`` None = the schedule's."""
+        """Epsilon-greedy env action (Algorithm 1 lines 7-8); ``epsilon`` None = the schedule's.
+        With ``explore_repeat`` > 1 an exploratory action is repeated for a random number of
+        steps (config doc); epsilon 0 always acts greedily and cancels a pending repeat."""
         eps = self.epsilon() if epsilon is None else float(epsilon)
+        if eps <= 0.0:
+            self._repeat_left = 0
+        elif self._repeat_left > 0:
+            self._repeat_left -= 1
+            return self._repeat_action + self.action_start
         if eps > 0.0 and self.rng.random() < eps:
             a = int(self.rng.integers(self.n_actions))
+            k = int(self.config.explore_repeat)
+            if k > 1:
+                cont = self.continue_action(a + self.action_start) - self.action_start
+                self._repeat_action, self._repeat_left = cont, int(self.rng.integers(1, k + 1)) - 1
         else:
             a = int(np.argmax(self.q_values(obs)))
         return a + self.action_start
+
+    def end_episode(self) -> None:
+        """Forget a pending exploratory repeat (called when an episode ends)."""
+        self._repeat_left = 0
 
     # ---- learning -------------------------------------------------------------------------
 
@@ -357,22 +418,32 @@ class DQNAgent:
         d = torch.as_tensor(np.asarray(batch.terminated, np.float32), device=dev)
         return x, a, r, nx, d
 
+    def _discounts(self, batch: Batch) -> float | torch.Tensor:
+        """The batch's bootstrap discounts: gamma, or per transition (n-step; NaN = gamma)."""
+        g = getattr(batch, "discounts", None)
+        if g is None:
+            return self.config.gamma
+        g = np.asarray(g, np.float32)
+        if np.all(np.isnan(g)):
+            return self.config.gamma
+        return torch.as_tensor(np.where(np.isnan(g), np.float32(self.config.gamma), g), device=self.device)
+
     @torch.no_grad()
     def compute_targets(self, batch: Batch) -> torch.Tensor:
         """TD targets y (B,) of a batch (both networks in eval mode)."""
         _, _, r, nx, d = self._tensors(batch)
-        return self._targets(r, nx, d)
+        return self._targets(r, nx, d, self._discounts(batch))
 
     @torch.no_grad()
-    def _targets(self, r: torch.Tensor, nx: dict, d: torch.Tensor) -> torch.Tensor:
+    def _targets(self, r: torch.Tensor, nx: dict, d: torch.Tensor, gamma: float | torch.Tensor) -> torch.Tensor:
         next_q_target = self.target(nx)
         next_q_online = self.q(nx) if self.config.double_dqn else None
-        return td_target(r, d, next_q_target, self.config.gamma, next_q_online)
+        return td_target(r, d, next_q_target, gamma, next_q_online)
 
     def update(self, batch: Batch) -> float:
         """One Adam step on the TD loss (15) of ``batch``; returns the loss value."""
         x, a, r, nx, d = self._tensors(batch)
-        y = self._targets(r, nx, d)
+        y = self._targets(r, nx, d, self._discounts(batch))
         if self._has_dropout:
             self.q.train()
         q_sa = self.q(x).gather(1, a.unsqueeze(1)).squeeze(1)
@@ -579,6 +650,16 @@ def _load_replay(memory: ReplayMemory, path: Path, global_step: int) -> bool:
     return True
 
 
+def _add_n_step(memory: ReplayMemory, pending, next_obs: Any, terminated: bool, gamma: float) -> None:
+    """Store the k-step transition of the oldest of the ``pending`` (obs, action, reward)
+    steps, k = len(pending), bootstrapping from ``next_obs`` with gamma ** k."""
+    ret = 0.0
+    for k, (_, _, r) in enumerate(pending):
+        ret += (gamma ** k) * r
+    obs0, a0, _ = pending[0]
+    memory.add(obs0, a0, ret, next_obs, terminated, discount=gamma ** len(pending))
+
+
 def train_dqn(
     env,
     config: DQNConfig = DQNConfig(),
@@ -622,6 +703,9 @@ def train_dqn(
     log = EpisodeLog(Path(log_path) if log_path is not None else None)
 
     agent = DQNAgent(env.observation_space, env.action_space, config)
+    cont = getattr(getattr(env, "unwrapped", env), "continue_action", None)
+    if callable(cont):
+        agent.continue_action = lambda a: int(cont(int(a)))
     memory = ReplayMemory(env.observation_space, config.buffer_size, seed=config.seed,
                           image_storage=config.image_storage)
     history: list[dict] = []
@@ -653,6 +737,16 @@ def train_dqn(
         return ((total_steps is not None and agent.global_step >= total_steps)
                 or (episodes is not None and agent.episode >= episodes))
 
+    stop_action = None
+    if config.counterfactual_declare:
+        stop_action = getattr(getattr(env, "unwrapped", env), "declare_action", None)
+        if stop_action is None:
+            raise ValueError("counterfactual_declare needs an env with a declare_action (and info['declare_reward'])")
+        stop_action = int(stop_action)
+
+    n_step = int(config.n_step)
+    pending: deque = deque()
+
     t0 = time.perf_counter()
     time_before = agent.train_time
     obs, info = env.reset(seed=config.seed + agent.episode)
@@ -663,6 +757,9 @@ def train_dqn(
             # ALGO LOGIC: epsilon-greedy action (lines 7-8)
             epsilon = agent.epsilon()
             action = agent.act(obs, epsilon)
+            if stop_action is not None and action != stop_action and "declare_reward" in info:
+                # the payoff a declaration in this state would have earned (module doc)
+                memory.add(obs, stop_action - agent.action_start, float(info["declare_reward"]), obs, True)
             # execute it (line 9-10)
             next_obs, reward, terminated, truncated, info = env.step(action)
             ep_return += float(reward)
@@ -671,7 +768,17 @@ def train_dqn(
 
             # store (s, a, r, s', terminated) (line 12): next_obs is the real final observation
             # on truncation too, and only `terminated` stops the bootstrap
-            memory.add(obs, action - agent.action_start, reward, next_obs, bool(terminated))
+            if n_step == 1:
+                memory.add(obs, action - agent.action_start, reward, next_obs, bool(terminated))
+            else:  # n-step returns (module doc)
+                pending.append((obs, action - agent.action_start, float(reward)))
+                if terminated or truncated:
+                    while pending:
+                        _add_n_step(memory, pending, next_obs, bool(terminated), config.gamma)
+                        pending.popleft()
+                elif len(pending) == n_step:
+                    _add_n_step(memory, pending, next_obs, False, config.gamma)
+                    pending.popleft()
             obs = next_obs
 
             # ALGO LOGIC: training (lines 13-17)
@@ -685,6 +792,7 @@ def train_dqn(
                 agent.sync_target()
 
             if terminated or truncated:
+                agent.end_episode()
                 agent.episode += 1
                 if config.target_update_unit == "episode" and agent.episode % config.target_update == 0:
                     agent.sync_target()

@@ -7,8 +7,8 @@ mean(A)). :func:`make_q_network` picks the encoder from the observation space an
 - ``"mlp"``: every input flattened and concatenated, then ``Linear + ReLU`` layers (default
   ``(120, 84)``, CleanRL's CartPole network) and a linear head. Works on any supported space.
 - ``"light"`` (needs an image): three strided convolutions on the image
-  (32 k5 s2 -> 64 k3 s2 -> 64 k3 s2, ReLU, 64 x 64 -> 8 x 8), average-pooled to 4 x 4 and a
-  ``Linear(1024, 128)``; the vector part of a Dict observation goes through its own
+  (c1 k5 s2 -> c2 k3 s2 -> c3 k3 s2, ReLU, 64 x 64 -> 8 x 8; channels (c1, c2, c3) default
+  (32, 64, 64), ``conv_channels``), average-pooled to 4 x 4 and a ``Linear(16 c3, 128)``; the vector part of a Dict observation goes through its own
   ``Linear(d, 64) + ReLU``; both are concatenated and a ``Linear(., 128) + ReLU`` head gives the
   Q-values. About 0.2 M parameters for the survey observation.
 - ``"paper"`` (needs an image): the paper's Table II Q-network, faithfully: Conv2D(256, k3) +
@@ -231,15 +231,19 @@ class MLPEncoder(nn.Module):
 class LightEncoder(nn.Module):
     """Three strided convolutions on the image (+ a small MLP on the vector part)."""
 
-    def __init__(self, layout: ObsLayout, image_features: int = 128, vector_features: int = 64):
+    def __init__(self, layout: ObsLayout, image_features: int = 128, vector_features: int = 64,
+                 channels: tuple[int, int, int] = (32, 64, 64)):
         super().__init__()
         c = layout.image_shape[0]
+        if len(channels) != 3 or min(int(k) for k in channels) < 1:
+            raise ValueError(f"the light network needs three positive channel counts (got {channels})")
+        c1, c2, c3 = (int(k) for k in channels)
         self.cnn = nn.Sequential(
-            nn.Conv2d(c, 32, kernel_size=5, stride=2, padding=2), nn.ReLU(),   # 64 -> 32
-            nn.Conv2d(32, 64, kernel_size=3, stride=2, padding=1), nn.ReLU(),  # 32 -> 16
-            nn.Conv2d(64, 64, kernel_size=3, stride=2, padding=1), nn.ReLU(),  # 16 -> 8
-            nn.AdaptiveAvgPool2d(4), nn.Flatten(),                             # 4 x 4 x 64 = 1024
-            nn.Linear(64 * 16, image_features), nn.ReLU(),
+            nn.Conv2d(c, c1, kernel_size=5, stride=2, padding=2), nn.ReLU(),   # 64 -> 32
+            nn.Conv2d(c1, c2, kernel_size=3, stride=2, padding=1), nn.ReLU(),  # 32 -> 16
+            nn.Conv2d(c2, c3, kernel_size=3, stride=2, padding=1), nn.ReLU(),  # 16 -> 8
+            nn.AdaptiveAvgPool2d(4), nn.Flatten(),                             # 4 x 4 x c3 (1024 for 64)
+            nn.Linear(c3 * 16, image_features), nn.ReLU(),
         )
         self.vec = mlp(layout.vector_dim, (vector_features,)) if layout.vector_dim else None
         self.out_features = image_features + (vector_features if self.vec is not None else 0)
@@ -313,12 +317,14 @@ def resolve_kind(observation_space: spaces.Space, kind: str) -> str:
 
 
 def make_q_network(observation_space: spaces.Space, n_actions: int, kind: str = "light", dueling: bool = False,
-                   mlp_hidden: tuple[int, ...] = (120, 84), head_hidden: tuple[int, ...] = (128,)) -> QNetwork:
+                   mlp_hidden: tuple[int, ...] = (120, 84), head_hidden: tuple[int, ...] = (128,),
+                   conv_channels: tuple[int, int, int] = (32, 64, 64)) -> QNetwork:
     """The Q-network of ``kind`` (``"light"``, ``"paper"``, ``"mlp"`` or ``"auto"``) for
     ``observation_space`` and ``n_actions`` discrete actions (module docstring).
 
     mlp_hidden: widths of the ``"mlp"`` encoder (its head is linear).
     head_hidden: hidden widths of the ``"light"`` head (the ``"paper"`` head is linear, as Table II).
+    conv_channels: output channels of the ``"light"`` network's three convolutions.
     dueling: value + advantage streams in the head.
     """
     kind = resolve_kind(observation_space, kind)
@@ -328,7 +334,7 @@ def make_q_network(observation_space: spaces.Space, n_actions: int, kind: str = 
         enc: nn.Module = MLPEncoder(obs_layout(observation_space, use_image=False), tuple(mlp_hidden))
         hidden: tuple[int, ...] = ()
     elif kind == "light":
-        enc = LightEncoder(obs_layout(observation_space))
+        enc = LightEncoder(obs_layout(observation_space), channels=tuple(conv_channels))
         hidden = tuple(head_hidden)
     else:
         enc = PaperEncoder(obs_layout(observation_space))

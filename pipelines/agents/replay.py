@@ -40,13 +40,16 @@ class Batch:
     """A minibatch. ``obs`` / ``next_obs``: an array (B, *shape) for a Box/Discrete space, a dict
     of such arrays for a Dict space. actions: int64 (B,), 0-based (``Discrete.start`` removed);
     rewards: float32 (B,); terminated: float32 (B,), 1.0 where the episode *terminated* at this
-    transition (never for a truncation: a truncated transition bootstraps)."""
+    transition (never for a truncation: a truncated transition bootstraps). discounts: float32
+    (B,) or None: the discount of each transition's bootstrap term (gamma ** k for a k-step
+    return), NaN (or None for all) = the agent's gamma."""
 
     obs: Any
     actions: np.ndarray
     rewards: np.ndarray
     next_obs: Any
     terminated: np.ndarray
+    discounts: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.actions.shape[0])
@@ -120,6 +123,7 @@ class ReplayMemory:
         self.actions = np.empty(self.capacity, np.int64)
         self.rewards = np.empty(self.capacity, np.float32)
         self.terminated = np.empty(self.capacity, np.float32)
+        self.discounts = np.full(self.capacity, np.nan, np.float32)
         self.pos = 0      # next slot to write
         self.size = 0     # filled slots
         self.rng = np.random.default_rng(seed)
@@ -130,13 +134,16 @@ class ReplayMemory:
     @property
     def nbytes(self) -> int:
         """Bytes of the preallocated arrays (all of it, filled or not)."""
-        arrays = list(self.obs.values()) + list(self.next_obs.values()) + [self.actions, self.rewards, self.terminated]
+        arrays = (list(self.obs.values()) + list(self.next_obs.values())
+                  + [self.actions, self.rewards, self.terminated, self.discounts])
         return int(sum(a.nbytes for a in arrays))
 
-    def add(self, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool) -> None:
+    def add(self, obs: Any, action: int, reward: float, next_obs: Any, terminated: bool,
+            discount: float | None = None) -> None:
         """Store one transition, overwriting the oldest when full. ``action`` is 0-based;
         ``terminated`` is the env's ``terminated`` flag only (pass False on truncation, with the
-        real final observation as ``next_obs``)."""
+        real final observation as ``next_obs``); ``discount``: the bootstrap's discount (an
+        n-step return's gamma ** n; None = the agent's gamma)."""
         i = self.pos
         for f in self.fields:
             self.obs[f.key][i] = f.encode(obs[f.key] if self.is_dict else obs)
@@ -144,6 +151,7 @@ class ReplayMemory:
         self.actions[i] = int(action)
         self.rewards[i] = float(reward)
         self.terminated[i] = 1.0 if terminated else 0.0
+        self.discounts[i] = np.nan if discount is None else float(discount)
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -162,6 +170,7 @@ class ReplayMemory:
             rewards=self.rewards[idx].copy(),
             next_obs=self._gather(self.next_obs, idx),
             terminated=self.terminated[idx].copy(),
+            discounts=self.discounts[idx].copy(),
         )
 
     # ---- persistence (optional) ---------------------------------------------------------
@@ -173,7 +182,7 @@ class ReplayMemory:
         d: dict[str, Any] = {"capacity": self.capacity, "pos": self.pos, "size": n,
                              "rng": self.rng.bit_generator.state,
                              "actions": self.actions[:n].copy(), "rewards": self.rewards[:n].copy(),
-                             "terminated": self.terminated[:n].copy()}
+                             "terminated": self.terminated[:n].copy(), "discounts": self.discounts[:n].copy()}
         for f in self.fields:
             d[f"obs/{f.key}"] = self.obs[f.key][:n].copy()
             d[f"next_obs/{f.key}"] = self.next_obs[f.key][:n].copy()
@@ -194,5 +203,6 @@ class ReplayMemory:
         self.actions[:n] = d["actions"]
         self.rewards[:n] = d["rewards"]
         self.terminated[:n] = d["terminated"]
+        self.discounts[:n] = d["discounts"] if "discounts" in d else np.nan
         self.size, self.pos = n, int(d["pos"])
         self.rng.bit_generator.state = d["rng"]

@@ -135,7 +135,9 @@ def dqn_config(cfg: PipelineConfig, epsilon: str = "decay"):
     try:
         if a.dqn == "paper":
             return DQNConfig.paper(**common)
-        return DQNConfig(network=a.network, learning_rate=a.learning_rate, gamma=a.gamma, buffer_size=a.buffer_size,
+        return DQNConfig(network=a.network, conv_channels=tuple(a.conv_channels), explore_repeat=a.explore_repeat,
+                         counterfactual_declare=a.counterfactual_declare, loss=a.loss, n_step=a.n_step,
+                         learning_rate=a.learning_rate, gamma=a.gamma, buffer_size=a.buffer_size,
                          batch_size=a.batch_size, learning_starts=a.learning_starts,
                          train_frequency=a.train_frequency, target_update=a.target_update,
                          double_dqn=a.double_dqn, dueling=a.dueling, epsilon_start=a.epsilon_start,
@@ -608,9 +610,11 @@ _TRAINERS = {"dqn": _train_dqn, "qlearning": _train_qlearning, "sb3": _train_sb3
 
 def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn", reward: str = "gain",
                     epsilon: str = "decay", force: bool = False, resume: bool = True,
-                    log: Callable[[str], None] | None = None, callback: Callable | None = None) -> dict:
+                    log: Callable[[str], None] | None = None, callback: Callable | None = None,
+                    stage_dir: str | Path | None = None) -> dict:
     """Train ``policy`` with reward ``reward`` and exploration ``epsilon`` on the train sites
-    of ``run_dir`` (module doc). ``callback(record, info, agent)`` is called after every
+    of ``run_dir`` (module doc), into ``stage_dir`` (default ``agent/<policy>-<reward>-<epsilon>``;
+    the evaluate stage keeps its shorter convergence runs apart). ``callback(record, info, agent)`` is called after every
     training episode (progress, tests; it may raise StopTraining or KeyboardInterrupt).
     Returns a summary dict (stage_dir, skipped, steps, episodes, timings, ...)."""
     import torch
@@ -623,7 +627,7 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     say = log or (lambda msg: None)
     inputs = _inputs(run_dir)
     config = stage_config(cfg, policy, reward, epsilon)
-    stage_dir = agent_dir(run_dir, policy, reward, epsilon)
+    stage_dir = Path(stage_dir) if stage_dir is not None else agent_dir(run_dir, policy, reward, epsilon)
     if policy == "sb3" and not sb3_available():
         raise ArtefactError(f"policy 'sb3': {SB3_MISSING}")
     if not force and stage_is_current(stage_dir, config, inputs):

@@ -31,6 +31,7 @@ from pipelines.roi.metrics import apex_hit, box_iou
 from pipelines.roi.preprocess import PreprocessConfig, preprocess
 
 from .crops import CROP_SIZE, roi_crop
+from .separability import crop_features
 
 CLASSES: tuple[str, ...] = ("metal", "pvc", "concrete")
 CROP_SOURCES: tuple[str, ...] = ("detected", "truth")
@@ -88,19 +89,23 @@ def classifier_input(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig, 
 class CropSet:
     """Crops of one split: ``crops`` float32 (N, size, size) in [0, 1], ``labels`` int64 (N,)
     indices into :data:`CLASSES`, ``meta`` a dict of (N,) arrays (:data:`META_COLUMNS`);
-    ``truth_crops``: the same B-scans cut with the truth box (only when asked for)."""
+    ``truth_crops``: the same B-scans cut with the truth box (only when asked for);
+    ``features``: float64 (N, F) :func:`pipelines.classifier.separability.crop_features` of
+    the truth box of every B-scan (the separability diagnostic), or None."""
 
     crops: np.ndarray
     labels: np.ndarray
     meta: dict[str, np.ndarray] = field(default_factory=dict)
     truth_crops: np.ndarray | None = None
+    features: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.labels.shape[0])
 
     def subset(self, mask: np.ndarray) -> "CropSet":
         return CropSet(self.crops[mask], self.labels[mask], {k: v[mask] for k, v in self.meta.items()},
-                       None if self.truth_crops is None else self.truth_crops[mask])
+                       None if self.truth_crops is None else self.truth_crops[mask],
+                       None if self.features is None else self.features[mask])
 
 
 class _Builder:
@@ -112,9 +117,13 @@ class _Builder:
         self.crops: list[np.ndarray] = []
         self.labels: list[int] = []
         self.rows: dict[str, list] = {k: [] for k in META_COLUMNS}
+        self.features: list[np.ndarray] = []
 
-    def add(self, crop: np.ndarray, label: int, row: dict, truth_crop: np.ndarray | None = None) -> None:
+    def add(self, crop: np.ndarray, label: int, row: dict, truth_crop: np.ndarray | None = None,
+            features: np.ndarray | None = None) -> None:
         self.crops.append(crop.astype(np.float32, copy=False))
+        if features is not None:
+            self.features.append(features)
         if self.keep_truth:
             self.truth_crops.append(truth_crop.astype(np.float32, copy=False))
         self.labels.append(label)
@@ -127,20 +136,22 @@ class _Builder:
         truth = None
         if self.keep_truth:
             truth = np.stack(self.truth_crops) if self.truth_crops else np.zeros((0, size, size), np.float32)
-        return CropSet(crops, np.asarray(self.labels, dtype=np.int64), meta, truth)
+        feats = np.stack(self.features) if self.features and len(self.features) == len(self.crops) else None
+        return CropSet(crops, np.asarray(self.labels, dtype=np.int64), meta, truth, feats)
 
 
 def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detected",
                 splits: Iterable[str] = ("train", "val", "test"), size: int = CROP_SIZE,
                 on_record: Callable[[], None] | None = None,
-                truth_crops_for: Iterable[str] = ()) -> dict[str, CropSet]:
+                truth_crops_for: Iterable[str] = (), features: bool = False) -> dict[str, CropSet]:
     """Crops of every B-scan of ``dataset`` (a :class:`pipelines.dataset.Dataset`) in ``splits``,
     in one pass over the shards. Returns split -> :class:`CropSet` (empty ones included).
 
     detector: the (calibrated) detector config; crop_source: "detected" or "truth" (module
     doc); on_record: called once per B-scan read (progress); truth_crops_for: splits whose
     :class:`CropSet` also keeps the truth-box crop of every B-scan (``truth_crops``), to tell
-    the classifier's errors from the detector's.
+    the classifier's errors from the detector's; features: also compute
+    :func:`~pipelines.classifier.separability.crop_features` of every truth box.
     """
     if crop_source not in CROP_SOURCES:
         raise ValueError(f"crop_source must be one of {', '.join(CROP_SOURCES)}, got {crop_source!r}")
@@ -183,7 +194,8 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
             "apex_hit": apex_hit(result.box, float(rec.truth["apex_trace"]), float(rec.truth["apex_sample"])),
             "iou": box_iou(result.box, tbox),
         }
-        builders[split].add(crop, CLASSES.index(material), row, truth_crop)
+        feats = crop_features(rec.bscan, image, tbox) if features else None
+        builders[split].add(crop, CLASSES.index(material), row, truth_crop, feats)
     return {s: b.finish(size) for s, b in builders.items()}
 
 

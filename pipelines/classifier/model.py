@@ -14,12 +14,21 @@ from torch import nn
 
 
 class MaterialCNN(nn.Module):
-    """Input (batch, 1, 64, 64) float in [0, 1]; output logits (batch, n_classes)."""
+    """Input (batch, in_channels, 64, 64) float in [0, 1]; output logits (batch, n_classes).
 
-    def __init__(self, n_classes: int = 3, dropout: float = 0.3, hidden: int = 256):
+    in_channels: input planes (1 = the paper's grayscale crop; see
+    :data:`pipelines.classifier.crops.CROP_CHANNELS` for the multi-plane crops). A 5-D input
+    (batch, 1, in_channels, 64, 64), what ``crop[None, None]`` of a (in_channels, 64, 64) crop
+    gives, is accepted and read as (batch, in_channels, 64, 64), so callers written for
+    one-plane (64, 64) crops keep working with multi-plane ones.
+    """
+
+    def __init__(self, n_classes: int = 3, dropout: float = 0.3, hidden: int = 256, in_channels: int = 1):
         super().__init__()
+        self.n_classes = int(n_classes)
+        self.in_channels = int(in_channels)
         self.features = nn.Sequential(
-            nn.Conv2d(1, 32, kernel_size=3, stride=2, padding=1),  # "same" for stride 2: 64 -> 32
+            nn.Conv2d(self.in_channels, 32, kernel_size=3, stride=2, padding=1),  # "same" for stride 2: 64 -> 32
             nn.LeakyReLU(0.01),
             nn.MaxPool2d(2),  # 16
             nn.Dropout(dropout),
@@ -31,6 +40,10 @@ class MaterialCNN(nn.Module):
         self.head = nn.Sequential(nn.Linear(4 * 4 * 64, hidden), nn.LeakyReLU(0.01), nn.Linear(hidden, n_classes))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 5 and x.shape[1] == 1:
+            x = x[:, 0]
+        elif x.dim() == 3:
+            x = x[:, None]
         return self.head(self.features(x))
 
     @torch.no_grad()

@@ -11,7 +11,10 @@ Outputs (DESIGN sections 2 and 6):
   said in ``evaluated_split`` and ``note``): accuracy, per-class precision/recall, confusion
   matrix, metal-vs-non-metal accuracy, accuracy per medium / material / frequency / fill /
   surface, accuracy versus RoI size per medium and material (the paper's Fig. 9), PVC vs
-  concrete accuracy per burial-depth bin, and the detector's hit rates on the crops;
+  concrete accuracy per burial-depth bin (and per medium and depth bin), the detector's hit
+  rates on the crops, and ``separability``: a logistic regression on physical features of
+  the truth boxes (:mod:`pipelines.classifier.separability`), on the evaluated split and
+  cross-validated by scene on train + val, to tell the data's limits from the network's;
 - ``confusion.png``, ``fig9_accuracy_vs_roi.png``;
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
   timings and counts. A current manifest skips the stage; ``force`` redoes it.
@@ -35,7 +38,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
+from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, save_png, sha256_of, stage_is_current,
                                  write_stage_manifest)
 from pipelines.config import ConfigError, PipelineConfig, config_dict
 from pipelines.dataset import Dataset
@@ -170,6 +173,14 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         pvc_concrete_depth.append({"depth_m": [float(d_edges[j]), float(d_edges[j + 1])],
                                    "accuracy": _acc(pc_ok[m]), "n": int(m.sum()),
                                    "three_class_accuracy": _acc(correct[m])})
+    pvc_concrete_medium_depth = {}
+    for med in sorted(set(medium.tolist())):
+        rows = []
+        for j in range(n_depth_bins):
+            m = nm & (d_bin == j) & (medium == med)
+            rows.append({"depth_m": [float(d_edges[j]), float(d_edges[j + 1])], "accuracy": _acc(pc_ok[m]),
+                         "n": int(m.sum())})
+        pvc_concrete_medium_depth[str(med)] = rows
     pvc_concrete_depth_freq = {}
     for f in sorted(set(meta["frequency"].tolist())):
         rows = []
@@ -199,6 +210,9 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         "per_medium_frequency": {med: _group_accuracy(correct[medium == med], freq_labels[medium == med])
                                  for med in sorted(set(medium.tolist()))},
         "metal_vs_nonmetal_per_medium": _group_accuracy(metal_ok, medium),
+        "metal_vs_nonmetal_per_fill": _group_accuracy(metal_ok, meta["fill"]),
+        "metal_vs_nonmetal_per_medium_fill": {med: _group_accuracy(metal_ok[medium == med], meta["fill"][medium == med])
+                                              for med in sorted(set(medium.tolist()))},
         "in_window": _group_accuracy(correct, np.where(meta["in_window"], "apex in window",
                                                        "apex after the window")),
         "by_crop": _group_accuracy(correct, np.where(detected & meta["apex_hit"], "detected, apex inside",
@@ -209,10 +223,64 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
                                  "per_medium": fig9},
         "pvc_vs_concrete_per_depth": pvc_concrete_depth,
         "pvc_vs_concrete_per_depth_frequency": pvc_concrete_depth_freq,
+        "pvc_vs_concrete_per_medium_depth": pvc_concrete_medium_depth,
         "detector": {"found_rate": _acc(meta["detector_found"]), "apex_hit_rate": _acc(meta["apex_hit"]),
                      "fallback_rate": _acc(meta["fallback"]),
                      "mean_iou": float(meta["iou"].mean()) if n else None},
     }
+
+
+SEPARABILITY_KEYS = ("n", "accuracy", "metal_vs_nonmetal_accuracy", "pvc_vs_concrete_accuracy", "per_class",
+                     "confusion_matrix", "per_medium", "per_fill", "metal_vs_nonmetal_per_medium",
+                     "metal_vs_nonmetal_per_fill",
+                     "pvc_vs_concrete_per_depth", "pvc_vs_concrete_per_medium_depth")
+SEPARABILITY_FOLDS = 5
+
+
+def separability_metrics(train, eval_set, depth_range: tuple[float, float], media=None, pool=None,
+                         folds: int = SEPARABILITY_FOLDS) -> dict | None:
+    """The separability diagnostic (:mod:`pipelines.classifier.separability`): a logistic
+    regression on physical features of the truth boxes, fitted on ``train``, scored on
+    ``eval_set`` (both :class:`CropSet` with ``features``); None without features.
+
+    pool: a further CropSet (e.g. train + val) scored by ``folds``-fold cross-validation grouped
+    by scene (every B-scan predicted by a model that never saw its scene): four to five times
+    as many B-scans as the test split, for the per-medium-and-depth breakdown."""
+    from .separability import FEATURES, fit_logistic, predict_logistic
+
+    if train.features is None or eval_set.features is None or not len(train) or not len(eval_set):
+        return None
+    model = fit_logistic(train.features, train.labels, len(CLASSES))
+    m = classification_metrics(predict_logistic(model, eval_set.features), eval_set.labels, eval_set.meta,
+                               depth_range, media)
+    out = {"what": "multinomial logistic regression on physical features of the ground-truth box "
+                   "(fitted on the training split): does the data itself separate the classes?",
+           "features": list(FEATURES), **{k: m[k] for k in SEPARABILITY_KEYS}}
+    if pool is not None and pool.features is not None and len(pool) >= 2 * folds:
+        scenes = np.unique(pool.meta["scene_id"])
+        fold_of = {int(sc): i % folds for i, sc in enumerate(np.random.default_rng(0).permutation(scenes))}
+        fold = np.array([fold_of[int(sc)] for sc in pool.meta["scene_id"]])
+        probs = np.zeros((len(pool), len(CLASSES)))
+        for f in range(folds):
+            held = fold == f
+            if held.any() and (~held).any():
+                mdl = fit_logistic(pool.features[~held], pool.labels[~held], len(CLASSES))
+                probs[held] = predict_logistic(mdl, pool.features[held])
+        cv = classification_metrics(probs, pool.labels, pool.meta, depth_range, media)
+        out["cross_validated"] = {"what": f"the same regression, {folds}-fold cross-validation grouped by scene "
+                                          "on the training and validation splits (not the test split)",
+                                  **{k: cv[k] for k in SEPARABILITY_KEYS}}
+    return out
+
+
+def _concat(a, b):
+    """Two CropSets as one (crops, labels, metadata, features; truth crops dropped)."""
+    from .data import CropSet
+
+    feats = (np.concatenate([a.features, b.features]) if a.features is not None and b.features is not None
+             else None)
+    return CropSet(np.concatenate([a.crops, b.crops]), np.concatenate([a.labels, b.labels]),
+                   {k: np.concatenate([a.meta[k], b.meta[k]]) for k in a.meta}, None, feats)
 
 
 # --- figures -------------------------------------------------------------------------------
@@ -287,10 +355,7 @@ def plot_fig9(metrics: dict, path: Path, title: str) -> None:
 
 
 def _savefig(fig, path: Path) -> None:
-    """Atomic PNG write."""
-    tmp = path.with_name(f".{path.name}.part")
-    fig.savefig(tmp, format="png")
-    os.replace(tmp, path)
+    save_png(fig, path)
 
 
 def _write_history(history: list[dict], path: Path) -> None:
@@ -353,7 +418,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
             say(f"crops: {seen[0]}/{n_bscans} B-scans")
 
     sets = build_crops(dataset, detector, ccfg.crop_source, on_record=tick,
-                       truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else ())
+                       truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else (), features=True)
     t_crops = time.perf_counter() - t_start
     train, val, test = sets["train"], sets["val"], sets["test"]
     counts = {s: len(c) for s, c in sets.items()}
@@ -399,10 +464,13 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                             "errors from detector errors)",
                     "accuracy": float((tpred == eval_set.labels).mean()),
                     "metal_vs_nonmetal_accuracy": float(((tpred == im) == (eval_set.labels == im)).mean())}
+    pool = _concat(train, val) if eval_split != "val" and len(val) else train
+    separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
     metrics = {"evaluated_split": eval_split, "note": note, "crop_source": ccfg.crop_source,
                "selected_epoch": best["epoch"], "epochs_run": len(history),
                "selected_by": "validation accuracy" if len(val) else "training accuracy (no validation split)",
-               "val": val_metrics, "on_truth_crops": on_truth, "counts": counts, **metrics}
+               "val": val_metrics, "on_truth_crops": on_truth, "separability": separability, "counts": counts,
+               **metrics}
 
     stage_dir.mkdir(parents=True, exist_ok=True)
     tmp = stage_dir / f".{MODEL}.part"
@@ -415,7 +483,10 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                   "dropout": ccfg.dropout, "hidden": ccfg.hidden, "input": [1, CROP_SIZE, CROP_SIZE],
                   "output": "logits (softmax for probabilities)"},
         "crop": {"source": ccfg.crop_source, "input": "pipelines.classifier.data.classifier_input",
-                 "grayscale": "x / (2 max|x|) + 0.5 of the preprocessed box, resized with cv2 INTER_AREA"},
+                 "grayscale": "x / (2 max|x|) + 0.5 of the preprocessed box, resized with cv2 INTER_AREA",
+                 "box": ("the calibrated detector's box (detect_roi with the detector below, including its "
+                         f"refine = {detector.refine!r} step)") if ccfg.crop_source == "detected"
+                        else "the ground-truth box"},
         "detector": asdict(detector), "detector_a": a, "detector_b": b, "roi_sha256": roi_sha,
         "training": config,
         "dataset_manifest_sha256": dataset.manifest_sha256,
@@ -495,4 +566,5 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
     return model, meta
 
 
-__all__ = ["STAGE", "classification_metrics", "load_classifier", "load_detector", "run_train_classifier"]
+__all__ = ["STAGE", "classification_metrics", "load_classifier", "load_detector", "run_train_classifier",
+           "separability_metrics"]

@@ -32,18 +32,25 @@ from .model import MaterialCNN
 
 def augment_batch(x: np.ndarray, rng: np.random.Generator, shift_pixels: int) -> np.ndarray:
     """Random left-right flip (p = 1/2) and shift (uniform in [-shift_pixels, shift_pixels]
-    on each axis, border filled with 0.5) of each crop in x (B, H, W). Returns a new array."""
-    b, h, w = x.shape
+    on each axis, border filled with 0.5) of each crop in x (B, H, W) or (B, C, H, W) (all
+    planes of a crop move together). Returns a new array."""
+    b, h, w = x.shape[0], x.shape[-2], x.shape[-1]
     out = np.full_like(x, 0.5)
     flip = rng.random(b) < 0.5
     shifts = rng.integers(-shift_pixels, shift_pixels + 1, size=(b, 2)) if shift_pixels > 0 else np.zeros((b, 2), int)
     for i in range(b):
-        img = x[i, :, ::-1] if flip[i] else x[i]
+        img = x[i, ..., ::-1] if flip[i] else x[i]
         dy, dx = int(shifts[i, 0]), int(shifts[i, 1])
         ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
         xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-        out[i, yd, xd] = img[ys, xs]
+        out[i, ..., yd, xd] = img[..., ys, xs]
     return out
+
+
+def as_batch(x: np.ndarray) -> torch.Tensor:
+    """float32 tensor (B, C, H, W) of crops (B, H, W) (one plane) or (B, C, H, W)."""
+    t = torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))
+    return t.unsqueeze(1) if t.dim() == 3 else t
 
 
 @torch.no_grad()
@@ -55,7 +62,7 @@ def evaluate(model: nn.Module, x: np.ndarray, y: np.ndarray, batch_size: int = 2
     probs = []
     loss_sum = 0.0
     for lo in range(0, len(y), batch_size):
-        xb = torch.from_numpy(np.ascontiguousarray(x[lo:lo + batch_size], dtype=np.float32)).unsqueeze(1)
+        xb = as_batch(x[lo:lo + batch_size])
         yb = torch.from_numpy(np.asarray(y[lo:lo + batch_size], dtype=np.int64))
         logits = model(xb)
         loss_sum += nn.functional.cross_entropy(logits, yb, reduction="sum").item()
@@ -76,7 +83,7 @@ def train_classifier(
     n_classes: int = 3,
     log: Callable[[str], None] | None = None,
 ) -> tuple[MaterialCNN, list[dict]]:
-    """Train a :class:`MaterialCNN` on crops train_x (N, 64, 64) float32 in [0, 1], labels
+    """Train a :class:`MaterialCNN` on crops train_x (N, 64, 64) or (N, C, 64, 64) float32 in [0, 1], labels
     train_y (N,) int; select the epoch by accuracy on (val_x, val_y) (module doc).
 
     Returns (the model with the best epoch's weights, in eval mode; history: one dict per
@@ -121,7 +128,8 @@ def _loop(train_x, train_y, val_x, val_y, cfg, n_classes, log, epochs, batch_siz
     train_y = np.asarray(train_y, dtype=np.int64)
     has_val = len(val_y) > 0
 
-    model = MaterialCNN(n_classes=n_classes, dropout=cfg.dropout, hidden=cfg.hidden)
+    model = MaterialCNN(n_classes=n_classes, dropout=cfg.dropout, hidden=cfg.hidden,
+                        in_channels=1 if train_x.ndim == 3 else int(train_x.shape[1]))
     optimizer = torch.optim.Adam(model.parameters(), lr=learning_rate)
     loss_fn = nn.CrossEntropyLoss()
 
@@ -139,7 +147,7 @@ def _loop(train_x, train_y, val_x, val_y, cfg, n_classes, log, epochs, batch_siz
             xb = train_x[idx]
             if augment:
                 xb = augment_batch(xb, rng, shift_pixels)
-            xt = torch.from_numpy(np.ascontiguousarray(xb)).unsqueeze(1)
+            xt = as_batch(xb)
             yt = torch.from_numpy(train_y[idx])
             logits = model(xt)
             loss = loss_fn(logits, yt)
@@ -175,4 +183,4 @@ def _loop(train_x, train_y, val_x, val_y, cfg, n_classes, log, epochs, batch_siz
     return model, history
 
 
-__all__ = ["augment_batch", "evaluate", "train_classifier"]
+__all__ = ["as_batch", "augment_batch", "evaluate", "train_classifier"]

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..artefacts import save_png
 from ..config import GenerateConfig, PipelineConfig
 from ..scenes.spec import SceneSpec
 from . import shards
@@ -116,14 +117,7 @@ def _figure(width: float, height: float):
 
 
 def _save_png(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return save_png(fig, path)
 
 
 def _clim(img: np.ndarray) -> float:

@@ -13,6 +13,9 @@ chooses them on the **training split only**, against the scenes' ground truth:
    window (``truth.in_window``), drawn with ``RoiConfig.seed``. Objective: the mean IoU of
    the detected box with the truth box (no RoI counts as IoU 0); ties are broken by the apex
    hit rate (apex inside the box), then by the grid order (the first listed wins).
+1b. Box refinement (ours, ``RoiDetectorConfig.refine``; only when ``calibrate(refine=...)``):
+   with the chosen entropy detector, each refinement of :func:`refine_grid` ("none", the
+   paper's box, included) is scored on the same B-scans by the same objective; the best is kept.
 2. Reward weights. With the chosen detector, each training B-scan i gives the two terms
    x1_i = dE(tau) dE(w) (nats^2) and x2_i = (dtau / n_samples)(dw / n_traces) (the box's
    area fraction), both 0 for no RoI. (a, b) = argmin_{a, b >= 0} sum_i (a x1_i + b x2_i
@@ -20,7 +23,12 @@ chooses them on the **training split only**, against the scenes' ground truth:
    IoU of the box it rewards**, so r_i is about 1 for a box on the hyperbola, about 0 for a
    box on noise or no box, on the same scale whatever the image size. When neither term
    correlates positively with IoU the fit is (0, 0); then (a, b) = (1, 1), the paper's
-   unweighted form, is kept and the fit says so (``fallback``).
+   unweighted form, is kept and the fit says so (``fallback``). Both terms and the IoU are
+   those of the paper's box (the two low-entropy runs), also when a refinement is chosen:
+   :func:`~pipelines.roi.detector.roi_reward` reads the runs, not the refined box, so r_i
+   keeps the meaning "predicted IoU of the paper's box" (on the quick dataset the refined
+   boxes are uniformly good, IoU 0.75 +- 0.23, and neither term predicts their IoU: Pearson
+   -0.03 against 0.62 for the paper's box).
 
 Gain specifications (``RoiConfig.gains``): ``"none"``; ``"power"`` (t / T, linear) or
 ``"power:P"`` ((t / T)^P, T the record length); ``"exp"`` (+40 dB over the record) or
@@ -43,7 +51,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 from scipy.optimize import nnls
 
-from .detector import RoiDetectorConfig, _analyse, _prepare, _reject
+from .detector import REFINE_KINDS, RoiDetectorConfig, _analyse, _envelope_energy, _prepare, _reject, direct_arrival, dominant_period, refine_box
 from .entropy import column_entropy, row_entropy
 from .metrics import apex_hit, box_iou
 from .preprocess import PreprocessConfig
@@ -62,6 +70,8 @@ __all__ = [
     "select_samples",
     "detector_config_to_dict",
     "detector_config_from_dict",
+    "refine_grid",
+    "evaluate_refinements",
 ]
 
 Box = tuple[int, int, int, int]
@@ -296,6 +306,76 @@ def fit_reward_weights(entropy_term: np.ndarray, area_term: np.ndarray, iou: np.
             "rmse_unit_weights": float(np.sqrt(np.mean((x[:, 0] + x[:, 1] - y) ** 2)))}
 
 
+# --- the box refinement (our addition; RoiDetectorConfig.refine) ------------------------------------
+
+REFINE_FIELDS: tuple[str, ...] = ("refine_mute", "refine_onset", "refine_before", "refine_after", "refine_lateral")
+
+
+def refine_grid(base: RoiDetectorConfig, kinds: Iterable[str] = ("none", "energy"),
+                mute: Iterable[float] = (1.25,), onset: Iterable[float] = (0.3,),
+                before: Iterable[float] = (1.0,), after: Iterable[float] = (3.0,),
+                lateral: Iterable[float] = (0.0,)) -> list[tuple[dict, RoiDetectorConfig]]:
+    """(coordinates, config) of every refinement of ``base``: "none" once (if listed) first,
+    then "energy" x mute x onset x before x after x lateral (outer to inner)."""
+    kinds = list(kinds)
+    for k in kinds:
+        if k not in REFINE_KINDS:
+            raise ValueError(f"roi.refine: one of {', '.join(REFINE_KINDS)} (got {k!r})")
+    if not kinds:
+        raise ValueError("roi.refine is empty: list 'none' and/or 'energy'")
+    out: list[tuple[dict, RoiDetectorConfig]] = []
+    if "none" in kinds:
+        out.append(({"refine": "none"}, replace(base, refine="none")))
+    if "energy" in kinds:
+        values = [list(v) for v in (mute, onset, before, after, lateral)]
+        for name, v in zip(REFINE_FIELDS, values):
+            if not v:
+                raise ValueError(f"roi.{name} is empty")
+        for combo in _product(values):
+            if combo[1] <= 0 or combo[1] > 1 or combo[2] < 0 or combo[3] <= 0 or combo[4] < 0 or combo[4] > 1:
+                raise ValueError(f"roi refinement {dict(zip(REFINE_FIELDS, combo))}: needs 0 < onset <= 1, "
+                                 "before >= 0, after > 0, 0 <= lateral <= 1")
+            key = {"refine": "energy", **{n: float(c) for n, c in zip(REFINE_FIELDS, combo)}}
+            out.append((key, replace(base, **key)))
+    return out
+
+
+def _product(values: list[list]) -> list[tuple]:
+    import itertools
+
+    return list(itertools.product(*values))
+
+
+def evaluate_refinements(samples: Sequence[CalibrationSample], points: Sequence[tuple[dict, RoiDetectorConfig]],
+                         on_done: Callable[[int], None] | None = None) -> np.ndarray:
+    """Scores (n_samples, n_points, 5), columns as :func:`evaluate_grid`'s (the last two, r_i's
+    terms, are the paper's box's whatever the refinement, as in ``roi_reward``), of refinements
+    that share everything but the ``refine*`` fields (the entropy box is computed once per
+    B-scan). Same boxes as :func:`~pipelines.roi.detector.detect_roi` with each config."""
+    from .detector import detect_roi
+
+    if not points:
+        return np.zeros((len(samples), 0, 5))
+    base = replace(points[0][1], refine="none")
+    out = np.zeros((len(samples), len(points), 5))
+    for i, smp in enumerate(samples):
+        res = detect_roi(smp.bscan, smp.dt, base)
+        if res.box is not None:
+            b, _ = _prepare(smp.bscan, smp.dt, base)
+            env, period, arrival = _envelope_energy(b), dominant_period(smp.bscan), direct_arrival(smp.bscan)
+            n_tr, n_s = b.shape
+            e = res.box  # r_i's area term is the paper's box's (roi_reward)
+            area = ((e[3] - e[1]) / n_s) * ((e[2] - e[0]) / n_tr)
+            for k, (_, cfg) in enumerate(points):
+                box = res.box if cfg.refine == "none" else refine_box(smp.bscan, b, res.box, cfg, env, period,
+                                                                       arrival)
+                out[i, k] = (box_iou(box, smp.box), float(apex_hit(box, smp.apex_trace, smp.apex_sample)), 1.0,
+                             res.delta_time * res.delta_trace, area)
+        if on_done:
+            on_done(1)
+    return out
+
+
 @dataclass
 class Calibration:
     """The outcome of :func:`calibrate`.
@@ -314,6 +394,7 @@ class Calibration:
     default: dict
     reward_fit: dict
     n_samples: int
+    refinement: dict | None = None
 
     @property
     def a(self) -> float:
@@ -323,21 +404,34 @@ class Calibration:
     def b(self) -> float:
         return self.detector.b
 
+    @property
+    def best(self) -> dict:
+        """The chosen point's coordinates and training scores (after the refinement search)."""
+        out = {**self.table[self.best_index], **self.point}
+        if self.refinement is not None:
+            out.update({k: self.refinement["best"][k] for k in ("mean_iou", "hit_rate")})
+            out["entropy_box_mean_iou"] = self.table[self.best_index]["mean_iou"]
+        return out
+
     def as_dict(self) -> dict:
         return {"objective": "mean IoU with the truth box (no RoI = 0); ties: apex hit rate, then grid order",
-                "n_bscans": self.n_samples, "best": {**self.point, **self.table[self.best_index]},
-                "default_detector": self.default, "reward_fit": self.reward_fit, "table": self.table}
+                "n_bscans": self.n_samples, "best": self.best,
+                "default_detector": self.default, "reward_fit": self.reward_fit, "table": self.table,
+                "refinement": self.refinement}
 
 
 def calibrate(samples: Sequence[CalibrationSample], alphas: Iterable[float], smooth_samples: Iterable[int],
               smooth_traces: Iterable[int], gains: Iterable[str], workers: int = 1,
               base: RoiDetectorConfig = RoiDetectorConfig(),
               on_done: Callable[[int], None] | None = None,
-              thresholds: Iterable[str] = ("upper",)) -> Calibration:
+              thresholds: Iterable[str] = ("upper",), refine: dict | None = None) -> Calibration:
     """Grid-search the detector and fit (a, b) on ``samples`` (module docstring).
 
     samples: ground-truthed B-scans of one shape and sample interval (one dataset);
-    base: the fields not searched. Raises ValueError when there are no samples.
+    base: the fields not searched; refine: keyword arguments of :func:`refine_grid` (kinds,
+    mute, onset, before, after, lateral); when given, step 1b searches the box refinement
+    with the chosen entropy detector on the same samples, by the same objective ("none",
+    the paper's box, competes). Raises ValueError when there are no samples.
     """
     samples = list(samples)
     if not samples:
@@ -349,11 +443,26 @@ def calibrate(samples: Sequence[CalibrationSample], alphas: Iterable[float], smo
     scores = evaluate_grid(samples, [*points, default_point], workers=workers, on_done=on_done)
     table = _grid_table(scores[:, :-1], points)
     best = choose_detector(scores[:, :-1], points)
-    s = scores[:, best, :]
+    s = scores[:, best, :]  # the paper's (entropy) box: r_i's terms and its IoU, fitted below
+    chosen = points[best].config
+    point = points[best].key()
+    refinement = None
+    if refine is not None:
+        rpoints = refine_grid(chosen, **refine)
+        rscores = evaluate_refinements(samples, rpoints)
+        iou = np.round(rscores[:, :, 0].mean(axis=0), 12)
+        hit = np.round(rscores[:, :, 1].mean(axis=0), 12)
+        rbest = sorted(range(len(rpoints)), key=lambda k: (-iou[k], -hit[k], k))[0]
+        chosen = rpoints[rbest][1]
+        point = {**point, **rpoints[rbest][0]}
+        rtable = [{**key, "mean_iou": float(rscores[:, k, 0].mean()), "hit_rate": float(rscores[:, k, 1].mean())}
+                  for k, (key, _) in enumerate(rpoints)]
+        refinement = {"best": rtable[rbest], "n_points": len(rpoints),
+                      "none": next((r for r in rtable if r["refine"] == "none"), None), "table": rtable}
     fit = fit_reward_weights(s[:, 3], s[:, 4], s[:, 0])
-    detector = replace(points[best].config, a=fit["a"], b=fit["b"])
+    detector = replace(chosen, a=fit["a"], b=fit["b"])
     default = _grid_table(scores[:, -1:], [default_point])[0]
-    return Calibration(detector, points[best].key(), table, best, default, fit, len(samples))
+    return Calibration(detector, point, table, best, default, fit, len(samples), refinement)
 
 
 def select_samples(items: Iterable[Any], k: int, seed: int) -> list[Any]:
@@ -381,6 +490,14 @@ def detector_config_to_dict(cfg: RoiDetectorConfig) -> dict:
     return dataclasses.asdict(cfg)
 
 
+# Fields added after format version 1 files were written: absent means the default (the
+# behaviour those files were calibrated with).
+_OPTIONAL_FIELDS: dict[str, set[str]] = {
+    "RoiDetectorConfig": {"refine", "refine_mute", "refine_onset", "refine_before", "refine_after",
+                          "refine_lateral"},
+}
+
+
 def _fill(cls, data: dict, where: str):
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected an object, got {type(data).__name__}")
@@ -388,7 +505,7 @@ def _fill(cls, data: dict, where: str):
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {', '.join(unknown)}")
-    missing = sorted(set(known) - set(data))
+    missing = sorted(set(known) - set(data) - _OPTIONAL_FIELDS.get(cls.__name__, set()))
     if missing:
         raise ValueError(f"{where}: missing field(s) {', '.join(missing)}")
     default = cls()
@@ -431,4 +548,6 @@ def detector_config_from_dict(data: dict) -> RoiDetectorConfig:
         raise ValueError(f"detector.threshold: must be 'upper' or 'lower' (got {cfg.threshold!r})")
     if not cfg.alpha > 0:
         raise ValueError(f"detector.alpha: must be > 0 (got {cfg.alpha})")
+    if cfg.refine not in REFINE_KINDS:
+        raise ValueError(f"detector.refine: must be one of {', '.join(REFINE_KINDS)} (got {cfg.refine!r})")
     return cfg

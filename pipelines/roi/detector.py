@@ -38,6 +38,9 @@ __all__ = [
     "smooth_curve",
     "low_run",
     "low_runs",
+    "refine_box",
+    "dominant_period",
+    "direct_arrival",
 ]
 
 Box = tuple[int, int, int, int]
@@ -61,6 +64,16 @@ class RoiDetectorConfig:
     a, b: reward weights of the entropy term and of the box-area term of r_i (pass them
     on: ``roi_reward(result, a=config.a, b=config.b)``).
     preprocess: preprocessing applied first (None: use the B-scan as given).
+    refine: "none" (the paper's box: the product of the two low-entropy runs) or "energy"
+    (ours, :func:`refine_box`: the entropy box's traces locate the hyperbola, its time extent
+    and optionally its width are then re-cut from the echo energy: on short survey lines the
+    row entropy E(tau) barely dips at a flat hyperbola's apex, so the paper's time run spans
+    most of the record). refine_mute: periods after the direct/surface arrival ignored;
+    refine_onset: the echo's onset is the first sample whose smoothed envelope energy exceeds
+    this fraction of the largest; refine_before / refine_after: periods kept before / after
+    the onset; refine_lateral: 0 keeps the entropy run's traces, > 0 takes the run of traces
+    around the strongest one whose energy in the new time window is at least this fraction of
+    the strongest's. The period is the inverse spectral centroid of the mean trace.
 
     Defaults (the paper gives none): alpha = 2 (collision entropy), windows 9 samples and
     5 traces, chosen on 80 seeded synthetic hyperbolas on white noise (64-128 traces,
@@ -80,6 +93,16 @@ class RoiDetectorConfig:
     a: float = 1.0
     b: float = 1.0
     preprocess: PreprocessConfig | None = field(default_factory=PreprocessConfig)
+    refine: Literal["none", "energy"] = "none"
+    refine_mute: float = 1.25
+    refine_onset: float = 0.3
+    refine_before: float = 1.0
+    refine_after: float = 3.0
+    refine_lateral: float = 0.0
+
+
+REFINE_KINDS: tuple[str, ...] = ("none", "energy")
+REFINE_SMOOTH = 9  # samples: moving average of the envelope energy in :func:`refine_box`
 
 
 @dataclass(frozen=True)
@@ -269,6 +292,81 @@ def _result(box, reason, shape, t_raw, w_raw, ta: _Axis, wa: _Axis) -> RoiResult
     )
 
 
+def dominant_period(bscan: np.ndarray) -> float:
+    """Period (samples) of the B-scan's dominant frequency: 1 / the power-weighted spectral
+    centroid of the DC-removed mean trace (the direct and surface waves dominate it). About
+    0.85-0.9 of the Ricker's nominal period 1/f on the quick dataset; inf for a flat trace."""
+    b = np.asarray(bscan, dtype=np.float64)
+    m = (b - b.mean(axis=1, keepdims=True)).mean(axis=0)
+    power = np.abs(np.fft.rfft(m)) ** 2
+    freqs = np.fft.rfftfreq(m.size)  # cycles per sample
+    total = float(power.sum())
+    centroid = float((power * freqs).sum()) / total if total > 0 else 0.0
+    return 1.0 / centroid if centroid > 0 else float("inf")
+
+
+def direct_arrival(bscan: np.ndarray) -> int:
+    """Sample of the direct / surface wave: the peak of the envelope of the DC-removed mean
+    trace."""
+    from scipy.signal import hilbert
+
+    b = np.asarray(bscan, dtype=np.float64)
+    m = (b - b.mean(axis=1, keepdims=True)).mean(axis=0)
+    return int(np.argmax(np.abs(hilbert(m))))
+
+
+def _envelope_energy(b: np.ndarray) -> np.ndarray:
+    from scipy.signal import hilbert
+
+    return np.abs(hilbert(b, axis=1)) ** 2
+
+
+def refine_box(bscan: np.ndarray, prepared: np.ndarray, box: Box, config: RoiDetectorConfig,
+               envelope: np.ndarray | None = None, period: float | None = None,
+               arrival: int | None = None) -> Box:
+    """The ``refine="energy"`` box (see :class:`RoiDetectorConfig`) from the entropy box.
+
+    bscan: the raw B-scan (period and direct arrival come from it); prepared: it after
+    ``config.preprocess``; box: the entropy box (trace0, sample0, trace1, sample1). The echo
+    energy is the squared Hilbert envelope of ``prepared`` summed over the box's traces,
+    smoothed over :data:`REFINE_SMOOTH` samples, zero before the direct arrival plus
+    ``refine_mute`` periods; its onset o (first sample above ``refine_onset`` x its maximum)
+    gives samples [o - before T, o + after T) (clipped, at least ``min_samples`` long). With
+    ``refine_lateral`` > 0 the traces are the run around the box's strongest trace (energy in
+    the new window) with energy >= refine_lateral x that trace's, else the box's. No energy
+    after the mute: the box is returned unchanged. envelope / period / arrival: precomputed
+    :func:`_envelope_energy` of ``prepared``, :func:`dominant_period`, :func:`direct_arrival`.
+    """
+    n_tr, n_s = prepared.shape
+    t0, s0, t1, s1 = box
+    T = dominant_period(bscan) if period is None else float(period)
+    if not np.isfinite(T) or T <= 0:
+        return box
+    env = _envelope_energy(prepared) if envelope is None else envelope
+    e = uniform_filter1d(env[t0:t1].sum(axis=0), REFINE_SMOOTH, mode="nearest")
+    mute = (direct_arrival(bscan) if arrival is None else int(arrival)) + int(config.refine_mute * T)
+    e[: min(max(mute, 0), n_s)] = 0.0
+    top = float(e.max())
+    if not top > 0:
+        return box
+    onset = int(np.argmax(e > config.refine_onset * top))
+    lo = max(0, int(onset - config.refine_before * T))
+    hi = min(n_s, int(onset + config.refine_after * T))
+    if hi - lo < config.min_samples:
+        hi = min(n_s, lo + config.min_samples)
+        lo = max(0, hi - config.min_samples)
+    if config.refine_lateral > 0:
+        w = env[:, lo:hi].sum(axis=1)
+        c = t0 + int(np.argmax(w[t0:t1]))
+        thr = config.refine_lateral * w[c]
+        t0, t1 = c, c + 1
+        while t0 > 0 and w[t0 - 1] >= thr:
+            t0 -= 1
+        while t1 < n_tr and w[t1] >= thr:
+            t1 += 1
+    return (int(t0), int(lo), int(t1), int(hi))
+
+
 def detect_roi(bscan: np.ndarray, dt: float, config: RoiDetectorConfig = RoiDetectorConfig()) -> RoiResult:
     """Find the single RoI of a B-scan (paper section IV-A-1, Fig. 5; DESIGN section 5).
 
@@ -300,6 +398,8 @@ def detect_roi(bscan: np.ndarray, dt: float, config: RoiDetectorConfig = RoiDete
         reason = f"trace axis: {why_w}" if why_w else f"time axis: {why_t}"
         return _result(None, reason, (n_tr, n_s), t_raw, w_raw, ta, wa)
     box = (wa.run[0], ta.run[0], wa.run[1], ta.run[1])
+    if config.refine == "energy":
+        box = refine_box(bscan, b, box, config)
     return _result(box, "ok", (n_tr, n_s), t_raw, w_raw, ta, wa)
 
 
@@ -346,6 +446,9 @@ def detect_rois(
         strongest = candidates[0].delta
         candidates = [c for c in candidates if c.delta >= relative_delta * strongest]
     results: list[RoiResult] = []
+    env = _envelope_energy(b) if config.refine == "energy" and candidates else None
+    period = dominant_period(bscan) if env is not None else None
+    arrival = direct_arrival(bscan) if env is not None else None
     for wa in candidates:
         sub = b[wa.run[0] : wa.run[1]]
         t_raw = row_entropy(sub, config.alpha, config.energy_floor)
@@ -353,6 +456,10 @@ def detect_rois(
         if _reject(ta.run, ta.delta, n_s, config.min_samples, config.min_delta) is not None:
             continue
         box = (wa.run[0], ta.run[0], wa.run[1], ta.run[1])
+        if env is not None:
+            # lateral growth stays inside the candidate's run, so neighbouring RoIs do not merge
+            r = refine_box(bscan, b, box, config, envelope=env, period=period, arrival=arrival)
+            box = (max(r[0], wa.run[0]), r[1], min(r[2], wa.run[1]), r[3])
         results.append(_result(box, "ok", (n_tr, n_s), t_raw, w_raw, ta, wa))
         if len(results) == max_rois:
             break
@@ -363,13 +470,15 @@ def roi_reward(result: RoiResult, shape: tuple[int, int] | None = None, a: float
     """RoI reward r_i = a dE(tau) dE(w) + b (dtau / n_samples) (dw / n_traces) (paper eqs. 7-11).
 
     result: a :class:`RoiResult`; shape: (n_traces, n_samples) of the image the box is in
-    (default: result.shape); a, b: weights. dE are in nats, the box sides are fractions of
+    (default: result.shape); a, b: weights. The box sides are those of the paper's box, the
+    two low-entropy runs (``run_trace`` x ``run_time``), which is ``result.box`` unless the
+    detector's ``refine`` step re-cut it. dE are in nats, the box sides are fractions of
     the image, so the area term is in [0, 1]. No RoI gives 0 (nothing detected, nothing
     earned: neither term is paid).
     """
     if result.box is None:
         return 0.0
     n_tr, n_s = result.shape if shape is None else shape
-    tr0, s0, tr1, s1 = result.box
+    (tr0, tr1), (s0, s1) = result.run_trace, result.run_time  # the paper's box (= box unless refined)
     area = ((s1 - s0) / n_s) * ((tr1 - tr0) / n_tr)
     return float(a * result.delta_time * result.delta_trace + b * area)

@@ -27,7 +27,6 @@ Downstream stages load the detector with :func:`load_roi_detector`.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
+from ..artefacts import (ArtefactError, read_stage_manifest, save_json, save_png, sha256_of, stage_is_current,
                          write_stage_manifest)
 from ..config import ConfigError, PipelineConfig, config_dict
 from ..dataset import MANIFEST as DATASET_MANIFEST
@@ -86,6 +85,13 @@ class BuildRoiSummary:
 def stage_config(cfg: PipelineConfig) -> dict:
     """The part of the config the stage's artefacts depend on."""
     return {"roi": config_dict(cfg.roi)}
+
+
+def refine_search(rcfg) -> dict:
+    """:func:`~pipelines.roi.calibrate.refine_grid` keyword arguments of a RoiConfig."""
+    return {"kinds": tuple(rcfg.refine), "mute": tuple(rcfg.refine_mute), "onset": tuple(rcfg.refine_onset),
+            "before": tuple(rcfg.refine_before), "after": tuple(rcfg.refine_after),
+            "lateral": tuple(rcfg.refine_lateral)}
 
 
 def _freq_label(f: float) -> str:
@@ -147,13 +153,10 @@ def _score(sample: CalibrationSample, result: RoiResult, a: float, b: float) -> 
 def _save_figure(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
+        save_png(fig, path, dpi=110)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
 
 
 def _plot_fig5(examples: list[tuple[CalibrationSample, np.ndarray, RoiResult, dict]], path: Path) -> None:
@@ -345,7 +348,8 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
     with _progress(len(train), "build-roi calibrate", progress) as bar:
         try:
             cal: Calibration = calibrate(train, rcfg.alphas, rcfg.smooth_samples, rcfg.smooth_traces, rcfg.gains,
-                                         workers=workers, on_done=bar.update, thresholds=rcfg.thresholds)
+                                         workers=workers, on_done=bar.update, thresholds=rcfg.thresholds,
+                                         refine=refine_search(rcfg))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     det = cal.detector

@@ -17,6 +17,13 @@ agent's decision, and the success test (RoI contains the true apex, material rig
 (``auto_declare=True`` instead declares as soon as the perceptor is confident, the paper's
 "terminate the episode early if it detected the subsurface object".)
 
+With ``relative_actions`` (**beyond the paper**) the same indices mean a turn and a shift:
+direction k turns the heading by 2 pi k / n_directions from the current one (0 before the
+first move) and freq k shifts the configuration by k (mod F), so "straight on, same
+frequency" (which extends the survey line) is one fixed action per speed instead of one
+that depends on the state; :meth:`SurveyEnv.encode_action` / :meth:`~SurveyEnv.decode_action`
+translate absolute moves in the current state either way (the baselines use them).
+
 Survey lines. Moving on in the same direction with the same frequency extends the current
 line (a change of speed does not break it; the trace spacing is fixed); a new direction or a
 new frequency starts a new line, i.e. a new B-scan, whose first trace is recorded where
@@ -32,7 +39,14 @@ Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 +
   the same number of traces) and resized to S x S (``image_size``), time down the rows;
 * ``platform`` (:attr:`SurveyEnv.platform_fields`): x / A, y / A, remaining battery
   fraction, elapsed steps / max_steps, line length / A (at most sqrt 2), the frequency
-  one-hot (F) and the current line's heading one-hot (D; all zero before the first move).
+  one-hot (F) and the current line's heading one-hot (D; all zero before the first move);
+  with ``percept_obs`` (default; **beyond the paper**, whose state is the B-scan and the
+  platform) five more, what the platform's own perceptor says about the window (never the
+  ground truth): ``r_i`` (clipped to [0, 2]), ``confidence`` (the classifier's top
+  probability, 0 without an RoI), ``line_fill`` (traces on the window / W), ``roi_lag``
+  (how far the RoI's centre lies behind the newest trace, / W; 0 without an RoI) and
+  ``roi_width`` (the RoI's traces / W). A DQN can read them from the image in principle; in
+  a 20k-step budget it does not (``AgentConfig`` doc).
 
 Perception after every move: with at least ``min_line_traces`` traces on the window the
 RoI detector runs on it (r_i = its reward, 0 without a box) and the classifier on the RoI's
@@ -59,11 +73,20 @@ line's frequency; a window that does not cross the axis (``info["crossed"]`` Fal
 distance keeps its sign, or stays constant when moving along the pipe) has no apex, and a
 declaration on it fails.
 
+``info["declare_reward"]`` is the reward a declaration in the current state would earn
+(:meth:`SurveyEnv.declare_reward`; ground truth, like ``info["crossed"]``): declaring is an
+optimal-stopping decision whose payoff depends on the state alone, so a simulator can report
+it at every state (the DQN's ``counterfactual_declare`` learns from it).
+
 Episode end: ``terminated`` on a declaration; otherwise ``truncated`` when the platform
 would leave the area (the move stops at the boundary, traces up to it are recorded), the
 battery is empty (capacity drained by ``drain_per_metre`` and ``drain_per_trace``; the move
 that empties it completes), the episode's trace limit ``max_traces`` is reached (recording
 stops at it), or after ``max_steps`` steps. ``info["truncation_reason"]`` says which.
+Leaving the area also costs ``exit_penalty`` (every reward variant): without it, driving
+off the area is the cheapest way to end an episode under a step cost, and a DQN learns
+exactly that (measured: 278 of its last 300 training episodes ended so). The truncation
+still bootstraps (the penalty is in the reward, not in a terminal state).
 The environment applies its own step limit: register/make it without ``max_episode_steps``.
 """
 
@@ -87,6 +110,9 @@ from .sites import Site, make_sites, perpendicular_distance, traces_at
 __all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
 
 REWARD_KINDS: tuple[str, ...] = ("roi", "class", "combined", "gain")
+#: The platform fields ``percept_obs`` appends (module doc), and the clip of the r_i field.
+PERCEPT_FIELDS: tuple[str, ...] = ("r_i", "confidence", "line_fill", "roi_lag", "roi_width")
+R_I_HIGH = 2.0
 RM_FORMS: tuple[str, ...] = ("confidence", "literal")
 START_MODES: tuple[str, ...] = ("random", "centre")
 _EPS = 1e-9
@@ -110,12 +136,16 @@ class SurveyConfig:
     predefined number of traces").
     reward: one of :data:`REWARD_KINDS` (module doc). eta, rho: weights of r_i and r_m.
     success_bonus, failure_penalty: added / subtracted on a declaration. step_cost: per step
-    (``gain`` only).
+    (``gain`` only). exit_penalty: subtracted on the step that leaves the area (module doc).
+    percept_obs: append the perceptor's r_i, confidence, line fill, RoI lag and width to the
+    platform vector (module doc).
     rm_form: "confidence" (log N - H, acgpr) or "literal" (H, the paper's eq. 12).
     detect_threshold: smallest top class probability a successful declaration needs (and the
     confidence that triggers ``auto_declare``).
     auto_declare: declare automatically once the window has an RoI classified with
     confidence >= detect_threshold.
+    relative_actions: the direction and frequency of a move action are a turn from the
+    current heading and a shift from the current frequency (module doc).
     start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
     start_freq: the configuration (frequency index) before the first move.
     """
@@ -139,9 +169,12 @@ class SurveyConfig:
     success_bonus: float = 10.0
     failure_penalty: float = 2.0
     step_cost: float = 0.02
+    exit_penalty: float = 2.0
+    percept_obs: bool = True
     rm_form: str = "confidence"
     detect_threshold: float = 0.5
     auto_declare: bool = False
+    relative_actions: bool = False
     start: str = "random"
     start_margin: float = 0.1
     start_freq: int = 0
@@ -166,7 +199,8 @@ class SurveyConfig:
                 raise ValueError(f"survey {name} must be at least 1 (got {getattr(self, name)})")
         if self.min_line_traces < 2:
             raise ValueError(f"survey min_line_traces must be at least 2 (got {self.min_line_traces})")
-        for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost"):
+        for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost",
+                     "exit_penalty"):
             if getattr(self, name) < 0:
                 raise ValueError(f"survey {name} must be >= 0 (got {getattr(self, name)})")
         if not 0 <= self.start_margin < 0.5:
@@ -251,9 +285,13 @@ class SurveyEnv(gym.Env):
         self.platform_fields: tuple[str, ...] = (
             ("x", "y", "battery", "time", "line_length")
             + tuple(f"freq_{k}" for k in range(self.n_frequencies))
-            + tuple(f"heading_{k}" for k in range(self.n_directions)))
+            + tuple(f"heading_{k}" for k in range(self.n_directions))
+            + (PERCEPT_FIELDS if c.percept_obs else ()))
         high = np.ones(len(self.platform_fields), dtype=np.float32)
         high[4] = np.float32(math.sqrt(2.0))
+        self._percept_at = 5 + self.n_frequencies + self.n_directions
+        if c.percept_obs:
+            high[self._percept_at] = np.float32(R_I_HIGH)
         self._platform_high = high
         s = int(c.image_size)
         self.observation_space = spaces.Dict({
@@ -265,8 +303,16 @@ class SurveyEnv(gym.Env):
 
     # --- actions -----------------------------------------------------------------------
 
+    def _reference(self) -> tuple[int, int]:
+        """(heading, frequency) that relative actions turn and shift from (heading 0 before
+        the first move)."""
+        heading = getattr(self, "_heading", None)
+        return (0 if heading is None else int(heading)), int(getattr(self, "_freq", 0))
+
     def decode_action(self, action: int) -> tuple[int, int, int] | None:
-        """(direction, speed index, frequency index) of a move action; None for declare."""
+        """(direction, speed index, frequency index) of a move action in the current state
+        (absolute; with ``relative_actions`` turned and shifted from the current heading and
+        frequency); None for declare."""
         a = int(action)
         if not 0 <= a <= self.declare_action:
             raise ValueError(f"action {action} is outside the action space (0..{self.declare_action})")
@@ -274,13 +320,31 @@ class SurveyEnv(gym.Env):
             return None
         freq = a % self.n_frequencies
         rest = a // self.n_frequencies
-        return rest // self.n_speeds, rest % self.n_speeds, freq
+        direction, speed = rest // self.n_speeds, rest % self.n_speeds
+        if self.config.relative_actions:
+            h, f = self._reference()
+            direction, freq = (h + direction) % self.n_directions, (f + freq) % self.n_frequencies
+        return direction, speed, freq
 
     def encode_action(self, direction: int, speed: int, freq: int) -> int:
-        """The move action of (direction, speed index, frequency index)."""
+        """The move action, in the current state, of the absolute (direction, speed index,
+        frequency index)."""
         if not (0 <= direction < self.n_directions and 0 <= speed < self.n_speeds and 0 <= freq < self.n_frequencies):
             raise ValueError(f"no move action ({direction}, {speed}, {freq})")
+        if self.config.relative_actions:
+            h, f = self._reference()
+            direction, freq = (direction - h) % self.n_directions, (freq - f) % self.n_frequencies
         return (direction * self.n_speeds + speed) * self.n_frequencies + freq
+
+    def continue_action(self, action: int) -> int:
+        """The action that continues the motion ``action`` started (same heading, speed and
+        frequency): ``action`` itself, or with ``relative_actions`` "straight on" at its speed
+        (what an exploration that repeats a move should repeat)."""
+        a = int(action)
+        if not self.config.relative_actions or a == self.declare_action:
+            return a
+        speed = (a // self.n_frequencies) % self.n_speeds
+        return speed * self.n_frequencies  # turn 0, this speed, shift 0
 
     def heading(self, direction: int) -> float:
         """Heading xi (rad) of a direction index."""
@@ -391,6 +455,7 @@ class SurveyEnv(gym.Env):
         if not declared:
             if left:
                 reason = "left the area"
+                reward -= c.exit_penalty
             elif self._battery <= 0.0:
                 reason = "battery empty"
             elif limit_hit or self._traces >= c.max_traces:
@@ -482,6 +547,16 @@ class SurveyEnv(gym.Env):
         right = self.perception.classes[p.predicted_index] == self._site.material
         return bool(right and apex_hit(p.box, apex_trace, apex_sample))
 
+    def declare_reward(self) -> float:
+        """The reward a declaration in the current state would earn (the declare action's
+        reward is a function of the state alone: the window, its percept and the site). Put in
+        ``info["declare_reward"]``, like the other ground-truth entries of ``info`` (``crossed``,
+        ``apex_trace``, ``true_material``) for training and analysis, never in the observation."""
+        c = self.config
+        phi = c.eta * self._r_i + c.rho * self._r_m
+        base = {"roi": self._r_i, "class": self._r_m, "combined": phi}.get(c.reward, -c.step_cost)
+        return float(base + (c.success_bonus if self._judge() else -c.failure_penalty))
+
     # --- observation and info ----------------------------------------------------------
 
     def _image(self) -> np.ndarray:
@@ -508,6 +583,18 @@ class SurveyEnv(gym.Env):
         v[5 + self._freq] = 1.0
         if self._heading is not None:
             v[5 + self.n_frequencies + self._heading] = 1.0
+        if self.config.percept_obs:
+            W = float(self.config.max_line_traces)
+            n = len(self._line_traces)
+            p = self._percept
+            k = self._percept_at
+            v[k] = self._r_i
+            v[k + 1] = p.confidence
+            v[k + 2] = n / W
+            if p.box is not None:
+                centre = 0.5 * (p.box[0] + p.box[2] - 1)
+                v[k + 3] = (n - 1 - centre) / W
+                v[k + 4] = (p.box[2] - p.box[0]) / W
         return np.clip(v, 0.0, self._platform_high)
 
     def _observation(self) -> dict:
@@ -540,6 +627,7 @@ class SurveyEnv(gym.Env):
             "site": int(self._site_index),
             "scene_id": int(self._site.scene_id),
             "truncation_reason": reason,
+            "declare_reward": self.declare_reward(),
         }
 
     # --- rendering ---------------------------------------------------------------------

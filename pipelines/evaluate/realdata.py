@@ -24,7 +24,6 @@ PVC, i.e. non-metal).
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,12 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from ..artefacts import ArtefactError
+from ..artefacts import ArtefactError, save_png
 from ..config import ConfigError
-from .detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
-from .inputs import IMAGE_SUFFIXES, load_bscan
-from .metrics import apex_hit, box_iou
-from .preprocess import preprocess
+from ..roi.detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
+from ..roi.inputs import IMAGE_SUFFIXES, load_bscan
+from ..roi.metrics import apex_hit, box_iou
+from ..roi.preprocess import preprocess
 
 __all__ = [
     "PGPR_CLASSES",
@@ -222,16 +221,7 @@ def _figure(width: float, height: float):
 
 
 def _save_png(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return save_png(fig, path)
 
 
 def _show_bscan(ax, img: np.ndarray) -> None:

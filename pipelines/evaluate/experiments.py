@@ -1,0 +1,227 @@
+"""The evaluate stage's experiments on held-out sites: the controlled-factor sweeps (Figs. 7
+and 8), the convergence runs' curves (Fig. 10, Table IV), and the real P-GPR B-scans.
+
+Side effects (generating datasets, loading policies) live here; the figures and the report
+only read the dicts these functions return.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from pipelines.config import PipelineConfig
+
+from .convergence import moving_average, steps_to_convergence
+from .sweeps import SweepPoint, sweep_generate_config, sweep_points
+from .training import HEADLINE_EPSILON, HEADLINE_REWARD, training_jobs
+
+__all__ = ["SWEEPS_DIR", "generate_sweeps", "evaluate_sweeps", "convergence_curves", "run_pgpr",
+           "default_pgpr_root"]
+
+SWEEPS_DIR = "evaluate/sweeps"
+SWEEP_METHODS = ("dqn", "raster", "random", "heuristic")
+
+
+def point_dir(run_dir: Path, point: SweepPoint) -> Path:
+    return Path(run_dir) / SWEEPS_DIR / point.name
+
+
+def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
+                    log: Callable[[str], None] | None = None) -> list[dict]:
+    """Make (or find cached) the dataset of every sweep point with the generate stage; one
+    dict per point (factor, value, medium, name, scenes, manifest sha256, seconds)."""
+    from pipelines.artefacts import sha256_of
+    from pipelines.generate.stage import run_generate
+
+    run_dir = Path(run_dir)
+    say = log or (lambda msg: None)
+    out = []
+    points = sweep_points(cfg.evaluate)
+    t_all = time.perf_counter()
+    for i, p in enumerate(points):
+        pcfg = replace(cfg, generate=sweep_generate_config(cfg.generate, p, cfg.evaluate, index=i))
+        s = run_generate(pcfg, point_dir(run_dir, p), progress=False, force=force)
+        if not s.complete:
+            raise RuntimeError(f"{point_dir(run_dir, p)}: the sweep dataset is incomplete ({s.messages[-1:]})")
+        out.append({"factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,
+                    "scenes": s.n_scenes, "skipped": s.skipped, "seconds": s.wall_seconds,
+                    "manifest_sha256": sha256_of(s.manifest)})
+        if not s.skipped:
+            say(f"  sweep {i + 1}/{len(points)} {p.name}: {s.n_scenes} scenes in {s.wall_seconds:.1f} s")
+    n_new = sum(not o["skipped"] for o in out)
+    say(f"sweeps: {len(points)} points ({n_new} generated, {len(points) - n_new} cached) in "
+        f"{time.perf_counter() - t_all:.1f} s")
+    return out
+
+
+def _policies(cfg: PipelineConfig, run_dir: Path, env, methods: tuple[str, ...]) -> dict[str, Any]:
+    from pipelines.agents.baselines import RandomPolicy, RasterSurvey, SweepHeuristic
+    from pipelines.agents.stage import agent_dir, load_policy
+
+    a = cfg.agent
+    out: dict[str, Any] = {}
+    for m in methods:
+        if m == "dqn":
+            out[m] = load_policy(agent_dir(run_dir, "dqn", HEADLINE_REWARD, HEADLINE_EPSILON), env, cfg)
+        elif m == "raster":
+            out[m] = RasterSurvey(spacing=a.raster_spacing, window=a.raster_window)
+        elif m == "random":
+            out[m] = RandomPolicy(seed=a.seed + 7)
+        elif m == "heuristic":
+            out[m] = SweepHeuristic(slow_ri=a.heuristic_slow_ri, pass_m=a.heuristic_pass_m,
+                                    shift_m=a.heuristic_shift_m, declare_ri=a.heuristic_declare_ri)
+    return out
+
+
+def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> list[dict]:
+    """Evaluate the sweep methods on the points ``indices`` (runs in a worker process)."""
+    import warnings
+
+    import torch
+
+    from pipelines.agents.evaluate import evaluate_policy
+    from pipelines.agents.stage import survey_config
+    from pipelines.survey import Perception, SurveyEnv, make_sites
+
+    torch.set_num_threads(1)
+    run_dir_p = Path(run_dir)
+    e = cfg.evaluate
+    points = sweep_points(e)
+    perception = Perception.from_run(run_dir_p)
+    scfg = survey_config(cfg, HEADLINE_REWARD)
+    out = []
+    for i in indices:
+        p = points[i]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sites = make_sites(point_dir(run_dir_p, p), "test", e.sweep_sites, scfg.area, seed=e.seed + 31 * i,
+                               central=scfg.central, require_apex=False)
+        env = SurveyEnv(sites=sites, config=scfg, perception=perception)
+        visible = sum(any(s.in_window) for s in sites)
+        methods = {}
+        for key, pol in _policies(cfg, run_dir_p, env, tuple(e.sweep_methods)).items():
+            res = evaluate_policy(env, pol, e.sweep_episodes, seed=cfg.agent.eval_seed + 1_000 * (i + 1), name=key)
+            methods[key] = {"summary": res["summary"], "seconds": res["seconds"]}
+        out.append({"index": i, "factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,
+                    "sites": len(sites), "sites_with_visible_apex": visible, "methods": methods})
+    return out
+
+
+def evaluate_sweeps(cfg: PipelineConfig, run_dir: str | Path, workers: int | None = None,
+                    log: Callable[[str], None] | None = None) -> list[dict]:
+    """Every method of ``evaluate.sweep_methods`` on every sweep point's test sites; one dict
+    per point with each method's summary (success rate w / (w + l), material accuracy, mean
+    steps, ...). Sites whose pipe leaves no hyperbola inside the time window are kept: they
+    are the hard end of the sweep and count as losses."""
+    for m in cfg.evaluate.sweep_methods:
+        if m not in SWEEP_METHODS:
+            from pipelines.config import ConfigError
+
+            raise ConfigError(f"evaluate.sweep_methods: unknown method '{m}' (known: {', '.join(SWEEP_METHODS)})")
+    say = log or (lambda msg: None)
+    n_points = len(sweep_points(cfg.evaluate))
+    n = max(1, min(int(workers if workers is not None else cfg.evaluate.workers), n_points))
+    t0 = time.perf_counter()
+    groups = [list(range(k, n_points, n)) for k in range(n)]
+    if n == 1:
+        rows = _evaluate_points(cfg, str(run_dir), groups[0])
+    else:
+        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+            rows = [r for part in pool.map(_evaluate_points, [cfg] * n, [str(run_dir)] * n, groups) for r in part]
+    rows.sort(key=lambda r: r["index"])
+    say(f"sweeps evaluated: {n_points} points x {len(cfg.evaluate.sweep_methods)} methods x "
+        f"{cfg.evaluate.sweep_episodes} episodes in {time.perf_counter() - t0:.1f} s")
+    return rows
+
+
+def _read_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    steps, returns = [], []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            try:
+                s, r = int(float(row["step"])), float(row["return"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            if math.isfinite(r):
+                steps.append(s)
+                returns.append(r)
+    return np.asarray(steps, dtype=np.int64), np.asarray(returns, dtype=np.float64)
+
+
+def convergence_curves(cfg: PipelineConfig, run_dir: str | Path) -> list[dict]:
+    """For every convergence run (:mod:`.training`): its curve (env steps at episode ends,
+    episode returns, their moving average) and its steps to convergence (module
+    :mod:`.convergence`)."""
+    from pipelines.artefacts import ArtefactError
+
+    e = cfg.evaluate
+    out = []
+    for job in training_jobs(cfg, include_sb3=False):
+        if job.group != "convergence":
+            continue
+        path = Path(run_dir) / job.stage_dir / "episodes.csv"
+        if not path.exists():
+            raise ArtefactError(f"{path}: missing; run `acgpr train-agent` for the convergence runs "
+                                f"(or `acgpr run`)")
+        steps, returns = _read_episodes(path)
+        ma = moving_average(returns, e.convergence_window)
+        conv = steps_to_convergence(steps, returns, e.convergence_window, e.convergence_tolerance)
+        out.append({"policy": job.policy, "reward": job.reward, "epsilon": job.epsilon,
+                    "panel": "qlearning" if job.policy == "qlearning" else job.epsilon,
+                    "episodes": int(returns.size), "steps": steps.tolist(), "returns": returns.tolist(),
+                    "moving_average": ma.tolist(), "steps_to_convergence": conv,
+                    "final_moving_average": float(ma[-1]) if ma.size else None,
+                    "budget_steps": e.convergence_steps})
+    return out
+
+
+def default_pgpr_root() -> Path:
+    """``shared/datasets/p-gpr`` beside the checkout this package was installed from."""
+    return Path(__file__).resolve().parents[3] / "shared" / "datasets" / "p-gpr"
+
+
+def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
+             log: Callable[[str], None] | None = None) -> dict:
+    """The simulation-trained detector and classifier on the real P-GPR B-scans, per split;
+    ``{"available": False, "reason": ...}`` when the dataset is not there."""
+    from pipelines.classifier.stage import load_classifier
+    from pipelines.evaluate.realdata import evaluate_pgpr, plot_pgpr_examples
+    from pipelines.roi.stage import load_roi_detector
+
+    root = Path(cfg.evaluate.pgpr_root) if cfg.evaluate.pgpr_root else default_pgpr_root()
+    if not root.is_dir():
+        return {"available": False, "root": str(root), "reason": f"no P-GPR dataset at {root}"}
+    det, a, b = load_roi_detector(run_dir)
+    model, meta = load_classifier(run_dir)
+    out: dict[str, Any] = {"available": True, "root": str(root), "splits": {}}
+    for split in cfg.evaluate.pgpr_splits:
+        t0 = time.perf_counter()
+        try:
+            res = evaluate_pgpr(root, det, model, meta, split=split, a=a, b=b)
+        except (FileNotFoundError, ValueError) as exc:
+            out["splits"][split] = {"error": str(exc)}
+            continue
+        fig = figures_dir / f"pgpr_{split}_examples.png"
+        plot_pgpr_examples(res, fig, n=4)
+        d, c = res["detection"], res["classification"]
+        out["splits"][split] = {
+            "n_images": res["n_images"], "n_labels": res["n_labels"],
+            "hit_rate_centre": d["hit_rate_centre"], "hit_rate_iou": d["hit_rate_iou"],
+            "chance_hit_rate_centre": d["chance"].get("hit_rate_centre", {}),
+            "precision_centre": d["precision_centre"],
+            "pipe_vs_steel_accuracy": c["accuracy"], "majority_baseline": c["majority_baseline"],
+            "balanced_accuracy": c["balanced_accuracy"], "confusion": c["confusion"],
+            "figure": fig.name, "seconds": time.perf_counter() - t0,
+        }
+        if log:
+            log(f"P-GPR {split}: {res['n_images']} images, pipe-vs-steel accuracy {c['accuracy']:.1%}")
+    return out

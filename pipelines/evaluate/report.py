@@ -1,0 +1,293 @@
+"""The report: one list of blocks (headings, paragraphs, tables, figures) built from the
+metrics dict, rendered twice: ``report.md`` (figures linked) and ``index.html`` (figures
+embedded as base64 PNG, no external resources: it opens from disk with no server), next to
+``metrics.json`` (every number of the report)."""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from pipelines.artefacts import save_json
+from pipelines.config import PipelineConfig
+
+from .paper import PAPER, TABLE_IV
+from .stage import FIGURES_DIR
+
+__all__ = ["build_blocks", "render_markdown", "render_html", "write_report"]
+
+Block = tuple  # ("h1"|"h2"|"p"|"ul", text|list) | ("table", header, rows) | ("img", file, caption)
+
+DEVIATIONS = [
+    "2-D TMz FDTD (the paper used gprMax 2-D too), but our own batched engine, checked against gprMax 4.0.1 "
+    "reference traces (max difference ~1e-5 of peak).",
+    "Quick preset: 300 scenes x 3 frequencies (250/400/600 MHz) with 24 traces x 256 samples over a 0.8 m line, "
+    "not 40,320 B-scans at 64 traces; the paper preset restores the paper's scale (GPU or Ray cluster).",
+    "The survey is a 2-D ground plane (3 m square) on which B-scans are assembled from each scene's trace bank by "
+    "perpendicular distance to the pipe axis; the paper does not specify its site model.",
+    "DQN: a light CNN with Double DQN and a Huber loss by default, trained for a fixed env-step budget on 2 CPU "
+    "cores; the paper's Table II/III network and values are the `paper` config.",
+    "Success needs the declared RoI to contain the true apex AND the right material; the paper's 'high "
+    "confidence' criterion is not defined further.",
+    "Convergence (Table IV) is our stated definition (the paper gives none), over much shorter runs than the "
+    "paper's 15,000 episodes.",
+]
+
+
+def _pct(x: Any, digits: int = 0) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{100 * x:.{digits}f} %"
+
+
+def _num(x: Any, digits: int = 1) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{x:.{digits}f}"
+
+
+def _ci(ci) -> str:
+    return "n/a" if not ci else f"{100 * ci[0]:.0f}-{100 * ci[1]:.0f} %"
+
+
+def _sweep_table(entry: dict, methods) -> tuple[list[str], list[list[str]]]:
+    header = ["medium", "value", "sites (visible apex)"] + [f"{m} success" for m in methods] + ["AC-GPR steps"]
+    rows = []
+    for med, e in entry["per_medium"].items():
+        for i, v in enumerate(e["values"]):
+            row = [med.replace("_", " "), f"{v:g}", f"{e['sites'][i]} ({e['sites_with_visible_apex'][i]})"]
+            for m in methods:
+                s = e[m][i]
+                row.append(f"{_pct(s['success_rate'])} ({s['wins']}/{s['episodes']})")
+            row.append(_num(e["dqn"][i]["mean_steps"]) if "dqn" in e else "n/a")
+            rows.append(row)
+    return header, rows
+
+
+def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
+    """The report's content, in order (module doc)."""
+    b: list[Block] = []
+    h = metrics["headline"]
+    e = cfg.evaluate
+    b.append(("h1", f"AC-GPR report: run '{metrics['run']}' (preset {metrics['preset']})"))
+    b.append(("p", f"Written {metrics['written']} by `acgpr evaluate` from this run's own artefacts. Every number "
+                   "is in metrics.json beside this file. Reproduce with `acgpr run --preset "
+                   f"{metrics['preset']}`."))
+
+    b.append(("h2", "1. Headline comparison (held-out test sites)"))
+    b.append(("p", f"{h['eval_episodes']} episodes per method on {h['test_sites']} sites built from the "
+                   f"'{h['test_split']}' split's scenes (never seen in training). Success rate = w/(w+l): a win is a "
+                   "declaration whose RoI holds the true apex with the right material; truncations are losses."))
+    header = ["method", "success rate", "95 % CI", "material acc. (declared)", "steps", "distance (m)", "traces",
+              "battery used", "training env steps"]
+    rows = [[m["label"], f"{_pct(m['success_rate'], 1)} ({m['wins']}/{m['episodes']})", _ci(m["success_rate_ci95"]),
+             f"{_pct(m['material_accuracy'], 1)} (n={m['material_judged']})", _num(m["mean_steps"]),
+             _num(m["mean_distance_m"], 2), _num(m["mean_traces"], 0), _pct(m["mean_battery_used"]),
+             str(m["training_steps"] or "-")] for m in h["methods"]]
+    b.append(("table", header, rows))
+    b.append(("img", "comparison.png", "Success rate (95 % Wilson interval) and mean steps per method."))
+    if h.get("per_medium"):
+        keys = [m["key"] for m in h["methods"]]
+        b.append(("p", "The same test episodes by medium (the four media of the dataset):"))
+        b.append(("table", ["medium"] + [m["label"] for m in h["methods"]],
+                  [[med.replace("_", " ")] + [f"{_pct(v[k]['success_rate'])} ({v[k]['wins']}/{v[k]['episodes']})"
+                                               if k in v else "-" for k in keys]
+                   for med, v in h["per_medium"].items()]))
+    claims = h.get("claims", {})
+    b.append(("p", f"Paper: {PAPER['headline'][0]} Ours: "
+                   + "; ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in claims.items())
+                   + ". Where a claim reads 'no', this run does not reproduce it."))
+    for n in h.get("notes", []):
+        b.append(("p", f"Note: {n}."))
+
+    sw = metrics["sweeps"]
+    methods = tuple(e.sweep_methods)
+    b.append(("h2", "2. Success rate versus clutter (paper Fig. 7)"))
+    b.append(("p", f"Controlled test sites in heterogeneous (fractal Peplinski) soil with the clay or the sand "
+                   f"fraction pinned, a {e.sweep_diameter:g} m pipe at {e.sweep_depth:g} m, all three materials, "
+                   f"random surfaces and fills; {e.sweep_scenes_per_material} scene(s) per material and point, "
+                   f"{e.sweep_sites} sites and {e.sweep_episodes} episodes per point and method. Each point is its own "
+                   "dataset made by the generate stage (cached)."))
+    b.append(("img", "fig7_clay_sand.png", "Success rate vs clay fraction (a) and sand fraction (b)."))
+    for f in ("clay", "sand"):
+        b.append(("p", f"Paper: {sw[f]['comparison']['paper']} {sw[f]['comparison']['sentence']}"))
+        b.append(("table", *_sweep_table(sw[f], methods)))
+
+    b.append(("h2", "3. Success rate versus diameter and burial depth (paper Fig. 8)"))
+    b.append(("p", f"Media {', '.join(m.replace('_', ' ') for m in e.sweep_media)}; depth held at "
+                   f"{e.sweep_depth:g} m for the diameter sweep, diameter at {e.sweep_diameter:g} m for the depth sweep."))
+    b.append(("img", "fig8_diameter_depth.png", "Success rate vs diameter (a) and burial depth (b), per medium."))
+    for f in ("diameter", "depth"):
+        b.append(("p", f"Paper: {sw[f]['comparison']['paper']} {sw[f]['comparison']['sentence']}"))
+        b.append(("table", *_sweep_table(sw[f], methods)))
+
+    f9 = metrics["fig9"]
+    b.append(("h2", "4. Classification accuracy versus RoI dimension (paper Fig. 9)"))
+    b.append(("p", f"The material CNN (paper Table II) on detected RoIs of held-out scenes ({f9['evaluated_split']} "
+                   f"split, n = {f9['n']}): three-class accuracy {_pct(f9['accuracy'], 1)}, metal vs non-metal "
+                   f"{_pct(f9['metal_vs_nonmetal_accuracy'], 1)}, PVC vs concrete {_pct(f9['pvc_vs_concrete_accuracy'], 1)}. "
+                   "Per medium: " + ", ".join(f"{k.replace('_', ' ')} {_pct(v)}" for k, v in f9["per_medium"].items())
+                   + "."))
+    b.append(("img", "fig9_accuracy_vs_roi.png", "Accuracy vs RoI dimension, one panel per medium."))
+    b.append(("p", f"Paper: {f9['comparison']['paper']} {f9['comparison']['sentence']}"))
+    b.append(("img", "confusion.png", "Confusion matrix of the classifier on the held-out split."))
+
+    cv = metrics["convergence"]
+    b.append(("h2", "5. Convergence of the reward types (paper Fig. 10, Table IV)"))
+    b.append(("img", "fig10_convergence.png", "Episode return vs env steps for each reward type: AC-GPR with epsilon "
+                                              "decay (a), epsilon 0.001 (b), epsilon 1 (c), and Q-learning (d)."))
+    b.append(("p", f"Convergence definition: {cv['definition']}."))
+    names = {"decay": "AC-GPR (epsilon decay)", "qlearning": "Q-learning", "fixed": "AC-GPR (epsilon = 0.001)",
+             "random": "AC-GPR (epsilon = 1)"}
+    rewards = list(e.convergence_rewards)
+    header = ["model"] + [f"{r}: ours / paper" for r in rewards]
+    rows = []
+    for panel in ("decay", "qlearning", "fixed", "random"):
+        if panel not in cv["table_iv"]:
+            continue
+        row = [names[panel]]
+        for r in rewards:
+            v = cv["table_iv"][panel].get(r, {})
+            ours = "not converged" if v.get("ours") is None else f"{v['ours']:.3g}"
+            paper = TABLE_IV.get((panel, r))
+            row.append(f"{ours} / {paper:.3g}" if paper else ours)
+        rows.append(row)
+    b.append(("table", header, rows))
+    b.append(("p", f"Paper: {cv['paper']} " + " ".join(cv["sentences"])))
+
+    p = metrics["perception"]
+    b.append(("h2", "6. Perception on simulated B-scans"))
+    roi = p.get("roi") or {}
+    b.append(("p", f"RoI detector (Renyi entropy + Otsu, calibrated by build-roi) on the {p['roi_split']} split: "
+                   f"apex hit rate {_pct(roi.get('hit_rate'), 1)}, mean IoU {_num(roi.get('mean_iou'), 3)} "
+                   f"(n = {roi.get('n')}). Per medium: "
+                   + ", ".join(f"{k.replace('_', ' ')} {_pct(v)}" for k, v in p["roi_per_medium"].items()) + "."))
+    b.append(("img", "fig5_roi_examples.png", "Detector examples (the paper's Fig. 5): B-scan, entropy curves, "
+                                              "thresholds and box."))
+    b.append(("img", "roi_hit_rate.png", "Detector hit rate by medium and material."))
+
+    pg = metrics["pgpr"]
+    b.append(("h2", "7. Real B-scans: P-GPR (beyond the paper)"))
+    if not pg.get("available"):
+        b.append(("p", f"Not evaluated: {pg.get('reason')}."))
+    else:
+        header = ["split", "images", "labels", "RoI hit (centre) all / steel / pipe", "chance (same boxes, random "
+                  "places)", "pipe-vs-steel accuracy", "majority baseline", "balanced accuracy"]
+        rows = []
+        for split, r in pg["splits"].items():
+            if "error" in r:
+                rows.append([split, "-", "-", r["error"], "", "", "", ""])
+                continue
+            hc, ch = r["hit_rate_centre"], r["chance_hit_rate_centre"]
+            n_lab = r["n_labels"].get("all") if isinstance(r["n_labels"], dict) else r["n_labels"]
+            rows.append([split, str(r["n_images"]), str(n_lab),
+                         " / ".join(_pct(hc.get(k), 1) for k in ("all", "steel", "pipe")), _pct(ch.get("all"), 1),
+                         _pct(r["pipe_vs_steel_accuracy"], 1), _pct(r["majority_baseline"], 1),
+                         _pct(r["balanced_accuracy"], 1)])
+        b.append(("table", header, rows))
+        b.append(("p", "Nothing is fitted to P-GPR (1.6 GHz, real clutter, rebar grids): the detector and the CNN "
+                       "were trained on this run's simulations only. Low numbers here measure the gap between "
+                       "simulation and field data, not a tuned result."))
+        for split, r in pg["splits"].items():
+            if "figure" in r:
+                b.append(("img", r["figure"], f"P-GPR {split} split: labelled boxes and detections."))
+
+    b.append(("h2", "8. Deviations from the paper"))
+    b.append(("ul", DEVIATIONS))
+    t = metrics.get("timings", {})
+    b.append(("h2", "9. Run details"))
+    b.append(("p", "Evaluate stage timings: " + ", ".join(f"{k} {v:.0f} s" for k, v in t.items()) + "."))
+    b.append(("table", ["training run", "steps", "episodes", "train time (s)"],
+              [[r["stage_dir"], str(r["steps"]), str(r["episodes"]), _num(r["train_s"], 0)]
+               for r in metrics["training_runs"]]))
+    return b
+
+
+def _md_table(header, rows) -> str:
+    esc = [lambda s: str(s).replace("|", "\\|")][0]
+    lines = ["| " + " | ".join(esc(h) for h in header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def render_markdown(blocks: list[Block]) -> str:
+    out = []
+    for blk in blocks:
+        kind = blk[0]
+        if kind == "h1":
+            out.append(f"# {blk[1]}")
+        elif kind == "h2":
+            out.append(f"## {blk[1]}")
+        elif kind == "p":
+            out.append(blk[1])
+        elif kind == "ul":
+            out.append("\n".join(f"- {x}" for x in blk[1]))
+        elif kind == "table":
+            out.append(_md_table(blk[1], blk[2]))
+        elif kind == "img":
+            out.append(f"![{blk[2]}]({FIGURES_DIR}/{blk[1]})\n\n*{blk[2]}*")
+    return "\n\n".join(out) + "\n"
+
+
+_CSS = """body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;
+color:#222;line-height:1.45}h1{font-size:1.6em}h2{margin-top:2em;border-bottom:1px solid #ccc}
+table{border-collapse:collapse;margin:1em 0;font-size:.86em}td,th{border:1px solid #ccc;padding:3px 7px;text-align:left}
+th{background:#f3f3f3}figure{margin:1em 0}img{max-width:100%;border:1px solid #eee}figcaption{font-size:.85em;color:#555}
+code{background:#f5f5f5;padding:0 3px}"""
+
+
+def _inline(text: str) -> str:
+    """Escape, then `code` spans."""
+    parts = html.escape(text).split("`")
+    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def render_html(blocks: list[Block], figures_dir: Path) -> str:
+    """Self-contained HTML: every figure read from ``figures_dir`` and embedded."""
+    body = []
+    title = next((blk[1] for blk in blocks if blk[0] == "h1"), "acgpr report")
+    for blk in blocks:
+        kind = blk[0]
+        if kind in ("h1", "h2"):
+            body.append(f"<{kind}>{_inline(blk[1])}</{kind}>")
+        elif kind == "p":
+            body.append(f"<p>{_inline(blk[1])}</p>")
+        elif kind == "ul":
+            body.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in blk[1]) + "</ul>")
+        elif kind == "table":
+            head = "".join(f"<th>{_inline(str(h))}</th>" for h in blk[1])
+            rows = "".join("<tr>" + "".join(f"<td>{_inline(str(c))}</td>" for c in r) + "</tr>" for r in blk[2])
+            body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
+        elif kind == "img":
+            path = figures_dir / blk[1]
+            if path.exists():
+                data = base64.b64encode(path.read_bytes()).decode("ascii")
+                body.append(f'<figure><img alt="{html.escape(blk[2])}" src="data:image/png;base64,{data}">'
+                            f"<figcaption>{_inline(blk[2])}</figcaption></figure>")
+            else:
+                body.append(f"<p><em>figure {html.escape(blk[1])} was not produced</em></p>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.part")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_report(metrics: dict, cfg: PipelineConfig, report_dir: Path) -> list[str]:
+    """metrics.json, report.md and index.html in ``report_dir`` (figures already in
+    ``report_dir/figures``); returns the output names relative to ``report_dir``."""
+    report_dir = Path(report_dir)
+    blocks = build_blocks(metrics, cfg)
+    save_json(report_dir / "metrics.json", metrics)
+    _write_text(report_dir / "report.md", render_markdown(blocks))
+    _write_text(report_dir / "index.html", render_html(blocks, report_dir / FIGURES_DIR))
+    figs = sorted(f"{FIGURES_DIR}/{p.name}" for p in (report_dir / FIGURES_DIR).glob("*.png"))
+    return ["metrics.json", "report.md", "index.html", *figs]

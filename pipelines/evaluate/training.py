@@ -1,0 +1,150 @@
+"""Every training run the report needs, run (or found cached) by the train-agent stage.
+
+- the headline runs: AC-GPR's DQN, tabular Q-learning and stable-baselines3's DQN (when
+  installed), reward ``gain``, epsilon ``decay``, ``agent.total_steps`` each, in
+  ``agent/<policy>-gain-decay/``;
+- the convergence grid of Fig. 10 / Table IV: the DQN under each epsilon policy of
+  ``evaluate.convergence_epsilons`` and Q-learning (epsilon decay), each with each reward of
+  ``evaluate.convergence_rewards``, ``evaluate.convergence_steps`` env steps each, in
+  ``agent/convergence/<policy>-<reward>-<epsilon>/``.
+
+Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
+torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
+its manifest, resumable from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable
+
+from pipelines.config import ConfigError, PipelineConfig
+
+__all__ = ["TrainJob", "training_jobs", "run_training", "CONVERGENCE_DIR", "HEADLINE_REWARD", "HEADLINE_EPSILON"]
+
+CONVERGENCE_DIR = "convergence"
+HEADLINE_REWARD = "gain"
+HEADLINE_EPSILON = "decay"
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One training run: ``policy`` with ``reward`` and ``epsilon`` for ``steps`` env steps
+    (0 = the agent config's own budget) into ``stage_dir`` (relative to the run directory)."""
+
+    policy: str
+    reward: str
+    epsilon: str
+    steps: int
+    stage_dir: str
+    group: str  # "headline" or "convergence"
+
+    @property
+    def label(self) -> str:
+        return f"{self.policy}-{self.reward}-{self.epsilon}"
+
+
+def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJob]:
+    """The headline runs, then the convergence grid (module doc), longest first within each."""
+    from pipelines.agents.stage import EPSILONS, REWARDS
+
+    e = cfg.evaluate
+    for r in e.convergence_rewards:
+        if r not in REWARDS:
+            raise ConfigError(f"evaluate.convergence_rewards: unknown reward '{r}' (known: {', '.join(REWARDS)})")
+    for eps in e.convergence_epsilons:
+        if eps not in EPSILONS:
+            raise ConfigError(f"evaluate.convergence_epsilons: unknown epsilon policy '{eps}' "
+                              f"(known: {', '.join(EPSILONS)})")
+    if e.convergence_rewards and e.convergence_steps < 1:
+        raise ConfigError(f"evaluate.convergence_steps must be at least 1 (got {e.convergence_steps})")
+    peers = ["dqn", "sb3", "qlearning"] if include_sb3 else ["dqn", "qlearning"]
+    jobs = [TrainJob(p, HEADLINE_REWARD, HEADLINE_EPSILON, 0, f"agent/{p}-{HEADLINE_REWARD}-{HEADLINE_EPSILON}",
+                     "headline") for p in peers]
+    for eps in e.convergence_epsilons:
+        for r in e.convergence_rewards:
+            jobs.append(TrainJob("dqn", r, eps, e.convergence_steps, f"agent/{CONVERGENCE_DIR}/dqn-{r}-{eps}",
+                                 "convergence"))
+    for r in e.convergence_rewards:
+        jobs.append(TrainJob("qlearning", r, "decay", e.convergence_steps,
+                             f"agent/{CONVERGENCE_DIR}/qlearning-{r}-decay", "convergence"))
+    return jobs
+
+
+def job_config(cfg: PipelineConfig, job: TrainJob) -> PipelineConfig:
+    """``cfg`` with the job's step budget. Convergence runs get steps only (no episode limit)
+    and a per-step epsilon decay that reaches ``agent.epsilon_end`` at half their budget, so a
+    short run still ends exploiting (the headline runs keep the agent config's schedule)."""
+    if job.steps <= 0:
+        return cfg
+    a = cfg.agent
+    half = max(1, int(job.steps) // 2)
+    decay = (a.epsilon_end / a.epsilon_start) ** (1.0 / half) if 0 < a.epsilon_end < a.epsilon_start else a.epsilon_decay
+    return replace(cfg, agent=replace(a, total_steps=int(job.steps), total_episodes=0, epsilon_decay=float(decay),
+                                      epsilon_decay_unit="step"))
+
+
+def _finished_with_other_config(cfg: PipelineConfig, run_dir: Path, job: TrainJob) -> bool:
+    """A completed run (manifest written) whose config or inputs are not this one's: its
+    checkpoint is the end of a finished run, so the pipeline retrains instead of refusing it.
+    (An interrupted run, without a manifest, still resumes or is refused by train-agent.)"""
+    from pipelines.agents.stage import _inputs, stage_config
+    from pipelines.artefacts import stage_is_current
+
+    stage_dir = run_dir / job.stage_dir
+    if not (stage_dir / "manifest.json").exists():
+        return False
+    return not stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), _inputs(run_dir))
+
+
+def _run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
+    from pipelines.agents.stage import run_train_agent
+
+    t0 = time.perf_counter()
+    jcfg = job_config(cfg, job)
+    force = force or _finished_with_other_config(jcfg, Path(run_dir), job)
+    s = run_train_agent(jcfg, run_dir, job.policy, job.reward, job.epsilon, force=force,
+                        stage_dir=Path(run_dir) / job.stage_dir)
+    return {"job": job.label, "group": job.group, "stage_dir": job.stage_dir, "skipped": bool(s["skipped"]),
+            "steps": s.get("steps"), "episodes": s.get("episodes"), "seconds": time.perf_counter() - t0,
+            "train_s": s.get("timings", {}).get("train_s")}
+
+
+def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, workers: int | None = None,
+                 log: Callable[[str], None] | None = None) -> list[dict]:
+    """Run every job of :func:`training_jobs` (cached ones are skipped by their manifests);
+    one summary dict per job, in job order."""
+    from pipelines.agents.stage import _inputs, sb3_available
+
+    run_dir = Path(run_dir)
+    say = log or (lambda msg: None)
+    _inputs(run_dir)  # one clear error naming the missing upstream stage, before any process starts
+    jobs = training_jobs(cfg, include_sb3=sb3_available())
+    if not sb3_available():
+        say("stable-baselines3 is not installed: the SB3 DQN peer is left out (pip install 'acgpr[sb3]')")
+    n = max(1, int(workers if workers is not None else cfg.evaluate.workers))
+    results: dict[str, dict] = {}
+    if n == 1 or len(jobs) == 1:
+        for job in jobs:
+            say(f"train-agent {job.label} ({job.group}) ...")
+            results[job.label + job.group] = r = _run_job(cfg, str(run_dir), job, force)
+            say(_line(r))
+    else:
+        ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
+        with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx) as pool:
+            futures = {pool.submit(_run_job, cfg, str(run_dir), job, force): job for job in jobs}
+            say(f"train-agent: {len(jobs)} runs on {min(n, len(jobs))} processes")
+            for fut in as_completed(futures):
+                job = futures[fut]
+                results[job.label + job.group] = r = fut.result()
+                say(_line(r))
+    return [results[j.label + j.group] for j in jobs]
+
+
+def _line(r: dict) -> str:
+    state = "current, skipped" if r["skipped"] else f"trained in {r['train_s'] or 0:.0f} s"
+    return f"  {r['stage_dir']}: {state} ({r['steps']} steps, {r['episodes']} episodes)"

@@ -1,0 +1,113 @@
+"""``acgpr run``: every stage in order, each skipped when its cached artefacts are current.
+
+generate -> build-roi -> train-classifier -> train-agent (every run the report needs) ->
+evaluate. ``force`` names stages to redo (``"all"`` for every one); a redone stage changes the
+hashes its successors read, so they redo themselves where their inputs really changed.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from pipelines.config import ConfigError, PipelineConfig
+
+__all__ = ["STAGES", "StageRun", "run_pipeline", "format_pipeline_summary"]
+
+STAGES: tuple[str, ...] = ("generate", "build-roi", "train-classifier", "train-agent", "evaluate")
+
+
+@dataclass
+class StageRun:
+    """What one stage did: its name, whether it was skipped (current), wall seconds, a detail."""
+
+    stage: str
+    skipped: bool
+    seconds: float
+    detail: str = ""
+
+
+@dataclass
+class PipelineResult:
+    run_dir: Path
+    stages: list[StageRun] = field(default_factory=list)
+    report: Path | None = None
+
+    @property
+    def total_seconds(self) -> float:
+        return sum(s.seconds for s in self.stages)
+
+
+def _forced(force: tuple[str, ...] | list[str]) -> set[str]:
+    out = set()
+    for f in force:
+        if f == "all":
+            return set(STAGES)
+        if f not in STAGES:
+            raise ConfigError(f"--force: unknown stage '{f}' (known: {', '.join(STAGES)}, all)")
+        out.add(f)
+    return out
+
+
+def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...] | list[str] = (),
+                 report_dir: str | Path | None = None, workers: int | None = None, progress: bool = True,
+                 log: Callable[[str], None] | None = None) -> PipelineResult:
+    """Run every stage of :data:`STAGES` for ``run_dir`` (module doc)."""
+    from pipelines.classifier.stage import run_train_classifier
+    from pipelines.evaluate import run_evaluate, run_training
+    from pipelines.generate.stage import run_generate
+    from pipelines.roi.stage import run_build_roi
+
+    forced = _forced(force)
+    run_dir = Path(run_dir)
+    say = log or (lambda msg: None)
+    result = PipelineResult(run_dir)
+    n_workers = workers if workers is not None else cfg.evaluate.workers
+    cores = max(1, min(8, os.cpu_count() or 1))
+
+    def stage(name: str, fn) -> None:
+        say(f"== {name}")
+        t = time.perf_counter()
+        skipped, detail = fn(name in forced)
+        result.stages.append(StageRun(name, skipped, time.perf_counter() - t, detail))
+
+    def generate(force: bool):
+        s = run_generate(cfg, run_dir, progress=progress, force=force, log=say)
+        if not s.complete:
+            raise RuntimeError(f"{s.scenes_dir}: dataset incomplete after generate; rerun to resume")
+        return s.skipped, f"{s.n_scenes} scenes, {s.n_bscans} B-scans"
+
+    def build_roi(force: bool):
+        s = run_build_roi(cfg, run_dir, force=force, workers=cores, progress=progress, log=say)
+        hit = (s.overall or {}).get("hit_rate")
+        return s.skipped, f"{s.eval_split} hit rate {hit:.1%}" if hit is not None else ""
+
+    def classifier(force: bool):
+        s = run_train_classifier(cfg, run_dir, force=force, log=say)
+        return s["skipped"], f"accuracy {s['metrics'].get('accuracy', float('nan')):.1%}"
+
+    def agents(force: bool):
+        jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say)
+        return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
+
+    def evaluate(force: bool):
+        s = run_evaluate(cfg, run_dir, report_dir=report_dir, force=force, workers=n_workers, log=say)
+        result.report = Path(s["index"])
+        return s["skipped"], s["index"]
+
+    for name, fn in zip(STAGES, (generate, build_roi, classifier, agents, evaluate)):
+        stage(name, fn)
+    return result
+
+
+def format_pipeline_summary(r: PipelineResult) -> str:
+    lines = [f"acgpr run: {r.run_dir}", f"  {'stage':<18}{'status':<12}{'seconds':>9}  detail"]
+    for s in r.stages:
+        lines.append(f"  {s.stage:<18}{'cached' if s.skipped else 'ran':<12}{s.seconds:>9.1f}  {s.detail}")
+    lines.append(f"  {'total':<30}{r.total_seconds:>9.1f}")
+    if r.report:
+        lines.append(f"report: {r.report}")
+    return "\n".join(lines)

@@ -1,0 +1,211 @@
+"""The evaluate stage and `acgpr run`: convergence and trend maths on known answers, the sweep
+configs, the training plan, and the whole smoke pipeline through the real console script
+(every figure, every metrics.json number finite, caching, --force, errors)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipelines.config import ConfigError, EvaluateConfig, preset
+from pipelines.evaluate import (FIGURES, SweepPoint, compare_trend, convergence_index, moving_average,
+                                steps_to_convergence, sweep_generate_config, sweep_points, training_jobs, trend)
+from pipelines.scenes.sampler import sample_scenes
+
+
+def run_cli(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
+    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout, env={**os.environ})
+
+
+# --- convergence (Table IV's definition) ------------------------------------------------------
+
+def test_moving_average_is_trailing_mean():
+    x = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_allclose(moving_average(x, 2), [1.0, 1.5, 2.5, 3.5, 4.5])
+    np.testing.assert_allclose(moving_average(x, 10), np.cumsum(x) / np.arange(1, 6))
+    with pytest.raises(ValueError):
+        moving_average(x, 0)
+
+
+def test_convergence_of_a_ramp_then_plateau():
+    returns = np.concatenate([np.linspace(-10.0, 0.0, 50), np.zeros(100)])
+    k = convergence_index(returns, window=1, tolerance=0.1)
+    # with window 1 the band is |r| <= 1: the ramp enters it at -1, i.e. index 45
+    assert k == int(np.flatnonzero(np.abs(returns) <= 1.0)[0])
+    steps = np.arange(1, returns.size + 1) * 10
+    assert steps_to_convergence(steps, returns, window=1, tolerance=0.1) == steps[k]
+
+
+def test_no_convergence_when_still_rising_or_too_short():
+    assert convergence_index(np.linspace(0.0, 1.0, 100), window=10, tolerance=0.05) is None
+    assert convergence_index([], window=5) is None
+    assert convergence_index(np.ones(30), window=5) == 0  # flat from the start
+    with pytest.raises(ValueError):
+        steps_to_convergence([1, 2], [0.0], window=1)
+
+
+def test_trend_and_comparison_with_the_paper():
+    t = trend([0.1, 0.5, 0.9], [0.9, 0.5, 0.1])
+    assert t["direction"] == -1 and t["slope"] == pytest.approx(-1.0)
+    assert trend([0.1, 0.9], [0.5, 0.52])["direction"] == 0  # a 2-point change is flat
+    c = compare_trend("clay", [0.1, 0.5, 0.9], [0.6, 0.4, 0.2])
+    assert c["agrees"] and "falls" in c["sentence"] and "agrees" in c["sentence"]
+    d = compare_trend("diameter", [0.05, 0.3], [0.6, 0.2])
+    assert not d["agrees"] and "differs" in d["sentence"]
+
+
+# --- sweeps -------------------------------------------------------------------------------
+
+def test_sweep_points_cover_both_figures():
+    e = EvaluateConfig()
+    pts = sweep_points(e)
+    n = len(e.clay_values) + len(e.sand_values) + len(e.sweep_media) * (len(e.diameter_values) + len(e.depth_values))
+    assert len(pts) == n
+    assert {p.medium for p in pts if p.factor in ("clay", "sand")} == {"heterogeneous"}
+    assert len({p.name for p in pts}) == n  # one directory per point
+
+
+@pytest.mark.parametrize("factor,value", [("clay", 0.9), ("clay", 0.1), ("sand", 0.9), ("sand", 0.3)])
+def test_sweep_config_pins_the_fraction_and_stays_feasible(factor, value):
+    base = preset("quick").generate
+    e = EvaluateConfig()
+    cfg = sweep_generate_config(base, SweepPoint(factor, value, "heterogeneous"), e, index=3)
+    scenes = sample_scenes(cfg)  # validates the config too
+    assert len(scenes) == e.sweep_scenes_per_material * len(base.materials)
+    for s in scenes:
+        assert getattr(s, factor) == pytest.approx(value)
+        assert s.sand + s.clay <= 1.0 + 1e-9
+        assert s.split == "test" and s.medium == "heterogeneous"
+        assert s.diameter == pytest.approx(e.sweep_diameter) and s.depth == pytest.approx(e.sweep_depth)
+    assert cfg.seed != base.seed
+
+
+def test_sweep_config_widens_the_domain_for_a_large_pipe():
+    base = preset("quick").generate
+    cfg = sweep_generate_config(base, SweepPoint("diameter", 0.8, "dry_sand"), EvaluateConfig(), index=0)
+    scenes = sample_scenes(cfg)
+    assert all(s.diameter == pytest.approx(0.8) and s.medium == "dry_sand" for s in scenes)
+    assert cfg.margin > base.margin
+    with pytest.raises(ConfigError, match="clay_values"):
+        sweep_generate_config(base, SweepPoint("clay", 1.2, "heterogeneous"), EvaluateConfig())
+
+
+def test_training_plan():
+    cfg = preset("quick")
+    jobs = training_jobs(cfg)
+    e = cfg.evaluate
+    assert [j.label for j in jobs[:3]] == ["dqn-gain-decay", "sb3-gain-decay", "qlearning-gain-decay"]
+    conv = [j for j in jobs if j.group == "convergence"]
+    assert len(conv) == len(e.convergence_rewards) * (len(e.convergence_epsilons) + 1)
+    assert all(j.steps == e.convergence_steps and "convergence" in j.stage_dir for j in conv)
+    assert len({j.stage_dir for j in jobs}) == len(jobs)
+    assert "sb3-gain-decay" not in [j.label for j in training_jobs(cfg, include_sb3=False)]
+    from dataclasses import replace
+    with pytest.raises(ConfigError, match="convergence_rewards"):
+        training_jobs(replace(cfg, evaluate=replace(e, convergence_rewards=("fast",))))
+
+
+# --- the whole smoke pipeline -----------------------------------------------------------------
+
+NULLABLE = {"ours", "steps_to_convergence", "material_accuracy", "mean_steps_success", "training_steps",
+            "training_seconds", "success_rate_ci95", "train_s", "reason"}
+
+
+def _walk(obj, path=""):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _walk(v, f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _walk(v, f"{path}[{i}]")
+    else:
+        yield path, obj
+
+
+@pytest.fixture(scope="module")
+def smoke_pipeline(tmp_path_factory):
+    data = tmp_path_factory.mktemp("pipeline")
+    r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress")
+    assert r.returncode == 0, r.stderr[-3000:]
+    return data, r
+
+
+def test_run_smoke_end_to_end(smoke_pipeline):
+    data, r = smoke_pipeline
+    report = data / "smoke" / "report"
+    for name in FIGURES:
+        png = report / "figures" / name
+        assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    m = json.loads((report / "metrics.json").read_text())
+    for key in ("headline", "sweeps", "fig9", "convergence", "perception", "pgpr", "timings"):
+        assert key in m, key
+    for f in ("clay", "sand", "diameter", "depth"):
+        assert m["sweeps"][f]["values"] and len(m["sweeps"][f]["dqn_success_pooled"]) == len(m["sweeps"][f]["values"])
+    keys = {mm["key"] for mm in m["headline"]["methods"]}
+    assert {"dqn", "qlearning", "random", "raster"} <= keys
+    assert set(m["convergence"]["table_iv"]) == {"decay", "fixed", "random", "qlearning"}
+    for path, v in _walk(m):
+        if v is None:
+            assert path.rsplit(".", 1)[-1].split("[")[0] in NULLABLE, path
+        elif isinstance(v, float):
+            assert math.isfinite(v), path
+    html = (report / "index.html").read_text()
+    n_img = html.count("<img ")
+    assert n_img >= len(FIGURES) and html.count('src="data:image/png;base64,') == n_img
+    assert "http://" not in html and "https://" not in html and "was not produced" not in html
+    md = (report / "report.md").read_text()
+    assert all(f"figures/{name}" in md for name in FIGURES)
+    assert "Table IV" in md and "Paper:" in md
+    for stage in ("generate", "build-roi", "train-classifier", "train-agent", "evaluate"):
+        assert f"{stage}" in r.stdout
+    assert "report:" in r.stdout
+
+
+def _status(stdout: str) -> dict[str, str]:
+    out = {}
+    for line in stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[1] in ("ran", "cached"):
+            out[parts[0]] = parts[1]
+    return out
+
+
+def test_run_again_is_a_noop_and_force_redoes_a_stage(smoke_pipeline):
+    data, _ = smoke_pipeline
+    before = (data / "smoke" / "report" / "metrics.json").stat().st_mtime_ns
+    r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert set(_status(r.stdout).values()) == {"cached"}, r.stdout
+    assert (data / "smoke" / "report" / "metrics.json").stat().st_mtime_ns == before
+    r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress", "--force", "build-roi")
+    assert r.returncode == 0, r.stderr[-2000:]
+    st = _status(r.stdout)
+    assert st["build-roi"] == "ran" and st["generate"] == "cached", r.stdout
+    r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress", "--force", "everything")
+    assert r.returncode == 2 and "unknown stage 'everything'" in r.stderr
+
+
+def test_evaluate_errors(smoke_pipeline, tmp_path):
+    data, _ = smoke_pipeline
+    # a half-finished run: only the dataset
+    half = tmp_path / "half"
+    (half / "scenes").mkdir(parents=True)
+    for p in (data / "smoke" / "scenes").iterdir():
+        (half / "scenes" / p.name).symlink_to(p)
+    r = run_cli("evaluate", "--preset", "smoke", "--data-dir", str(tmp_path), "--run", "half")
+    assert r.returncode == 2 and "stage 'build-roi' has not been run" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    # a report directory that cannot be written (a file stands where a directory must be)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("not a directory")
+    r = run_cli("evaluate", "--preset", "smoke", "--data-dir", str(data), "--report-dir", str(blocker / "report"))
+    assert r.returncode == 2 and "cannot be written" in r.stderr, r.stderr
+    assert blocker.read_text() == "not a directory"
+    r = run_cli("evaluate", "--preset", "smoke", "--data-dir", str(tmp_path), "--run", "absent")
+    assert r.returncode == 2 and "no such run directory" in r.stderr
