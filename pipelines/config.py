@@ -240,6 +240,10 @@ class AgentConfig:
     declaration would earn there, an optimal-stopping device); ``loss`` ("mse" or "huber");
     ``n_step`` (n-step returns). SB3 and Q-learning get the same env, budget and gamma.
 
+    Budget: ``total_steps`` 60,000 (from 20,000): on the fresh quick run's val sites (100 greedy
+    episodes, seed 20,000, 2026-12-13) the DQN succeeded in 19 % of episodes
+    after 60,000 steps against 7 % after 20,000 (declared 64 % vs 29 %, 48 vs 69 steps); 60,000
+    steps took 478 s alone on one thread (126 steps/s), inside the 10-minute budget.
     The defaults are the quick preset's, chosen on the val split and the training curves of
     data/quick_agent (2026-12-13, 2-core machine shared with two other jobs, so wall times are
     1.5-2x inflated): ``conv_channels`` (16, 32, 32) instead of (32, 64, 64): one Adam step on
@@ -262,7 +266,7 @@ class AgentConfig:
     149 s (134 steps/s), SB3 324 s, Q-learning 74 s.
     """
 
-    total_steps: int = 20_000
+    total_steps: int = 60_000
     total_episodes: int = 0
     dqn: str = "ours"
     network: str = "auto"

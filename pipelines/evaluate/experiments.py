@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import math
 import multiprocessing as mp
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -25,7 +26,7 @@ from .sweeps import SweepPoint, sweep_generate_config, sweep_points
 from .training import HEADLINE_EPSILON, HEADLINE_REWARD, training_jobs
 
 __all__ = ["SWEEPS_DIR", "generate_sweeps", "evaluate_sweeps", "convergence_curves", "run_pgpr",
-           "default_pgpr_root"]
+           "default_pgpr_root", "pgpr_root"]
 
 SWEEPS_DIR = "evaluate/sweeps"
 SWEEP_METHODS = ("dqn", "raster", "random", "heuristic")
@@ -184,9 +185,23 @@ def convergence_curves(cfg: PipelineConfig, run_dir: str | Path) -> list[dict]:
     return out
 
 
+PGPR_ENV = "ACGPR_PGPR_ROOT"
+
+
 def default_pgpr_root() -> Path:
-    """``shared/datasets/p-gpr`` beside the checkout this package was installed from."""
-    return Path(__file__).resolve().parents[3] / "shared" / "datasets" / "p-gpr"
+    """Where P-GPR is looked for when ``evaluate.pgpr_root`` is empty: ``$ACGPR_PGPR_ROOT``, else
+    ``shared/datasets/p-gpr`` beside the checkout this package runs from, else beside the
+    current directory (the first that exists; the checkout's when none does)."""
+    if os.environ.get(PGPR_ENV):
+        return Path(os.environ[PGPR_ENV])
+    candidates = [Path(__file__).resolve().parents[3] / "shared" / "datasets" / "p-gpr",
+                  Path.cwd().resolve().parent / "shared" / "datasets" / "p-gpr"]
+    return next((c for c in candidates if c.is_dir()), candidates[0])
+
+
+def pgpr_root(cfg: PipelineConfig) -> Path:
+    """The P-GPR directory this config evaluates on (module doc of :func:`default_pgpr_root`)."""
+    return Path(cfg.evaluate.pgpr_root) if cfg.evaluate.pgpr_root else default_pgpr_root()
 
 
 def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
@@ -197,7 +212,7 @@ def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
     from pipelines.evaluate.realdata import evaluate_pgpr, plot_pgpr_examples
     from pipelines.roi.stage import load_roi_detector
 
-    root = Path(cfg.evaluate.pgpr_root) if cfg.evaluate.pgpr_root else default_pgpr_root()
+    root = pgpr_root(cfg)
     if not root.is_dir():
         return {"available": False, "root": str(root), "reason": f"no P-GPR dataset at {root}"}
     det, a, b = load_roi_detector(run_dir)

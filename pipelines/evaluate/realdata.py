@@ -31,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from ..artefacts import ArtefactError, save_png
+from ..artefacts import ArtefactError
+from ..artefacts import save_png as _save_png
+from ..plotting import new_figure as _figure
 from ..config import ConfigError
 from ..roi.detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
 from ..roi.inputs import IMAGE_SUFFIXES, load_bscan
@@ -209,19 +211,6 @@ def detect_and_classify(
 
 
 # ----------------------------------------------------------------------------- figures
-
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=100)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save_png(fig, path: Path) -> Path:
-    return save_png(fig, path)
 
 
 def _show_bscan(ax, img: np.ndarray) -> None:

@@ -29,8 +29,9 @@ DEVIATIONS = [
     "not 40,320 B-scans at 64 traces; the paper preset restores the paper's scale (GPU or Ray cluster).",
     "The survey is a 2-D ground plane (3 m square) on which B-scans are assembled from each scene's trace bank by "
     "perpendicular distance to the pipe axis; the paper does not specify its site model.",
-    "DQN: a light CNN with Double DQN and a Huber loss by default, trained for a fixed env-step budget on 2 CPU "
-    "cores; the paper's Table II/III network and values are the `paper` config.",
+    "DQN: by default a light CNN (Double DQN, squared loss, 4-step returns with gamma 0.9, exploratory moves "
+    "repeated, counterfactual declare transitions) trained for a fixed env-step budget on 2 CPU cores; the "
+    "paper's Table II/III network and values are the `paper` config.",
     "Success needs the declared RoI to contain the true apex AND the right material; the paper's 'high "
     "confidence' criterion is not defined further.",
     "Convergence (Table IV) is our stated definition (the paper gives none), over much shorter runs than the "

@@ -29,7 +29,7 @@ from pipelines.artefacts import (ArtefactError, config_hash, sha256_of, stage_is
 from pipelines.config import PipelineConfig, config_dict
 
 from . import figures
-from .experiments import convergence_curves, evaluate_sweeps, generate_sweeps, run_pgpr
+from .experiments import convergence_curves, evaluate_sweeps, generate_sweeps, pgpr_root, run_pgpr
 from .paper import PAPER, TABLE_IV, compare_trend
 from .training import HEADLINE_EPSILON, HEADLINE_REWARD, run_training
 
@@ -228,7 +228,9 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
         inputs[f"{j['stage_dir']}/manifest.json"] = sha256_of(run_dir / j["stage_dir"] / "manifest.json")
     for s in sweeps:
         inputs[f"sweeps/{s['name']}"] = s["manifest_sha256"]
-    config = {"run": run_dir.name, **{k: v for k, v in config_dict(cfg).items()}}
+    root = pgpr_root(cfg)
+    config = {"run": run_dir.name, **config_dict(cfg),
+              "pgpr_dataset": {"root": str(root), "available": root.is_dir()}}
     if not force and stage_is_current(report_dir, config, inputs):
         say(f"{report_dir}: report current (same config and inputs); skipped (--force redoes it)")
         m = json.loads((report_dir / "metrics.json").read_text())

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..artefacts import save_png
+from ..artefacts import save_png as _save_png
+from ..plotting import new_figure as _figure
 from ..config import GenerateConfig, PipelineConfig
 from ..scenes.spec import SceneSpec
 from . import shards
@@ -105,19 +106,6 @@ def write_card(path: str | Path, cfg: PipelineConfig, specs: list[SceneSpec], ma
               "- `scenes.csv`: one row per scene; `manifest.json`: config, versions, counts, checksums;",
               "- `examples.png`: one B-scan per material and medium (middle frequency).", ""]
     return _atomic_text(Path(path), "\n".join(lines))
-
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), dpi=100)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save_png(fig, path: Path) -> Path:
-    return save_png(fig, path)
 
 
 def _clim(img: np.ndarray) -> float:
