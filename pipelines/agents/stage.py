@@ -35,7 +35,6 @@ diagnostics, notes), ``agent/comparison.md`` (the table) and ``agent/comparison_
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import math
 import os
@@ -47,7 +46,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipelines.artefacts import (ArtefactError, config_hash, read_stage_manifest, save_json, save_npz, sha256_of,
+from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, save_npz, sha256_of,
                                  stage_is_current, write_stage_manifest)
 from pipelines.config import ConfigError, PipelineConfig, config_dict
 
@@ -55,7 +54,8 @@ from .baselines import RandomPolicy, RasterSurvey, SweepHeuristic, battery_used
 from .evaluate import ROW_FIELDS, AgentPolicy, SB3Policy, evaluate_policy
 
 __all__ = ["POLICIES", "REWARDS", "EPSILONS", "run_train_agent", "run_comparison", "survey_config", "dqn_config",
-           "qlearning_config", "sb3_kwargs", "agent_dir", "load_policy", "make_env", "sb3_available", "STAGE"]
+           "qlearning_config", "sb3_kwargs", "agent_dir", "load_policy", "make_env", "sb3_available", "STAGE",
+           "upstream_inputs"]
 
 STAGE = "train-agent"
 AGENT_DIR = "agent"
@@ -216,21 +216,27 @@ def _resume_key(config: dict) -> dict:
 
 # --- upstream artefacts ---------------------------------------------------------------------
 
-def _inputs(run_dir: Path) -> dict[str, str]:
-    """sha256 of the artefacts the stage reads; ArtefactError naming the stage that makes a
-    missing one."""
+#: the upstream stages of train-agent (and evaluate), in order, with the artefact each leaves
+UPSTREAM: tuple[tuple[str, str], ...] = (("generate", "scenes/manifest.json"), ("build-roi", "roi/roi.json"),
+                                         ("train-classifier", "classifier/model.pt"))
+
+
+def upstream_inputs(run_dir: str | Path) -> dict[str, str]:
+    """sha256 of the upstream artefacts (keys: paths relative to ``run_dir``); ArtefactError
+    naming the first stage not run yet (or the missing run directory)."""
+    run_dir = Path(run_dir)
     name = run_dir.name
-    scenes = run_dir / "scenes" / "manifest.json"
-    roi = run_dir / "roi" / "roi.json"
-    model = run_dir / "classifier" / "model.pt"
-    if not scenes.exists():
-        raise ArtefactError(f"{scenes}: no dataset; run `acgpr generate --run {name}` first")
-    if not roi.exists():
-        raise ArtefactError(f"{roi}: no calibrated RoI detector; run `acgpr build-roi --run {name}` first")
-    if not model.exists():
-        raise ArtefactError(f"{model}: no trained classifier; run `acgpr train-classifier --run {name}` first")
-    return {"scenes/manifest.json": sha256_of(scenes), "roi/roi.json": sha256_of(roi),
-            "classifier/model.pt": sha256_of(model)}
+    if not run_dir.is_dir():
+        raise ArtefactError(f"{run_dir}: no such run directory; run `acgpr run --run {name}` "
+                            f"(or `acgpr generate --run {name}`) first")
+    out = {}
+    for stage, rel in UPSTREAM:
+        path = run_dir / rel
+        if not path.exists():
+            raise ArtefactError(f"{run_dir} is half-finished: stage '{stage}' has not been run ({path} is missing); "
+                                f"run `acgpr {stage} --run {name}` or `acgpr run --run {name}`")
+        out[rel] = sha256_of(path)
+    return out
 
 
 def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str = "gain", perception=None):
@@ -354,7 +360,7 @@ def _check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> None:
 def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
     import torch
 
-    from .dqn import DQNAgent, config_differences, train_dqn
+    from .dqn import config_differences, train_dqn
 
     dcfg = dqn_config(cfg, epsilon)
     ckpt = stage_dir / CKPT_DIR / DQN_CKPT
@@ -625,7 +631,7 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     _check_agent_config(cfg.agent)
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
-    inputs = _inputs(run_dir)
+    inputs = upstream_inputs(run_dir)
     config = stage_config(cfg, policy, reward, epsilon)
     stage_dir = Path(stage_dir) if stage_dir is not None else agent_dir(run_dir, policy, reward, epsilon)
     if policy == "sb3" and not sb3_available():
@@ -817,7 +823,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
     _check_agent_config(cfg.agent)
-    inputs = _inputs(run_dir)
+    inputs = upstream_inputs(run_dir)
     notes: list[str] = []
     trained: dict[str, dict] = {}
     cfg_peers = cfg

@@ -42,23 +42,11 @@ FIGURES_DIR = "figures"
 FIGURES = ("comparison.png", "fig5_roi_examples.png", "roi_hit_rate.png", "confusion.png", "fig7_clay_sand.png",
            "fig8_diameter_depth.png", "fig9_accuracy_vs_roi.png", "fig10_convergence.png")
 
-_UPSTREAM = (("generate", "scenes/manifest.json"), ("build-roi", "roi/roi.json"),
-             ("train-classifier", "classifier/model.pt"))
-
-
 def check_upstream(run_dir: Path) -> dict[str, str]:
     """sha256 of the upstream artefacts; ArtefactError naming the first stage not run yet."""
-    out = {}
-    if not run_dir.is_dir():
-        raise ArtefactError(f"{run_dir}: no such run directory; run `acgpr run --run {run_dir.name}` "
-                            f"(or `acgpr generate --run {run_dir.name}`) first")
-    for stage, rel in _UPSTREAM:
-        path = run_dir / rel
-        if not path.exists():
-            raise ArtefactError(f"{run_dir} is half-finished: stage '{stage}' has not been run ({path} is missing); "
-                                f"run `acgpr {stage} --run {run_dir.name}` or `acgpr run --run {run_dir.name}`")
-        out[rel] = sha256_of(path)
-    return out
+    from pipelines.agents.stage import upstream_inputs
+
+    return upstream_inputs(run_dir)
 
 
 def _probe_writable(report_dir: Path) -> None:

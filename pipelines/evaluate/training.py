@@ -92,13 +92,13 @@ def _finished_with_other_config(cfg: PipelineConfig, run_dir: Path, job: TrainJo
     """A completed run (manifest written) whose config or inputs are not this one's: its
     checkpoint is the end of a finished run, so the pipeline retrains instead of refusing it.
     (An interrupted run, without a manifest, still resumes or is refused by train-agent.)"""
-    from pipelines.agents.stage import _inputs, stage_config
+    from pipelines.agents.stage import stage_config, upstream_inputs
     from pipelines.artefacts import stage_is_current
 
     stage_dir = run_dir / job.stage_dir
     if not (stage_dir / "manifest.json").exists():
         return False
-    return not stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), _inputs(run_dir))
+    return not stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), upstream_inputs(run_dir))
 
 
 def _run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
@@ -118,11 +118,11 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
                  log: Callable[[str], None] | None = None) -> list[dict]:
     """Run every job of :func:`training_jobs` (cached ones are skipped by their manifests);
     one summary dict per job, in job order."""
-    from pipelines.agents.stage import _inputs, sb3_available
+    from pipelines.agents.stage import sb3_available, upstream_inputs
 
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
-    _inputs(run_dir)  # one clear error naming the missing upstream stage, before any process starts
+    upstream_inputs(run_dir)  # one clear error naming the missing upstream stage, before any process starts
     jobs = training_jobs(cfg, include_sb3=sb3_available())
     if not sb3_available():
         say("stable-baselines3 is not installed: the SB3 DQN peer is left out (pip install 'acgpr[sb3]')")
