@@ -31,7 +31,8 @@ def train_agent(
                                                  "DATA_DIR/RUN/agent (default: the preset name)."),
     data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
     policy: str = typer.Option("dqn", help=f"Policy to train: {', '.join(POLICIES)}."),
-    reward: str = typer.Option("gain", help=f"Reward: {', '.join(REWARDS)}."),
+    reward: Optional[str] = typer.Option(None, help=f"Reward: {', '.join(REWARDS)} (default: the [survey] "
+                                                    "section's reward, gain in every preset)."),
     epsilon: str = typer.Option("decay", help=f"Exploration: {', '.join(EPSILONS)}."),
     config: List[Path] = typer.Option([], "--config", help="TOML file of \\[survey]/\\[agent] overrides (repeatable)."),
     set_: List[str] = typer.Option([], "--set", help="Override a field: agent.field=value or survey.field=value "
@@ -44,9 +45,10 @@ def train_agent(
 ) -> None:
     """Train a survey agent (DQN of the paper's Algorithm 1, tabular Q-learning, SB3's DQN, random)."""
     _choice("policy", policy, POLICIES)
-    _choice("reward", reward, REWARDS)
     _choice("epsilon policy", epsilon, EPSILONS)
     cfg = resolve_config(preset, config, set_)
+    reward = reward or cfg.survey.reward
+    _choice("reward", reward, REWARDS)
     run_dir = data_dir / (run or preset)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
     s = run_train_agent(cfg, run_dir, policy, reward, epsilon, force=force, resume=resume, log=log)

@@ -115,7 +115,10 @@ class ClassifierConfig:
     shift_pixels: largest random shift (crop pixels, each axis) of the augmentation;
     dropout, hidden: the Table II network's dropout rate and dense width;
     threads: CPU threads torch uses while training (0 = torch's default; 1 is fastest for
-    this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed.
+    this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed;
+    learning_curve: fractions (each in (0, 1)) of the training scenes on which the stage also
+    trains and scores the same network, to show how accuracy grows with data (metrics.json
+    ``learning_curve``; each costs about one more training; () skips it).
 
     Crops (evidence, quick dataset, 3-fold scene-grouped cross-validation on train + val,
     2026-12-13; three-class / metal-vs-non-metal accuracy): the per-crop symmetric grayscale
@@ -141,32 +144,45 @@ class ClassifierConfig:
     hidden: int = 256
     threads: int = 1
     seed: int = 0
+    learning_curve: tuple[float, ...] = (0.25, 0.5)
+
+
+#: Reward kinds of the survey environment (pipelines.survey.env module doc).
+REWARD_KINDS: tuple[str, ...] = ("roi", "class", "combined", "gain")
+RM_FORMS: tuple[str, ...] = ("confidence", "literal")
+START_MODES: tuple[str, ...] = ("random", "centre")
 
 
 @dataclass(frozen=True)
-class SurveyStageConfig:
-    """The survey environment of the train-agent stage (DESIGN section 7; the fields of
-    :class:`pipelines.survey.SurveyConfig` except ``reward``, which ``train-agent --reward``
-    picks) and its sites.
+class SurveyConfig:
+    """Parameters of :class:`SurveyEnv` (the paper gives none of them; units in brackets).
 
-    trace_spacing: metres between traces (0 = each site's bank spacing).
-    n_train_sites / n_test_sites: sites laid out from the train / test split's scenes (scenes
-    are reused under new random pipe axes when there are more sites than scenes; 0 = one per
-    scene); site_seed: seeds the layouts (test sites use site_seed + 1).
-    The other fields are SurveyConfig's (see its docstring).
-
-    Changed for the agents (issue #5 item 3; measured on data/quick_agent, 2026-12-13):
-    ``exit_penalty`` 2.0 (= the failure penalty): without it the DQN learned to drive off the
-    area, the cheapest end of an episode under the step cost (278 of its last 300 training
-    episodes, 12 steps in the test evaluation). ``percept_obs`` True: the perceptor's r_i,
-    confidence, line fill, RoI lag and width join the platform vector; on heuristic sweeps
-    over the train sites a declaration succeeds at 18 % of the steps with confidence 0.5-0.6
-    and 69 % with confidence >= 0.9, and at 7 % with the RoI centre < 0.1 W behind the newest
-    trace against 29-33 % beyond 0.2 W, so these numbers carry the declare decision.
-    ``relative_actions`` True: a move's direction and frequency are a turn and a shift, so
-    "straight on" (extending the survey line) is one action per speed for the learner rather
-    than one of 24 that depend on the state; the baselines move the same (heuristic on val:
-    16 % either way).
+    area: side A of the survey area [m], used by :func:`make_survey_env` to lay out sites
+    (a given :class:`Site` carries its own). central: the pipe axis passes through the
+    central square of side central x A.
+    n_directions: headings evenly spaced over 2 pi. speeds: distance per step [m].
+    trace_spacing: [m] between recorded traces; 0: each site's bank spacing.
+    image_size: S of the S x S observation. max_line_traces: W, traces in the observed window.
+    min_line_traces: fewest traces on the window before the perceptor runs.
+    battery_capacity [units], drain_per_metre [units/m], drain_per_trace [units/trace]:
+    with the defaults, 100 steps at 0.25 m (25 m, ~700 traces at 3.5 cm) need ~64 units of 50,
+    so moving fast all the time empties the battery before ``max_steps``; slow moves do not.
+    max_steps: steps per episode. max_traces: traces per episode (the paper's "B-scan with a
+    predefined number of traces").
+    reward: one of :data:`REWARD_KINDS` (module doc). eta, rho: weights of r_i and r_m.
+    success_bonus, failure_penalty: added / subtracted on a declaration. step_cost: per step
+    (``gain`` only). exit_penalty: subtracted on the step that leaves the area (module doc).
+    percept_obs: append the perceptor's r_i, confidence, line fill, RoI lag and width to the
+    platform vector (module doc).
+    rm_form: "confidence" (log N - H, acgpr) or "literal" (H, the paper's eq. 12).
+    detect_threshold: smallest top class probability a successful declaration needs (and the
+    confidence that triggers ``auto_declare``).
+    auto_declare: declare automatically once the window has an RoI classified with
+    confidence >= detect_threshold.
+    relative_actions: the direction and frequency of a move action are a turn from the
+    current heading and a shift from the current frequency (module doc).
+    start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
+    start_freq: the configuration (frequency index) before the first move.
     """
 
     area: float = 3.0
@@ -182,6 +198,7 @@ class SurveyStageConfig:
     drain_per_trace: float = 0.02
     max_steps: int = 100
     max_traces: int = 2000
+    reward: str = "gain"
     eta: float = 1.0
     rho: float = 1.0
     success_bonus: float = 10.0
@@ -192,13 +209,93 @@ class SurveyStageConfig:
     rm_form: str = "confidence"
     detect_threshold: float = 0.5
     auto_declare: bool = False
-    relative_actions: bool = True
+    relative_actions: bool = False
     start: str = "random"
     start_margin: float = 0.1
+    start_freq: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "speeds", tuple(float(v) for v in self.speeds))
+        if self.reward not in REWARD_KINDS:
+            raise ValueError(f"survey reward must be one of {', '.join(REWARD_KINDS)} (got {self.reward!r})")
+        if self.rm_form not in RM_FORMS:
+            raise ValueError(f"survey rm_form must be one of {', '.join(RM_FORMS)} (got {self.rm_form!r})")
+        if self.start not in START_MODES:
+            raise ValueError(f"survey start must be one of {', '.join(START_MODES)} (got {self.start!r})")
+        if not self.speeds or not all(v > 0 for v in self.speeds):
+            raise ValueError(f"survey speeds must be positive distances per step (got {self.speeds})")
+        for name in ("area", "battery_capacity"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"survey {name} must be positive (got {getattr(self, name)})")
+        if self.trace_spacing < 0:
+            raise ValueError(f"survey trace_spacing must be >= 0 (0 = the site's spacing; got {self.trace_spacing})")
+        for name in ("n_directions", "image_size", "max_line_traces", "max_steps", "max_traces"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"survey {name} must be at least 1 (got {getattr(self, name)})")
+        if self.min_line_traces < 2:
+            raise ValueError(f"survey min_line_traces must be at least 2 (got {self.min_line_traces})")
+        for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost",
+                     "exit_penalty"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"survey {name} must be >= 0 (got {getattr(self, name)})")
+        if not 0 <= self.start_margin < 0.5:
+            raise ValueError(f"survey start_margin must be in [0, 0.5) (got {self.start_margin})")
+        if not 0 < self.central <= 1:
+            raise ValueError(f"survey central must be in (0, 1] (got {self.central})")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SurveyConfig":
+        known = {f.name for f in fields(cls)}
+        extra = set(d) - known
+        if extra:
+            raise ValueError(f"unknown survey config field(s): {', '.join(sorted(extra))}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["speeds"] = list(self.speeds)
+        return d
+
+
+
+@dataclass(frozen=True)
+class SurveyStageConfig(SurveyConfig):
+    """The ``[survey]`` section: the survey environment of the train-agent stage (every field
+    of :class:`SurveyConfig`; ``reward`` is the stage's default, ``train-agent --reward`` and
+    the evaluate stage's runs choose their own) and its sites.
+
+    n_train_sites / n_test_sites: sites laid out from the train / test split's scenes (scenes
+    are reused under new random pipe axes when there are more sites than scenes; 0 = one per
+    scene); site_seed: seeds the layouts (test sites use site_seed + 1).
+
+    Defaults that differ from :class:`SurveyConfig`'s, changed for the agents (issue #5 item 3;
+    measured on data/quick_agent, 2026-12-13): ``relative_actions`` True: a move's direction
+    and frequency are a turn and a shift, so "straight on" (extending the survey line) is one
+    action per speed for the learner rather than one of 24 that depend on the state; the
+    baselines move the same (heuristic on val: 16 % either way). ``start_freq`` 1: the middle
+    frequency. ``exit_penalty`` 2.0 (= the failure penalty, also SurveyConfig's): without it
+    the DQN learned to drive off the area, the cheapest end of an episode under the step cost
+    (278 of its last 300 training episodes, 12 steps in the test evaluation). ``percept_obs``
+    True: the perceptor's r_i, confidence, line fill, RoI lag and width join the platform
+    vector; on heuristic sweeps over the train sites a declaration succeeds at 18 % of the
+    steps with confidence 0.5-0.6 and 69 % with confidence >= 0.9, and at 7 % with the RoI
+    centre < 0.1 W behind the newest trace against 29-33 % beyond 0.2 W, so these numbers
+    carry the declare decision.
+    """
+
+    relative_actions: bool = True
     start_freq: int = 1
     n_train_sites: int = 1000
     n_test_sites: int = 0
     site_seed: int = 0
+
+    def env_config(self, reward: str | None = None) -> SurveyConfig:
+        """The environment's own :class:`SurveyConfig` (site fields dropped), with ``reward``
+        (default: this section's)."""
+        values = {f.name: getattr(self, f.name) for f in fields(SurveyConfig)}
+        if reward is not None:
+            values["reward"] = reward
+        return SurveyConfig(**values)
 
 
 @dataclass(frozen=True)
@@ -462,7 +559,13 @@ def apply_overrides(cfg: PipelineConfig, overrides: dict[str, Any]) -> PipelineC
             raise ConfigError(f"unknown field '{name}' of [{section}] (known: {', '.join(sorted(known))})")
         ftype = str(next(f.type for f in fields(current) if f.name == name))
         fixed = ftype.startswith("tuple[") and "..." not in ftype  # tuple[float, float] vs tuple[str, ...]
-        new_sections[section] = replace(current, **{name: _coerce(value, getattr(current, name), key, fixed)})
+        template = getattr(current, name)
+        if template == () and ftype.startswith("tuple["):  # an empty default still says its element type
+            template = ({"float": 0.0, "int": 0}.get(ftype[6:].split(",")[0].strip(), ""),)
+        try:
+            new_sections[section] = replace(current, **{name: _coerce(value, template, key, fixed)})
+        except ValueError as exc:  # a section's own validation (e.g. SurveyConfig's)
+            raise ConfigError(f"{key}: {exc}") from None
     return replace(cfg, **new_sections)
 
 

@@ -111,3 +111,68 @@ def test_logistic_regression_separates_separable_features():
     p = predict_logistic(model, x)
     assert p.shape == (300, 3) and np.allclose(p.sum(1), 1.0)
     assert (p.argmax(1) == y).mean() > 0.95
+
+
+def test_reflection_coefficients_known_answers():
+    from pipelines.classifier.contrast import pvc_concrete_gap, reflection_coefficient, top_echo_coefficient
+
+    assert reflection_coefficient(9.0, 4.0) == pytest.approx(0.2)  # (3 - 2) / (3 + 2)
+    assert reflection_coefficient(4.0, 9.0) == pytest.approx(-0.2)
+    assert reflection_coefficient(5.0, 5.0) == 0.0
+    soil = np.array([2.0, 9.0, 16.0])
+    assert np.all(top_echo_coefficient("metal", "water", soil) == -1.0)
+    water = top_echo_coefficient("pvc", "water", soil)
+    assert water[1] == pytest.approx((3 - np.sqrt(80)) / (3 + np.sqrt(80))) and np.all(water < 0)
+    assert np.all(top_echo_coefficient("concrete", "air", soil) > 0)
+    solid = top_echo_coefficient("pvc", "solid", soil)
+    assert solid[0] < 0 < solid[1]  # PVC takes metal's polarity in soil below eps_r 4
+    assert pvc_concrete_gap(9.0) == pytest.approx(0.2 - (3 - np.sqrt(4.94)) / (3 + np.sqrt(4.94)))
+    with pytest.raises(ValueError, match="unknown pipe material 'wood'"):
+        top_echo_coefficient("wood", "solid", soil)
+    with pytest.raises(ValueError, match="unknown pipe fill 'oil'"):
+        top_echo_coefficient("pvc", "oil", soil)
+
+
+def test_soil_bands_table_and_amplitude_overlap():
+    from pipelines.classifier.contrast import SOIL_BANDS, amplitude_overlap, contrast_table, soil_bands
+
+    assert soil_bands(np.array([3.0, 4.5, 6.0, 20.0, np.nan])).tolist() == [0, 1, 2, 3, -1]
+    assert len(SOIL_BANDS) == 4
+    table = contrast_table(np.array([3.0, 3.0, 16.0, np.nan]), np.array(["dry", "dry", "wet", "wet"]))
+    assert table["all"]["n"] == 3 and table["wet"]["n"] == 1
+    assert table["dry"]["share_metal_polarity"]["pvc_solid"] == 1.0  # eps 3 < 4
+    assert table["wet"]["share_metal_polarity"]["pvc_solid"] == 0.0
+    assert table["wet"]["median_R"]["pvc_solid"] == pytest.approx(2 / 6)  # (4 - 2) / (4 + 2)
+    metal = np.linspace(0.0, 1.0, 101)  # p10 = 0.1, p90 = 0.9
+    water = np.array([0.5, 0.95, 2.0, -1.0])
+    lp = np.concatenate([metal, water])
+    is_metal = np.r_[np.ones(101, bool), np.zeros(4, bool)]
+    fill = np.array(["solid"] * 101 + ["water"] * 4)
+    out = amplitude_overlap(lp, is_metal, fill)
+    assert out["metal"]["log_peak_p10_p50_p90"] == pytest.approx([0.1, 0.5, 0.9])
+    assert out["non-metal, water"]["share_inside_metal_range"] == 0.25 and out["non-metal, water"]["n"] == 4
+
+
+def test_soil_permittivity_from_the_truth_travel_time():
+    from pipelines.classifier.data import soil_permittivity
+    from pipelines.physics.constants import C0
+
+    gap, depth, eps = 0.06, 0.3, 9.0
+    tau = gap / C0 + depth * np.sqrt(eps) / C0
+    truth = {"depth_below_antenna": gap + depth, "velocity": (gap + depth) / tau}
+    assert soil_permittivity(truth, depth) == pytest.approx(eps)
+    assert np.isnan(soil_permittivity({}, depth))
+
+
+def test_scene_subset_keeps_whole_scenes_of_every_material():
+    from pipelines.classifier.data import CropSet
+    from pipelines.classifier.stage import scene_subset
+
+    scene = np.repeat(np.arange(12), 3)  # 12 scenes x 3 frequencies
+    labels = (scene // 4).astype(np.int64)  # 4 scenes per material
+    crops = CropSet(np.zeros((36, 64, 64), np.float32), labels, {"scene_id": scene})
+    keep = scene_subset(crops, 0.5, seed=0)
+    kept = np.unique(scene[keep])
+    assert len(kept) == 6 and all(np.sum(kept // 4 == c) == 2 for c in range(3))
+    assert np.array_equal(keep, np.isin(scene, kept))  # all frequencies of a kept scene
+    assert scene_subset(crops, 0.01, seed=0).sum() == 9  # at least one scene per material

@@ -2,7 +2,6 @@
 Debye media, and the PML's reflection against a domain large enough to have none."""
 
 import numpy as np
-import pytest
 from scipy.special import hankel2
 
 from pipelines.physics.constants import C0, EPS0

@@ -8,7 +8,6 @@ import json
 import math
 import os
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,7 +160,7 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     assert "http://" not in html and "https://" not in html and "was not produced" not in html
     md = (report / "report.md").read_text()
     assert all(f"figures/{name}" in md for name in FIGURES)
-    assert "Table IV" in md and "Paper:" in md
+    assert "Table IV" in md and "Paper:" in md and "Learning curve" in md and "Where physics blurs" in md
     for stage in ("generate", "build-roi", "train-classifier", "train-agent", "evaluate"):
         assert f"{stage}" in r.stdout
     assert "report:" in r.stdout

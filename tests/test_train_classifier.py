@@ -133,6 +133,11 @@ def test_build_crops_shapes_labels_and_metadata(smoke):
     if box is not None:
         assert np.array_equal(crop, tr.crops[0]) and tuple(box) == (
             tr.meta["box_trace0"][0], tr.meta["box_sample0"][0], tr.meta["box_trace1"][0], tr.meta["box_sample1"][0])
+    # The soil's permittivity above each pipe, from the truth travel time, lies within the media's range
+    # and is lowest in dry sand.
+    eps = tr.meta["soil_eps"]
+    assert np.all(eps > 2.0) and np.all(eps < 40.0)
+    assert eps[tr.meta["medium"] == "dry_sand"].mean() < eps[tr.meta["medium"] == "wet_sand"].mean()
     # "truth": every crop is cut from the inclusive truth box_index, converted to exclusive ends.
     truth = build_crops(ds, det, "truth", splits=("val",))["val"]
     recs = list(ds.records(split="val"))
@@ -177,6 +182,14 @@ def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
     per_md = m["pvc_vs_concrete_per_medium_depth"]
     assert all(len(rows) == 4 for rows in per_md.values())
     assert sum(r["n"] for rows in per_md.values() for r in rows) == sum(r["n"] for r in m["pvc_vs_concrete_per_depth"])
+    assert [r["fraction"] for r in m["learning_curve"]] == [0.25, 0.5]  # the default fractions
+    assert all(3 <= r["scenes"] < 27 // 3 and r["bscans"] == 3 * r["scenes"] for r in m["learning_curve"])
+    contrast = m["physics"]["contrast"]  # every split: 27 train + 9 val B-scans
+    assert contrast["all"]["n"] == 36 and contrast["all"]["median_R"]["metal"] == -1.0
+    assert sum(contrast[k]["n"] for k in contrast if k != "all") == 36
+    assert m["physics"]["amplitude_overlap"]["metal"]["n"] == 12
+    assert len(m["pvc_vs_concrete_solid_per_soil_band"]) == 4
+    assert sum(r["n"] for rows in m["metal_vs_nonmetal_per_fill_diameter"].values() for r in rows) == 9
     sep = m["separability"]  # logistic regression on truth-box features: train -> val, and CV on train
     assert sep["n"] == 9 and 0.0 <= sep["accuracy"] <= 1.0 and len(sep["features"]) == 8
     assert sep["cross_validated"]["n"] == 27 and np.asarray(sep["cross_validated"]["confusion_matrix"]["counts"]).sum() == 27
@@ -225,3 +238,11 @@ def test_empty_splits_are_a_clear_error(smoke):
     assert r.returncode == 0, r.stderr
     r = run_cli(*_train_args(smoke, "e"), env=DEFAULT_ROI)
     assert r.returncode == 2 and "neither test nor validation" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_bad_learning_curve_fraction_is_one_clear_error(smoke, trained):
+    stamp = (trained / "metrics.json").stat().st_mtime_ns
+    r = run_cli(*_train_args(smoke, "s", "--set", "classifier.learning_curve=0.5,1.5"), env=DEFAULT_ROI)
+    assert r.returncode == 2 and "classifier.learning_curve" in r.stderr and "(0, 1)" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert (trained / "metrics.json").stat().st_mtime_ns == stamp  # nothing already written is lost

@@ -49,7 +49,7 @@ import numpy as np
 
 from pipelines.roi.metrics import apex_hit
 from pipelines.survey.env import SurveyConfig, SurveyEnv
-from pipelines.survey.perception import Percept, Perception
+from pipelines.survey.perception import Percept
 from pipelines.survey.sites import Site, perpendicular_distance
 
 from .random_agent import RandomAgent
@@ -151,7 +151,7 @@ class RasterSurvey:
         if c.n_directions % 4:
             raise ValueError(f"the raster needs n_directions divisible by 4 (got {c.n_directions})")
         s = env.sites[site]
-        spacing = c.trace_spacing if c.trace_spacing is not None else s.spacing
+        spacing = c.trace_spacing if c.trace_spacing > 0 else s.spacing
         w = int(math.ceil(s.area * math.sqrt(2.0) / spacing)) + 4  # the longest line, whole
         big = replace(c, battery_capacity=1e30, drain_per_metre=c.drain_per_metre, max_steps=10 ** 9,
                       max_traces=10 ** 9, max_line_traces=w, auto_declare=False)
@@ -254,7 +254,7 @@ class SweepHeuristic:
         self._thr = c.detect_threshold if self.confidence is None else max(float(self.confidence),
                                                                            c.detect_threshold)
         s = env.site
-        self._spacing = c.trace_spacing if c.trace_spacing is not None else s.spacing
+        self._spacing = c.trace_spacing if c.trace_spacing > 0 else s.spacing
         pos = env.position
         rooms = [room_along(pos, env.heading(d), s.area) for d in range(env.n_directions)]
         self._dir = int(np.argmax(rooms))

@@ -107,18 +107,13 @@ def _check_agent_config(a) -> None:
         raise ConfigError(f"agent.checkpoint_every must be at least 1 (got {a.checkpoint_every})")
 
 
-def survey_config(cfg: PipelineConfig, reward: str = "gain"):
-    """The :class:`~pipelines.survey.SurveyConfig` of ``cfg.survey`` with reward ``reward``."""
-    from pipelines.survey import SurveyConfig
-
-    _check_choice("reward", reward, REWARDS)
-    d = config_dict(cfg.survey)
-    for k in ("n_train_sites", "n_test_sites", "site_seed"):
-        d.pop(k)
-    d["trace_spacing"] = d["trace_spacing"] if d["trace_spacing"] > 0 else None
-    d["speeds"] = tuple(d["speeds"])
+def survey_config(cfg: PipelineConfig, reward: str | None = None):
+    """The environment's :class:`~pipelines.config.SurveyConfig` of ``cfg.survey`` with reward
+    ``reward`` (default: the section's own)."""
+    if reward is not None:
+        _check_choice("reward", reward, REWARDS)
     try:
-        return SurveyConfig(reward=reward, **d)
+        return cfg.survey.env_config(reward)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
 

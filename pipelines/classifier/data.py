@@ -42,6 +42,7 @@ Box = tuple[int, int, int, int]
 META_COLUMNS: tuple[str, ...] = (
     "scene_id", "split", "medium", "material", "fill", "surface", "frequency", "freq_index",
     "depth", "diameter", "sand", "clay", "in_window",
+    "soil_eps",  # mean relative permittivity from the ground surface down to the pipe (truth travel time)
     "box_trace0", "box_sample0", "box_trace1", "box_sample1",  # the box cropped (exclusive ends)
     "box_traces", "box_samples", "box_area",  # its width (traces), height (samples), area (cells)
     "box_source",  # "detected" or "truth"
@@ -57,6 +58,24 @@ def truth_box(truth: dict) -> Box:
     dataset's inclusive ``truth["box_index"]`` = [trace0, trace1, sample0, sample1]."""
     t0, t1, s0, s1 = (int(v) for v in np.asarray(truth["box_index"]).ravel()[:4])
     return (t0, s0, t1 + 1, s1 + 1)
+
+
+def soil_permittivity(truth: dict, depth: float) -> float:
+    """Mean relative permittivity of the ground between its surface and the pipe's top, from the
+    ground truth: the one-way time tau = h / v (``depth_below_antenna`` h in m, ``velocity`` v
+    in m/s) minus the time through the air gap h - depth at c, over the ``depth`` (m) below
+    the surface: eps = (c (tau - (h - depth) / c) / depth)^2. Grass, water troughs and pavement
+    layers above the pipe count at their share of the path. NaN when the truth lacks the fields."""
+    from pipelines.physics.constants import C0
+
+    try:
+        h, v = float(truth["depth_below_antenna"]), float(truth["velocity"])
+    except (KeyError, TypeError, ValueError):
+        return float("nan")
+    if not (depth > 0 and v > 0 and h >= depth):
+        return float("nan")
+    soil_time = h / v - (h - depth) / C0
+    return float((C0 * soil_time / depth) ** 2)
 
 
 def prepared_bscan(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig) -> np.ndarray:
@@ -187,6 +206,7 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
             "depth": float(rec.scene["depth"]), "diameter": float(rec.scene["diameter"]),
             "sand": float(rec.scene["sand"]), "clay": float(rec.scene["clay"]),
             "in_window": bool(rec.truth.get("in_window", True)),
+            "soil_eps": soil_permittivity(rec.truth, float(rec.scene["depth"])),
             "box_trace0": t0, "box_sample0": s0, "box_trace1": t1, "box_sample1": s1,
             "box_traces": t1 - t0, "box_samples": s1 - s0, "box_area": (t1 - t0) * (s1 - s0),
             "box_source": source, "detector_found": found,
@@ -219,4 +239,4 @@ def detector_config_from_dict(d: dict) -> RoiDetectorConfig:
 
 
 __all__ = ["CLASSES", "CROP_SOURCES", "META_COLUMNS", "CropSet", "build_crops", "classifier_input",
-           "detector_config_from_dict", "prepared_bscan", "truth_box"]
+           "detector_config_from_dict", "prepared_bscan", "soil_permittivity", "truth_box"]

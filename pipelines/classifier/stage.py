@@ -15,6 +15,11 @@ Outputs (DESIGN sections 2 and 6):
   rates on the crops, and ``separability``: a logistic regression on physical features of
   the truth boxes (:mod:`pipelines.classifier.separability`), on the evaluated split and
   cross-validated by scene on train + val, to tell the data's limits from the network's;
+  where physics blurs the classes (:mod:`pipelines.classifier.contrast`): PVC vs concrete per
+  fill and, for solid pipes, per soil-permittivity band, metal vs non-metal per fill and
+  diameter, and ``physics``: the pipes' reflection coefficients in the soils of every split
+  and how far metal and non-metal echo amplitudes overlap; ``learning_curve``: the same
+  network trained on fractions of the training scenes (``classifier.learning_curve``);
 - ``confusion.png``, ``fig9_accuracy_vs_roi.png``;
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
   timings and counts. A current manifest skips the stage; ``force`` redoes it.
@@ -44,6 +49,7 @@ from pipelines.config import ConfigError, PipelineConfig, config_dict
 from pipelines.dataset import Dataset
 from pipelines.roi.detector import RoiDetectorConfig
 
+from .contrast import SOIL_BANDS, amplitude_overlap, contrast_table, soil_bands
 from .crops import CROP_SIZE
 from .data import CLASSES, CROP_SOURCES, build_crops, detector_config_from_dict
 from .model import MaterialCNN
@@ -66,6 +72,7 @@ TEST_DEFAULT_ROI_ENV = "ACGPR_TEST_DEFAULT_ROI"
 
 AREA_BINS = 4  # Fig. 9: RoI-size bins (quantiles of the evaluated crops' box areas)
 DEPTH_BINS = 4  # PVC vs concrete: equal bins over the generated depth range
+DIAMETER_BINS = 3  # metal vs non-metal per fill: equal bins over the generated diameter range
 
 
 # --- the detector --------------------------------------------------------------------------
@@ -127,7 +134,8 @@ def area_edges(areas: np.ndarray, n_bins: int = AREA_BINS) -> np.ndarray:
 
 def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str, np.ndarray],
                            depth_range: tuple[float, float], media: tuple[str, ...] | None = None,
-                           n_area_bins: int = AREA_BINS, n_depth_bins: int = DEPTH_BINS) -> dict:
+                           n_area_bins: int = AREA_BINS, n_depth_bins: int = DEPTH_BINS,
+                           diameter_range: tuple[float, float] | None = None) -> dict:
     """All metrics of the module doc for probabilities (N, 3) against labels (N,); ``media``:
     the media of the Fig. 9 panels (default: those present), absent ones with n = 0."""
     n = int(labels.shape[0])
@@ -190,6 +198,27 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
                          "n": int(m.sum())})
         pvc_concrete_depth_freq[_freq_label(f)] = rows
 
+    # Where physics blurs the classes (pipelines.classifier.contrast): PVC vs concrete by fill and, for solid
+    # pipes, by the soil's permittivity band; metal vs non-metal by fill and diameter.
+    fill = meta["fill"].astype(str)
+    pvc_concrete_fill = _group_accuracy(pc_ok[nm], fill[nm])
+    solid_nm = nm & (fill == "solid")
+    pvc_concrete_band = None
+    if "soil_eps" in meta:
+        band = soil_bands(meta["soil_eps"].astype(np.float64))
+        pvc_concrete_band = [{"band": label, "accuracy": _acc(pc_ok[solid_nm & (band == j)]),
+                              "n": int((solid_nm & (band == j)).sum())} for j, label in enumerate(SOIL_BANDS)]
+    diameter = meta["diameter"].astype(np.float64)
+    dia_lo, dia_hi = diameter_range if diameter_range is not None else (
+        (float(diameter.min()), float(diameter.max())) if n else (0.0, 1.0))
+    dia_edges = np.linspace(dia_lo, dia_hi, DIAMETER_BINS + 1)
+    dia_bin = _digitize(diameter, dia_edges)
+    metal_fill_diameter = {}
+    for f in sorted(set(fill.tolist())):
+        metal_fill_diameter[f] = [{"diameter_m": [float(dia_edges[j]), float(dia_edges[j + 1])],
+                                   "accuracy": _acc(metal_ok[(fill == f) & (dia_bin == j)]),
+                                   "n": int(((fill == f) & (dia_bin == j)).sum())} for j in range(DIAMETER_BINS)]
+
     freq_labels = np.array([_freq_label(f) for f in meta["frequency"]]) if n else np.array([], dtype=str)
     detected = meta["box_source"] == "detected"
     return {
@@ -224,6 +253,9 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         "pvc_vs_concrete_per_depth": pvc_concrete_depth,
         "pvc_vs_concrete_per_depth_frequency": pvc_concrete_depth_freq,
         "pvc_vs_concrete_per_medium_depth": pvc_concrete_medium_depth,
+        "pvc_vs_concrete_per_fill": pvc_concrete_fill,
+        "pvc_vs_concrete_solid_per_soil_band": pvc_concrete_band,
+        "metal_vs_nonmetal_per_fill_diameter": metal_fill_diameter,
         "detector": {"found_rate": _acc(meta["detector_found"]), "apex_hit_rate": _acc(meta["apex_hit"]),
                      "fallback_rate": _acc(meta["fallback"]),
                      "mean_iou": float(meta["iou"].mean()) if n else None},
@@ -271,6 +303,55 @@ def separability_metrics(train, eval_set, depth_range: tuple[float, float], medi
                                           "on the training and validation splits (not the test split)",
                                   **{k: cv[k] for k in SEPARABILITY_KEYS}}
     return out
+
+
+def physics_metrics(crops) -> dict:
+    """The echo-contrast physics of every B-scan in ``crops`` (a CropSet with ``features``):
+    :func:`~pipelines.classifier.contrast.contrast_table` per medium and
+    :func:`~pipelines.classifier.contrast.amplitude_overlap` of the truth boxes' peaks."""
+    from .separability import FEATURES
+
+    out = {"what": ("normal-incidence reflection coefficients of the pipes' tops in the soil around them "
+                    "(soil eps_r from the truth travel time) and how far the echo amplitude overlaps "
+                    "between metal and non-metal pipes; all splits"),
+           "contrast": contrast_table(crops.meta["soil_eps"].astype(np.float64), crops.meta["medium"])}
+    if crops.features is not None:
+        out["amplitude_overlap"] = amplitude_overlap(crops.features[:, FEATURES.index("log_peak")],
+                                                     crops.labels == CLASSES.index("metal"), crops.meta["fill"])
+    return out
+
+
+def scene_subset(crops, fraction: float, seed: int) -> np.ndarray:
+    """Boolean mask (N,) of the B-scans of a seeded ``fraction`` of each material's scenes in ``crops``
+    (at least one scene per material present)."""
+    rng = np.random.default_rng(seed)
+    keep = np.zeros(len(crops), dtype=bool)
+    for c in np.unique(crops.labels):
+        scenes = np.unique(crops.meta["scene_id"][crops.labels == c])
+        k = max(1, int(round(fraction * len(scenes))))
+        chosen = rng.choice(scenes, size=k, replace=False)
+        keep |= np.isin(crops.meta["scene_id"], chosen) & (crops.labels == c)
+    return keep
+
+
+def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None]) -> list[dict]:
+    """Train the same network on each ``ccfg.learning_curve`` fraction of the training scenes
+    (:func:`scene_subset`; the same validation split selects the epoch) and score it on
+    ``eval_set``: one row per fraction with fraction, scenes, bscans, accuracy and
+    metal_vs_nonmetal_accuracy. The stage's own model is the point at fraction 1."""
+    metal = CLASSES.index("metal")
+    rows = []
+    for fraction in sorted(ccfg.learning_curve):
+        mask = scene_subset(train, fraction, ccfg.seed)
+        sub = train.subset(mask)
+        say(f"learning curve: {fraction:g} of the training scenes ({len(sub)} B-scans)")
+        model, _ = train_classifier(sub.crops, sub.labels, val.crops, val.labels, ccfg, n_classes=len(CLASSES))
+        _, acc, p = evaluate(model, eval_set.crops, eval_set.labels)
+        pred = p.argmax(1)
+        rows.append({"fraction": float(fraction), "scenes": int(len(np.unique(sub.meta["scene_id"]))),
+                     "bscans": len(sub), "accuracy": acc,
+                     "metal_vs_nonmetal_accuracy": float(((pred == metal) == (eval_set.labels == metal)).mean())})
+    return rows
 
 
 def _concat(a, b):
@@ -383,6 +464,8 @@ def _check_config(ccfg) -> None:
         raise ConfigError(f"classifier.learning_rate must be positive (got {ccfg.learning_rate})")
     if not 0 <= ccfg.dropout < 1:
         raise ConfigError(f"classifier.dropout must be in [0, 1) (got {ccfg.dropout})")
+    if any(not 0 < f < 1 for f in ccfg.learning_curve):
+        raise ConfigError(f"classifier.learning_curve fractions must lie in (0, 1) (got {list(ccfg.learning_curve)})")
     if ccfg.shift_pixels < 0 or ccfg.shift_pixels >= CROP_SIZE // 2:
         raise ConfigError(f"classifier.shift_pixels must be in [0, {CROP_SIZE // 2}) (got {ccfg.shift_pixels})")
 
@@ -447,8 +530,10 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                else (r["train_acc"], -r["train_loss"]))
     _, _, probs = evaluate(model, eval_set.crops, eval_set.labels)
     depth_range = tuple(dataset.config["generate"]["depth"])
+    diameter_range = tuple(dataset.config["generate"]["diameter"])
     media = tuple(dataset.config["generate"].get("media", ())) or None
-    metrics = classification_metrics(probs, eval_set.labels, eval_set.meta, depth_range, media)
+    metrics = classification_metrics(probs, eval_set.labels, eval_set.meta, depth_range, media,
+                                     diameter_range=diameter_range)
     val_metrics = None
     if len(val) and eval_split != "val":
         vl, va, vp = evaluate(model, val.crops, val.labels)
@@ -466,10 +551,16 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                     "metal_vs_nonmetal_accuracy": float(((tpred == im) == (eval_set.labels == im)).mean())}
     pool = _concat(train, val) if eval_split != "val" and len(val) else train
     separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
+    every = train
+    for extra in (val, test):
+        every = _concat(every, extra) if len(extra) else every
+    physics = physics_metrics(every)
+    curve = learning_curve(train, val, eval_set, ccfg, say) if ccfg.learning_curve else None
     metrics = {"evaluated_split": eval_split, "note": note, "crop_source": ccfg.crop_source,
                "selected_epoch": best["epoch"], "epochs_run": len(history),
                "selected_by": "validation accuracy" if len(val) else "training accuracy (no validation split)",
-               "val": val_metrics, "on_truth_crops": on_truth, "separability": separability, "counts": counts,
+               "val": val_metrics, "on_truth_crops": on_truth, "separability": separability, "physics": physics,
+               "learning_curve": curve, "counts": counts,
                **metrics}
 
     stage_dir.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,7 @@ from pipelines.config import PipelineConfig
 
 from .convergence import moving_average, steps_to_convergence
 from .sweeps import SweepPoint, sweep_generate_config, sweep_points
-from .training import HEADLINE_EPSILON, HEADLINE_REWARD, training_jobs
+from .training import HEADLINE_EPSILON, training_jobs
 
 __all__ = ["SWEEPS_DIR", "generate_sweeps", "evaluate_sweeps", "convergence_curves", "run_pgpr",
            "default_pgpr_root", "pgpr_root"]
@@ -72,7 +72,7 @@ def _policies(cfg: PipelineConfig, run_dir: Path, env, methods: tuple[str, ...])
     out: dict[str, Any] = {}
     for m in methods:
         if m == "dqn":
-            out[m] = load_policy(agent_dir(run_dir, "dqn", HEADLINE_REWARD, HEADLINE_EPSILON), env, cfg)
+            out[m] = load_policy(agent_dir(run_dir, "dqn", cfg.survey.reward, HEADLINE_EPSILON), env, cfg)
         elif m == "raster":
             out[m] = RasterSurvey(spacing=a.raster_spacing, window=a.raster_window)
         elif m == "random":
@@ -98,7 +98,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
     e = cfg.evaluate
     points = sweep_points(e)
     perception = Perception.from_run(run_dir_p)
-    scfg = survey_config(cfg, HEADLINE_REWARD)
+    scfg = survey_config(cfg)
     out = []
     for i in indices:
         p = points[i]

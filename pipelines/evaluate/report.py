@@ -135,6 +135,21 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                    + "."))
     b.append(("img", "fig9_accuracy_vs_roi.png", "Accuracy vs RoI dimension, one panel per medium."))
     b.append(("p", f"Paper: {f9['comparison']['paper']} {f9['comparison']['sentence']}"))
+    if f9.get("metal_vs_nonmetal_per_fill"):
+        b.append(("p", "Where physics blurs the classes: metal vs non-metal by pipe fill "
+                       + ", ".join(f"{k} {_pct(v)}" for k, v in f9["metal_vs_nonmetal_per_fill"].items())
+                       + "; PVC vs concrete by fill "
+                       + ", ".join(f"{k} {_pct(v)}" for k, v in f9.get("pvc_vs_concrete_per_fill", {}).items())
+                       + ". A water fill reflects with metal's polarity, and a hollow pipe's echo is mostly its "
+                         "fill's, whatever the wall; classifier metrics.json (physics) has the reflection "
+                         "coefficients per medium."))
+    if f9.get("learning_curve"):
+        rows = [[f"{r['fraction']:g}", str(r["scenes"]), _pct(r["accuracy"], 1), _pct(r["metal_vs_nonmetal_accuracy"], 1)]
+                for r in f9["learning_curve"]]
+        rows.append(["1", "all", _pct(f9["accuracy"], 1), _pct(f9["metal_vs_nonmetal_accuracy"], 1)])
+        b.append(("p", "Learning curve: the same network trained on a fraction of the training scenes, scored on the "
+                       "same held-out B-scans."))
+        b.append(("table", ["fraction", "training scenes", "three-class", "metal vs non-metal"], rows))
     b.append(("img", "confusion.png", "Confusion matrix of the classifier on the held-out split."))
 
     cv = metrics["convergence"]

@@ -31,7 +31,7 @@ from pipelines.config import PipelineConfig, config_dict
 from . import figures
 from .experiments import convergence_curves, evaluate_sweeps, generate_sweeps, pgpr_root, run_pgpr
 from .paper import PAPER, TABLE_IV, compare_trend
-from .training import HEADLINE_EPSILON, HEADLINE_REWARD, run_training
+from .training import HEADLINE_EPSILON, run_training
 
 __all__ = ["run_evaluate", "check_upstream", "REPORT_DIR", "STAGE", "FIGURES"]
 
@@ -144,7 +144,11 @@ def _fig9_metrics(clf: dict) -> dict:
             "per_material": {k: v.get("accuracy") if isinstance(v, dict) else v
                              for k, v in clf.get("per_material", {}).items()},
             "dimension": f9.get("dimension"), "bin_centres": centres, "accuracy_by_bin": acc, "comparison": cmp,
-            "n": clf.get("n")}
+            "n": clf.get("n"),
+            "metal_vs_nonmetal_per_fill": {k: v.get("accuracy") for k, v in
+                                           clf.get("metal_vs_nonmetal_per_fill", {}).items()},
+            "pvc_vs_concrete_per_fill": {k: v.get("accuracy") for k, v in clf.get("pvc_vs_concrete_per_fill", {}).items()},
+            "learning_curve": clf.get("learning_curve") or []}
 
 
 def _convergence_metrics(curves: list[dict], cfg: PipelineConfig) -> dict:
@@ -229,7 +233,7 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     fig_dir.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
     say("headline comparison on the test sites ...")
-    comparison = run_comparison(cfg, run_dir, HEADLINE_REWARD, HEADLINE_EPSILON, log=say)
+    comparison = run_comparison(cfg, run_dir, cfg.survey.reward, HEADLINE_EPSILON, log=say)
     timings["comparison_s"] = time.perf_counter() - t
     t = time.perf_counter()
     say("controlled sweeps (Figs. 7 and 8) ...")

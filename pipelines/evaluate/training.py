@@ -24,11 +24,10 @@ from typing import Callable
 
 from pipelines.config import ConfigError, PipelineConfig
 
-__all__ = ["TrainJob", "training_jobs", "run_training", "CONVERGENCE_DIR", "HEADLINE_REWARD", "HEADLINE_EPSILON"]
+__all__ = ["TrainJob", "training_jobs", "run_training", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
 
 CONVERGENCE_DIR = "convergence"
-HEADLINE_REWARD = "gain"
-HEADLINE_EPSILON = "decay"
+HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
 
 
 @dataclass(frozen=True)
@@ -63,8 +62,9 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
     if e.convergence_rewards and e.convergence_steps < 1:
         raise ConfigError(f"evaluate.convergence_steps must be at least 1 (got {e.convergence_steps})")
     peers = ["dqn", "sb3", "qlearning"] if include_sb3 else ["dqn", "qlearning"]
-    jobs = [TrainJob(p, HEADLINE_REWARD, HEADLINE_EPSILON, 0, f"agent/{p}-{HEADLINE_REWARD}-{HEADLINE_EPSILON}",
-                     "headline") for p in peers]
+    reward = cfg.survey.reward
+    jobs = [TrainJob(p, reward, HEADLINE_EPSILON, 0, f"agent/{p}-{reward}-{HEADLINE_EPSILON}", "headline")
+            for p in peers]
     for eps in e.convergence_epsilons:
         for r in e.convergence_rewards:
             jobs.append(TrainJob("dqn", r, eps, e.convergence_steps, f"agent/{CONVERGENCE_DIR}/dqn-{r}-{eps}",

@@ -94,13 +94,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import asdict, dataclass, fields
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
 from pipelines.classifier.crops import to_grayscale
+from pipelines.config import REWARD_KINDS, RM_FORMS, SurveyConfig
 from pipelines.classifier.reward import confidence_reward, entropy_reward_literal
 from pipelines.roi.metrics import apex_hit
 
@@ -109,117 +109,10 @@ from .sites import Site, make_sites, perpendicular_distance, traces_at
 
 __all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
 
-REWARD_KINDS: tuple[str, ...] = ("roi", "class", "combined", "gain")
 #: The platform fields ``percept_obs`` appends (module doc), and the clip of the r_i field.
 PERCEPT_FIELDS: tuple[str, ...] = ("r_i", "confidence", "line_fill", "roi_lag", "roi_width")
 R_I_HIGH = 2.0
-RM_FORMS: tuple[str, ...] = ("confidence", "literal")
-START_MODES: tuple[str, ...] = ("random", "centre")
 _EPS = 1e-9
-
-
-@dataclass(frozen=True)
-class SurveyConfig:
-    """Parameters of :class:`SurveyEnv` (the paper gives none of them; units in brackets).
-
-    area: side A of the survey area [m], used by :func:`make_survey_env` to lay out sites
-    (a given :class:`Site` carries its own). central: the pipe axis passes through the
-    central square of side central x A.
-    n_directions: headings evenly spaced over 2 pi. speeds: distance per step [m].
-    trace_spacing: [m] between recorded traces; None: each site's bank spacing.
-    image_size: S of the S x S observation. max_line_traces: W, traces in the observed window.
-    min_line_traces: fewest traces on the window before the perceptor runs.
-    battery_capacity [units], drain_per_metre [units/m], drain_per_trace [units/trace]:
-    with the defaults, 100 steps at 0.25 m (25 m, ~700 traces at 3.5 cm) need ~64 units of 50,
-    so moving fast all the time empties the battery before ``max_steps``; slow moves do not.
-    max_steps: steps per episode. max_traces: traces per episode (the paper's "B-scan with a
-    predefined number of traces").
-    reward: one of :data:`REWARD_KINDS` (module doc). eta, rho: weights of r_i and r_m.
-    success_bonus, failure_penalty: added / subtracted on a declaration. step_cost: per step
-    (``gain`` only). exit_penalty: subtracted on the step that leaves the area (module doc).
-    percept_obs: append the perceptor's r_i, confidence, line fill, RoI lag and width to the
-    platform vector (module doc).
-    rm_form: "confidence" (log N - H, acgpr) or "literal" (H, the paper's eq. 12).
-    detect_threshold: smallest top class probability a successful declaration needs (and the
-    confidence that triggers ``auto_declare``).
-    auto_declare: declare automatically once the window has an RoI classified with
-    confidence >= detect_threshold.
-    relative_actions: the direction and frequency of a move action are a turn from the
-    current heading and a shift from the current frequency (module doc).
-    start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
-    start_freq: the configuration (frequency index) before the first move.
-    """
-
-    area: float = 3.0
-    central: float = 0.5
-    n_directions: int = 8
-    speeds: tuple[float, ...] = (0.1, 0.25)
-    trace_spacing: float | None = None
-    image_size: int = 64
-    max_line_traces: int = 64
-    min_line_traces: int = 4
-    battery_capacity: float = 50.0
-    drain_per_metre: float = 2.0
-    drain_per_trace: float = 0.02
-    max_steps: int = 100
-    max_traces: int = 2000
-    reward: str = "gain"
-    eta: float = 1.0
-    rho: float = 1.0
-    success_bonus: float = 10.0
-    failure_penalty: float = 2.0
-    step_cost: float = 0.02
-    exit_penalty: float = 2.0
-    percept_obs: bool = True
-    rm_form: str = "confidence"
-    detect_threshold: float = 0.5
-    auto_declare: bool = False
-    relative_actions: bool = False
-    start: str = "random"
-    start_margin: float = 0.1
-    start_freq: int = 0
-
-    def __post_init__(self):
-        object.__setattr__(self, "speeds", tuple(float(v) for v in self.speeds))
-        if self.reward not in REWARD_KINDS:
-            raise ValueError(f"survey reward must be one of {', '.join(REWARD_KINDS)} (got {self.reward!r})")
-        if self.rm_form not in RM_FORMS:
-            raise ValueError(f"survey rm_form must be one of {', '.join(RM_FORMS)} (got {self.rm_form!r})")
-        if self.start not in START_MODES:
-            raise ValueError(f"survey start must be one of {', '.join(START_MODES)} (got {self.start!r})")
-        if not self.speeds or not all(v > 0 for v in self.speeds):
-            raise ValueError(f"survey speeds must be positive distances per step (got {self.speeds})")
-        for name in ("area", "battery_capacity"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"survey {name} must be positive (got {getattr(self, name)})")
-        if self.trace_spacing is not None and not self.trace_spacing > 0:
-            raise ValueError(f"survey trace_spacing must be positive (got {self.trace_spacing})")
-        for name in ("n_directions", "image_size", "max_line_traces", "max_steps", "max_traces"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"survey {name} must be at least 1 (got {getattr(self, name)})")
-        if self.min_line_traces < 2:
-            raise ValueError(f"survey min_line_traces must be at least 2 (got {self.min_line_traces})")
-        for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost",
-                     "exit_penalty"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"survey {name} must be >= 0 (got {getattr(self, name)})")
-        if not 0 <= self.start_margin < 0.5:
-            raise ValueError(f"survey start_margin must be in [0, 0.5) (got {self.start_margin})")
-        if not 0 < self.central <= 1:
-            raise ValueError(f"survey central must be in (0, 1] (got {self.central})")
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "SurveyConfig":
-        known = {f.name for f in fields(cls)}
-        extra = set(d) - known
-        if extra:
-            raise ValueError(f"unknown survey config field(s): {', '.join(sorted(extra))}")
-        return cls(**d)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["speeds"] = list(self.speeds)
-        return d
 
 
 class SurveyEnv(gym.Env):
@@ -406,7 +299,7 @@ class SurveyEnv(gym.Env):
         self._pos = pos.astype(np.float64)
         self._freq = freq
         self._heading: int | None = None
-        self._spacing = float(c.trace_spacing) if c.trace_spacing is not None else self._site.spacing
+        self._spacing = float(c.trace_spacing) if c.trace_spacing > 0 else self._site.spacing
         self._battery = float(c.battery_capacity)
         self._steps = 0
         self._traces = 0
