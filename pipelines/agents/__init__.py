@@ -17,13 +17,13 @@ from .dqn import (
     PAPER_EPISODES,
     DQNAgent,
     DQNConfig,
-    StopTraining,
     TrainResult,
     epsilon_at,
     evaluate_agent,
     td_target,
     train_dqn,
 )
+from .episodes import EpisodeLog, StopTraining, finish_episode
 from .networks import QHead, QNetwork, count_parameters, make_q_network, obs_to_tensor, paper_flatten_size
 from .random_agent import RandomAgent, RandomResult, run_random
 from .replay import Batch, ReplayMemory
@@ -51,6 +51,8 @@ __all__ = [
     "RandomResult",
     "ReplayMemory",
     "StopTraining",
+    "EpisodeLog",
+    "finish_episode",
     "SurveyDiscretiser",
     "TabularResult",
     "TrainResult",

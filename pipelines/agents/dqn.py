@@ -77,7 +77,6 @@ while the step counter, the epsilon schedule and the target-update clock continu
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import json
 import math
@@ -94,6 +93,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from .episodes import EpisodeCallback, EpisodeLog, finish_episode
 from .networks import NETWORK_KINDS, QNetwork, check_space, count_parameters, make_q_network, network_input
 from .replay import IMAGE_STORAGE, Batch, ReplayMemory
 
@@ -549,14 +549,6 @@ class DQNAgent:
 # --------------------------------------------------------------------------------------------
 
 
-class StopTraining(Exception):
-    """Raise from an episode callback to end :func:`train_dqn` cleanly (a checkpoint is saved)."""
-
-
-#: callback(record, final_info, agent) -> extra columns for the record, or None.
-EpisodeCallback = Callable[[dict, dict, Any], "dict | None"]
-
-
 @dataclass
 class TrainResult:
     """What :func:`train_dqn` returns: the agent, its replay memory, the per-episode records
@@ -573,58 +565,6 @@ class TrainResult:
     @property
     def returns(self) -> np.ndarray:
         return np.array([h["return"] for h in self.history], dtype=np.float64)
-
-
-def _parse_cell(v: str) -> Any:
-    if v in ("True", "False"):
-        return v == "True"
-    for conv in (int, float):
-        try:
-            return conv(v)
-        except ValueError:
-            pass
-    return v
-
-
-class EpisodeLog:
-    """Per-episode CSV log. Columns are fixed by the first record (later unknown keys are
-    dropped, missing ones left empty); on resume the rows after the checkpoint are discarded."""
-
-    def __init__(self, path: Path | None):
-        self.path = path
-        self.fieldnames: list[str] | None = None
-
-    def restore(self, n_episodes: int) -> list[dict]:
-        """Keep (and return, parsed) the first ``n_episodes`` rows of an existing log."""
-        if self.path is None or not self.path.exists():
-            return []
-        with open(self.path, newline="") as fh:
-            reader = csv.DictReader(fh)
-            self.fieldnames = list(reader.fieldnames or [])
-            rows = [r for r in reader if r.get("episode") and int(r["episode"]) <= n_episodes]
-        self._rewrite(rows)
-        return [{k: _parse_cell(v) for k, v in r.items()} for r in rows]
-
-    def _rewrite(self, rows: list[dict]) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(tmp, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=self.fieldnames, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-        os.replace(tmp, self.path)
-
-    def append(self, record: dict) -> None:
-        if self.path is None:
-            return
-        new = self.fieldnames is None
-        if new:
-            self.fieldnames = list(record)
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "w" if new else "a", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=self.fieldnames, extrasaction="ignore")
-            if new:
-                w.writeheader()
-            w.writerow(record)
 
 
 def _save_replay(memory: ReplayMemory, path: Path, global_step: int) -> None:
@@ -803,20 +743,7 @@ def train_dqn(
                     "updates": agent.updates, "terminated": bool(terminated), "truncated": bool(truncated),
                     "time_s": round(agent.train_time, 3),
                 }
-                for k in info_keys:
-                    if k in info:
-                        v = info[k]
-                        record[k] = v.item() if isinstance(v, np.generic) else v
-                stop = False
-                if callback is not None:
-                    try:
-                        extra = callback(record, info, agent)
-                    except StopTraining:
-                        extra, stop = None, True
-                    if extra:
-                        record.update(extra)
-                history.append(record)
-                log.append(record)
+                stop = finish_episode(record, info, info_keys, agent, callback, history, log)
                 logged_episode = agent.episode
                 if print_every and agent.episode % print_every == 0:
                     recent = [h["return"] for h in history[-print_every:]]

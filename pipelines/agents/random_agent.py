@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .dqn import EpisodeCallback, EpisodeLog, StopTraining
+from .episodes import EpisodeCallback, EpisodeLog, finish_episode
 
 
 class RandomAgent:
@@ -62,20 +62,7 @@ def run_random(env, episodes: int = 100, seed: int = 0, callback: EpisodeCallbac
         record = {"episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
                   "epsilon": 1.0, "loss": float("nan"), "updates": 0, "terminated": bool(terminated),
                   "truncated": bool(truncated), "time_s": round(time.perf_counter() - t0, 3)}
-        for k in info_keys:
-            if k in info:
-                record[k] = info[k].item() if isinstance(info[k], np.generic) else info[k]
-        stop = False
-        if callback is not None:
-            try:
-                extra = callback(record, info, agent)
-            except StopTraining:
-                extra, stop = None, True
-            if extra:
-                record.update(extra)
-        history.append(record)
-        log.append(record)
-        if stop:
+        if finish_episode(record, info, info_keys, agent, callback, history, log):
             break
         obs, info = env.reset()
     return RandomResult(agent, history)

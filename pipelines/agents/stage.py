@@ -388,7 +388,7 @@ def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
 
 
 def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
-    from .dqn import EpisodeLog, StopTraining
+    from .episodes import EpisodeLog, finish_episode
     from .tabular import QLearningAgent, SurveyDiscretiser
 
     qcfg = qlearning_config(cfg, epsilon)
@@ -449,14 +449,7 @@ def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say,
             record = {"episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
                       "epsilon": eps, "loss": float(np.mean(sq)), **_episode_extra(info, env.config),
                       "states": len(agent.table), "time_s": round(train_time + time.perf_counter() - t0, 3)}
-            stop = False
-            if callback is not None:
-                try:
-                    callback(record, info, agent)
-                except StopTraining:
-                    stop = True
-            history.append(record)
-            log.append(record)
+            stop = finish_episode(record, info, (), agent, callback, history, log)
             if agent.episode % cfg.agent.checkpoint_every == 0:
                 save(ckpt)
             if stop:
@@ -484,7 +477,7 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
 
     from pipelines.survey import ENV_ID
 
-    from .dqn import EpisodeLog, StopTraining
+    from .episodes import EpisodeLog, finish_episode
 
     kwargs = sb3_kwargs(cfg, epsilon)
     budget = cfg.agent.total_steps
@@ -546,13 +539,7 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
                       **_episode_extra(info, env.config),
                       "time_s": round(state["train_time"] + time.perf_counter() - t0, 3)}
             self.ret, self.len, self.losses = 0.0, 0, []
-            log.append(record)
-            go = True
-            if callback is not None:
-                try:
-                    callback(record, info, self.model)
-                except StopTraining:
-                    go = False
+            go = not finish_episode(record, info, (), self.model, callback, [], log)  # SB3 keeps no history here
             if state["episode"] % cfg.agent.checkpoint_every == 0:
                 save()
             if budget_eps is not None and state["episode"] >= budget_eps:
@@ -582,7 +569,7 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
 
 
 def _train_random(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
-    from .dqn import StopTraining
+    from .episodes import StopTraining
     from .random_agent import run_random
 
     budget = cfg.agent.total_steps or None

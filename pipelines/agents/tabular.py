@@ -25,7 +25,8 @@ from typing import Any, Callable
 import numpy as np
 from gymnasium import spaces
 
-from .dqn import DQNConfig, EpisodeCallback, EpisodeLog, StopTraining, epsilon_at
+from .dqn import DQNConfig, epsilon_at
+from .episodes import EpisodeCallback, EpisodeLog, finish_episode
 
 
 @dataclass(frozen=True)
@@ -246,20 +247,7 @@ def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes:
                   "epsilon": epsilon, "loss": float(np.mean(sq)), "updates": agent.global_step,
                   "terminated": bool(terminated), "truncated": bool(truncated),
                   "time_s": round(time.perf_counter() - t0, 3)}
-        for k in info_keys:
-            if k in info:
-                record[k] = info[k].item() if isinstance(info[k], np.generic) else info[k]
-        stop = False
-        if callback is not None:
-            try:
-                extra = callback(record, info, agent)
-            except StopTraining:
-                extra, stop = None, True
-            if extra:
-                record.update(extra)
-        history.append(record)
-        log.append(record)
-        if stop:
+        if finish_episode(record, info, info_keys, agent, callback, history, log):
             break
         obs, info = env.reset()
         s = agent.state(obs, info)
