@@ -254,3 +254,30 @@ def test_cli_user_errors(smoke_run, tmp_path):
         run_train_agent(preset("smoke"), smoke_run / "s", reward="bogus")
     with pytest.raises(ArtefactError, match="acgpr generate"):
         run_train_agent(preset("smoke"), tmp_path / "empty")
+
+
+def test_qlearning_resume_after_interruption_continues_the_log(smoke_run):
+    cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
+                                            "survey.max_steps": 25})
+    run_dir = smoke_run / "s"
+    seen = []
+
+    def interrupt(record, info, agent):
+        seen.append(record["step"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", force=True, callback=interrupt)
+    out = agent_dir(run_dir, "qlearning", "roi", "fixed")
+    meta = json.loads(str(np.load(out / "checkpoints" / "q_last.npz")["meta"]))
+    # the third episode was interrupted before its log line: the checkpoint claims two episodes, every step
+    assert meta["episode"] == 2 and meta["global_step"] == seen[-1]
+    first = []
+    s = run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", callback=lambda r, i, a: first.append(r))
+    assert s["resumed_from_episode"] == 2 and s["steps"] == 240
+    assert first[0]["episode"] == 3 and first[0]["step"] - first[0]["length"] == seen[-1]
+    with open(out / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["episode"]) for r in rows] == list(range(1, s["episodes"] + 1))
+    assert all(r["success"] in ("True", "False") and r["states"] for r in rows)  # the stage's survey columns

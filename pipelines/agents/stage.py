@@ -388,18 +388,14 @@ def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
 
 
 def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
-    from .episodes import EpisodeLog, finish_episode
-    from .tabular import QLearningAgent, SurveyDiscretiser
+    from .tabular import QLearningAgent, SurveyDiscretiser, train_q_learning
 
     qcfg = qlearning_config(cfg, epsilon)
     disc_args = _discretiser_args(cfg, env)
     agent = QLearningAgent(env.action_space, qcfg, SurveyDiscretiser(env.observation_space, **disc_args))
-    budget_steps = cfg.agent.total_steps or None
-    budget_eps = cfg.agent.total_episodes or None
     ckpt = stage_dir / CKPT_DIR / Q_CKPT
-    log = EpisodeLog(stage_dir / EPISODES)
+    log_path = stage_dir / EPISODES
     resumed = None
-    history: list[dict] = []
     train_time = 0.0
     if resume and ckpt.exists():
         z = dict(np.load(ckpt, allow_pickle=False))
@@ -409,9 +405,9 @@ def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say,
         agent.rng.bit_generator.state = meta["rng"]
         train_time = float(meta["train_time"])
         resumed = agent.episode
-        history = log.restore(agent.episode)
-    elif log.path.exists():
-        log.path.unlink()
+    elif log_path.exists():
+        log_path.unlink()
+    t0 = time.perf_counter()
 
     def save(path: Path) -> None:
         states = np.array(sorted(agent.table), dtype=np.int64)
@@ -421,41 +417,18 @@ def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say,
                 "n_actions": agent.n_actions, "config": asdict(qcfg)}
         save_npz(path, states=states, q=q, meta=np.array(json.dumps(meta)))
 
-    def done() -> bool:
-        return ((budget_steps is not None and agent.global_step >= budget_steps)
-                or (budget_eps is not None and agent.episode >= budget_eps))
+    def survey_columns(record: dict, info: dict, a) -> dict | None:
+        record.update(_episode_extra(info, env.config), states=len(a.table))
+        return callback(record, info, a) if callback is not None else None
 
-    t0 = time.perf_counter()
-    obs, info = env.reset(seed=qcfg.seed + agent.episode)
-    s = agent.state(obs, info)
+    def checkpoint(a) -> None:
+        if a.episode % cfg.agent.checkpoint_every == 0:
+            save(ckpt)
+
     try:
-        while not done():
-            ep_return, ep_len, sq = 0.0, 0, []
-            terminated = truncated = False
-            while not (terminated or truncated) and not done():
-                eps = qcfg.epsilon(agent.global_step, agent.episode)
-                action = agent.act(obs, eps, info)
-                obs, reward, terminated, truncated, info = env.step(action)
-                s_next = agent.state(obs, info)
-                td = agent.update(s, action - agent.action_start, float(reward), s_next, bool(terminated))
-                sq.append(td * td)
-                s = s_next
-                ep_return += float(reward)
-                ep_len += 1
-                agent.global_step += 1
-            if not (terminated or truncated):
-                break  # the step budget ended mid-episode: not logged
-            agent.episode += 1
-            record = {"episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
-                      "epsilon": eps, "loss": float(np.mean(sq)), **_episode_extra(info, env.config),
-                      "states": len(agent.table), "time_s": round(train_time + time.perf_counter() - t0, 3)}
-            stop = finish_episode(record, info, (), agent, callback, history, log)
-            if agent.episode % cfg.agent.checkpoint_every == 0:
-                save(ckpt)
-            if stop:
-                break
-            obs, info = env.reset()
-            s = agent.state(obs, info)
+        train_q_learning(env, qcfg, episodes=cfg.agent.total_episodes or None,
+                         total_steps=cfg.agent.total_steps or None, callback=survey_columns, log_path=log_path,
+                         agent=agent, on_episode=checkpoint)
     except KeyboardInterrupt:
         save(ckpt)
         raise

@@ -212,20 +212,37 @@ class TabularResult:
         return np.array([h["return"] for h in self.history], dtype=np.float64)
 
 
-def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes: int = 1000,
+def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes: int | None = 1000,
                      discretise: Callable[..., int] | None = None, callback: EpisodeCallback | None = None,
                      log_path: str | Path | None = None, info_keys: tuple[str, ...] = (),
-                     total_steps: int | None = None) -> TabularResult:
-    """Tabular Q-learning on ``env`` for ``episodes`` episodes (or until ``total_steps``).
-    Logs the same per-episode record as :func:`pipelines.agents.dqn.train_dqn` (``loss`` = mean
-    squared TD error); the first episode resets with ``seed=config.seed``."""
-    agent = QLearningAgent(env.action_space, config, discretise, env.observation_space)
+                     total_steps: int | None = None, agent: QLearningAgent | None = None,
+                     on_episode: Callable[[QLearningAgent], None] | None = None) -> TabularResult:
+    """Tabular Q-learning on ``env`` for ``episodes`` episodes (None: no limit) or until
+    ``total_steps`` (None: no limit; at least one of the two must be set). Logs the same
+    per-episode record as :func:`pipelines.agents.dqn.train_dqn` (``loss`` = mean squared TD
+    error); each run of episodes starts with ``env.reset(seed=config.seed + agent.episode)``.
+
+    agent: continue this agent (e.g. restored from a checkpoint: table, step and episode
+    counters, rng) instead of a fresh one; the log at ``log_path`` is then cut back to its
+    episodes and continued, and those earlier records start the history.
+    on_episode(agent): called after every logged episode (e.g. to save a checkpoint).
+    An episode cut by ``total_steps`` is not logged."""
+    if episodes is None and total_steps is None:
+        raise ValueError("train_q_learning needs episodes or total_steps")
+    if agent is None:
+        agent = QLearningAgent(env.action_space, config, discretise, env.observation_space)
     log = EpisodeLog(None if log_path is None else Path(log_path))
-    history: list[dict] = []
+    history: list[dict] = log.restore(agent.episode) if agent.episode else []
+    time_offset = float(history[-1]["time_s"]) if history else 0.0
+
+    def budget_left() -> bool:
+        return ((episodes is None or agent.episode < episodes)
+                and (total_steps is None or agent.global_step < total_steps))
+
     t0 = time.perf_counter()
-    obs, info = env.reset(seed=config.seed)
+    obs, info = env.reset(seed=config.seed + agent.episode)
     s = agent.state(obs, info)
-    while agent.episode < episodes and (total_steps is None or agent.global_step < total_steps):
+    while budget_left():
         ep_return, ep_len, sq = 0.0, 0, []
         while True:
             epsilon = config.epsilon(agent.global_step, agent.episode)
@@ -246,8 +263,15 @@ def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes:
         record = {"episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
                   "epsilon": epsilon, "loss": float(np.mean(sq)), "updates": agent.global_step,
                   "terminated": bool(terminated), "truncated": bool(truncated),
-                  "time_s": round(time.perf_counter() - t0, 3)}
-        if finish_episode(record, info, info_keys, agent, callback, history, log):
+                  "time_s": round(time_offset + time.perf_counter() - t0, 3)}
+        try:
+            stop = finish_episode(record, info, info_keys, agent, callback, history, log)
+        except KeyboardInterrupt:
+            agent.episode -= 1  # not logged: a checkpoint made now claims the logged episodes (and every step)
+            raise
+        if on_episode is not None:
+            on_episode(agent)
+        if stop:
             break
         obs, info = env.reset()
         s = agent.state(obs, info)
