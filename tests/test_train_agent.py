@@ -193,18 +193,23 @@ def test_cli_trains_dqn_and_writes_its_artefacts(smoke_run):
     assert s["steps"] == 200 and (smoke_run / "s" / "agent" / "qlearning-gain-decay" / "q_table.npz").is_file()
 
 
+def _interrupt_on_third_episode(seen: list[int]):
+    """An episode callback that records each episode's step count in ``seen`` and raises
+    KeyboardInterrupt at the third episode (before its log line)."""
+    def interrupt(record, info, agent):
+        seen.append(record["step"])
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+    return interrupt
+
+
 def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
     # short episodes (a near-greedy policy may circle until the step limit): several per run
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
                                             "agent.learning_starts": 50, "survey.max_steps": 25})
     run_dir = smoke_run / "s"
-    seen = []
-
-    def interrupt(record, info, agent):
-        seen.append(record["step"])
-        if len(seen) == 3:
-            raise KeyboardInterrupt
-
+    seen: list[int] = []
+    interrupt = _interrupt_on_third_episode(seen)
     with pytest.raises(KeyboardInterrupt):
         run_train_agent(cfg, run_dir, "dqn", "roi", "fixed", force=True, callback=interrupt)
     out = agent_dir(run_dir, "dqn", "roi", "fixed")
@@ -260,13 +265,8 @@ def test_qlearning_resume_after_interruption_continues_the_log(smoke_run):
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
                                             "survey.max_steps": 25})
     run_dir = smoke_run / "s"
-    seen = []
-
-    def interrupt(record, info, agent):
-        seen.append(record["step"])
-        if len(seen) == 3:
-            raise KeyboardInterrupt
-
+    seen: list[int] = []
+    interrupt = _interrupt_on_third_episode(seen)
     with pytest.raises(KeyboardInterrupt):
         run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", force=True, callback=interrupt)
     out = agent_dir(run_dir, "qlearning", "roi", "fixed")
