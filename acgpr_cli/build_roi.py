@@ -10,19 +10,19 @@ import typer
 
 from pipelines.config import resolve_config
 
+from . import options
 from .errors import user_errors
 
 
 @user_errors
 def build_roi(
-    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper (the one `acgpr generate` used)."),
+    preset: str = options.PRESET,
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes, writes DATA_DIR/RUN/roi "
                                                  "(default: the preset name)."),
-    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    data_dir: Path = options.DATA_DIR,
     workers: int = typer.Option(0, help="Processes for the calibration grid (0: one per CPU core, at most 8)."),
-    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[roi] (and \\[generate]) overrides "
-                                                           "(repeatable)."),
-    set_: List[str] = typer.Option([], "--set", help="Override a field: roi.field=value (repeatable)."),
+    config: List[Path] = options.CONFIG,
+    set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Redo the stage even when its artefacts are current."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
 ) -> None:

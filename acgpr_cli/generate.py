@@ -11,20 +11,21 @@ from pipelines.config import resolve_config
 from pipelines.generate import format_summary, run_generate
 from pipelines.generate.shards import parse_shard
 
+from . import options
 from .errors import user_errors
 
 
 @user_errors
 def generate(
-    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    preset: str = options.PRESET,
     run: Optional[str] = typer.Option(None, help="Run name: writes DATA_DIR/RUN/scenes (default: the preset name)."),
-    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    data_dir: Path = options.DATA_DIR,
     workers: int = typer.Option(1, help="Worker processes (the CPU threads are split between them)."),
     device: str = typer.Option("cpu", help="cpu or cuda."),
     shard: Optional[str] = typer.Option(None, help="Do only job K of N (K/N, 1-based), for job arrays."),
     executor: str = typer.Option("local", help="local (process pool) or ray (one Ray task per shard)."),
-    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[generate] overrides (repeatable)."),
-    set_: List[str] = typer.Option([], "--set", help="Override a field: generate.field=value (repeatable)."),
+    config: List[Path] = options.CONFIG,
+    set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Discard what is there and regenerate."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:

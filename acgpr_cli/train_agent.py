@@ -11,6 +11,7 @@ import typer
 from pipelines.agents.stage import EPSILONS, POLICIES, REWARDS, run_comparison, run_train_agent
 from pipelines.config import ConfigError, resolve_config
 
+from . import options
 from .errors import user_errors
 
 
@@ -26,17 +27,16 @@ def _pct(x) -> str:
 
 @user_errors
 def train_agent(
-    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    preset: str = options.PRESET,
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/{scenes,roi,classifier}, writes "
                                                  "DATA_DIR/RUN/agent (default: the preset name)."),
-    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
+    data_dir: Path = options.DATA_DIR,
     policy: str = typer.Option("dqn", help=f"Policy to train: {', '.join(POLICIES)}."),
     reward: Optional[str] = typer.Option(None, help=f"Reward: {', '.join(REWARDS)} (default: the [survey] "
                                                     "section's reward, gain in every preset)."),
     epsilon: str = typer.Option("decay", help=f"Exploration: {', '.join(EPSILONS)}."),
-    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[survey]/\\[agent] overrides (repeatable)."),
-    set_: List[str] = typer.Option([], "--set", help="Override a field: agent.field=value or survey.field=value "
-                                                     "(repeatable)."),
+    config: List[Path] = options.CONFIG,
+    set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Retrain from scratch even when the stage is current."),
     resume: bool = typer.Option(True, "--resume/--no-resume", help="Continue from the checkpoint if there is one."),
     compare: bool = typer.Option(False, "--compare", help="Then compare DQN, SB3, Q-learning, random, heuristic and "

@@ -10,6 +10,7 @@ import typer
 from pipelines.classifier.stage import run_train_classifier
 from pipelines.config import resolve_config
 
+from . import options
 from .errors import user_errors
 
 
@@ -19,12 +20,12 @@ def _pct(x) -> str:
 
 @user_errors
 def train_classifier(
-    preset: str = typer.Option("quick", help="Preset: smoke, quick or paper."),
+    preset: str = options.PRESET,
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes and roi, writes "
                                                  "DATA_DIR/RUN/classifier (default: the preset name)."),
-    data_dir: Path = typer.Option(Path("data"), help="Artefact root."),
-    config: List[Path] = typer.Option([], "--config", help="TOML file of \\[classifier] overrides (repeatable)."),
-    set_: List[str] = typer.Option([], "--set", help="Override a field: classifier.field=value (repeatable)."),
+    data_dir: Path = options.DATA_DIR,
+    config: List[Path] = options.CONFIG,
+    set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Retrain even when the stage is current."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print per-epoch progress."),
 ) -> None:

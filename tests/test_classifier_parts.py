@@ -143,6 +143,8 @@ def test_soil_bands_table_and_amplitude_overlap():
     assert table["dry"]["share_metal_polarity"]["pvc_solid"] == 1.0  # eps 3 < 4
     assert table["wet"]["share_metal_polarity"]["pvc_solid"] == 0.0
     assert table["wet"]["median_R"]["pvc_solid"] == pytest.approx(2 / 6)  # (4 - 2) / (4 + 2)
+    assert table["all"]["share_metal_polarity"]["water_fill"] == 1.0  # eps_r 80 above any soil
+    assert table["all"]["share_metal_polarity"]["air_fill"] == 0.0
     metal = np.linspace(0.0, 1.0, 101)  # p10 = 0.1, p90 = 0.9
     water = np.array([0.5, 0.95, 2.0, -1.0])
     lp = np.concatenate([metal, water])

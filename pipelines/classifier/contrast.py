@@ -91,17 +91,17 @@ def contrast_table(soil_eps: np.ndarray, medium: np.ndarray) -> dict[str, dict]:
             out[name] = {"n": 0}
             continue
         r_pvc, r_con = reflection_coefficient(e, WALL_EPS["pvc"]), reflection_coefficient(e, WALL_EPS["concrete"])
+        r_water, r_air = reflection_coefficient(e, FILL_EPS["water"]), reflection_coefficient(e, FILL_EPS["air"])
         out[name] = {
             "n": int(e.size),
             "soil_eps_p10_p50_p90": [float(v) for v in np.percentile(e, [10, 50, 90])],
             "median_R": {"metal": -1.0, "pvc_solid": float(np.median(r_pvc)), "concrete_solid": float(np.median(r_con)),
-                         "water_fill": float(np.median(reflection_coefficient(e, FILL_EPS["water"]))),
-                         "air_fill": float(np.median(reflection_coefficient(e, FILL_EPS["air"])))},
+                         "water_fill": float(np.median(r_water)), "air_fill": float(np.median(r_air))},
             "median_pvc_concrete_gap": float(np.median(np.abs(r_pvc - r_con))),
             "share_faint": {"pvc_solid": float(np.mean(np.abs(r_pvc) < FAINT)),
                             "concrete_solid": float(np.mean(np.abs(r_con) < FAINT))},
             "share_metal_polarity": {"pvc_solid": float(np.mean(r_pvc < 0)), "concrete_solid": float(np.mean(r_con < 0)),
-                                     "water_fill": 1.0, "air_fill": 0.0},
+                                     "water_fill": float(np.mean(r_water < 0)), "air_fill": float(np.mean(r_air < 0))},
         }
     return out
 
