@@ -10,8 +10,8 @@ and a perfect conductor (metal) reflects with R = -1. The soil around the pipe
 :func:`pipelines.classifier.data.soil_permittivity`) sets every coefficient but the metal's:
 
 - PVC (eps_r 4.0) and concrete (4.94) differ in R by about 0.05 in any soil (0.048 at soil
-  eps_r 16, 0.053 at 2.8), a 15-20 % amplitude difference where both echoes are clear, and
-  both change sign where the soil's permittivity crosses theirs (dry sand, :data:`SOIL_BANDS`);
+  eps_r 16, 0.053 at 2.8): amplitudes 15 % (soil eps_r 16) to 35 % (eps_r 9) apart, and both
+  change sign where the soil's permittivity crosses theirs (dry sand, :data:`SOIL_BANDS`);
 - a hollow pipe's wall is a tenth of its diameter, thinner than a wavelength, so its echo is
   mostly the fill's: water (eps_r 80) always reflects with metal's polarity and |R| of
   0.3-0.7; air with the opposite polarity;
@@ -26,9 +26,11 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Relative permittivities of the pipe materials and fills (pipelines.scenes.pipes).
-WALL_EPS: dict[str, float] = {"pvc": 4.0, "concrete": 4.94}
-FILL_EPS: dict[str, float] = {"air": 1.0, "water": 80.0}
+from pipelines.scenes.pipes import FILL_MATERIALS, PIPE_MATERIALS
+
+#: Relative permittivities of the dielectric pipe materials and the fills, as the scenes build them.
+WALL_EPS: dict[str, float] = {k: m.eps_r for k, m in PIPE_MATERIALS.items() if not m.pec}
+FILL_EPS: dict[str, float] = {k: m.eps_r for k, m in FILL_MATERIALS.items()}
 #: Soil permittivity bands of :func:`soil_bands`: where a solid PVC and a solid concrete pipe
 #: echo with metal's polarity (both below the soil's eps_r 4.0), with opposite polarities
 #: (between the two permittivities), or both with the opposite polarity, concrete's fainter.
