@@ -155,10 +155,10 @@ START_MODES: tuple[str, ...] = ("random", "centre")
 
 @dataclass(frozen=True)
 class SurveyConfig:
-    """Parameters of :class:`SurveyEnv` (the paper gives none of them; units in brackets).
+    """Parameters of :class:`pipelines.survey.SurveyEnv` (the paper gives none of them; units in brackets).
 
-    area: side A of the survey area [m], used by :func:`make_survey_env` to lay out sites
-    (a given :class:`Site` carries its own). central: the pipe axis passes through the
+    area: side A of the survey area [m], used by :func:`pipelines.survey.make_survey_env` to lay out sites
+    (a given :class:`pipelines.survey.Site` carries its own). central: the pipe axis passes through the
     central square of side central x A.
     n_directions: headings evenly spaced over 2 pi. speeds: distance per step [m].
     trace_spacing: [m] between recorded traces; 0: each site's bank spacing.
@@ -169,18 +169,18 @@ class SurveyConfig:
     so moving fast all the time empties the battery before ``max_steps``; slow moves do not.
     max_steps: steps per episode. max_traces: traces per episode (the paper's "B-scan with a
     predefined number of traces").
-    reward: one of :data:`REWARD_KINDS` (module doc). eta, rho: weights of r_i and r_m.
+    reward: one of :data:`REWARD_KINDS` (:mod:`pipelines.survey.env` doc). eta, rho: weights of r_i and r_m.
     success_bonus, failure_penalty: added / subtracted on a declaration. step_cost: per step
-    (``gain`` only). exit_penalty: subtracted on the step that leaves the area (module doc).
+    (``gain`` only). exit_penalty: subtracted on the step that leaves the area (:mod:`pipelines.survey.env` doc).
     percept_obs: append the perceptor's r_i, confidence, line fill, RoI lag and width to the
-    platform vector (module doc).
+    platform vector (:mod:`pipelines.survey.env` doc).
     rm_form: "confidence" (log N - H, acgpr) or "literal" (H, the paper's eq. 12).
     detect_threshold: smallest top class probability a successful declaration needs (and the
     confidence that triggers ``auto_declare``).
     auto_declare: declare automatically once the window has an RoI classified with
     confidence >= detect_threshold.
     relative_actions: the direction and frequency of a move action are a turn from the
-    current heading and a shift from the current frequency (module doc).
+    current heading and a shift from the current frequency (:mod:`pipelines.survey.env` doc).
     start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
     start_freq: the configuration (frequency index) before the first move.
     """

@@ -67,7 +67,8 @@ def top_echo_coefficient(material: str, fill: str, soil_eps: np.ndarray | float)
 
 def pvc_concrete_gap(soil_eps: np.ndarray | float) -> np.ndarray:
     """|R_pvc - R_concrete| of solid pipes in soil of ``soil_eps`` (float64)."""
-    return np.abs(reflection_coefficient(soil_eps, WALL_EPS["pvc"]) - reflection_coefficient(soil_eps, WALL_EPS["concrete"]))
+    r_pvc = reflection_coefficient(soil_eps, WALL_EPS["pvc"])
+    return np.abs(r_pvc - reflection_coefficient(soil_eps, WALL_EPS["concrete"]))
 
 
 def soil_bands(soil_eps: np.ndarray) -> np.ndarray:
@@ -102,8 +103,10 @@ def contrast_table(soil_eps: np.ndarray, medium: np.ndarray) -> dict[str, dict]:
             "median_pvc_concrete_gap": float(np.median(np.abs(r_pvc - r_con))),
             "share_faint": {"pvc_solid": float(np.mean(np.abs(r_pvc) < FAINT)),
                             "concrete_solid": float(np.mean(np.abs(r_con) < FAINT))},
-            "share_metal_polarity": {"pvc_solid": float(np.mean(r_pvc < 0)), "concrete_solid": float(np.mean(r_con < 0)),
-                                     "water_fill": float(np.mean(r_water < 0)), "air_fill": float(np.mean(r_air < 0))},
+            "share_metal_polarity": {"pvc_solid": float(np.mean(r_pvc < 0)),
+                                     "concrete_solid": float(np.mean(r_con < 0)),
+                                     "water_fill": float(np.mean(r_water < 0)),
+                                     "air_fill": float(np.mean(r_air < 0))},
         }
     return out
 
