@@ -165,9 +165,9 @@ def trained(smoke) -> Path:
 
 def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
     for name in ("model.pt", "classifier.json", "history.csv", "metrics.json", "confusion.png",
-                 "fig9_accuracy_vs_roi.png", "manifest.json"):
+                 "fig9_accuracy_vs_roi.png", "learning_curve.png", "manifest.json"):
         assert (trained / name).is_file(), name
-    for png in ("confusion.png", "fig9_accuracy_vs_roi.png"):
+    for png in ("confusion.png", "fig9_accuracy_vs_roi.png", "learning_curve.png"):
         assert (trained / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     m = json.loads((trained / "metrics.json").read_text())
     assert m["evaluated_split"] == "val" and "no test split" in m["note"]
@@ -182,6 +182,7 @@ def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
     per_md = m["pvc_vs_concrete_per_medium_depth"]
     assert all(len(rows) == 4 for rows in per_md.values())
     assert sum(r["n"] for rows in per_md.values() for r in rows) == sum(r["n"] for r in m["pvc_vs_concrete_per_depth"])
+    assert m["training_scenes"] == 9  # 27 training B-scans, 3 frequencies each
     assert [r["fraction"] for r in m["learning_curve"]] == [0.25, 0.5]  # the default fractions
     assert all(3 <= r["scenes"] < 27 // 3 and r["bscans"] == 3 * r["scenes"] for r in m["learning_curve"])
     contrast = m["physics"]["contrast"]  # every split: 27 train + 9 val B-scans

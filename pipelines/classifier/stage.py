@@ -20,7 +20,7 @@ Outputs (DESIGN sections 2 and 6):
   diameter, and ``physics``: the pipes' reflection coefficients in the soils of every split
   and how far metal and non-metal echo amplitudes overlap; ``learning_curve``: the same
   network trained on fractions of the training scenes (``classifier.learning_curve``);
-- ``confusion.png``, ``fig9_accuracy_vs_roi.png``;
+- ``confusion.png``, ``fig9_accuracy_vs_roi.png``, ``learning_curve.png``;
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
   timings and counts. A current manifest skips the stage; ``force`` redoes it.
 
@@ -64,7 +64,8 @@ HISTORY = "history.csv"
 METRICS = "metrics.json"
 CONFUSION_PNG = "confusion.png"
 FIG9_PNG = "fig9_accuracy_vs_roi.png"
-OUTPUTS = (MODEL, META, HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG)
+LEARNING_CURVE_PNG = "learning_curve.png"
+OUTPUTS = (MODEL, META, HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG)
 
 # Tests only: with this variable set to 1 and no roi.json, the stage uses RoiDetectorConfig()
 # defaults (recorded as such in classifier.json and the manifest). Never set it for real runs.
@@ -435,6 +436,32 @@ def plot_fig9(metrics: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def plot_learning_curve(metrics: dict, path: Path, title: str) -> None:
+    """Three-class and metal-vs-non-metal accuracy (%) against the number of training scenes:
+    the ``learning_curve`` points of ``metrics`` and the full training set (``training_scenes``),
+    on a log axis."""
+    plt = _pyplot()
+    curve = list(metrics.get("learning_curve") or [])
+    x = [r["scenes"] for r in curve] + [metrics["training_scenes"]]
+    fig, ax = plt.subplots(figsize=(5.2, 3.6), dpi=120)
+    lines = (("accuracy", "three-class", "o"), ("metal_vs_nonmetal_accuracy", "metal vs non-metal", "s"))
+    for key, label, marker in lines:
+        y = [100 * r[key] for r in curve] + [100 * metrics[key]]
+        ax.plot(x, y, marker=marker, label=label)
+    ax.set_xscale("log")
+    ax.set_xticks(x, [str(int(v)) for v in x])
+    ax.minorticks_off()
+    ax.set_xlabel("training scenes")
+    ax.set_ylabel(f"accuracy on {metrics['n']} {metrics['evaluated_split']} B-scans (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    _savefig(fig, path)
+    plt.close(fig)
+
+
 def _savefig(fig, path: Path) -> None:
     save_png(fig, path)
 
@@ -561,6 +588,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                "selected_by": "validation accuracy" if len(val) else "training accuracy (no validation split)",
                "val": val_metrics, "on_truth_crops": on_truth, "separability": separability, "physics": physics,
                "learning_curve": curve, "counts": counts,
+               "training_scenes": int(len(np.unique(train.meta["scene_id"]))),
                **metrics}
 
     stage_dir.mkdir(parents=True, exist_ok=True)
@@ -592,6 +620,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
     plot_confusion(np.asarray(metrics["confusion_matrix"]["counts"]), stage_dir / CONFUSION_PNG,
                    f"{title}\naccuracy {metrics['accuracy']:.1%}")
     plot_fig9(metrics, stage_dir / FIG9_PNG, f"Classification accuracy vs RoI size ({title})")
+    plot_learning_curve(metrics, stage_dir / LEARNING_CURVE_PNG, f"Learning curve ({title})")
     timings = {"crops_s": t_crops, "train_s": t_train, "total_s": time.perf_counter() - t_start}
     write_stage_manifest(stage_dir, STAGE, config, inputs, list(OUTPUTS), timings=timings,
                          counts={**counts, "fallbacks": {s: int(c.meta["fallback"].sum()) if len(c) else 0
