@@ -101,6 +101,12 @@ def _acc(correct: np.ndarray) -> float | None:
     return float(correct.mean()) if correct.size else None
 
 
+def metal_vs_nonmetal(pred: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Per crop (N,) bool: the prediction is right about metal vs non-metal (class indices)."""
+    metal = CLASSES.index("metal")
+    return (np.asarray(pred) == metal) == (np.asarray(labels) == metal)
+
+
 def _group_accuracy(correct: np.ndarray, keys: np.ndarray) -> dict[str, dict]:
     out = {}
     for k in sorted(set(keys.tolist()), key=str):
@@ -153,8 +159,7 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         f1 = (2 * precision * recall / (precision + recall)
               if precision is not None and recall is not None and precision + recall > 0 else None)
         per_class[name] = {"precision": precision, "recall": recall, "f1": f1, "support": support}
-    metal = CLASSES.index("metal")
-    metal_ok = (pred == metal) == (labels == metal)
+    metal_ok = metal_vs_nonmetal(pred, labels)
 
     medium, material = meta["medium"], meta["material"]
     areas = meta["box_area"].astype(np.float64)
@@ -340,7 +345,6 @@ def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None]) -> li
     (:func:`scene_subset`; the same validation split selects the epoch) and score it on
     ``eval_set``: one row per fraction with fraction, scenes, bscans, accuracy and
     metal_vs_nonmetal_accuracy. The stage's own model is the point at fraction 1."""
-    metal = CLASSES.index("metal")
     rows = []
     for fraction in sorted(ccfg.learning_curve):
         mask = scene_subset(train, fraction, ccfg.seed)
@@ -348,10 +352,9 @@ def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None]) -> li
         say(f"learning curve: {fraction:g} of the training scenes ({len(sub)} B-scans)")
         model, _ = train_classifier(sub.crops, sub.labels, val.crops, val.labels, ccfg, n_classes=len(CLASSES))
         _, acc, p = evaluate(model, eval_set.crops, eval_set.labels)
-        pred = p.argmax(1)
         rows.append({"fraction": float(fraction), "scenes": int(len(np.unique(sub.meta["scene_id"]))),
                      "bscans": len(sub), "accuracy": acc,
-                     "metal_vs_nonmetal_accuracy": float(((pred == metal) == (eval_set.labels == metal)).mean())})
+                     "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(p.argmax(1), eval_set.labels).mean())})
     return rows
 
 
@@ -565,17 +568,15 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
     if len(val) and eval_split != "val":
         vl, va, vp = evaluate(model, val.crops, val.labels)
         val_metrics = {"accuracy": va, "loss": vl,
-                       "metal_vs_nonmetal_accuracy": float(((vp.argmax(1) == CLASSES.index("metal"))
-                                                              == (val.labels == CLASSES.index("metal"))).mean())}
+                       "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(vp.argmax(1), val.labels).mean())}
     on_truth = None
     if eval_set.truth_crops is not None:
         _, _, tp = evaluate(model, eval_set.truth_crops, eval_set.labels)
         tpred = tp.argmax(1)
-        im = CLASSES.index("metal")
         on_truth = {"what": "the same model on truth-box crops of the same B-scans (tells classifier "
                             "errors from detector errors)",
                     "accuracy": float((tpred == eval_set.labels).mean()),
-                    "metal_vs_nonmetal_accuracy": float(((tpred == im) == (eval_set.labels == im)).mean())}
+                    "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(tpred, eval_set.labels).mean())}
     pool = _concat(train, val) if eval_split != "val" and len(val) else train
     separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
     every = train
