@@ -150,6 +150,7 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
         b.append(("p", "Learning curve: the same network trained on a fraction of the training scenes, scored on the "
                        "same held-out B-scans."))
         b.append(("table", ["fraction", "training scenes", "three-class", "metal vs non-metal"], rows))
+        b.append(("img", "learning_curve.png", "Classifier accuracy vs training scenes (same held-out B-scans)."))
     b.append(("img", "confusion.png", "Confusion matrix of the classifier on the held-out split."))
 
     cv = metrics["convergence"]

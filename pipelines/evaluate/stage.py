@@ -39,8 +39,8 @@ STAGE = "evaluate"
 REPORT_DIR = "report"
 FIGURES_DIR = "figures"
 #: the figures every report has (P-GPR example figures are added when the dataset is there)
-FIGURES = ("comparison.png", "fig5_roi_examples.png", "roi_hit_rate.png", "confusion.png", "fig7_clay_sand.png",
-           "fig8_diameter_depth.png", "fig9_accuracy_vs_roi.png", "fig10_convergence.png")
+FIGURES = ("comparison.png", "fig5_roi_examples.png", "roi_hit_rate.png", "confusion.png", "learning_curve.png",
+           "fig7_clay_sand.png", "fig8_diameter_depth.png", "fig9_accuracy_vs_roi.png", "fig10_convergence.png")
 
 def check_upstream(run_dir: Path) -> dict[str, str]:
     """sha256 of the upstream artefacts; ArtefactError naming the first stage not run yet."""
@@ -265,6 +265,7 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     _copy_figure(run_dir / "roi" / "fig5_examples.png", fig_dir / "fig5_roi_examples.png")
     _copy_figure(run_dir / "roi" / "hit_rate_by_medium_material.png", fig_dir / "roi_hit_rate.png")
     _copy_figure(run_dir / "classifier" / "confusion.png", fig_dir / "confusion.png")
+    _copy_figure(run_dir / "classifier" / "learning_curve.png", fig_dir / "learning_curve.png")
 
     metrics = {
         "run": name, "preset": cfg.preset, "written": datetime.now(timezone.utc).isoformat(timespec="seconds"),
