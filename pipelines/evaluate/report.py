@@ -146,7 +146,8 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
     if f9.get("learning_curve"):
         rows = [[f"{r['fraction']:g}", str(r["scenes"]), _pct(r["accuracy"], 1), _pct(r["metal_vs_nonmetal_accuracy"], 1)]
                 for r in f9["learning_curve"]]
-        rows.append(["1", "all", _pct(f9["accuracy"], 1), _pct(f9["metal_vs_nonmetal_accuracy"], 1)])
+        rows.append(["1", str(f9.get("training_scenes") or "all"), _pct(f9["accuracy"], 1),
+                     _pct(f9["metal_vs_nonmetal_accuracy"], 1)])
         b.append(("p", "Learning curve: the same network trained on a fraction of the training scenes, scored on the "
                        "same held-out B-scans."))
         b.append(("table", ["fraction", "training scenes", "three-class", "metal vs non-metal"], rows))

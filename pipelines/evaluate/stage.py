@@ -148,7 +148,7 @@ def _fig9_metrics(clf: dict) -> dict:
             "metal_vs_nonmetal_per_fill": {k: v.get("accuracy") for k, v in
                                            clf.get("metal_vs_nonmetal_per_fill", {}).items()},
             "pvc_vs_concrete_per_fill": {k: v.get("accuracy") for k, v in clf.get("pvc_vs_concrete_per_fill", {}).items()},
-            "learning_curve": clf.get("learning_curve") or []}
+            "learning_curve": clf.get("learning_curve") or [], "training_scenes": clf.get("training_scenes")}
 
 
 def _convergence_metrics(curves: list[dict], cfg: PipelineConfig) -> dict:
