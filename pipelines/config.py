@@ -257,12 +257,11 @@ class SurveyConfig:
         return d
 
 
-
 @dataclass(frozen=True)
 class SurveyStageConfig(SurveyConfig):
     """The ``[survey]`` section: the survey environment of the train-agent stage (every field
-    of :class:`SurveyConfig`; ``reward`` is the stage's default, ``train-agent --reward`` and
-    the evaluate stage's runs choose their own) and its sites.
+    of :class:`SurveyConfig`; ``reward`` is the reward of the headline runs and the default of
+    ``train-agent --reward``; the Fig. 10 convergence runs set their own) and its sites.
 
     n_train_sites / n_test_sites: sites laid out from the train / test split's scenes (scenes
     are reused under new random pipe axes when there are more sites than scenes; 0 = one per

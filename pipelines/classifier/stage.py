@@ -358,14 +358,18 @@ def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None]) -> li
     return rows
 
 
-def _concat(a, b):
-    """Two CropSets as one (crops, labels, metadata, features; truth crops dropped)."""
+def _diagnostic_set(*sets):
+    """The non-empty CropSets of ``sets`` as one, for the diagnostics that read only labels,
+    metadata and features: the crops themselves are not copied (an (N, 0, 0) placeholder;
+    at the paper's scale they are ~660 MB) and truth crops are dropped."""
     from .data import CropSet
 
-    feats = (np.concatenate([a.features, b.features]) if a.features is not None and b.features is not None
+    parts = [c for c in sets if len(c)] or list(sets[:1])
+    feats = (np.concatenate([c.features for c in parts]) if all(c.features is not None for c in parts)
              else None)
-    return CropSet(np.concatenate([a.crops, b.crops]), np.concatenate([a.labels, b.labels]),
-                   {k: np.concatenate([a.meta[k], b.meta[k]]) for k in a.meta}, None, feats)
+    labels = np.concatenate([c.labels for c in parts])
+    return CropSet(np.zeros((len(labels), 0, 0), np.float32), labels,
+                   {k: np.concatenate([c.meta[k] for c in parts]) for k in parts[0].meta}, None, feats)
 
 
 # --- figures -------------------------------------------------------------------------------
@@ -577,12 +581,9 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                             "errors from detector errors)",
                     "accuracy": float((tpred == eval_set.labels).mean()),
                     "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(tpred, eval_set.labels).mean())}
-    pool = _concat(train, val) if eval_split != "val" and len(val) else train
+    pool = _diagnostic_set(train, val) if eval_split != "val" else train
     separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
-    every = train
-    for extra in (val, test):
-        every = _concat(every, extra) if len(extra) else every
-    physics = physics_metrics(every)
+    physics = physics_metrics(_diagnostic_set(train, val, test))
     curve = learning_curve(train, val, eval_set, ccfg, say) if ccfg.learning_curve else None
     metrics = {"evaluated_split": eval_split, "note": note, "crop_source": ccfg.crop_source,
                "selected_epoch": best["epoch"], "epochs_run": len(history),
