@@ -34,14 +34,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from pipelines.agents import DQNConfig, evaluate_agent, train_dqn
+from pipelines.agents import DQNConfig, EpsilonSchedule, evaluate_agent, train_dqn
 
 CARTPOLE = DQNConfig(
     network="mlp", mlp_hidden=(256, 256), dueling=False, double_dqn=False,
     learning_rate=2.3e-3, gamma=0.99, loss="huber", max_grad_norm=10.0,
     buffer_size=100_000, batch_size=64, learning_starts=1_000, train_frequency=256, gradient_steps=128,
     target_update=10, target_update_unit="step", tau=1.0,
-    epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.04, epsilon_decay_steps=8_000,
+    epsilon=EpsilonSchedule(kind="linear", start=1.0, end=0.04, decay_steps=8_000),
 )
 
 

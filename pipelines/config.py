@@ -1,7 +1,9 @@
 """Typed configurations and presets (smoke, quick, paper) of the pipeline's stages.
 
-Every field can be overridden from the command line (``--set generate.n_traces=32``) or a
-TOML file; :func:`apply_overrides` does that with type checks and names a bad field.
+Every field can be overridden from the command line (``--set generate.n_traces=32``; a field
+of an embedded config by its path, ``--set agent.dqn.epsilon.end=0.1``) or a TOML file
+(``[agent.dqn]`` tables); :func:`apply_overrides` does that with type checks and names a bad
+field.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
+
+from pipelines.agents.settings import DQNConfig, EpsilonSchedule, QLearningConfig
 
 
 class ConfigError(ValueError):
@@ -393,6 +397,29 @@ class SurveyStageConfig(SurveyConfig):
         return SurveyConfig(**values)
 
 
+#: the quick preset's exploration: epsilon 1 -> 0.05, multiplied by 0.9997 per env step
+QUICK_EPSILON = EpsilonSchedule(kind="decay", start=1.0, end=0.05, decay=0.9997, unit="step", fixed=0.001)
+#: the quick preset's DQN for the survey (a light CNN, Double DQN, squared loss, 4-step returns
+#: with gamma 0.9, repeated exploratory moves, counterfactual declarations); why these values:
+#: docs/experiments.md, "Agent defaults (2026-12-13)"
+QUICK_DQN = DQNConfig(network="auto", conv_channels=(16, 32, 32), learning_rate=5e-4, gamma=0.9, loss="mse",
+                      buffer_size=20_000, batch_size=32, learning_starts=1_000, train_frequency=4,
+                      target_update=1_000, double_dqn=True, dueling=False, epsilon=QUICK_EPSILON,
+                      explore_repeat=16, counterfactual_declare=True, n_step=4)
+#: the quick preset's tabular Q-learning (the paper's comparison), same gamma and exploration
+QUICK_QLEARNING = QLearningConfig(learning_rate=0.1, gamma=0.9, epsilon=QUICK_EPSILON)
+#: [agent] fields of configs before the algorithms' configs were embedded -> where they are now
+MOVED_AGENT_FIELDS = {
+    "q_learning_rate": "agent.qlearning.learning_rate",
+    **{f"epsilon_{k}": f"agent.dqn.epsilon.{k} and agent.qlearning.epsilon.{k}"
+       for k in ("start", "end", "decay", "fixed")},
+    "epsilon_decay_unit": "agent.dqn.epsilon.unit and agent.qlearning.epsilon.unit",
+}
+#: DQNConfig fields the stage sets from its own (agent.seed, agent.device, agent.total_steps,
+#: agent.total_episodes: one budget and seed for every policy)
+STAGE_OWNED_DQN_FIELDS = ("seed", "device", "total_steps", "total_episodes")
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     """The train-agent stage (docs/design.md section 8; the paper's Algorithm 1 and Table III).
@@ -400,20 +427,20 @@ class AgentConfig:
     Budget: ``total_steps`` env steps per training run (every policy: DQN, Q-learning, SB3's
     DQN and the random baseline get the same number); ``total_episodes`` (0 = no episode
     limit; the paper preset: 15,000).
-    DQN: ``dqn`` "ours" (pipelines.agents.DQNConfig defaults: light CNN, Double DQN, Huber loss)
-    or "paper" (DQNConfig.paper(): Table II network, Table III values; meant for a GPU); the
-    other DQN fields override DQNConfig's (network, learning_rate, gamma, buffer_size,
-    batch_size, learning_starts, train_frequency, target_update, double_dqn, dueling).
-    Exploration (``train-agent --epsilon``): "decay" multiplies epsilon by ``epsilon_decay``
-    per ``epsilon_decay_unit`` from ``epsilon_start`` down to ``epsilon_end``; "fixed" is
-    ``epsilon_fixed`` (the paper's 0.001); "random" is epsilon = 1.
-    Q-learning (the paper's comparison): ``q_learning_rate``, and the discretised state
-    (``q_grid`` x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
+    ``dqn``: the DQN's :class:`~pipelines.agents.settings.DQNConfig` (quick: :data:`QUICK_DQN`;
+    paper: ``DQNConfig.paper()``, Table II network and Table III values), set field by field
+    with ``--set agent.dqn.learning_rate=...``; its seed, device and budget come from this
+    section's (``STAGE_OWNED_DQN_FIELDS``). ``qlearning``: the tabular baseline's
+    :class:`~pipelines.agents.settings.QLearningConfig`, and its discretised state (``q_grid``
+    x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
     ``q_roi_threshold``).
+    Exploration (``train-agent --epsilon``): each algorithm's ``epsilon`` schedule
+    (:class:`~pipelines.agents.settings.EpsilonSchedule`); "--epsilon decay" runs it as a
+    "decay" schedule, "fixed" at its ``fixed`` value (the paper's 0.001), "random" at 1.
     SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
-    ``normalize_images=False``): same budget, replay size, batch, learning rate, gamma,
-    train frequency, target update and learning start as ours; linear exploration from
-    epsilon_start to epsilon_end over ``sb3_exploration_fraction`` of the budget ("decay").
+    ``normalize_images=False``): the DQN's budget, replay size, batch, learning rate, gamma,
+    train frequency, target update and learning start; linear exploration from the DQN's
+    epsilon start to end over ``sb3_exploration_fraction`` of the budget ("decay").
     Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test site
     i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
     Baselines: ``raster_spacing`` (m between the conventional survey's parallel lines),
@@ -425,41 +452,12 @@ class AgentConfig:
     smallest r_i it declares on).
     Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
     ``device``.
-
-    DQN additions (beyond the paper; pipelines.agents.dqn module doc): ``conv_channels`` of the
-    light CNN; ``explore_repeat`` (an exploratory move is repeated 1..n steps, ez-greedy);
-    ``counterfactual_declare`` (every visited state also teaches Q(s, declare) the payoff a
-    declaration would earn there, an optimal-stopping device); ``loss`` ("mse" or "huber");
-    ``n_step`` (n-step returns). SB3 and Q-learning get the same env, budget and gamma.
-
-    Why the quick defaults are what they are (measured on the val split): docs/experiments.md,
-    "Agent defaults (2026-12-13)".
     """
 
     total_steps: int = 60_000
     total_episodes: int = 0
-    dqn: str = "ours"
-    network: str = "auto"
-    conv_channels: tuple[int, ...] = (16, 32, 32)
-    learning_rate: float = 5e-4
-    gamma: float = 0.9
-    buffer_size: int = 20_000
-    batch_size: int = 32
-    learning_starts: int = 1_000
-    train_frequency: int = 4
-    target_update: int = 1_000
-    double_dqn: bool = True
-    dueling: bool = False
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.05
-    epsilon_decay: float = 0.9997
-    epsilon_decay_unit: str = "step"
-    epsilon_fixed: float = 0.001
-    explore_repeat: int = 16
-    counterfactual_declare: bool = True
-    loss: str = "mse"
-    n_step: int = 4
-    q_learning_rate: float = 0.1
+    dqn: DQNConfig = QUICK_DQN
+    qlearning: QLearningConfig = QUICK_QLEARNING
     q_grid: int = 4
     q_battery_bins: int = 3
     q_roi_threshold: float = 0.3
@@ -478,18 +476,25 @@ class AgentConfig:
     device: str = "cpu"
 
     def __post_init__(self):
-        if self.dqn not in ("ours", "paper"):
-            raise ValueError(f"dqn must be 'ours' or 'paper' (got '{self.dqn}')")
         if self.total_steps < 0 or self.total_episodes < 0:
             raise ValueError("total_steps and total_episodes must be >= 0")
         if self.total_steps == 0 and self.total_episodes == 0:
             raise ValueError("set total_steps or total_episodes (both are 0)")
         if self.eval_episodes < 1:
             raise ValueError(f"eval_episodes must be at least 1 (got {self.eval_episodes})")
-        if self.epsilon_decay_unit not in ("step", "episode"):
-            raise ValueError(f"epsilon_decay_unit must be 'step' or 'episode' (got '{self.epsilon_decay_unit}')")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every must be at least 1 (got {self.checkpoint_every})")
+        unset = DQNConfig()
+        for name in STAGE_OWNED_DQN_FIELDS:
+            if getattr(self.dqn, name) != getattr(unset, name):
+                raise ValueError(f"agent.dqn.{name} is set by the stage from agent.{name}: set that instead")
+        if self.qlearning.seed != 0:
+            raise ValueError("agent.qlearning.seed is set by the stage from agent.seed: set that instead")
+
+    def dqn_for_stage(self) -> DQNConfig:
+        """``dqn`` with the stage's seed, device and budget."""
+        return replace(self.dqn, seed=self.seed, device=self.device, total_steps=self.total_steps,
+                       total_episodes=self.total_episodes)
 
 
 @dataclass(frozen=True)
@@ -568,9 +573,12 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     sweep_media=("dry_sand",), sweep_diameter=0.1,
                                                     sweep_depth=0.2, sweep_sites=2, sweep_episodes=2,
                                                     convergence_steps=150, convergence_window=5, pgpr_splits=("val",)),
-                            agent=AgentConfig(total_steps=300, buffer_size=2_000, batch_size=32, learning_starts=100,
-                                              target_update=100, epsilon_decay=0.99, eval_episodes=6,
-                                              checkpoint_every=5)),
+                            agent=AgentConfig(total_steps=300, eval_episodes=6, checkpoint_every=5,
+                                              dqn=replace(QUICK_DQN, buffer_size=2_000, batch_size=32,
+                                                          learning_starts=100, target_update=100,
+                                                          epsilon=replace(QUICK_EPSILON, decay=0.99)),
+                                              qlearning=replace(QUICK_QLEARNING,
+                                                                epsilon=replace(QUICK_EPSILON, decay=0.99)))),
     "quick": PipelineConfig("quick", GenerateConfig(), survey=SurveyStageConfig(), agent=AgentConfig()),
     "pgpr": PipelineConfig("pgpr", GenerateConfig(family="wall"), walls=WallConfig()),
     "paper": PipelineConfig("paper", GenerateConfig(scenes_per_material=4480, n_traces=64, n_samples=512,
@@ -586,11 +594,10 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     sweep_diameter=0.05, sweep_scenes_per_material=10,
                                                     sweep_sites=60, sweep_episodes=100, convergence_steps=20_000,
                                                     convergence_window=100, workers=4),
-                            agent=AgentConfig(dqn="paper", total_steps=0, total_episodes=15_000, gamma=0.99,
-                                              buffer_size=50_000, batch_size=32, learning_rate=0.01,
-                                              target_update=5, double_dqn=False, epsilon_end=0.001,
-                                              epsilon_decay=0.99975, epsilon_decay_unit="episode",
-                                              eval_episodes=500, device="auto")),
+                            agent=AgentConfig(total_steps=0, total_episodes=15_000, eval_episodes=500, device="auto",
+                                              dqn=DQNConfig.paper(total_episodes=0),
+                                              qlearning=replace(QUICK_QLEARNING, gamma=0.99,
+                                                                epsilon=DQNConfig.paper().epsilon))),
 }
 
 
@@ -651,43 +658,96 @@ def _coerce(value: Any, template: Any, where: str, fixed_length: bool = False) -
     return str(value)
 
 
-def _override_target(sections: dict[str, Any], key: str) -> tuple[str, str, Any, bool]:
-    """(section, field, template value, fixed length) of an override key; ConfigError if unknown."""
+def _override_target(sections: dict[str, Any], key: str) -> tuple[str, tuple[str, ...], Any, bool]:
+    """(section, field path, template value, fixed length) of an override key such as
+    ``generate.n_traces``, ``n_traces`` (a field of generate) or ``agent.dqn.epsilon.end`` (a
+    field of a config embedded in a section); ConfigError if unknown."""
     if not isinstance(key, str):
         raise ConfigError(f"config keys must be strings (got {key!r})")
-    section, _, name = key.rpartition(".")
-    section = section or "generate"
+    parts = key.split(".")
+    if len(parts) == 1:
+        parts = ["generate", *parts]
+    section, path = parts[0], tuple(parts[1:])
     if section not in sections:
         raise ConfigError(f"unknown config section '{section}' in '{key}' (known: {', '.join(sections)})")
-    current = sections[section]
-    known = {f.name for f in fields(current)}
-    if name not in known:
-        raise ConfigError(f"unknown field '{name}' of [{section}] (known: {', '.join(sorted(known))})")
+    current, where = sections[section], f"[{section}]"
+    for i, name in enumerate(path):
+        known = {f.name for f in fields(current)}
+        if name not in known:
+            tables = [f.name for f in fields(current) if dataclasses.is_dataclass(getattr(current, f.name))
+                      and name in {g.name for g in fields(getattr(current, f.name))}]
+            hint = f"; did you mean {'.'.join([section, *path[:i], tables[0], name])}?" if tables else ""
+            if section == "agent" and i == 0 and name in MOVED_AGENT_FIELDS:
+                hint = f"; it moved to {MOVED_AGENT_FIELDS[name]}"
+            raise ConfigError(f"unknown field '{name}' of {where} in '{key}' (known: {', '.join(sorted(known))}){hint}")
+        value = getattr(current, name)
+        if i < len(path) - 1:
+            if not dataclasses.is_dataclass(value):
+                raise ConfigError(f"'{key}': {where}.{name} is a value, not a table of fields")
+            current, where = value, f"{where}.{name}"
+    name = path[-1]
+    template = getattr(current, name)
+    if dataclasses.is_dataclass(template):
+        subs = ", ".join(f.name for f in fields(template))
+        raise ConfigError(f"'{key}' is a table of fields ({subs}): set one of them, e.g. {key}.{fields(template)[0].name}=...")
     ftype = str(next(f.type for f in fields(current) if f.name == name))
     fixed = ftype.startswith("tuple[") and "..." not in ftype  # tuple[float, float] vs tuple[str, ...]
-    template = getattr(current, name)
     if template == () and ftype.startswith("tuple["):  # an empty default still says its element type
         template = ({"float": 0.0, "int": 0}.get(ftype[6:].split(",")[0].strip(), ""),)
-    return section, name, template, fixed
+    return section, path, template, fixed
+
+
+def _replace_path(obj: Any, path: tuple[str, ...], value: Any) -> Any:
+    """``obj`` (a frozen dataclass) with the field at ``path`` set to ``value``; each level's
+    own validation runs."""
+    if len(path) == 1:
+        return replace(obj, **{path[0]: value})
+    return replace(obj, **{path[0]: _replace_path(getattr(obj, path[0]), path[1:], value)})
 
 
 def apply_overrides(cfg: PipelineConfig, overrides: dict[str, Any]) -> PipelineConfig:
-    """Set ``section.field`` (or a bare field of ``generate``) to values, type-checked."""
+    """Set ``section.field`` (or ``section.table.field``, or a bare field of ``generate``) to
+    values, type-checked."""
     sections = {f.name: getattr(cfg, f.name) for f in fields(cfg) if dataclasses.is_dataclass(getattr(cfg, f.name))}
     new_sections = dict(sections)
     for key, value in overrides.items():
-        section, name, template, fixed = _override_target(new_sections, key)
+        section, path, template, fixed = _override_target(new_sections, key)
         coerced = _coerce(value, template, key, fixed)  # its ConfigError names the key once
         try:
-            new_sections[section] = replace(new_sections[section], **{name: coerced})
+            new_sections[section] = _replace_path(new_sections[section], path, coerced)
         except (ValueError, TypeError, ArithmeticError) as exc:  # a section's own validation
             msg = str(exc)
             raise ConfigError(msg if msg.startswith(f"{key}:") else f"{key}: {msg}") from None
     return replace(cfg, **new_sections)
 
 
+def _is_table(sections: dict[str, Any], dotted: str) -> bool:
+    """Whether ``dotted`` names a section or a config embedded in one (a TOML table there)."""
+    parts = dotted.split(".")
+    obj = sections.get(parts[0])
+    for name in parts[1:]:
+        if not dataclasses.is_dataclass(obj) or name not in {f.name for f in fields(obj)}:
+            return False
+        obj = getattr(obj, name)
+    return dataclasses.is_dataclass(obj)
+
+
+def _flatten_tables(data: dict[str, Any], sections: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """TOML tables of sections and embedded configs -> dotted override keys (a table anywhere
+    else stays a value, for the type check to name)."""
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and _is_table(sections, name):
+            flat.update(_flatten_tables(value, sections, f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
 def load_overrides(path: str | Path) -> dict[str, Any]:
-    """Flatten a TOML file of ``[section] field = value`` tables into override keys."""
+    """Flatten a TOML file of ``[section] field = value`` tables (and ``[section.table]``
+    ones for embedded configs) into override keys."""
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -701,18 +761,12 @@ def load_overrides(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: cannot read config file ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from None
-    flat: dict[str, Any] = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            for k, v in value.items():
-                flat[f"{key}.{k}"] = v
-        else:
-            flat[key] = value
     # keys and types now, so that the error names this file; values are checked again, with
     # the sections' own validation, when the overrides are applied
     defaults = PipelineConfig()
     sections = {f.name: getattr(defaults, f.name) for f in fields(defaults)
                 if dataclasses.is_dataclass(getattr(defaults, f.name))}
+    flat = _flatten_tables(data, sections)
     for key, value in flat.items():
         try:
             _, _, template, fixed = _override_target(sections, key)

@@ -18,13 +18,13 @@ from pipelines.agents import (
     Batch,
     DQNAgent,
     DQNConfig,
+    EpsilonSchedule,
     QHead,
     QLearningConfig,
     ReplayMemory,
     StopTraining,
     SurveyDiscretiser,
     count_parameters,
-    epsilon_at,
     evaluate_agent,
     make_q_network,
     obs_to_tensor,
@@ -279,21 +279,46 @@ def test_replay_sampling_is_seeded():
 
 
 def test_epsilon_schedules():
-    d = DQNConfig(epsilon_schedule="decay", epsilon_decay=0.99975, epsilon_end=0.001, epsilon_decay_unit="step")
-    assert epsilon_at(d, 0, 0) == 1.0
-    assert epsilon_at(d, 1, 0) == pytest.approx(0.99975)
-    assert epsilon_at(d, 1000, 7) == pytest.approx(0.99975 ** 1000)  # 0.7788
-    assert epsilon_at(d, 10 ** 6, 0) == 0.001  # floor
-    p = DQNConfig.paper()
-    assert p.epsilon_decay_unit == "episode"
-    assert epsilon_at(p, 10 ** 6, 0) == 1.0 and epsilon_at(p, 0, 4000) == pytest.approx(0.99975 ** 4000)
-    assert epsilon_at(p, 0, 15_000) == pytest.approx(math.exp(15_000 * math.log(0.99975)))  # 0.0235
-    f = DQNConfig(epsilon_schedule="fixed", epsilon_fixed=0.001)
-    assert epsilon_at(f, 0, 0) == 0.001 == epsilon_at(f, 123_456, 99)
-    r = DQNConfig(epsilon_schedule="random")
-    assert epsilon_at(r, 0, 0) == 1.0 == epsilon_at(r, 10 ** 7, 10 ** 4)
-    lin = DQNConfig(epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.05, epsilon_decay_steps=1000)
-    assert [epsilon_at(lin, s, 0) for s in (0, 500, 1000, 5000)] == pytest.approx([1.0, 0.525, 0.05, 0.05])
+    d = EpsilonSchedule(kind="decay", decay=0.99975, end=0.001, unit="step")
+    assert d.value(0, 0) == 1.0
+    assert d.value(1, 0) == pytest.approx(0.99975)
+    assert d.value(1000, 7) == pytest.approx(0.99975 ** 1000)  # 0.7788
+    assert d.value(10 ** 6, 0) == 0.001  # floor
+    p = DQNConfig.paper().epsilon
+    assert p.unit == "episode"
+    assert p.value(10 ** 6, 0) == 1.0 and p.value(0, 4000) == pytest.approx(0.99975 ** 4000)
+    assert p.value(0, 15_000) == pytest.approx(math.exp(15_000 * math.log(0.99975)))  # 0.0235
+    f = EpsilonSchedule(kind="fixed", fixed=0.001)
+    assert f.value(0, 0) == 0.001 == f.value(123_456, 99)
+    r = EpsilonSchedule(kind="random")
+    assert r.value(0, 0) == 1.0 == r.value(10 ** 7, 10 ** 4)
+    lin = EpsilonSchedule(kind="linear", start=1.0, end=0.05, decay_steps=1000)
+    assert [lin.value(s, 0) for s in (0, 500, 1000, 5000)] == pytest.approx([1.0, 0.525, 0.05, 0.05])
+    for bad, field in ((dict(kind="sometimes"), "kind"), (dict(unit="hour"), "unit"), (dict(end=1.5), "end"),
+                       (dict(decay_steps=0), "decay_steps")):
+        with pytest.raises(ValueError, match=f"EpsilonSchedule.{field}"):
+            EpsilonSchedule(**bad)
+
+
+def test_dqn_and_q_learning_share_one_schedule_type_and_read_older_flat_configs():
+    assert type(DQNConfig().epsilon) is type(QLearningConfig().epsilon) is EpsilonSchedule
+    cfg = DQNConfig(network="mlp", epsilon=EpsilonSchedule(kind="fixed", fixed=0.02))
+    assert DQNConfig.from_dict(cfg.to_dict()) == cfg
+    # a checkpoint's config as written before EpsilonSchedule: flat epsilon_* fields
+    old = {k: v for k, v in cfg.to_dict().items() if k != "epsilon"}
+    old.update(epsilon_schedule="fixed", epsilon_start=1.0, epsilon_end=0.05, epsilon_decay_steps=50_000,
+               epsilon_decay=0.99975, epsilon_decay_unit="step", epsilon_fixed=0.02)
+    assert DQNConfig.from_dict(old) == cfg
+    q_old = {"learning_rate": 0.2, "gamma": 0.9, "epsilon_schedule": "linear", "epsilon_start": 1.0,
+             "epsilon_end": 0.1, "epsilon_decay_steps": 500, "epsilon_decay": 0.99975, "epsilon_decay_unit": "episode",
+             "epsilon_fixed": 0.001, "initial_q": 0.0, "seed": 3}
+    q = QLearningConfig.from_dict(q_old)
+    assert q.epsilon == EpsilonSchedule(kind="linear", start=1.0, end=0.1, decay_steps=500, unit="episode")
+    assert QLearningConfig.from_dict(q.to_dict()) == q
+    with pytest.raises(ValueError, match="both 'epsilon' and the older"):
+        DQNConfig.from_dict({**cfg.to_dict(), "epsilon_end": 0.1})
+    with pytest.raises(ValueError, match="unknown DQNConfig fields"):
+        DQNConfig.from_dict({**cfg.to_dict(), "warp_speed": 9})
 
 
 def test_explore_repeat_repeats_exploratory_actions():
@@ -361,7 +386,7 @@ class StopEnv(gym.Env):
 
 def test_counterfactual_declare_stores_the_stopping_payoff_of_every_state():
     cfg = DQNConfig(network="mlp", counterfactual_declare=True, learning_starts=10_000, seed=0,
-                    epsilon_schedule="random")
+                    epsilon=EpsilonSchedule(kind="random"))
     res = train_dqn(StopEnv(), cfg, total_steps=40)
     m = res.memory
     n = len(m)
@@ -377,7 +402,7 @@ def test_counterfactual_declare_stores_the_stopping_payoff_of_every_state():
     # learning from them: the greedy policy walks to state 3 and stops there
     cfg = DQNConfig(network="mlp", mlp_hidden=(32,), counterfactual_declare=True, learning_starts=64,
                     batch_size=32, train_frequency=1, target_update=50, learning_rate=5e-3, seed=0,
-                    epsilon_schedule="linear", epsilon_start=1.0, epsilon_end=0.1, epsilon_decay_steps=1_000,
+                    epsilon=EpsilonSchedule(kind="linear", start=1.0, end=0.1, decay_steps=1_000),
                     gamma=0.9)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is fastest
@@ -395,7 +420,7 @@ def test_counterfactual_declare_stores_the_stopping_payoff_of_every_state():
 def test_n_step_returns_and_their_discounts():
     gamma, n = 0.9, 3
     cfg = DQNConfig(network="mlp", n_step=n, gamma=gamma, learning_starts=10_000, seed=0,
-                    epsilon_schedule="random")
+                    epsilon=EpsilonSchedule(kind="random"))
     mem = train_dqn(ChainEnv(n=4, limit=7), cfg, total_steps=60).memory
     k = len(mem)
     obs, act, rew, nxt = mem.obs[""][:k], mem.actions[:k], mem.rewards[:k], mem.next_obs[""][:k]
@@ -429,11 +454,11 @@ def test_n_step_returns_and_their_discounts():
 
 def test_paper_config_is_table_iii():
     p = DQNConfig.paper()
-    assert (p.learning_rate, p.gamma, p.buffer_size, p.batch_size, p.epsilon_decay, p.target_update,
+    assert (p.learning_rate, p.gamma, p.buffer_size, p.batch_size, p.epsilon.decay, p.target_update,
             p.total_episodes, p.network) == (0.01, 0.99, 50_000, 32, 0.99975, 5, 15_000, "paper")
-    assert DQNConfig.paper(epsilon_schedule="fixed").epsilon_schedule == "fixed"
-    with pytest.raises(ValueError, match="epsilon_schedule"):
-        DQNConfig(epsilon_schedule="sometimes")
+    assert DQNConfig.paper(epsilon=EpsilonSchedule(kind="fixed")).epsilon.kind == "fixed"
+    with pytest.raises(ValueError, match="DQNConfig.epsilon"):
+        DQNConfig(epsilon="sometimes")
 
 
 # --------------------------------------------------------------------------------------------
@@ -445,7 +470,7 @@ def test_dqn_learns_cartpole_quickly():
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is fastest
     cfg = DQNConfig(network="mlp", mlp_hidden=(64, 64), learning_rate=1e-3, batch_size=64, buffer_size=10_000,
-                    learning_starts=1_000, train_frequency=2, target_update=250, epsilon_decay_steps=5_000, seed=0)
+                    learning_starts=1_000, train_frequency=2, target_update=250, epsilon=EpsilonSchedule(decay_steps=5_000), seed=0)
     try:
         res = train_dqn(gym.make("CartPole-v1"), cfg, total_steps=8_000)
     finally:
@@ -461,8 +486,8 @@ def test_dqn_learns_cartpole_quickly():
 
 def test_tabular_q_learning_solves_chain():
     env = ChainEnv(n=6, limit=30)
-    cfg = QLearningConfig(learning_rate=0.5, gamma=0.95, epsilon_schedule="linear", epsilon_start=1.0,
-                          epsilon_end=0.05, epsilon_decay_steps=2_000, seed=0)
+    cfg = QLearningConfig(learning_rate=0.5, gamma=0.95, seed=0,
+                          epsilon=EpsilonSchedule(kind="linear", start=1.0, end=0.05, decay_steps=2_000))
     res = train_q_learning(env, cfg, episodes=300)
     policy = res.agent.policy()
     assert all(policy[s] == 1 for s in range(5)), policy  # always right
@@ -472,7 +497,7 @@ def test_tabular_q_learning_solves_chain():
 def test_dict_observation_end_to_end_and_survey_discretiser():
     env = FakeSurveyEnv()
     cfg = DQNConfig(network="light", batch_size=8, learning_starts=16, train_frequency=4, buffer_size=100,
-                    target_update=8, epsilon_decay_steps=40, image_storage="uint8")
+                    target_update=8, epsilon=EpsilonSchedule(decay_steps=40), image_storage="uint8")
     res = train_dqn(env, cfg, total_steps=48, info_keys=("roi_reward",))
     assert res.agent.updates == 9 and len(res.history) == 6
     assert all(h["roi_reward"] == 0.7 for h in res.history)
@@ -496,7 +521,7 @@ def test_dict_observation_end_to_end_and_survey_discretiser():
 
 def _small_cfg(**kw) -> DQNConfig:
     base = dict(network="mlp", mlp_hidden=(16,), batch_size=16, learning_starts=50, train_frequency=2,
-                buffer_size=500, target_update=20, epsilon_decay_steps=400, seed=3)
+                buffer_size=500, target_update=20, epsilon=EpsilonSchedule(decay_steps=400), seed=3)
     base.update(kw)
     return DQNConfig(**base)
 
@@ -523,6 +548,16 @@ def test_checkpoint_round_trip_and_config_refusal(tmp_path):
     again = DQNAgent.from_checkpoint(path, env.observation_space, env.action_space)
     assert again.config == _small_cfg()
     assert (tmp_path / "episodes.csv").exists()
+    # a checkpoint written before EpsilonSchedule (flat epsilon_* fields) still loads and resumes
+    ckpt = torch.load(path, weights_only=True)
+    eps = ckpt["config"].pop("epsilon")
+    ckpt["config"].update({f"epsilon_{'schedule' if k == 'kind' else 'decay_unit' if k == 'unit' else k}": v
+                           for k, v in eps.items()})
+    old = tmp_path / "old.pt"
+    torch.save(ckpt, old)
+    legacy = DQNAgent.from_checkpoint(old, env.observation_space, env.action_space)
+    assert legacy.config == _small_cfg() and np.allclose(legacy.q_values(obs), res.agent.q_values(obs))
+    DQNAgent(env.observation_space, env.action_space, _small_cfg()).load(old)
 
 
 def test_resume_continues_step_count_and_schedule(tmp_path):
@@ -545,7 +580,7 @@ def test_resume_continues_step_count_and_schedule(tmp_path):
     h = res.history
     assert [r["episode"] for r in h] == list(range(1, len(h) + 1))  # the log continues without gaps
     assert h[7]["step"] == saved["global_step"] + h[7]["length"]     # steps continue from the checkpoint
-    assert h[7]["epsilon"] == pytest.approx(epsilon_at(cfg, h[7]["step"] - 1, 7))  # schedule continues
+    assert h[7]["epsilon"] == pytest.approx(cfg.epsilon.value(h[7]["step"] - 1, 7))  # schedule continues
     # no replay in the checkpoint: updates pause until D holds learning_starts fresh transitions
     assert res.agent.updates > saved["updates"]
     # a later call with the same budget has nothing left to do

@@ -77,6 +77,29 @@ def test_unreadable_config_files_are_config_errors(tmp_path):
         load_overrides(tmp_path / "absent.toml")
 
 
+def test_embedded_algorithm_configs_are_set_by_path_and_validated_where_declared(tmp_path):
+    cfg = apply_overrides(preset("quick"), parse_sets(["agent.dqn.epsilon.end=0.1", "agent.dqn.n_step=2",
+                                                       "agent.qlearning.learning_rate=0.3"]))
+    assert (cfg.agent.dqn.epsilon.end, cfg.agent.dqn.n_step, cfg.agent.qlearning.learning_rate) == (0.1, 2, 0.3)
+    assert cfg.agent.qlearning.epsilon == preset("quick").agent.qlearning.epsilon  # one field, one place
+    p = tmp_path / "agent.toml"
+    p.write_text("[agent]\ntotal_steps = 500\n[agent.dqn]\nbatch_size = 16\n[agent.dqn.epsilon]\nkind = 'linear'\n")
+    cfg = resolve_config("quick", [p])
+    assert (cfg.agent.total_steps, cfg.agent.dqn.batch_size, cfg.agent.dqn.epsilon.kind) == (500, 16, "linear")
+    for item, words in (("agent.dqn.epsilon.kind=sometimes", "EpsilonSchedule.kind = 'sometimes': choose one of"),
+                        ("agent.dqn.gamma=1.5", "DQNConfig.gamma = 1.5: must be in [0, 1]"),
+                        ("agent.dqn=paper", "'agent.dqn' is a table of fields"),
+                        ("agent.seed.x=1", "is a value, not a table"),
+                        ("agent.dqn.seed=4", "set by the stage from agent.seed"),
+                        ("agent.learning_rate=0.1", "did you mean agent.dqn.learning_rate?"),
+                        ("agent.epsilon_end=0.1", "moved to agent.dqn.epsilon.end and agent.qlearning.epsilon.end")):
+        msg = config_error([item])
+        assert words in msg and msg.count(item.partition("=")[0]) >= 1, (item, msg)
+    p.write_text("[agent.dqn.epsilon]\nend = 7\n")
+    with pytest.raises(ConfigError, match="must be in"):
+        resolve_config("quick", [p])
+
+
 def _leaks(fn) -> list[str]:
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")

@@ -185,7 +185,7 @@ def test_cli_trains_dqn_and_writes_its_artefacts(smoke_run):
     r2 = run_cli(*args)
     assert r2.returncode == 0 and "skipped (current)" in r2.stdout
     # a checkpoint from another config is refused, naming the field
-    r3 = run_cli(*args, "--set", "agent.learning_rate=0.002")
+    r3 = run_cli(*args, "--set", "agent.dqn.learning_rate=0.002")
     assert r3.returncode == 2 and "checkpoint from another config" in r3.stderr and "learning_rate" in r3.stderr
     assert "Traceback" not in r3.stderr
     # Q-learning writes its table (in process: the same call the CLI makes)
@@ -207,7 +207,7 @@ def _interrupt_on_third_episode(seen: list[int]):
 def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
     # short episodes (a near-greedy policy may circle until the step limit): several per run
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
-                                            "agent.learning_starts": 50, "survey.max_steps": 25})
+                                            "agent.dqn.learning_starts": 50, "survey.max_steps": 25})
     run_dir = smoke_run / "s"
     seen: list[int] = []
     interrupt = _interrupt_on_third_episode(seen)
@@ -231,7 +231,7 @@ def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
 
 def test_comparison_runs_every_method(smoke_run):
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 120, "agent.eval_episodes": 2,
-                                            "agent.learning_starts": 50})
+                                            "agent.dqn.learning_starts": 50})
     res = run_comparison(cfg, smoke_run / "s", reward="gain", epsilon="random")
     keys = [m["key"] for m in res["methods"]]
     expected = ["dqn", "sb3", "qlearning", "random", "heuristic", "raster"]
@@ -290,7 +290,7 @@ def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run):
     and an interrupted run resumed at the checkpoint's step and episode."""
     pytest.importorskip("stable_baselines3")
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 200, "agent.checkpoint_every": 1,
-                                            "agent.learning_starts": 50, "survey.max_steps": 25})
+                                            "agent.dqn.learning_starts": 50, "survey.max_steps": 25})
     run_dir = smoke_run / "s"
     seen: list[int] = []
     interrupt = _interrupt_on_third_episode(seen)
@@ -308,3 +308,19 @@ def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run):
         eps = [int(r["episode"]) for r in csv.DictReader(fh)]
     assert eps == list(range(1, s["episodes"] + 1))
     assert (out / "model.pt").exists() and (out / "sb3.json").exists()
+
+
+def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_on(tmp_path):
+    from pipelines.agents.stage_config import CKPT_STAGE, resume_key, stage_config
+    from pipelines.agents.trainers import check_checkpoint_stage
+
+    cfg = preset("smoke")
+    key = resume_key(stage_config(cfg, "dqn", "gain", "decay"))
+    old = json.loads(json.dumps(key))
+    old["agent"] = {k: v for k, v in old["agent"].items() if k not in ("dqn", "qlearning")}
+    old["agent"].update(epsilon_start=1.0, epsilon_end=0.05, learning_rate=5e-4, q_learning_rate=0.1)
+    (tmp_path / CKPT_STAGE).write_text(json.dumps(old))
+    with pytest.raises(ArtefactError, match="before the \\[agent\\] section embedded .* --force"):
+        check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")
+    (tmp_path / CKPT_STAGE).write_text(json.dumps(key))
+    check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")  # the same layout resumes

@@ -43,20 +43,7 @@ instead of from the few random declarations epsilon-greedy makes (measured on th
 9 random declarations per 100 training episodes, none successful). It uses ground truth at
 training time only, as every reward does; acting never sees it.
 
-**Epsilon schedules** (the paper's Fig. 10 / Table IV compare three):
-
-- ``"decay"``: epsilon = max(epsilon_end, epsilon_start * epsilon_decay ** n), i.e. multiplied
-  by ``epsilon_decay`` (0.99975) once per unit, n counted in ``epsilon_decay_unit`` ("step" or
-  "episode"). The paper does not say which unit; ``paper()`` decays per **episode**: the
-  paper's training is counted in episodes (M = 15,000) and 0.99975 ** 15,000 = 0.024, so the
-  decay spans the whole run, whereas per step it would reach 0.01 after 18,400 steps. Table
-  III's values (L = 5e4, decay 0.99975, target update 5, Conv2D 256 k3 + pool + dropout) are those
-  of a widely copied Keras DQN tutorial template, which multiplies epsilon by 0.99975 at the end
-  of every episode down to 0.001 - the floor Fig. 10 labels "epsilon = 1 - 0.001".
-- ``"fixed"``: epsilon = ``epsilon_fixed`` (the paper's 0.001).
-- ``"random"``: epsilon = 1 (a uniform random policy that still fills D and trains).
-- ``"linear"``: epsilon_start -> epsilon_end linearly over ``epsilon_decay_steps`` steps
-  (CleanRL's schedule; our tuned default).
+**Epsilon schedules**: :class:`~pipelines.agents.settings.EpsilonSchedule` (decay, fixed, random, linear).
 
 **Target update unit.** Table III ("number of time steps before the target network is updated")
 and Algorithm 1 line 18 ("every H steps") say steps; section IV-B's text says "after every H
@@ -77,14 +64,13 @@ while the step counter, the epsilon schedule and the target-update clock continu
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
 import math
 import os
 import random
 import time
 from collections import deque
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -94,182 +80,14 @@ from gymnasium import spaces
 from torch import nn
 
 from .episodes import EpisodeCallback, EpisodeLog, finish_episode
-from .networks import NETWORK_KINDS, QNetwork, check_space, make_q_network, network_input
-from .replay import IMAGE_STORAGE, Batch, ReplayMemory
+from .networks import QNetwork, check_space, make_q_network, network_input
+from .replay import Batch, ReplayMemory
+from .settings import RESUMABLE_FIELDS, DQNConfig
 
 CHECKPOINT_FORMAT = "acgpr-dqn-1"
 CHECKPOINT_NAME = "last.pt"
 REPLAY_NAME = "replay.npz"
 LOG_NAME = "episodes.csv"
-EPSILON_SCHEDULES = ("linear", "decay", "fixed", "random")
-UNITS = ("step", "episode")
-LOSSES = ("huber", "mse")
-PAPER_EPISODES = 15_000
-#: Config fields that may differ between a checkpoint and the run that resumes it.
-RESUMABLE_FIELDS = frozenset({"total_steps", "total_episodes", "device", "checkpoint_replay"})
-
-
-@dataclass(frozen=True)
-class DQNConfig:
-    """Every hyperparameter of the DQN agent and its training loop.
-
-    Network: ``network`` ("auto", "mlp", "light", "paper"; see :mod:`.networks`), ``mlp_hidden``
-    (widths of the MLP encoder), ``head_hidden`` (hidden widths of the light network's head),
-    ``conv_channels`` (the light network's three convolutions' channels),
-    ``dueling`` (V + A - mean A head), ``double_dqn`` (online argmax, target value).
-
-    Optimisation: Adam(``learning_rate``), discount ``gamma``, ``loss`` ("huber" = smooth L1
-    with beta 1, "mse" = the paper's squared TD error (15)), ``max_grad_norm`` (global gradient
-    norm clip; 0 = none), replay capacity ``buffer_size`` (L), minibatch ``batch_size`` (B),
-    ``learning_starts`` (env steps before the first update), ``train_frequency`` (env steps per
-    update round), ``gradient_steps`` (Adam steps per round), ``target_update`` (H) in
-    ``target_update_unit`` ("step" or "episode"), ``tau`` (1 = hard copy; < 1 = Polyak
-    theta^ <- tau theta + (1 - tau) theta^ at each target update).
-
-    Exploration: ``epsilon_schedule`` ("linear", "decay", "fixed", "random"), ``epsilon_start``,
-    ``epsilon_end`` (end of "linear", floor of "decay"), ``epsilon_decay_steps`` ("linear"),
-    ``epsilon_decay`` and ``epsilon_decay_unit`` ("decay"), ``epsilon_fixed`` ("fixed").
-    ``explore_repeat`` (temporally extended epsilon-greedy, "ez-greedy" of Dabney et al. 2021,
-    beyond the paper): an exploratory action is repeated for n steps, n uniform in
-    1..explore_repeat, during which the greedy policy is not consulted; 1 = plain epsilon-greedy.
-    What is repeated is the env's ``continue_action(a)`` when the env has one (the survey env
-    with relative actions: "straight on" after a sampled turn), else ``a``.
-    Random single actions over the survey's 48 moves rarely drive a straight survey line long
-    enough to show a hyperbola; repeated ones do.
-
-    ``n_step``: n-step returns (module doc; 1 = Algorithm 1's one-step target).
-
-    Counterfactual declarations (``counterfactual_declare``, beyond the paper; module doc):
-    for an env with a terminal ``declare_action`` that reports ``info["declare_reward"]``, also
-    store (s, declare, info["declare_reward"], s, terminated) for every state s in which the
-    agent moved instead.
-
-    Budget: ``total_steps`` / ``total_episodes`` (0 = unset; the arguments of :func:`train_dqn`
-    override them; training stops at the first one reached, counted over all resumed runs).
-
-    Other: ``image_storage`` of the replay memory ("float16", "uint8", "float32"),
-    ``checkpoint_replay`` (also checkpoint the replay memory), ``seed``, ``device`` ("cpu",
-    "cuda", "auto").
-
-    The defaults are generic values in the CleanRL / stable-baselines3 style (double DQN, Huber
-    loss, gradient clip 10, linear exploration over 50k steps, an update every 4 steps). On
-    CartPole-v1 they learn (greedy return 112 and 131 after 100k steps, seeds 0 and 1, against
-    22 for random) without solving it; ``benchmarks/dqn_cartpole.py`` holds the settings that
-    solve CartPole. Tuning for the survey env is separate. :meth:`paper` gives Table III.
-    """
-
-    network: str = "auto"
-    mlp_hidden: tuple[int, ...] = (120, 84)
-    head_hidden: tuple[int, ...] = (128,)
-    conv_channels: tuple[int, ...] = (32, 64, 64)
-    dueling: bool = False
-    double_dqn: bool = True
-    learning_rate: float = 2.5e-4
-    gamma: float = 0.99
-    loss: str = "huber"
-    max_grad_norm: float = 10.0
-    buffer_size: int = 50_000
-    batch_size: int = 64
-    learning_starts: int = 1_000
-    train_frequency: int = 4
-    gradient_steps: int = 1
-    target_update: int = 1_000
-    target_update_unit: str = "step"
-    tau: float = 1.0
-    epsilon_schedule: str = "linear"
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.05
-    epsilon_decay_steps: int = 50_000
-    epsilon_decay: float = 0.99975
-    epsilon_decay_unit: str = "step"
-    epsilon_fixed: float = 0.001
-    explore_repeat: int = 1
-    counterfactual_declare: bool = False
-    n_step: int = 1
-    total_steps: int = 0
-    total_episodes: int = 0
-    image_storage: str = "float16"
-    checkpoint_replay: bool = False
-    seed: int = 0
-    device: str = "cpu"
-
-    def __post_init__(self):
-        def bad(name: str, why: str):
-            raise ValueError(f"DQNConfig.{name} = {getattr(self, name)!r}: {why}")
-
-        if self.network not in NETWORK_KINDS:
-            bad("network", f"choose one of {NETWORK_KINDS}")
-        if self.epsilon_schedule not in EPSILON_SCHEDULES:
-            bad("epsilon_schedule", f"choose one of {EPSILON_SCHEDULES}")
-        for name in ("target_update_unit", "epsilon_decay_unit"):
-            if getattr(self, name) not in UNITS:
-                bad(name, f"choose one of {UNITS}")
-        if self.loss not in LOSSES:
-            bad("loss", f"choose one of {LOSSES}")
-        if self.image_storage not in IMAGE_STORAGE:
-            bad("image_storage", f"choose one of {IMAGE_STORAGE}")
-        for name in ("buffer_size", "batch_size", "train_frequency", "gradient_steps", "target_update",
-                     "epsilon_decay_steps", "explore_repeat", "n_step"):
-            if int(getattr(self, name)) < 1:
-                bad(name, "must be >= 1")
-        for name in ("learning_starts", "total_steps", "total_episodes"):
-            if int(getattr(self, name)) < 0:
-                bad(name, "must be >= 0")
-        if not 0.0 <= self.gamma <= 1.0:
-            bad("gamma", "must be in [0, 1]")
-        if not 0.0 < self.tau <= 1.0:
-            bad("tau", "must be in (0, 1]")
-        for name in ("epsilon_start", "epsilon_end", "epsilon_fixed", "epsilon_decay"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                bad(name, "must be in [0, 1]")
-        if self.learning_rate <= 0:
-            bad("learning_rate", "must be > 0")
-        if self.max_grad_norm < 0:
-            bad("max_grad_norm", "must be >= 0 (0 = no clipping)")
-
-    @classmethod
-    def paper(cls, **overrides: Any) -> "DQNConfig":
-        """The paper's Table III (and Table II's network): Adam lr 0.01, gamma 0.99, L = 5e4,
-        B = 32, epsilon 1 decayed by 0.99975 per episode to 0.001, target update every H = 5
-        steps, M = 15,000 episodes, squared TD loss, no gradient clipping, plain (not double)
-        DQN, one update per step from the first full minibatch on (Algorithm 1 samples from D at
-        every step). ``overrides`` replace fields (e.g. ``epsilon_schedule="fixed"``)."""
-        base = cls(
-            network="paper", dueling=False, double_dqn=False, learning_rate=0.01, gamma=0.99, loss="mse",
-            max_grad_norm=0.0, buffer_size=50_000, batch_size=32, learning_starts=32, train_frequency=1,
-            gradient_steps=1, target_update=5, target_update_unit="step", tau=1.0, epsilon_schedule="decay",
-            epsilon_start=1.0, epsilon_end=0.001, epsilon_decay=0.99975, epsilon_decay_unit="episode",
-            epsilon_fixed=0.001, total_episodes=PAPER_EPISODES,
-        )
-        return replace(base, **overrides)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain dict (tuples kept), as stored in checkpoints."""
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "DQNConfig":
-        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
-        names = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(d) - set(names))
-        if unknown:
-            raise ValueError(f"unknown DQNConfig fields {unknown}")
-        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-        return cls(**kw)
-
-
-def epsilon_at(config: DQNConfig, step: int, episode: int) -> float:
-    """The exploration probability after ``step`` env steps and ``episode`` finished episodes."""
-    s = config.epsilon_schedule
-    if s == "random":
-        return 1.0
-    if s == "fixed":
-        return float(config.epsilon_fixed)
-    if s == "linear":
-        frac = min(1.0, step / config.epsilon_decay_steps)
-        return float(config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start))
-    n = step if config.epsilon_decay_unit == "step" else episode
-    return float(max(config.epsilon_end, config.epsilon_start * config.epsilon_decay ** n))
 
 
 def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q_target: torch.Tensor,
@@ -370,7 +188,7 @@ class DQNAgent:
 
     def epsilon(self) -> float:
         """The schedule's epsilon at the current counters."""
-        return epsilon_at(self.config, self.global_step, self.episode)
+        return self.config.epsilon.value(self.global_step, self.episode)
 
     @torch.no_grad()
     def q_values(self, obs: Any, batched: bool = False) -> np.ndarray:
@@ -500,7 +318,11 @@ class DQNAgent:
         """Raise ValueError if ``ckpt`` was made with another config, space or format."""
         if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{where} is not an acgpr DQN checkpoint (format {CHECKPOINT_FORMAT})")
-        diffs = config_differences(ckpt["config"], self.config.to_dict())
+        try:
+            saved = DQNConfig.from_dict(ckpt["config"]).to_dict()  # also the flat epsilon fields of older ones
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{where} holds a DQNConfig this acgpr cannot read ({exc})") from None
+        diffs = config_differences(saved, self.config.to_dict())
         if diffs:
             raise ValueError(f"{where} was made with a different DQNConfig; differing fields: " + "; ".join(diffs))
         for key, space in (("observation_space", self.observation_space), ("action_space", self.action_space)):

@@ -51,7 +51,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-NETWORK_KINDS = ("auto", "mlp", "light", "paper")
+from .settings import NETWORK_KINDS
 
 
 # --------------------------------------------------------------------------------------------

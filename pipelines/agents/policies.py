@@ -40,7 +40,7 @@ def load_policy(stage_dir: str | Path, env, cfg: PipelineConfig | None = None):
         table, meta = load_q_table(path)
         disc = SurveyDiscretiser(base.observation_space, **{k: tuple(v) if isinstance(v, list) else v
                                                            for k, v in meta["discretiser"].items()})
-        agent = QLearningAgent(base.action_space, QLearningConfig(**meta["config"]), disc)
+        agent = QLearningAgent(base.action_space, QLearningConfig.from_dict(meta["config"]), disc)
         agent.table = table
         return AgentPolicy(agent, 0.0, name="qlearning")
     if policy == "sb3":

@@ -31,8 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from .networks import check_space
+from .settings import IMAGE_STORAGE
 
-IMAGE_STORAGE = ("float16", "uint8", "float32")
 
 
 @dataclass

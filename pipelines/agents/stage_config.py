@@ -5,8 +5,8 @@ config a checkpoint belongs to (docs/design.md section 8)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
-
 
 from pipelines.config import REWARD_KINDS, ConfigError, PipelineConfig, config_dict
 
@@ -57,42 +57,24 @@ def survey_config(cfg: PipelineConfig, reward: str | None = None):
         raise ConfigError(str(exc)) from None
 
 
-def dqn_config(cfg: PipelineConfig, epsilon: str = "decay"):
-    """The :class:`DQNConfig` of ``cfg.agent`` with exploration ``epsilon`` (module doc)."""
-    from .dqn import DQNConfig
-
+def _policy_schedule(schedule, epsilon: str):
+    """``schedule`` (an EpsilonSchedule) run as the ``--epsilon`` policy: "decay" as a decay
+    schedule with its values, "fixed" at its ``fixed`` value, "random" at 1."""
     check_choice("epsilon policy", epsilon, EPSILONS)
-    a = cfg.agent
-    schedule = {"decay": "decay", "fixed": "fixed", "random": "random"}[epsilon]
-    common = dict(epsilon_schedule=schedule, seed=a.seed, device=a.device, total_steps=a.total_steps,
-                  total_episodes=a.total_episodes)
-    try:
-        if a.dqn == "paper":
-            return DQNConfig.paper(**common)
-        return DQNConfig(network=a.network, conv_channels=tuple(a.conv_channels), explore_repeat=a.explore_repeat,
-                         counterfactual_declare=a.counterfactual_declare, loss=a.loss, n_step=a.n_step,
-                         learning_rate=a.learning_rate, gamma=a.gamma, buffer_size=a.buffer_size,
-                         batch_size=a.batch_size, learning_starts=a.learning_starts,
-                         train_frequency=a.train_frequency, target_update=a.target_update,
-                         double_dqn=a.double_dqn, dueling=a.dueling, epsilon_start=a.epsilon_start,
-                         epsilon_end=a.epsilon_end, epsilon_decay=a.epsilon_decay,
-                         epsilon_decay_unit=a.epsilon_decay_unit, epsilon_fixed=a.epsilon_fixed, **common)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    return replace(schedule, kind=epsilon)
+
+
+def dqn_config(cfg: PipelineConfig, epsilon: str = "decay"):
+    """The :class:`DQNConfig` a training run uses: ``cfg.agent.dqn`` with the stage's seed,
+    device and budget and exploration policy ``epsilon``."""
+    d = cfg.agent.dqn_for_stage()
+    return replace(d, epsilon=_policy_schedule(d.epsilon, epsilon))
 
 
 def qlearning_config(cfg: PipelineConfig, epsilon: str = "decay"):
-    from .tabular import QLearningConfig
-
-    check_choice("epsilon policy", epsilon, EPSILONS)
-    a = cfg.agent
-    try:
-        return QLearningConfig(learning_rate=a.q_learning_rate, gamma=a.gamma, epsilon_schedule=epsilon,
-                               epsilon_start=a.epsilon_start, epsilon_end=a.epsilon_end,
-                               epsilon_decay=a.epsilon_decay, epsilon_decay_unit=a.epsilon_decay_unit,
-                               epsilon_fixed=a.epsilon_fixed, seed=a.seed)
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    """``cfg.agent.qlearning`` with the stage's seed and exploration policy ``epsilon``."""
+    q = cfg.agent.qlearning
+    return replace(q, seed=cfg.agent.seed, epsilon=_policy_schedule(q.epsilon, epsilon))
 
 
 def discretiser_args(cfg: PipelineConfig, env) -> dict:
@@ -105,16 +87,16 @@ def discretiser_args(cfg: PipelineConfig, env) -> dict:
 def sb3_kwargs(cfg: PipelineConfig, epsilon: str = "decay") -> dict:
     """stable-baselines3 ``DQN`` arguments matching ours (module doc)."""
     check_choice("epsilon policy", epsilon, EPSILONS)
-    a = cfg.agent
+    a, d = cfg.agent, cfg.agent.dqn
     if epsilon == "decay":
-        eps = (a.epsilon_start, a.epsilon_end, a.sb3_exploration_fraction)
+        eps = (d.epsilon.start, d.epsilon.end, a.sb3_exploration_fraction)
     elif epsilon == "fixed":
-        eps = (a.epsilon_fixed, a.epsilon_fixed, 1.0)
+        eps = (d.epsilon.fixed, d.epsilon.fixed, 1.0)
     else:
         eps = (1.0, 1.0, 1.0)
-    return {"learning_rate": a.learning_rate, "buffer_size": a.buffer_size, "learning_starts": a.learning_starts,
-            "batch_size": a.batch_size, "gamma": a.gamma, "train_freq": a.train_frequency,
-            "target_update_interval": a.target_update, "exploration_initial_eps": eps[0],
+    return {"learning_rate": d.learning_rate, "buffer_size": d.buffer_size, "learning_starts": d.learning_starts,
+            "batch_size": d.batch_size, "gamma": d.gamma, "train_freq": d.train_frequency,
+            "target_update_interval": d.target_update, "exploration_initial_eps": eps[0],
             "exploration_final_eps": eps[1], "exploration_fraction": eps[2],
             "policy_kwargs": {"normalize_images": False}, "seed": a.seed}
 

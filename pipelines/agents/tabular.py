@@ -11,7 +11,7 @@ the default; for the survey env's Dict observation :class:`SurveyDiscretiser` is
 position grid x battery bins x the current configuration x whether the RoI reward is above a
 threshold). Unvisited states have Q = 0 (the table is a dict, grown as states are met; ties in
 the greedy choice are broken uniformly at random, so an untrained table acts randomly).
-Exploration uses the DQN's schedules (:func:`pipelines.agents.dqn.epsilon_at`).
+Exploration uses the DQN's schedule type (:class:`pipelines.agents.settings.EpsilonSchedule`).
 """
 
 from __future__ import annotations
@@ -25,44 +25,8 @@ from typing import Any, Callable
 import numpy as np
 from gymnasium import spaces
 
-from .dqn import DQNConfig, epsilon_at
 from .episodes import EpisodeCallback, EpisodeLog, finish_episode
-
-
-@dataclass(frozen=True)
-class QLearningConfig:
-    """learning_rate (alpha), gamma, the epsilon schedule (as :class:`DQNConfig`:
-    "linear" over ``epsilon_decay_steps`` steps, "decay" by ``epsilon_decay`` per
-    ``epsilon_decay_unit`` down to ``epsilon_end``, "fixed" at ``epsilon_fixed``, "random"),
-    ``initial_q`` (value of unvisited entries; > 0 = optimistic exploration) and ``seed``."""
-
-    learning_rate: float = 0.1
-    gamma: float = 0.99
-    epsilon_schedule: str = "decay"
-    epsilon_start: float = 1.0
-    epsilon_end: float = 0.01
-    epsilon_decay_steps: int = 10_000
-    epsilon_decay: float = 0.99975
-    epsilon_decay_unit: str = "episode"
-    epsilon_fixed: float = 0.001
-    initial_q: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self):
-        if not 0.0 < self.learning_rate <= 1.0:
-            raise ValueError(f"QLearningConfig.learning_rate = {self.learning_rate!r}: must be in (0, 1]")
-        if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError(f"QLearningConfig.gamma = {self.gamma!r}: must be in [0, 1]")
-        self._schedule()  # validates the schedule fields
-
-    def _schedule(self) -> DQNConfig:
-        return DQNConfig(epsilon_schedule=self.epsilon_schedule, epsilon_start=self.epsilon_start,
-                         epsilon_end=self.epsilon_end, epsilon_decay_steps=self.epsilon_decay_steps,
-                         epsilon_decay=self.epsilon_decay, epsilon_decay_unit=self.epsilon_decay_unit,
-                         epsilon_fixed=self.epsilon_fixed)
-
-    def epsilon(self, step: int, episode: int) -> float:
-        return epsilon_at(self._schedule(), step, episode)
+from .settings import QLearningConfig
 
 
 class SurveyDiscretiser:
@@ -179,7 +143,7 @@ class QLearningAgent:
 
     def act_state(self, s: int, epsilon: float | None = None) -> int:
         """Epsilon-greedy env action in discrete state ``s``; ``epsilon`` None = the schedule's."""
-        eps = self.config.epsilon(self.global_step, self.episode) if epsilon is None else float(epsilon)
+        eps = self.config.epsilon.value(self.global_step, self.episode) if epsilon is None else float(epsilon)
         if eps > 0.0 and self.rng.random() < eps:
             return int(self.rng.integers(self.n_actions)) + self.action_start
         return self.greedy(s) + self.action_start
@@ -245,7 +209,7 @@ def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes:
     while budget_left():
         ep_return, ep_len, sq = 0.0, 0, []
         while True:
-            epsilon = config.epsilon(agent.global_step, agent.episode)
+            epsilon = config.epsilon.value(agent.global_step, agent.episode)
             action = agent.act_state(s, epsilon)
             obs, reward, terminated, truncated, info = env.step(action)
             s_next = agent.state(obs, info)

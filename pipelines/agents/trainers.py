@@ -10,7 +10,6 @@ import math
 import os
 import shutil
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -96,6 +95,10 @@ def check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> None:
         raise ArtefactError(f"{p}: unreadable ({exc}); rerun with --force to start over") from exc
     if saved == key:
         return
+    if isinstance(saved.get("agent"), dict) and "epsilon_start" in saved["agent"]:
+        raise ArtefactError(f"{where}: checkpoint written by an acgpr from before the [agent] section embedded "
+                            "the algorithms' configs (agent.dqn, agent.qlearning); its training cannot resume here: "
+                            "rerun with --force to start over (a finished run's model still loads for evaluation)")
     diffs = []
     for section in sorted(set(saved) | set(key)):
         a, b = saved.get(section), key.get(section)
@@ -113,13 +116,14 @@ def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     import torch
 
     from .dqn import config_differences, train_dqn
+    from .settings import DQNConfig
 
     dcfg = dqn_config(cfg, epsilon)
     ckpt = stage_dir / CKPT_DIR / DQN_CKPT
     if resume and ckpt.exists():
         try:
             saved = torch.load(ckpt, map_location="cpu", weights_only=True)
-            diffs = config_differences(saved["config"], dcfg.to_dict())
+            diffs = config_differences(DQNConfig.from_dict(saved["config"]).to_dict(), dcfg.to_dict())
         except Exception as exc:
             raise ArtefactError(f"{ckpt}: unreadable checkpoint ({type(exc).__name__}); rerun with --force") from exc
         if diffs:
@@ -168,7 +172,7 @@ def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say,
         save_q_table(path, agent, {"global_step": agent.global_step, "episode": agent.episode,
                                    "rng": agent.rng.bit_generator.state, "discretiser": disc_args,
                                    "train_time": train_time + time.perf_counter() - t0,
-                                   "n_actions": agent.n_actions, "config": asdict(qcfg)})
+                                   "n_actions": agent.n_actions, "config": qcfg.to_dict()})
 
     def survey_columns(record: dict, info: dict, a) -> dict | None:
         record.update(episode_extra(info, env.config), states=len(a.table))

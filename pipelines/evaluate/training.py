@@ -77,15 +77,22 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
 
 def job_config(cfg: PipelineConfig, job: TrainJob) -> PipelineConfig:
     """``cfg`` with the job's step budget. Convergence runs get steps only (no episode limit)
-    and a per-step epsilon decay that reaches ``agent.epsilon_end`` at half their budget, so a
-    short run still ends exploiting (the headline runs keep the agent config's schedule)."""
+    and a per-step epsilon decay that reaches each algorithm's ``epsilon.end`` at half their
+    budget, so a short run still ends exploiting (the headline runs keep the agent config's
+    schedules)."""
     if job.steps <= 0:
         return cfg
     a = cfg.agent
     half = max(1, int(job.steps) // 2)
-    decay = (a.epsilon_end / a.epsilon_start) ** (1.0 / half) if 0 < a.epsilon_end < a.epsilon_start else a.epsilon_decay
-    return replace(cfg, agent=replace(a, total_steps=int(job.steps), total_episodes=0, epsilon_decay=float(decay),
-                                      epsilon_decay_unit="step"))
+
+    def short(schedule):
+        ok = 0 < schedule.end < schedule.start
+        decay = (schedule.end / schedule.start) ** (1.0 / half) if ok else schedule.decay
+        return replace(schedule, decay=float(decay), unit="step")
+
+    return replace(cfg, agent=replace(a, total_steps=int(job.steps), total_episodes=0,
+                                      dqn=replace(a.dqn, epsilon=short(a.dqn.epsilon)),
+                                      qlearning=replace(a.qlearning, epsilon=short(a.qlearning.epsilon))))
 
 
 def _finished_with_other_config(cfg: PipelineConfig, run_dir: Path, job: TrainJob) -> bool:

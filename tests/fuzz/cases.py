@@ -156,15 +156,24 @@ def model_cases(kind: str, seed: int, n: int, workdir: Path) -> Tally:
 
 
 def config_keys() -> list[str]:
-    """Every ``section.field`` of the pipeline config, and the bare generate fields."""
+    """Every ``section.field`` of the pipeline config (and ``section.table.field`` of the
+    configs embedded in a section, the table's own name too), and the bare generate fields."""
     from pipelines.config import PipelineConfig
+
+    def walk(obj, prefix: str) -> list[str]:
+        out = []
+        for g in fields(obj):
+            out.append(f"{prefix}.{g.name}")
+            if is_dataclass(getattr(obj, g.name)):
+                out += walk(getattr(obj, g.name), f"{prefix}.{g.name}")
+        return out
 
     cfg = PipelineConfig()
     keys = []
     for f in fields(cfg):
         section = getattr(cfg, f.name)
         if is_dataclass(section):
-            keys += [f"{f.name}.{g.name}" for g in fields(section)]
+            keys += walk(section, f.name)
             if f.name == "generate":
                 keys += [g.name for g in fields(section)]
     return keys
@@ -189,9 +198,12 @@ def config_cases(seed: int, n: int, workdir: Path) -> Tally:
         else:
             doc: dict = {}
             for _ in range(rng.randint(1, 4)):
-                section, _, name = rng.choice(keys).rpartition(".")
+                *tables, name = rng.choice(keys).split(".")
                 value = mutate.config_value(rng) if rng.random() < 0.5 else rng.choice(mutate.SPECIAL_VALUES)
-                (doc.setdefault(section, {}) if section else doc)[name] = value
+                at = doc
+                for t in tables:  # [agent.dqn.epsilon] tables as nested dicts
+                    at = at.setdefault(t, {}) if isinstance(at.get(t, {}), dict) else at
+                at[name] = value
             doc = mutate.mutate_document(doc, rng, max_ops=1) if rng.random() < 0.3 else doc
             data = mutate.dump_toml(doc).encode()
             if rng.random() < 0.15:
