@@ -72,13 +72,24 @@ def _sweep_table(entry: dict, methods) -> tuple[list[str], list[list[str]]]:
 def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
     """The report's content, in order (module doc)."""
     b: list[Block] = []
-    h = metrics["headline"]
-    e = cfg.evaluate
     b.append(("h1", f"AC-GPR report: run '{metrics['run']}' (preset {metrics['preset']})"))
     b.append(("p", f"Written {metrics['written']} by `acgpr evaluate` from this run's own artefacts. Every number "
                    "is in metrics.json beside this file. Reproduce with `acgpr run --preset "
                    f"{metrics['preset']}`."))
+    b += _headline(metrics)
+    b += _sweeps(metrics, cfg)
+    b += _classification(metrics)
+    b += _convergence(metrics, cfg)
+    b += _perception(metrics)
+    b += _real_bscans(metrics)
+    b += _details(metrics)
+    return b
 
+
+def _headline(metrics: dict) -> list[Block]:
+    """Section 1: the headline comparison on the held-out test sites."""
+    b: list[Block] = []
+    h = metrics["headline"]
     b.append(("h2", "1. Headline comparison (held-out test sites)"))
     b.append(("p", f"{h['eval_episodes']} episodes per method on {h['test_sites']} sites built from the "
                    f"'{h['test_split']}' split's scenes (never seen in training). Success rate = w/(w+l): a win is a "
@@ -104,7 +115,13 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                    + ". Where a claim reads 'no', this run does not reproduce it."))
     for n in h.get("notes", []):
         b.append(("p", f"Note: {n}."))
+    return b
 
+
+def _sweeps(metrics: dict, cfg: PipelineConfig) -> list[Block]:
+    """Sections 2-3: the sweeps of Figs. 7 and 8."""
+    b: list[Block] = []
+    e = cfg.evaluate
     sw = metrics["sweeps"]
     methods = tuple(e.sweep_methods)
     b.append(("h2", "2. Success rate versus clutter (paper Fig. 7)"))
@@ -125,7 +142,12 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
     for f in ("diameter", "depth"):
         b.append(("p", f"Paper: {sw[f]['comparison']['paper']} {sw[f]['comparison']['sentence']}"))
         b.append(("table", *_sweep_table(sw[f], methods)))
+    return b
 
+
+def _classification(metrics: dict) -> list[Block]:
+    """Section 4: the material classifier (Fig. 9), its baselines and calibration."""
+    b: list[Block] = []
     f9 = metrics["fig9"]
     b.append(("h2", "4. Classification accuracy versus RoI dimension (paper Fig. 9)"))
     b.append(("p", f"The material CNN (paper Table II) on detected RoIs of held-out scenes ({f9['evaluated_split']} "
@@ -174,7 +196,13 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                        f"negative log-likelihood from {cal['nll_before']:.3f} to {cal['nll_after']:.3f} nats."))
         b.append(("img", "reliability.png", "Reliability diagram of the classifier before and after temperature "
                                             "scaling (held-out split)."))
+    return b
 
+
+def _convergence(metrics: dict, cfg: PipelineConfig) -> list[Block]:
+    """Section 5: convergence of the reward types (Fig. 10, Table IV)."""
+    b: list[Block] = []
+    e = cfg.evaluate
     cv = metrics["convergence"]
     b.append(("h2", "5. Convergence of the reward types (paper Fig. 10, Table IV)"))
     b.append(("img", "fig10_convergence.png", "Episode return vs env steps for each reward type: AC-GPR with epsilon "
@@ -197,7 +225,12 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
         rows.append(row)
     b.append(("table", header, rows))
     b.append(("p", f"Paper: {cv['paper']} " + " ".join(cv["sentences"])))
+    return b
 
+
+def _perception(metrics: dict) -> list[Block]:
+    """Section 6: the RoI detector on simulated B-scans, beside trivial boxes."""
+    b: list[Block] = []
     p = metrics["perception"]
     b.append(("h2", "6. Perception on simulated B-scans"))
     roi = p.get("roi") or {}
@@ -216,7 +249,12 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
     b.append(("img", "fig5_roi_examples.png", "Detector examples (the paper's Fig. 5): B-scan, entropy curves, "
                                               "thresholds and box."))
     b.append(("img", "roi_hit_rate.png", "Detector hit rate by medium and material."))
+    return b
 
+
+def _real_bscans(metrics: dict) -> list[Block]:
+    """Section 7: P-GPR real B-scans (entropy detector and the learned one)."""
+    b: list[Block] = []
     pg = metrics["pgpr"]
     b.append(("h2", "7. Real B-scans: P-GPR (beyond the paper)"))
     if not pg.get("available"):
@@ -258,7 +296,12 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                            "YOLOv8n P 0.880 R 0.875 mAP@0.5 0.919, Faster R-CNN 0.752 / 0.968 / 0.917."))
             b.append(("table", ["split", "images", "precision (IoU 0.5)", "recall", "mAP@0.5", "mAP@[0.5:0.95]",
                                 "recall at IoU 0.3", "steel vs pipe (matched)", "note"], rows))
+    return b
 
+
+def _details(metrics: dict) -> list[Block]:
+    """Sections 8-9: deviations from the paper and run details."""
+    b: list[Block] = []
     b.append(("h2", "8. Deviations from the paper"))
     b.append(("ul", DEVIATIONS))
     t = metrics.get("timings", {})
@@ -268,7 +311,6 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
               [[r["stage_dir"], str(r["steps"]), str(r["episodes"]), _num(r["train_s"], 0)]
                for r in metrics["training_runs"]]))
     return b
-
 
 def _md_table(header, rows) -> str:
     esc = [lambda s: str(s).replace("|", "\\|")][0]
