@@ -289,7 +289,12 @@ class SurveyConfig:
     detect_threshold: smallest top class probability a successful declaration needs (and the
     confidence that triggers ``auto_declare``).
     auto_declare: declare automatically once the window has an RoI classified with
-    confidence >= detect_threshold.
+    confidence >= detect_threshold (with ``evidence``: once the belief's confidence is).
+    evidence: keep the episode's belief (:mod:`pipelines.survey.belief`: one view per line, the
+    material posterior fused over the views' calibrated probabilities, the apexes in ground
+    coordinates), show it in the platform vector and judge a declaration on it (**beyond the
+    paper**, whose test is the current window's RoI and class; :mod:`pipelines.survey.env` doc).
+    The stages then load the perceptor calibrated (``Perception.from_run(calibrated=True)``).
     relative_actions: the direction and frequency of a move action are a turn from the
     current heading and a shift from the current frequency (:mod:`pipelines.survey.env` doc).
     start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
@@ -320,6 +325,7 @@ class SurveyConfig:
     rm_form: str = "confidence"
     detect_threshold: float = 0.5
     auto_declare: bool = False
+    evidence: bool = False
     relative_actions: bool = False
     start: str = "random"
     start_margin: float = 0.1
@@ -379,7 +385,9 @@ class SurveyStageConfig(SurveyConfig):
     scene); site_seed: seeds the layouts (test sites use site_seed + 1).
 
     Defaults that differ from :class:`SurveyConfig`'s (``relative_actions`` True, ``start_freq`` 1,
-    ``exit_penalty`` 2.0, ``percept_obs`` True) and why: docs/experiments.md, "Survey defaults (2026-12-13)".
+    ``exit_penalty`` 2.0, ``percept_obs`` True) and why: docs/experiments.md, "Survey defaults (2026-12-13)";
+    ``evidence`` stays False (the paper's last-window test, the classifier's raw softmax) until the
+    belief helps: docs/experiments.md, "Evidence over an episode".
     """
 
     relative_actions: bool = True

@@ -99,11 +99,11 @@ class FakeSurveyEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.t = 0
-        return self._obs(), {"roi_reward": 0.0}
+        return self._obs(), {"r_i": 0.0}
 
     def step(self, action):
         self.t += 1
-        return self._obs(), float(action == 0), False, self.t >= 8, {"roi_reward": 0.7}
+        return self._obs(), float(action == 0), False, self.t >= 8, {"r_i": 0.7}
 
 
 class FixedQ(nn.Module):
@@ -498,9 +498,9 @@ def test_dict_observation_end_to_end_and_survey_discretiser():
     env = FakeSurveyEnv()
     cfg = DQNConfig(network="light", batch_size=8, learning_starts=16, train_frequency=4, buffer_size=100,
                     target_update=8, epsilon=EpsilonSchedule(decay_steps=40), image_storage="uint8")
-    res = train_dqn(env, cfg, total_steps=48, info_keys=("roi_reward",))
+    res = train_dqn(env, cfg, total_steps=48, info_keys=("r_i",))
     assert res.agent.updates == 9 and len(res.history) == 6
-    assert all(h["roi_reward"] == 0.7 for h in res.history)
+    assert all(h["r_i"] == 0.7 for h in res.history)
     # one update of the paper's Table II network on the same observations
     paper = DQNAgent(env.observation_space, env.action_space, DQNConfig.paper())
     loss = paper.update(res.memory.sample(2))
@@ -508,7 +508,7 @@ def test_dict_observation_end_to_end_and_survey_discretiser():
     disc = SurveyDiscretiser(env.observation_space, grid=4, battery_bins=3, n_configs=3, roi_threshold=0.5)
     obs, info = env.reset(seed=0)
     s0 = disc(obs, info)
-    s1 = disc(obs, {"roi_reward": 0.9})
+    s1 = disc(obs, {"r_i": 0.9})
     assert s1 == s0 + 1 and 0 <= s0 < disc.n_states == 288
     tab = train_q_learning(env, QLearningConfig(seed=0), episodes=3)
     assert len(tab.history) == 3 and len(tab.agent.table) >= 1

@@ -15,7 +15,8 @@ B-scan. Nothing is decided during the survey: at the end the RoI detector and th
 run on every line (**offline**): on the whole line (``window=0``), or on windows of
 ``window`` traces at half-window strides (``window`` = the agent's W: the same perception
 input the agent gets), and the line (window) with the highest r_i x confidence is declared,
-with its RoI and material. The
+with its RoI and material; with the env's ``evidence`` the raster builds the same belief as
+the env (each line's highest-r_i window is its view, the views fused) and declares it. The
 platform is moved by a private :class:`~pipelines.survey.SurveyEnv` over the same site with
 the same perception and the same config except that its limits are lifted (battery, steps,
 traces, window length): the accounting (distance, traces recorded every ``trace_spacing``
@@ -27,8 +28,8 @@ shifts are made of whole env steps (fast steps, then slow ones for a remainder),
 positions are quantised to the env's step lengths.
 
 **Sweep heuristic** (:class:`SweepHeuristic`), online, from what the platform perceives only
-(r_i, the RoI box, the classifier's confidence, its own position; never the ground truth):
-start along the heading with the most room (the longest sweep across the area) at the
+(r_i, the RoI box, the classifier's confidence (with ``evidence``: the belief's), its own
+position; never the ground truth): start along the heading with the most room (the longest sweep across the area) at the
 middle frequency and the fast speed; slow down while r_i >= ``slow_ri``; declare once the
 RoI is classified with confidence >= ``confidence``, r_i >= ``declare_ri``, and its centre lies ``pass_m`` metres
 behind the newest trace (the line has crossed the hyperbola's apex); at the boundary turn 90
@@ -48,14 +49,15 @@ from typing import Any
 import numpy as np
 
 from pipelines.roi.metrics import apex_hit
+from pipelines.survey.belief import Belief, View
 from pipelines.survey.env import SurveyConfig, SurveyEnv
-from pipelines.survey.perception import Percept
-from pipelines.survey.sites import Site, perpendicular_distance
+from pipelines.survey.judge import judge_belief, judge_window, window_apex
+from pipelines.survey.sites import Site
 
 from .random_agent import RandomAgent
 
-__all__ = ["RasterSurvey", "SweepHeuristic", "RandomPolicy", "judge_declaration", "line_apex",
-           "battery_used", "room_along", "scene_factors", "SCENE_FACTORS"]
+__all__ = ["RasterSurvey", "SweepHeuristic", "RandomPolicy", "battery_used", "room_along", "scene_factors",
+           "SCENE_FACTORS"]
 
 _EPS = 1e-9
 
@@ -85,31 +87,6 @@ def room_along(pos: np.ndarray, heading: float, area: float) -> float:
         elif u[i] < 0:
             room = min(room, -pos[i] / u[i])
     return max(room, 0.0)
-
-
-def line_apex(site: Site, points: np.ndarray, freq: int) -> tuple[bool, int | None, float]:
-    """(the line crosses the pipe axis, its apex trace index or None, the apex sample), as
-    :class:`~pipelines.survey.SurveyEnv` defines them for its window."""
-    apex_sample = float(site.apex_samples[freq])
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if len(pts) < 2:
-        return False, None, apex_sample
-    d = perpendicular_distance(pts, site.axis_point, site.axis_angle)
-    crossed = bool(d.min() <= 0.0 <= d.max() and d.max() - d.min() > _EPS)
-    return crossed, (int(np.argmin(np.abs(d))) if crossed else None), apex_sample
-
-
-def judge_declaration(site: Site, points: np.ndarray, freq: int, percept: Percept, classes,
-                      detect_threshold: float) -> bool:
-    """The env's success test (``SurveyEnv._judge``) for a declaration of ``percept`` made on
-    a line of trace positions ``points`` recorded with configuration ``freq``."""
-    crossed, apex_trace, apex_sample = line_apex(site, points, freq)
-    if not (crossed and percept.classified and percept.box is not None):
-        return False
-    if percept.confidence < detect_threshold:
-        return False
-    right = classes[percept.predicted_index] == site.material
-    return bool(right and apex_hit(percept.box, apex_trace, apex_sample))
 
 
 def _step_plan(distance: float, speeds: tuple[float, ...], at_most: bool = False) -> list[int]:
@@ -204,23 +181,41 @@ class RasterSurvey:
             starts = sorted(set(list(range(0, n - self.window + 1, stride)) + [n - self.window]))
             pieces += [(k, ln["bscan"][i:i + self.window], ln["points"][i:i + self.window]) for i in starts]
         percepts = [per.perceive(b, s.dt) for _, b, _ in pieces]
-        scores = [p.r_i * p.confidence if p.classified else -math.inf for p in percepts]
-        best_piece = int(np.argmax(scores))
-        chosen = percepts[best_piece]
-        best, _, best_points = pieces[best_piece]
-        success = judge_declaration(s, best_points, freq, chosen, per.classes, c.detect_threshold)
+        if c.evidence:
+            belief = Belief(per.n_classes, per.tempering)
+            for (k, _, pts), p in zip(pieces, percepts):
+                if p.classified and p.box is not None:
+                    belief = belief.with_view(View(k, freq, p.box, pts, np.log(np.clip(p.probabilities, 1e-12, None)),
+                                                   float(p.r_i)))
+            view = belief.declared_view
+            best_piece = next(i for i, (k, _, pts) in enumerate(pieces)
+                              if view is not None and k == view.line and pts is view.points) if view else 0
+            best, best_points = pieces[best_piece][0], pieces[best_piece][2]
+            success = judge_belief(s, belief, per.classes, c.detect_threshold)
+            success_metal = judge_belief(s, belief, per.classes, c.detect_threshold, metal_only=True)
+            pred = None if belief.material_index is None else per.classes[belief.material_index]
+            confidence, views = belief.confidence, belief.n_views
+        else:
+            scores = [p.r_i * p.confidence if p.classified else -math.inf for p in percepts]
+            best_piece = int(np.argmax(scores))
+            chosen = percepts[best_piece]
+            best, _, best_points = pieces[best_piece]
+            pred = None if chosen.predicted_index is None else per.classes[chosen.predicted_index]
+            success = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence, c.detect_threshold)
+            success_metal = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence,
+                                         c.detect_threshold, metal_only=True)
+            confidence, views = chosen.confidence, int(chosen.classified)
         hits = [False] * len(lines)
         for (k, _, pts), p in zip(pieces, percepts):
-            crossed, at, asmp = line_apex(s, pts, freq)
+            crossed, at, asmp = window_apex(s, pts, freq)
             hits[k] = hits[k] or bool(crossed and p.box is not None and apex_hit(p.box, at, asmp))
-        crossed_any = [line_apex(s, ln["points"], freq)[0] for ln in lines]
+        crossed_any = [window_apex(s, ln["points"], freq)[0] for ln in lines]
         steps, dist, traces = int(info["steps"]), float(info["distance_m"]), int(info["traces"])
-        pred = None if chosen.predicted_index is None else per.classes[chosen.predicted_index]
         return {
             "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
-            "declared": True, "success": bool(success), "truncated": False, "truncation_reason": None,
+            "declared": True, "success": bool(success), "success_metal": bool(success_metal), "truncated": False, "truncation_reason": None,
             "predicted_material": pred, "material_correct": None if pred is None else pred == s.material,
-            "confidence": float(chosen.confidence), "steps": steps, "distance_m": dist, "traces": traces,
+            "confidence": float(confidence), "views": int(views), "steps": steps, "distance_m": dist, "traces": traces,
             "battery_used": battery_used(c, dist, traces), "return": float(total_return),
             "frequency_index": freq,
             # raster diagnostics
@@ -230,7 +225,7 @@ class RasterSurvey:
             "turn_distance_m": dist - sum(ln["length"] for ln in lines),
             "declared_line": best, "lines_crossing": int(sum(crossed_any)),
             "lines_apex_hit": int(sum(hits)),
-            "declared_line_crosses": bool(line_apex(s, best_points, freq)[0]),
+            "declared_line_crosses": bool(window_apex(s, best_points, freq)[0]),
             "pieces": len(pieces),
         }
 
@@ -264,7 +259,8 @@ class SweepHeuristic:
         box, n = info.get("detected_box"), int(info.get("line_traces", 0))
         if box is None or n == 0 or info.get("predicted_material") is None:
             return False
-        if float(info.get("confidence", 0.0)) < self._thr or float(info.get("r_i", 0.0)) < self.declare_ri:
+        key = "belief_confidence" if self.env.config.evidence else "confidence"
+        if float(info.get(key, 0.0)) < self._thr or float(info.get("r_i", 0.0)) < self.declare_ri:
             return False
         centre = 0.5 * (box[0] + box[2] - 1)
         return (n - 1 - centre) * self._spacing >= self.pass_m

@@ -36,23 +36,29 @@ def _fmt(v, pct=False, digits=1):
 def comparison_markdown(result: dict) -> str:
     lines = [f"# Survey comparison: {result['run']} ({result['test_split']} sites, "
              f"{result['eval_episodes']} episodes each)", "",
-             "| method | success rate w/(w+l) | 95 % CI | material acc. (declared) | steps | distance (m) | "
-             "traces | battery used | steps (successes) | training env steps |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| method | success rate w/(w+l) | 95 % CI | success, metal vs non-metal | material acc. (declared) | "
+             "steps | distance (m) | traces | battery used | steps (successes) | training env steps |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in result["methods"]:
         s = m["summary"]
         ci = s["success_rate_ci95"]
         lines.append(
             f"| {m['label']} | {_fmt(s['success_rate'], True)} ({s['wins']}/{s['episodes']}) | "
             f"{'n/a' if ci is None else f'{100 * ci[0]:.0f}-{100 * ci[1]:.0f} %'} | "
-            f"{_fmt(s['material_accuracy'], True)} (n={s['material_judged']}) | {_fmt(s['mean_steps'])} | "
+            f"{_fmt(s.get('success_rate_metal'), True)} | {_fmt(s['material_accuracy'], True)} (n={s['material_judged']}) | {_fmt(s['mean_steps'])} | "
             f"{_fmt(s['mean_distance_m'], digits=2)} | {_fmt(s['mean_traces'], digits=0)} | "
             f"{_fmt(s['mean_battery_used'], True, 0)} | {_fmt(s['mean_steps_success'])} | "
             f"{m.get('training_steps', '-')} |")
     lines += ["", "Success = the declared RoI contains the true apex of the declared line and the material is "
-              "right; truncations (battery, area, trace or step limit) count as losses. Battery used is a "
+              "right (with the survey's evidence: the belief's RoI and fused material); truncations (battery, area, trace or step limit) count as losses. Battery used is a "
               "fraction of the agent's capacity; the raster runs without the env's limits, so it can exceed "
               "100 % (it is reported, not truncated)."]
+    views = [(m["label"], g) for m in result["methods"] for g in m["summary"].get("by_views", []) if g["episodes"]]
+    if views:
+        lines += ["", "Declared episodes by the number of views their belief fused:", "",
+                  "| method | views | declared | success rate | material acc. |", "|---|---|---|---|---|"]
+        lines += [f"| {label} | {g['views']} | {g['episodes']} | {_fmt(g['success_rate'], True)} | "
+                  f"{_fmt(g['material_accuracy'], True)} |" for label, g in views]
     if result.get("notes"):
         lines += ["", "Notes:", ""] + [f"- {n}" for n in result["notes"]]
     d = result.get("diagnostics", {})
@@ -125,7 +131,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
 
     from pipelines.survey import Perception
 
-    perception = Perception.from_run(run_dir)
+    perception = Perception.from_run(run_dir, calibrated=cfg.survey.evidence)
     env = make_env(cfg, run_dir, "test", reward, perception=perception)
     split = test_split_name(run_dir)
     if split != "test":

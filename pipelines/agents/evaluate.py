@@ -17,7 +17,8 @@ policy). A policy is any of:
 Scoring. A **win** is a declaration the env judges a success (the declared RoI contains the
 true apex of the declared line and the material is right); everything else is a **loss**:
 failed declarations *and* truncations (battery, area, trace or step limit). success_rate =
-w / (w + l) = wins / episodes. material_accuracy = right materials among the declared
+w / (w + l) = wins / episodes; ``success_rate_metal`` the same with metal vs non-metal for
+the material (what the physics lets any method resolve). material_accuracy = right materials among the declared
 episodes that carried a prediction (None when nothing was declared). Operating cost per
 episode: env steps, distance (m), traces, battery used (fraction of the env's capacity, from
 its drain rates; > 1 only for the raster, which runs without the env's limits). Means are over
@@ -34,13 +35,13 @@ import numpy as np
 
 from .baselines import battery_used, scene_factors
 
-__all__ = ["evaluate_policy", "summarise", "AgentPolicy", "SB3Policy", "wilson_interval", "ROW_FIELDS"]
+__all__ = ["evaluate_policy", "summarise", "by_views", "AgentPolicy", "SB3Policy", "wilson_interval", "ROW_FIELDS"]
 
 #: The columns every per-episode row has (the raster adds its own diagnostics).
 ROW_FIELDS: tuple[str, ...] = (
     "episode", "site", "scene_id", "medium", "material", "diameter", "depth", "sand", "clay", "fill", "surface",
-    "declared", "success", "truncated", "truncation_reason", "predicted_material", "material_correct",
-    "confidence", "steps", "distance_m", "traces", "battery_used", "return", "frequency_index",
+    "declared", "success", "success_metal", "truncated", "truncation_reason", "predicted_material", "material_correct",
+    "confidence", "views", "steps", "distance_m", "traces", "battery_used", "return", "frequency_index",
 )
 
 
@@ -101,6 +102,8 @@ def summarise(rows: list[dict]) -> dict:
         "episodes": n, "wins": wins, "losses": n - wins,
         "success_rate": wins / n if n else None,
         "success_rate_ci95": wilson_interval(wins, n),
+        "success_rate_metal": (sum(1 for r in rows if r.get("success_metal")) / n) if n else None,
+        "success_rate_metal_ci95": wilson_interval(sum(1 for r in rows if r.get("success_metal")), n),
         "declared_rate": len(declared) / n if n else None,
         "failed_declarations": len(declared) - wins,
         "truncations": sum(1 for r in rows if r["truncated"]),
@@ -112,6 +115,26 @@ def summarise(rows: list[dict]) -> dict:
         out[f"mean_{key}"] = _mean(rows, key)
     for key in ("steps", "distance_m", "traces", "battery_used"):
         out[f"mean_{key}_success"] = _mean(succ, key)
+    out["by_views"] = by_views(rows)
+    return out
+
+
+def by_views(rows: list[dict], top: int = 3) -> list[dict]:
+    """Success rate and material accuracy of the declared episodes grouped by the number of
+    views their belief fused (1, 2, ..., ``top`` or more; empty groups and rows without
+    ``views`` are left out)."""
+    out = []
+    declared = [r for r in rows if r["declared"] and r.get("views") is not None and int(r["views"]) > 0]
+    for k in range(1, top + 1):
+        g = [r for r in declared if (int(r["views"]) >= k if k == top else int(r["views"]) == k)]
+        if not g:
+            continue
+        judged = [r for r in g if r.get("material_correct") is not None]
+        wins = sum(1 for r in g if r["success"])
+        out.append({"views": f"{k}+" if k == top else str(k), "episodes": len(g),
+                    "success_rate": wins / len(g), "success_rate_ci95": wilson_interval(wins, len(g)),
+                    "material_accuracy": (sum(1 for r in judged if r["material_correct"]) / len(judged))
+                    if judged else None})
     return out
 
 
@@ -126,16 +149,18 @@ def _episode(env, policy, site: int, seed: int) -> dict:
         total += float(r)
     s = env.sites[site]
     c = env.config
-    pred = info["predicted_material"]
+    pred = info["declared_material"]
     declared = bool(info["declared"])
     dist, traces = float(info["distance_m"]), int(info["traces"])
     return {
         "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
-        "declared": declared, "success": bool(info["success"]), "truncated": bool(truncated and not terminated),
+        "declared": declared, "success": bool(info["success"]), "success_metal": bool(info["success_metal"]),
+        "truncated": bool(truncated and not terminated),
         "truncation_reason": info["truncation_reason"],
         "predicted_material": pred if declared else None,
         "material_correct": (pred == s.material) if (declared and pred is not None) else None,
-        "confidence": float(info["confidence"]), "steps": int(info["steps"]), "distance_m": dist,
+        "confidence": float(info["belief_confidence"] if c.evidence else info["confidence"]),
+        "views": int(info["views"]), "steps": int(info["steps"]), "distance_m": dist,
         "traces": traces, "battery_used": battery_used(c, dist, traces), "return": total,
         "frequency_index": int(info["frequency_index"]),
     }

@@ -78,10 +78,8 @@ def qlearning_config(cfg: PipelineConfig, epsilon: str = "decay"):
 
 
 def discretiser_args(cfg: PipelineConfig, env) -> dict:
-    n_f = env.n_frequencies
-    return {"grid": cfg.agent.q_grid, "battery_bins": cfg.agent.q_battery_bins, "n_configs": n_f,
-            "roi_threshold": cfg.agent.q_roi_threshold, "roi_info_key": "r_i",
-            "position_slice": (0, 2), "battery_index": 2, "config_slice": (5, 5 + n_f)}
+    return {"grid": cfg.agent.q_grid, "battery_bins": cfg.agent.q_battery_bins,
+            "roi_threshold": cfg.agent.q_roi_threshold, "roi_info_key": "r_i", "fields": tuple(env.platform_fields)}
 
 
 def sb3_kwargs(cfg: PipelineConfig, epsilon: str = "decay") -> dict:

@@ -44,20 +44,38 @@ class SurveyDiscretiser:
       because this class sets ``wants_info``), else computed as ``roi_fn(obs)`` when given, else
       the flag is 0.
 
-    The default layout, platform = [x, y, battery, one-hot configuration (n_configs), line
-    length], follows docs/design.md section 7's Psi = (position, battery, configuration, line length);
-    pass the slices if the env orders it otherwise. ``n_states`` = grid^2 x battery_bins x
-    n_configs x 2 (288 with the defaults grid 4, battery_bins 3, n_configs 3).
+    ``fields`` (the env's ``platform_fields``, e.g. :attr:`pipelines.survey.SurveyEnv.platform_fields`)
+    addresses the vector by name: position = "x", "y", battery = "battery", configuration = the
+    "freq_*" one-hot (``n_configs`` = their count); :meth:`for_env` passes them. Without
+    ``fields`` the slices say where they are; their defaults, platform = [x, y, battery, one-hot
+    configuration (n_configs), ...], suit a plain Dict env, not the survey env (whose time and
+    line length come before the one-hot). ``n_states`` = grid^2 x battery_bins x n_configs x 2
+    (288 with the defaults grid 4, battery_bins 3, n_configs 3). The RoI reward is read from
+    ``info["r_i"]`` by default, the key the survey env publishes.
     """
 
     wants_info = True
 
     def __init__(self, observation_space: spaces.Dict | None = None, grid: int = 4, battery_bins: int = 3,
-                 n_configs: int = 3, roi_threshold: float = 0.5, roi_info_key: str = "roi_reward",
+                 n_configs: int = 3, roi_threshold: float = 0.5, roi_info_key: str = "r_i",
                  roi_fn: Callable[[Any], float] | None = None, platform_key: str = "platform",
                  position_slice: tuple[int, int] = (0, 2), battery_index: int = 2,
                  config_slice: tuple[int, int] | None = None,
-                 position_low: tuple[float, float] | None = None, position_high: tuple[float, float] | None = None):
+                 position_low: tuple[float, float] | None = None, position_high: tuple[float, float] | None = None,
+                 fields: tuple[str, ...] | None = None):
+        if fields is not None:
+            fields = tuple(str(f) for f in fields)
+            missing = [f for f in ("x", "y", "battery") if f not in fields]
+            configs = [i for i, f in enumerate(fields) if f.startswith("freq_")]
+            if missing or not configs:
+                raise ValueError(f"platform fields {fields} lack {', '.join(missing) or 'a freq_* one-hot'}")
+            if fields.index("y") != fields.index("x") + 1 or configs != list(range(configs[0], configs[-1] + 1)):
+                raise ValueError(f"platform fields {fields}: x, y and the freq_* one-hot must be contiguous")
+            position_slice = (fields.index("x"), fields.index("x") + 2)
+            battery_index = fields.index("battery")
+            config_slice = (configs[0], configs[-1] + 1)
+            n_configs = len(configs)
+        self.fields = fields
         self.grid, self.battery_bins, self.n_configs = int(grid), int(battery_bins), int(n_configs)
         self.roi_threshold, self.roi_info_key, self.roi_fn = float(roi_threshold), roi_info_key, roi_fn
         self.platform_key = platform_key
@@ -73,6 +91,12 @@ class SurveyDiscretiser:
             low, high = np.where(ok, bl, low), np.where(ok, bh, high)
         self.low = np.asarray(position_low if position_low is not None else low, np.float64)
         self.high = np.asarray(position_high if position_high is not None else high, np.float64)
+
+    @classmethod
+    def for_env(cls, env, **kwargs) -> "SurveyDiscretiser":
+        """The discretiser of ``env``'s observation, its platform vector addressed by
+        ``env.platform_fields``."""
+        return cls(env.observation_space, fields=tuple(env.platform_fields), **kwargs)
 
     @property
     def n_states(self) -> int:
@@ -194,6 +218,8 @@ def train_q_learning(env, config: QLearningConfig = QLearningConfig(), episodes:
     if episodes is None and total_steps is None:
         raise ValueError("train_q_learning needs episodes or total_steps")
     if agent is None:
+        if discretise is None and getattr(env, "platform_fields", None) is not None:
+            discretise = SurveyDiscretiser.for_env(env)
         agent = QLearningAgent(env.action_space, config, discretise, env.observation_space)
     log = EpisodeLog(None if log_path is None else Path(log_path))
     history: list[dict] = log.restore(agent.episode) if agent.episode else []

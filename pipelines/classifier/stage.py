@@ -22,7 +22,10 @@ Outputs (docs/design.md section 2 and 6):
   network trained on fractions of the training scenes (``classifier.learning_curve``);
   ``calibration``: the temperature T fitted on val (:mod:`pipelines.classifier.calibration`),
   the evaluated split's expected calibration error, NLL and reliability bins before and after
-  (T is also in ``classifier.json``; the agents' perceptor still uses the raw softmax);
+  and ``calibration.fusion``: the independence correction tau fitted on val's scenes (each
+  seen at several frequencies) and, on the evaluated split's scenes, the accuracy and NLL of
+  one view against the views fused (T and tau are also in ``classifier.json``, where the
+  agents' perceptor reads them: its probabilities are calibrated, its belief fuses with tau);
 - ``confusion.png``, ``fig9_accuracy_vs_roi.png``, ``learning_curve.png``, ``reliability.png``
   (when a val split was there to fit T);
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
@@ -53,7 +56,7 @@ from pipelines.dataset import Dataset, with_dataset_config
 from pipelines.roi.detector import RoiDetectorConfig
 
 from .baselines import baseline_metrics
-from .calibration import calibration_report
+from .calibration import apply_temperature, calibration_report, fusion_report
 from .figures import plot_confusion, plot_fig9, plot_learning_curve, plot_reliability
 from .metrics import classification_metrics, metal_vs_nonmetal, physics_metrics, separability_metrics
 from .crops import CROP_SIZE
@@ -232,8 +235,16 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         val_metrics = {"accuracy": va, "loss": vl,
                        "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(vp.argmax(1), val.labels).mean())}
         calibration = calibration_report(vp, val.labels, probs, eval_set.labels)
-        say(f"temperature {calibration['temperature']:.2f} (fitted on val): {eval_split} ECE "
-            f"{calibration['ece_before']:.3f} -> {calibration['ece_after']:.3f}")
+        t = calibration["temperature"]
+        calibration["fusion"] = fusion_report(apply_temperature(vp, t), val.labels, val.meta["scene_id"],
+                                              apply_temperature(probs, t), eval_set.labels,
+                                              eval_set.meta["scene_id"], metal_class=CLASSES.index("metal"))
+        fu = calibration["fusion"]
+        say(f"temperature {t:.2f} (fitted on val): {eval_split} ECE "
+            f"{calibration['ece_before']:.3f} -> {calibration['ece_after']:.3f}; views of a scene fused with "
+            f"tau {fu['tempering']:.2f}: accuracy {fu['one_view']['accuracy']:.3f} (one view) -> "
+            f"{fu['fused_tau']['accuracy']:.3f} fused; metal vs non-metal {fu['one_view']['metal_vs_nonmetal_accuracy']:.3f}"
+            f" -> {fu['fused_tau']['metal_vs_nonmetal_accuracy']:.3f}")
     on_truth = None
     if eval_set.truth_crops is not None:
         _, _, tp = evaluate(model, eval_set.truth_crops, eval_set.labels)
@@ -278,6 +289,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         "selected_epoch": best["epoch"],
         "evaluated_split": eval_split,
         "temperature": calibration["temperature"] if calibration else 1.0,
+        "fusion_tempering": calibration["fusion"]["tempering"] if calibration else 1.0,
     }
     save_json(stage_dir / META, meta)
     _write_history(history, stage_dir / HISTORY)

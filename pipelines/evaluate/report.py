@@ -94,10 +94,10 @@ def _headline(metrics: dict) -> list[Block]:
     b.append(("p", f"{h['eval_episodes']} episodes per method on {h['test_sites']} sites built from the "
                    f"'{h['test_split']}' split's scenes (never seen in training). Success rate = w/(w+l): a win is a "
                    "declaration whose RoI holds the true apex with the right material; truncations are losses."))
-    header = ["method", "success rate", "95 % CI", "material acc. (declared)", "steps", "distance (m)", "traces",
-              "battery used", "training env steps"]
+    header = ["method", "success rate", "95 % CI", "success, metal vs non-metal", "material acc. (declared)",
+              "steps", "distance (m)", "traces", "battery used", "training env steps"]
     rows = [[m["label"], f"{_pct(m['success_rate'], 1)} ({m['wins']}/{m['episodes']})", _ci(m["success_rate_ci95"]),
-             f"{_pct(m['material_accuracy'], 1)} (n={m['material_judged']})", _num(m["mean_steps"]),
+             _pct(m.get("success_rate_metal"), 1), f"{_pct(m['material_accuracy'], 1)} (n={m['material_judged']})", _num(m["mean_steps"]),
              _num(m["mean_distance_m"], 2), _num(m["mean_traces"], 0), _pct(m["mean_battery_used"]),
              str(m["training_steps"] or "-")] for m in h["methods"]]
     b.append(("table", header, rows))
@@ -109,6 +109,12 @@ def _headline(metrics: dict) -> list[Block]:
                   [[med.replace("_", " ")] + [f"{_pct(v[k]['success_rate'])} ({v[k]['wins']}/{v[k]['episodes']})"
                                                if k in v else "-" for k in keys]
                    for med, v in h["per_medium"].items()]))
+    views = [[m["label"], g["views"], str(g["episodes"]), _pct(g["success_rate"], 1), _pct(g["material_accuracy"], 1)]
+             for m in h["methods"] for g in (m.get("by_views") or []) if g["episodes"]]
+    if views:
+        b.append(("p", "Evidence: the declared episodes by the number of survey lines whose views the belief fused "
+                       "(one view per line with a classified RoI; docs/design.md section 12)."))
+        b.append(("table", ["method", "views", "declared", "success rate", "material acc."], views))
     claims = h.get("claims", {})
     b.append(("p", f"Paper: {PAPER['headline'][0]} Ours: "
                    + "; ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in claims.items())
@@ -194,6 +200,16 @@ def _classification(metrics: dict) -> list[Block]:
                        f"the logits (the accuracy is unchanged); on the {f9['evaluated_split']} split the expected "
                        f"calibration error goes from {cal['ece_before']:.3f} to {cal['ece_after']:.3f} and the "
                        f"negative log-likelihood from {cal['nll_before']:.3f} to {cal['nll_after']:.3f} nats."))
+        fu = cal.get("fusion")
+        if fu:
+            b.append(("p", f"Fusing the views of a scene (its B-scans at the {_num(fu['mean_views'], 0)} frequencies, "
+                           f"{fu['groups']} scenes): the independence correction tau = {fu['tempering']:.2f} fitted on "
+                           f"val; three-class accuracy {_pct(fu['one_view']['accuracy'], 1)} for one view, "
+                           f"{_pct(fu['fused_tau']['accuracy'], 1)} fused; metal vs non-metal "
+                           f"{_pct(fu['one_view'].get('metal_vs_nonmetal_accuracy'), 1)} -> "
+                           f"{_pct(fu['fused_tau'].get('metal_vs_nonmetal_accuracy'), 1)} (NLL {fu['one_view']['nll']:.3f} -> "
+                           f"{fu['fused_tau']['nll']:.3f}; independent views, tau = 1: "
+                           f"{fu['fused_independent']['nll']:.3f}). The survey's belief fuses with this tau."))
         b.append(("img", "reliability.png", "Reliability diagram of the classifier before and after temperature "
                                             "scaling (held-out split)."))
     return b

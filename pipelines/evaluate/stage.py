@@ -62,7 +62,8 @@ def _probe_writable(report_dir: Path) -> None:
 
 
 def _summary_row(s: dict) -> dict:
-    keys = ("episodes", "wins", "success_rate", "success_rate_ci95", "material_accuracy", "material_judged",
+    keys = ("episodes", "wins", "success_rate", "success_rate_ci95", "success_rate_metal", "success_rate_metal_ci95",
+            "by_views", "material_accuracy", "material_judged",
             "declared_rate", "mean_steps", "mean_distance_m", "mean_traces", "mean_battery_used", "mean_return",
             "mean_steps_success", "truncations")
     return {k: s.get(k) for k in keys}

@@ -15,8 +15,10 @@ applies its own step limit (``SurveyConfig.max_steps``), so the id has no
 
 import gymnasium
 
+from .belief import Belief, View
 from .env import REWARD_KINDS, RM_FORMS, SurveyConfig, SurveyEnv, make_survey_env
 from .perception import CLASSES, Percept, Perception
+from .judge import judge_belief, judge_window, window_apex
 from .sites import Site, make_sites, perpendicular_distance, synthetic_site, trace_at, traces_at
 
 ENV_ID = "acgpr/Survey-v0"
@@ -26,6 +28,7 @@ if ENV_ID not in gymnasium.registry:
                        kwargs={"split": "train"})
 
 __all__ = [
+    "Belief",
     "CLASSES",
     "ENV_ID",
     "Percept",
@@ -35,10 +38,14 @@ __all__ = [
     "Site",
     "SurveyConfig",
     "SurveyEnv",
+    "View",
+    "judge_belief",
+    "judge_window",
     "make_sites",
     "make_survey_env",
     "perpendicular_distance",
     "synthetic_site",
     "trace_at",
     "traces_at",
+    "window_apex",
 ]

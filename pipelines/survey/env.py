@@ -46,7 +46,19 @@ Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 +
   probability, 0 without an RoI), ``line_fill`` (traces on the window / W), ``roi_lag``
   (how far the RoI's centre lies behind the newest trace, / W; 0 without an RoI) and
   ``roi_width`` (the RoI's traces / W). A DQN can read them from the image in principle; in
-  a 20k-step budget it does not (``AgentConfig`` doc).
+  a 20k-step budget it does not (docs/experiments.md);
+  with ``evidence`` (**beyond the paper**) four more, the episode's belief
+  (:mod:`pipelines.survey.belief`): ``belief_confidence`` (the fused posterior's top
+  probability, 0 without views), ``belief_entropy`` (its entropy / log N), ``views`` (lines
+  with a classified RoI so far / 4, at most 1) and ``apex_distance`` (from the platform to the
+  declared view's apex on the ground / A).
+
+Evidence (``evidence``): every window with a classified RoI offers its line's view (the
+line's window with the highest r_i is kept); the material posterior fuses the views'
+calibrated log-probabilities with the perceptor's independence correction tau, and a
+declaration reports the belief: the RoI of its highest-r_i view, on that view's window, and
+the posterior's material. ``info["declared_material"]`` is what a declaration would report,
+``info["views"]`` how many lines it fuses.
 
 Perception after every move: with at least ``min_line_traces`` traces on the window the
 RoI detector runs on it (r_i = its reward, 0 without a box) and the classifier on the RoI's
@@ -65,8 +77,9 @@ Rewards (``reward``), with Phi_t = eta r_i + rho r_m of the current window:
   declaration would carry no signal at all). The declare step itself adds the variant's value
   of the unchanged window (``gain``: 0 - step_cost).
 
-Success (paper: the success rate w / (w + l)) = the declared RoI contains the true apex of the
-current window and the predicted material is right (and the top probability is at least
+Success (paper: the success rate w / (w + l); :mod:`pipelines.survey.judge`) = the declared
+RoI contains the true apex of the current window (with ``evidence``: of its view's window) and
+the predicted (with ``evidence``: fused) material is right (and the top probability is at least
 ``detect_threshold``). The true apex on the window is its trace nearest the pipe crossing
 (least perpendicular distance to the axis) at the site's ground-truth apex sample of the
 line's frequency; a window that does not cross the axis (``info["crossed"]`` False: the
@@ -102,16 +115,19 @@ from gymnasium import spaces
 from pipelines.classifier.crops import to_grayscale
 from pipelines.config import REWARD_KINDS, RM_FORMS, SurveyConfig
 from pipelines.classifier.reward import confidence_reward, entropy_reward_literal
-from pipelines.roi.metrics import apex_hit
-
+from .belief import Belief, View
+from .judge import judge_belief, judge_window, window_apex
 from .perception import Percept, Perception
-from .sites import Site, make_sites, perpendicular_distance, traces_at
+from .sites import Site, make_sites, traces_at
 
 __all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
 
 #: The platform fields ``percept_obs`` appends (module doc), and the clip of the r_i field.
 PERCEPT_FIELDS: tuple[str, ...] = ("r_i", "confidence", "line_fill", "roi_lag", "roi_width")
 R_I_HIGH = 2.0
+#: The platform fields ``evidence`` appends (module doc), and the view count that fills "views".
+BELIEF_FIELDS: tuple[str, ...] = ("belief_confidence", "belief_entropy", "views", "apex_distance")
+VIEWS_FULL = 4
 _EPS = 1e-9
 
 
@@ -179,12 +195,16 @@ class SurveyEnv(gym.Env):
             ("x", "y", "battery", "time", "line_length")
             + tuple(f"freq_{k}" for k in range(self.n_frequencies))
             + tuple(f"heading_{k}" for k in range(self.n_directions))
-            + (PERCEPT_FIELDS if c.percept_obs else ()))
+            + (PERCEPT_FIELDS if c.percept_obs else ())
+            + (BELIEF_FIELDS if c.evidence else ()))
         high = np.ones(len(self.platform_fields), dtype=np.float32)
         high[4] = np.float32(math.sqrt(2.0))
         self._percept_at = 5 + self.n_frequencies + self.n_directions
+        self._belief_at = self._percept_at + (len(PERCEPT_FIELDS) if c.percept_obs else 0)
         if c.percept_obs:
             high[self._percept_at] = np.float32(R_I_HIGH)
+        if c.evidence:
+            high[self._belief_at + 3] = np.float32(math.sqrt(2.0))
         self._platform_high = high
         s = int(c.image_size)
         self.observation_space = spaces.Dict({
@@ -310,6 +330,8 @@ class SurveyEnv(gym.Env):
         self._line_count = 0
         self._s_next = 0.0
         self._percept = Percept.empty(self.perception.n_classes)
+        self._belief = Belief(self.perception.n_classes, self.perception.tempering)
+        self._line_index = 0
         self._r_i = self._r_m = 0.0
         self._phi = 0.0
         self._path = [self._pos.copy()]
@@ -338,8 +360,9 @@ class SurveyEnv(gym.Env):
         else:
             reward = phi - self._phi - c.step_cost
         self._phi = phi
-        declared = move is None or (c.auto_declare and self._percept.classified
-                                    and self._percept.confidence >= c.detect_threshold)
+        confident = (self._belief.confidence if c.evidence else
+                     (self._percept.confidence if self._percept.classified else 0.0)) >= c.detect_threshold
+        declared = move is None or (c.auto_declare and confident)
         success = False
         if declared:
             success = self._judge()
@@ -371,6 +394,7 @@ class SurveyEnv(gym.Env):
             self._line_length = 0.0
             self._line_count = 0
             self._s_next = 0.0
+            self._line_index += 1
         xi = self.heading(direction)
         u = np.array([math.cos(xi), math.sin(xi)])
         u[np.abs(u) < 1e-12] = 0.0
@@ -412,6 +436,10 @@ class SurveyEnv(gym.Env):
         else:
             self._percept = self.perception.perceive(self.line_bscan(), self._site.dt)
         p = self._percept
+        if c.evidence and p.classified and p.box is not None:
+            view = View(self._line_index, int(self._freq), p.box, self.line_points(),
+                        np.log(np.clip(p.probabilities, 1e-12, None)), float(p.r_i))
+            self._belief = self._belief.with_view(view)
         self._r_i = float(p.r_i)
         if not p.classified:
             self._r_m = 0.0
@@ -420,25 +448,29 @@ class SurveyEnv(gym.Env):
         else:
             self._r_m = float(entropy_reward_literal(p.probabilities))
 
+    @property
+    def belief(self) -> Belief:
+        """The episode's evidence so far (:mod:`pipelines.survey.belief`; kept with ``evidence``)."""
+        return self._belief
+
     def _apex(self) -> tuple[bool, int | None, float]:
         """(window crosses the pipe axis, its apex trace index or None, the apex sample)."""
-        apex_sample = float(self._site.apex_samples[self._freq])
-        if len(self._line_points) < 2:
-            return False, None, apex_sample
-        d = perpendicular_distance(self.line_points(), self._site.axis_point, self._site.axis_angle)
-        crossed = bool(d.min() <= 0.0 <= d.max() and d.max() - d.min() > _EPS)
-        return crossed, (int(np.argmin(np.abs(d))) if crossed else None), apex_sample
+        return window_apex(self._site, self.line_points(), self._freq)
 
-    def _judge(self) -> bool:
-        """Success of a declaration on the current window (module doc)."""
+    def declared_material(self) -> str | None:
+        """The material a declaration now reports: the belief's (``evidence``) or the window's."""
+        k = self._belief.material_index if self.config.evidence else self._percept.predicted_index
+        return None if k is None else self.perception.classes[k]
+
+    def _judge(self, metal_only: bool = False) -> bool:
+        """Success of a declaration now (module doc; :mod:`pipelines.survey.judge`); with
+        ``metal_only`` the material counts as right when metal vs non-metal is."""
+        c = self.config
+        if c.evidence:
+            return judge_belief(self._site, self._belief, self.perception.classes, c.detect_threshold, metal_only)
         p = self._percept
-        crossed, apex_trace, apex_sample = self._apex()
-        if not (crossed and p.classified and p.box is not None):
-            return False
-        if p.confidence < self.config.detect_threshold:
-            return False
-        right = self.perception.classes[p.predicted_index] == self._site.material
-        return bool(right and apex_hit(p.box, apex_trace, apex_sample))
+        return judge_window(self._site, self.line_points(), self._freq, p.box, self.declared_material(),
+                            p.confidence, c.detect_threshold, metal_only)
 
     def declare_reward(self) -> float:
         """The reward a declaration in the current state would earn (the declare action's
@@ -488,6 +520,13 @@ class SurveyEnv(gym.Env):
                 centre = 0.5 * (p.box[0] + p.box[2] - 1)
                 v[k + 3] = (n - 1 - centre) / W
                 v[k + 4] = (p.box[2] - p.box[0]) / W
+        if self.config.evidence:
+            bel, k = self._belief, self._belief_at
+            v[k] = bel.confidence
+            v[k + 1] = bel.entropy
+            v[k + 2] = min(bel.n_views, VIEWS_FULL) / VIEWS_FULL
+            if bel.declared_view is not None:
+                v[k + 3] = float(np.linalg.norm(bel.declared_view.apex_point - self._pos)) / A
         return np.clip(v, 0.0, self._platform_high)
 
     def _observation(self) -> dict:
@@ -499,11 +538,15 @@ class SurveyEnv(gym.Env):
         return {
             "detected_box": p.box,
             "predicted_material": None if p.predicted_index is None else self.perception.classes[p.predicted_index],
+            "declared_material": self.declared_material(),
+            "belief_confidence": self._belief.confidence,
+            "views": self._belief.n_views,
             "probabilities": np.asarray(p.probabilities, dtype=np.float64).copy(),
             "confidence": p.confidence,
             "true_material": self._site.material,
             "declared": bool(declared),
             "success": bool(success),
+            "success_metal": bool(declared and self._judge(metal_only=True)),
             "distance_m": float(self._distance),
             "traces": int(self._traces),
             "battery": float(self._battery / self.config.battery_capacity),

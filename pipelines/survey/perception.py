@@ -63,6 +63,10 @@ class Perception:
     classes: the class names in the classifier's output order.
     crop_detector: the detector config whose preprocessing the classifier's crops were made
     with (``classifier.json``'s; default: ``detector``).
+    temperature: T of the classifier's temperature scaling (fitted on val by
+    ``train-classifier``): the percept's probabilities are softmax(logits / T), calibrated.
+    tempering: the independence correction tau of the episode's fused belief
+    (:mod:`pipelines.survey.belief`; fitted on val too).
     device: where the classifier runs. threads: torch intra-op threads for the one-crop CPU
     inference of each step (the previous setting is restored after it; None: leave torch's
     setting). One crop is far too small to share among threads: on a 2-core machine with
@@ -71,7 +75,12 @@ class Perception:
 
     def __init__(self, detector: RoiDetectorConfig | None = None, a: float | None = None, b: float | None = None,
                  classifier=None, classes=CLASSES, crop_detector: RoiDetectorConfig | None = None,
-                 device: str = "cpu", threads: int | None = 1):
+                 device: str = "cpu", threads: int | None = 1, temperature: float = 1.0, tempering: float = 1.0):
+        if not temperature > 0:
+            raise ValueError(f"temperature must be positive (got {temperature})")
+        if not 0 < tempering <= 1:
+            raise ValueError(f"tempering must lie in (0, 1] (got {tempering})")
+        self.temperature, self.tempering = float(temperature), float(tempering)
         self.detector = detector if detector is not None else RoiDetectorConfig()
         self.a = float(self.detector.a if a is None else a)
         self.b = float(self.detector.b if b is None else b)
@@ -89,16 +98,21 @@ class Perception:
     # --- construction ------------------------------------------------------------------
 
     @classmethod
-    def from_run(cls, run_dir: str | Path, device: str = "cpu", threads: int | None = 1) -> "Perception":
+    def from_run(cls, run_dir: str | Path, device: str = "cpu", threads: int | None = 1,
+                 calibrated: bool = True) -> "Perception":
         """The calibrated detector (``roi/roi.json``) and the trained classifier
-        (``classifier/``) of ``run_dir``; raises ArtefactError naming the missing stage."""
+        (``classifier/``) of ``run_dir``, with the classifier's temperature and the fusion's
+        tempering from ``classifier.json`` (``calibrated=False``: the raw softmax, T = 1, as
+        the paper's per-window test uses it); raises ArtefactError naming the missing stage."""
         from pipelines.classifier.stage import load_classifier
         from pipelines.roi.stage import load_roi_detector
 
         detector, a, b = load_roi_detector(run_dir)
         model, meta = load_classifier(run_dir)
         return cls(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
-                   device=device, threads=threads)
+                   device=device, threads=threads,
+                   temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
+                   tempering=float(meta.get("fusion_tempering", 1.0)))
 
     @classmethod
     def untrained(cls, seed: int = 0, detector: RoiDetectorConfig | None = None) -> "Perception":
@@ -123,8 +137,9 @@ class Perception:
         return detect_roi(bscan, dt, self.detector)
 
     def classify(self, bscan: np.ndarray, dt: float, box) -> np.ndarray:
-        """Class probabilities float64 (N,) of the crop ``box`` of ``bscan`` (the classifier's
-        own input pipeline: :func:`pipelines.classifier.data.classifier_input`)."""
+        """Calibrated class probabilities float64 (N,) of the crop ``box`` of ``bscan`` (the
+        classifier's own input pipeline: :func:`pipelines.classifier.data.classifier_input`;
+        softmax(logits / temperature))."""
         from pipelines.classifier.data import classifier_input
 
         crop, _, _ = classifier_input(bscan, dt, self.crop_detector, box)
@@ -138,12 +153,16 @@ class Perception:
                 torch.set_num_threads(int(self.threads))
             try:
                 with torch.inference_mode():
-                    p = torch.softmax(self.classifier(x), dim=1)[0].double().cpu().numpy()
+                    p = torch.softmax(self.classifier(x) / self.temperature, dim=1)[0].double().cpu().numpy()
             finally:
                 if switch:
                     torch.set_num_threads(old)
         else:
             p = np.asarray(self.classifier(crop), dtype=np.float64).reshape(-1)
+            if self.temperature != 1.0 and p.shape == (self.n_classes,) and np.all(p >= 0):
+                z = np.log(np.clip(p, 1e-12, None)) / self.temperature
+                p = np.exp(z - z.max())
+                p /= p.sum()
         if p.shape != (self.n_classes,) or not np.all(np.isfinite(p)):
             raise ValueError(f"the classifier returned {p.shape} probabilities, expected {self.n_classes} finite ones")
         return p

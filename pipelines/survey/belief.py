@@ -1,0 +1,111 @@
+"""Evidence over an episode: the perceptor's belief about the pipe (docs/design.md section 12).
+
+An operator who is unsure looks again, across the pipe on another line or at another
+frequency, and combines what each look showed. :class:`Belief` is that record: one
+:class:`View` per survey line (the line's most hyperbola-like window: the highest RoI reward
+r_i it has shown), and from the views
+
+- the material posterior: log p(m | views) = tau * sum_i log p_i(m) + const, renormalised,
+  with p_i the calibrated (temperature-scaled) class probabilities of view i and tau in
+  (0, 1] the independence correction: 1 treats the views as independent, 1/k counts k views
+  as one (:func:`pipelines.classifier.calibration.fit_tempering` fits it on the val split's
+  scenes, each seen at several frequencies);
+- the apex positions: each view's RoI centre trace mapped to its ground point (x, y), so
+  crossings of the same pipe from several lines agree on where it lies;
+- the declaration: the RoI of the view with the highest r_i and the posterior's material.
+
+Pure functions and a small immutable record; the survey env keeps one per episode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipelines.classifier.calibration import fuse_log_probabilities
+
+__all__ = ["View", "Belief", "normalised_entropy"]
+
+_TINY = 1e-12
+
+
+def normalised_entropy(p: np.ndarray) -> float:
+    """Shannon entropy of ``p`` (K,) divided by log K: 0 for certainty, 1 for uniform."""
+    p = np.clip(np.asarray(p, dtype=np.float64), _TINY, 1.0)
+    return float(-(p * np.log(p)).sum() / np.log(len(p)))
+
+
+@dataclass(frozen=True, eq=False)
+class View:
+    """One survey line's evidence.
+
+    line: the line's index in the episode. freq: its configuration index.
+    box: the RoI (trace0, sample0, trace1, sample1) on ``points``' traces, exclusive ends.
+    points: float (n, 2) ground points (metres) of the window's traces.
+    log_probs: float (K,) calibrated class log-probabilities of the RoI crop.
+    r_i: the RoI reward of the window.
+    """
+
+    line: int
+    freq: int
+    box: tuple[int, int, int, int]
+    points: np.ndarray
+    log_probs: np.ndarray
+    r_i: float
+
+    @property
+    def apex_point(self) -> np.ndarray:
+        """Ground point (2,) of the RoI's centre trace (metres)."""
+        centre = int(round(0.5 * (self.box[0] + self.box[2] - 1)))
+        return self.points[int(np.clip(centre, 0, len(self.points) - 1))].copy()
+
+
+@dataclass(frozen=True)
+class Belief:
+    """The views of an episode (one per line) and what follows from them (module doc)."""
+
+    n_classes: int
+    tempering: float = 1.0
+    views: tuple[View, ...] = field(default_factory=tuple)
+
+    def with_view(self, view: View) -> "Belief":
+        """The belief with ``view`` in place of its line's view when it has the higher r_i
+        (or when the line had none)."""
+        old = next((v for v in self.views if v.line == view.line), None)
+        if old is not None and old.r_i >= view.r_i:
+            return self
+        rest = tuple(v for v in self.views if v.line != view.line)
+        return Belief(self.n_classes, self.tempering, rest + (view,))
+
+    @property
+    def n_views(self) -> int:
+        return len(self.views)
+
+    @property
+    def posterior(self) -> np.ndarray:
+        lp = np.array([v.log_probs for v in self.views]).reshape(len(self.views), self.n_classes)
+        return fuse_log_probabilities(lp, self.tempering)
+
+    @property
+    def material_index(self) -> int | None:
+        return int(np.argmax(self.posterior)) if self.views else None
+
+    @property
+    def confidence(self) -> float:
+        """The posterior's top probability (0 without views)."""
+        return float(np.max(self.posterior)) if self.views else 0.0
+
+    @property
+    def entropy(self) -> float:
+        """:func:`normalised_entropy` of the posterior (1 without views)."""
+        return normalised_entropy(self.posterior)
+
+    @property
+    def declared_view(self) -> View | None:
+        """The view whose RoI a declaration reports: the highest r_i."""
+        return max(self.views, key=lambda v: v.r_i) if self.views else None
+
+    def apex_points(self) -> np.ndarray:
+        """Ground points (V, 2) of the views' apexes (metres)."""
+        return np.array([v.apex_point for v in self.views]).reshape(-1, 2)
