@@ -20,6 +20,7 @@ Pure functions and a small immutable record; the survey env keeps one per episod
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -82,8 +83,10 @@ class Belief:
     def n_views(self) -> int:
         return len(self.views)
 
-    @property
+    @cached_property
     def posterior(self) -> np.ndarray:
+        """The fused material posterior (K,), computed once per belief (the env reads it
+        several times a step)."""
         lp = np.array([v.log_probs for v in self.views]).reshape(len(self.views), self.n_classes)
         return fuse_log_probabilities(lp, self.tempering)
 
