@@ -447,8 +447,9 @@ class AgentConfig:
     "decay" schedule, "fixed" at its ``fixed`` value (the paper's 0.001), "random" at 1.
     SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
     ``normalize_images=False``): the DQN's budget, replay size, batch, learning rate, gamma,
-    train frequency, target update and learning start; linear exploration from the DQN's
-    epsilon start to end over ``sb3_exploration_fraction`` of the budget ("decay").
+    train frequency, target update and learning start; its learning rate
+    ``sb3_learning_rate`` (0 = the DQN's); linear exploration from the DQN's epsilon start to
+    end over ``sb3_exploration_fraction`` of the budget ("decay").
     Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test site
     i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
     Baselines: ``raster_spacing`` (m between the conventional survey's parallel lines),
@@ -470,6 +471,7 @@ class AgentConfig:
     q_battery_bins: int = 3
     q_roi_threshold: float = 0.3
     sb3_exploration_fraction: float = 0.75
+    sb3_learning_rate: float = 0.0
     eval_episodes: int = 100
     eval_seed: int = 10_000
     raster_spacing: float = 0.5
@@ -492,6 +494,9 @@ class AgentConfig:
             raise ValueError(f"eval_episodes must be at least 1 (got {self.eval_episodes})")
         if self.checkpoint_every < 1:
             raise ValueError(f"checkpoint_every must be at least 1 (got {self.checkpoint_every})")
+        if self.sb3_learning_rate < 0 or not 0 < self.sb3_exploration_fraction <= 1:
+            raise ValueError(f"sb3_learning_rate must be >= 0 and sb3_exploration_fraction in (0, 1] "
+                             f"(got {self.sb3_learning_rate}, {self.sb3_exploration_fraction})")
         unset = DQNConfig()
         for name in STAGE_OWNED_DQN_FIELDS:
             if getattr(self.dqn, name) != getattr(unset, name):
@@ -531,6 +536,10 @@ class EvaluateConfig:
     missing dataset is reported, not an error); ``pgpr_splits``: its splits evaluated (all are
     test data: nothing is fitted to P-GPR). ``workers``: processes for the independent
     training runs and sweep evaluations (1 = in process). ``seed``: of the sweep scenes/sites.
+
+    ``headline_seeds``: training seeds of each learned method in the headline (DQN, SB3 DQN,
+    Q-learning): ``agent.seed``, ``agent.seed + 1``, ...; the extra runs go to
+    ``agent/seeds/`` and the headline reports each seed and their mean and spread.
     """
 
     clay_values: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 0.9)
@@ -553,6 +562,7 @@ class EvaluateConfig:
     pgpr_splits: tuple[str, ...] = ("val", "train")
     workers: int = 2
     seed: int = 7
+    headline_seeds: int = 1
 
 
 @dataclass(frozen=True)
@@ -580,7 +590,8 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     diameter_values=(0.05, 0.2), depth_values=(0.15, 0.3),
                                                     sweep_media=("dry_sand",), sweep_diameter=0.1,
                                                     sweep_depth=0.2, sweep_sites=2, sweep_episodes=2,
-                                                    convergence_steps=150, convergence_window=5, pgpr_splits=("val",)),
+                                                    convergence_steps=150, convergence_window=5, pgpr_splits=("val",),
+                                                    headline_seeds=2),
                             agent=AgentConfig(total_steps=300, eval_episodes=6, checkpoint_every=5,
                                               dqn=replace(QUICK_DQN, buffer_size=2_000, batch_size=32,
                                                           learning_starts=100, target_update=100,

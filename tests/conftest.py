@@ -18,15 +18,16 @@ def data_dir() -> Path:
 
 @functools.lru_cache(maxsize=1)
 def smoke_dataset() -> Path:
-    """The smoke preset's dataset (run directory with ``scenes/``), generated once per test
-    session into a temporary directory (a clean clone has no data/; the stage is deterministic).
-    Tests that write stage outputs work on a copy (:func:`copy_smoke_run`)."""
-    from pipelines.config import preset
-    from pipelines.generate.stage import run_generate
+    """The smoke preset's dataset (run directory with ``scenes/``), made once per test session
+    by ``acgpr generate --preset smoke`` into a temporary directory (a clean clone has no data/;
+    the stage is deterministic). Read it, never write it: tests that write stage outputs work on
+    a copy (:func:`copy_smoke_run`)."""
+    from cli import run_cli
 
     root = Path(tempfile.mkdtemp(prefix="acgpr-smoke-"))
     atexit.register(shutil.rmtree, root, True)
-    run_generate(preset("smoke"), root / "smoke", progress=False, log=lambda _msg: None)
+    r = run_cli("generate", "--preset", "smoke", "--data-dir", str(root), "--no-progress")
+    assert r.returncode == 0, r.stderr
     return root / "smoke"
 
 

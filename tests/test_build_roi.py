@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from cli import run_cli
 from conftest import copy_smoke_run
 
 from pipelines.artefacts import ArtefactError
@@ -21,9 +23,6 @@ from pipelines.roi.calibrate import (CalibrationSample, calibrate, detector_conf
 from pipelines.roi.stage import FIG5, FIG_BARS, METRICS_JSON, ROI_JSON, load_roi_detector
 
 
-def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    """The real ``acgpr`` console script in a subprocess."""
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout, env={**os.environ})
 
 
 def synthetic_samples(n: int = 14, n_traces: int = 24, n_samples: int = 128) -> list[CalibrationSample]:

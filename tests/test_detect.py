@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import subprocess
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -16,6 +15,8 @@ import numpy as np
 import pytest
 import torch
 
+from cli import run_cli
+
 from pipelines.artefacts import ArtefactError, save_npz
 from pipelines.classifier import MaterialCNN
 from pipelines.config import ConfigError
@@ -24,7 +25,6 @@ from pipelines.roi.inputs import image_to_bscan, load_bscan
 from pipelines.evaluate.entropy_inference import detect_and_classify, plot_detection
 from pipelines.evaluate.pgpr_entropy import evaluate_pgpr, plot_pgpr_examples, read_yolo_labels, yolo_box
 
-ACGPR = shutil.which("acgpr")
 PGPR = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "p-gpr"
 if not PGPR.is_dir():
     PGPR = Path("/work/shared/datasets/p-gpr")
@@ -199,12 +199,11 @@ def test_detect_and_classify_finds_the_apex_and_draws(tmp_path):
     assert cv2.imread(str(plot_detection(empty, tmp_path / "e.png", dt_known=False))) is not None
 
 
-@pytest.mark.skipif(ACGPR is None, reason="acgpr is not installed (pip install -e .)")
 def test_cli_detect_json_and_overlay(tmp_path):
     _fake_run(tmp_path / "data")
     _hyperbola_npz(tmp_path / "h.npz")
-    p = subprocess.run([ACGPR, "detect", "h.npz", "--detector", "entropy", "--run", "fake", "--data-dir", "data",
-                        "--json", "--out", "o.png"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    p = run_cli("detect", "h.npz", "--detector", "entropy", "--run", "fake", "--data-dir", "data", "--json",
+                "--out", "o.png", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     obj = json.loads(p.stdout)
     (res,) = obj["results"]
@@ -220,7 +219,6 @@ def test_cli_detect_json_and_overlay(tmp_path):
     assert img is not None and img.shape[0] > 200
 
 
-@pytest.mark.skipif(ACGPR is None, reason="acgpr is not installed (pip install -e .)")
 def test_cli_detect_errors_are_one_line(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"\x89PNG\r\n\x1a\n truncated")
     _fake_run(tmp_path / "data")
@@ -232,8 +230,7 @@ def test_cli_detect_errors_are_one_line(tmp_path):
     shutil.copytree(tmp_path / "data" / "fake" / "roi", tmp_path / "data" / "nocls" / "roi")
     cases.append((["h.npz", "--run", "nocls"], ["acgpr train-classifier"]))
     for args, needles in cases:
-        p = subprocess.run([ACGPR, "detect", *args, "--detector", "entropy", "--data-dir", "data"],
-                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
+        p = run_cli("detect", *args, "--detector", "entropy", "--data-dir", "data", cwd=tmp_path)
         assert p.returncode == 2, (args, p.stderr)
         assert "Traceback" not in p.stderr
         lines = [ln for ln in p.stderr.splitlines() if ln.strip()]

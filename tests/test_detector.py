@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli import run_cli
+
 from pipelines.detector.boxes import from_yolo, iou_matrix, to_yolo
 from pipelines.detector.metrics import average_precision, detection_report, one_to_one, precision_recall
 from pipelines.detector.targets import decode, encode_targets
@@ -187,7 +189,7 @@ def test_model_file_of_the_wrong_kind_is_refused(tmp_path):
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+    return run_cli(*args, cwd=cwd)
 
 
 needs_shipped = pytest.mark.skipif(

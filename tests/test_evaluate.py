@@ -12,14 +12,15 @@ import subprocess
 import numpy as np
 import pytest
 
+from cli import run_cli
+from conftest import copy_smoke_run
+
 from pipelines.config import ConfigError, EvaluateConfig, preset
 from pipelines.evaluate import (FIGURES, SweepPoint, compare_trend, convergence_index, moving_average,
                                 steps_to_convergence, sweep_generate_config, sweep_points, training_jobs, trend)
 from pipelines.scenes.sampler import sample_scenes
 
 
-def run_cli(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout, env={**os.environ})
 
 
 # --- convergence (Table IV's definition) ------------------------------------------------------
@@ -109,6 +110,41 @@ def test_training_plan():
     from dataclasses import replace
     with pytest.raises(ConfigError, match="convergence_rewards"):
         training_jobs(replace(cfg, evaluate=replace(e, convergence_rewards=("fast",))))
+    with pytest.raises(ConfigError, match="headline_seeds"):
+        training_jobs(replace(cfg, evaluate=replace(e, headline_seeds=0)))
+
+
+def test_training_plan_with_three_headline_seeds():
+    from dataclasses import replace
+
+    from pipelines.evaluate.training import job_config
+
+    cfg = preset("quick")
+    cfg = replace(cfg, agent=replace(cfg.agent, seed=5), evaluate=replace(cfg.evaluate, headline_seeds=3))
+    jobs = training_jobs(cfg)
+    seeded = [j for j in jobs if j.group == "seed"]
+    assert [(j.policy, j.seed) for j in seeded] == [(p, s) for s in (6, 7) for p in ("dqn", "sb3", "qlearning")]
+    assert all(j.stage_dir == f"agent/seeds/{j.policy}-gain-decay-seed{j.seed}" and j.steps == 0 for j in seeded)
+    assert len({j.stage_dir for j in jobs}) == len(jobs)
+    assert [job_config(cfg, j).agent.seed for j in seeded] == [6, 6, 6, 7, 7, 7]
+    assert job_config(cfg, jobs[0]).agent.seed == 5  # the headline runs keep the agent's seed
+    assert job_config(cfg, seeded[0]).agent.total_steps == cfg.agent.total_steps  # same budget
+
+
+def test_sweep_resolution_follows_the_wilson_interval():
+    from pipelines.agents.evaluate import episodes_for_half_width, widest_half_width, wilson_interval
+
+    for n in (12, 100, 150):  # the widest interval is the one at half the episodes won
+        lo, hi = wilson_interval(n // 2, n)
+        assert widest_half_width(n) == pytest.approx((hi - lo) / 2, abs=1e-12)
+        assert all((b - a) / 2 <= widest_half_width(n) + 1e-12
+                   for a, b in (wilson_interval(w, n) for w in range(n + 1)))
+    n = episodes_for_half_width(0.08)
+    assert widest_half_width(n) <= 0.08 < widest_half_width(n - 1)
+    assert 140 <= n <= 155  # about z^2 / (4 h^2) = 150
+    assert widest_half_width(12) == pytest.approx(0.246, abs=1e-3)  # the quick preset's sweeps: +-25 points
+    with pytest.raises(ValueError, match="half_width"):
+        episodes_for_half_width(0.0)
 
 
 # --- the whole smoke pipeline -----------------------------------------------------------------
@@ -130,7 +166,8 @@ def _walk(obj, path=""):
 
 @pytest.fixture(scope="module")
 def smoke_pipeline(tmp_path_factory):
-    data = tmp_path_factory.mktemp("pipeline")
+    """``acgpr run --preset smoke`` on a run directory holding only the session's smoke dataset."""
+    data = copy_smoke_run(tmp_path_factory.mktemp("pipeline"), "smoke")
     r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress")
     assert r.returncode == 0, r.stderr[-3000:]
     return data, r
@@ -162,11 +199,20 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     md = (report / "report.md").read_text()
     assert all(f"figures/{name}" in md for name in FIGURES)
     assert "Table IV" in md and "Paper:" in md and "Learning curve" in md and "Where physics blurs" in md
+    assert "Across training seeds" in md and "points needs 147 episodes per point" in md
+    by_key = {mm["key"]: mm for mm in m["headline"]["methods"]}
+    seed = preset("smoke").agent.seed
+    for key in ("dqn", "qlearning"):  # the smoke preset trains each learned method with two seeds
+        assert [r["seed"] for r in by_key[key]["seeds"]] == [seed, seed + 1]
+        assert by_key[key]["across_seeds"]["seeds"] == 2
+    assert all("seeds" not in by_key[k] for k in ("random", "heuristic", "raster"))
+    assert m["sweep_resolution"]["episodes_per_point"] == 2 and m["sweep_resolution"]["episodes_per_point_for_target"] == 147
     status = _status(r.stdout)
     dirs = {"generate": "scenes", "build-roi": "roi", "train-classifier": "classifier", "train-agent": "agent",
             "evaluate": "report"}
-    for stage, sub in dirs.items():
-        assert status.get(stage) == "ran", (stage, r.stdout)  # a fresh run directory: every stage ran
+    assert status.get("generate") == "cached", r.stdout  # the copied dataset is current
+    for stage in list(dirs)[1:]:
+        assert status.get(stage) == "ran", (stage, r.stdout)  # a run directory with a dataset only: the rest ran
     for sub in ("scenes", "roi", "classifier", "report"):
         assert (data / "smoke" / sub / "manifest.json").exists(), sub
     assert m["perception"]["roi_baselines"]["whole_image"]["hit_rate"] == 1.0

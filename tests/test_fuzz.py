@@ -97,3 +97,15 @@ def test_seeds_read_cleanly():
         for name, text in cases.toml_seeds():
             assert parse_toml(text, name).receivers, name
     assert len(cases.in_seeds()) >= 5 and len(cases.toml_seeds()) >= 3
+
+
+def test_a_reader_that_leaves_a_file_open_counts_as_a_traceback(tmp_path):
+    class Holder:
+        pass
+
+    def leaky(path):
+        h = Holder()
+        h.file, h.me = open(path, "rb"), h  # an open file kept alive by a reference cycle
+
+    tally = cases.byte_cases("leak", 1, 3, tmp_path, [(".bin", b"abc" * 10)], leaky)
+    assert tally.counts["traceback"] == 3 and "ResourceWarning: unclosed file" in tally.failures[0][2]

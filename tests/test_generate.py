@@ -20,15 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli import run_cli, run_script
+from conftest import smoke_dataset
+
 from pipelines.artefacts import ArtefactError, sha256_of
 from pipelines.config import ConfigError, preset
 from pipelines.generate import resample, shards, stage
 from pipelines.generate.resample import resample_traces, stored_times
 
-def run_cli(*args: str, timeout: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:
-    """The real ``acgpr`` console script in a subprocess."""
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, **(env or {})})
 
 
 def shard_hashes(scenes_dir: Path) -> dict[str, str]:
@@ -44,12 +43,10 @@ def generate_args(data_dir: Path, run: str, *extra: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
-    """An uninterrupted smoke run: the dataset every other run must reproduce."""
-    data = tmp_path_factory.mktemp("ref")
-    r = run_cli(*generate_args(data, "ref"))
-    assert r.returncode == 0, r.stderr
-    scenes_dir = data / "ref" / "scenes"
+def reference() -> Path:
+    """An uninterrupted smoke run (the session's, made by ``acgpr generate``; read-only): the
+    dataset every other run must reproduce."""
+    scenes_dir = smoke_dataset() / "scenes"
     for name in ("manifest.json", "scenes.csv", "card.md", "examples.png", "shards.json"):
         assert (scenes_dir / name).is_file(), name
     return scenes_dir
@@ -334,7 +331,7 @@ def test_local_pool_with_two_workers_makes_the_same_dataset(reference, tmp_path)
 @pytest.mark.slow
 def test_ray_executor_makes_the_same_dataset(reference, tmp_path):
     pytest.importorskip("ray")
-    r = run_cli(*generate_args(tmp_path, "y", "--executor", "ray", "--workers", "2"), timeout=300)
+    r = run_script(*generate_args(tmp_path, "y", "--executor", "ray", "--workers", "2"))
     assert r.returncode == 0, r.stderr
     assert shard_hashes(tmp_path / "y" / "scenes") == shard_hashes(reference)
 

@@ -17,6 +17,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
+from cli import run_cli
 from conftest import copy_smoke_run
 import torch
 
@@ -26,7 +28,7 @@ from pipelines.agents.comparison import run_comparison
 from pipelines.agents.stage import run_train_agent
 from pipelines.agents.stage_config import agent_dir, sb3_available
 from pipelines.artefacts import ArtefactError
-from pipelines.config import apply_overrides, preset
+from pipelines.config import ConfigError, apply_overrides, preset
 from pipelines.survey import ENV_ID, Perception, SurveyConfig, SurveyEnv, synthetic_site
 
 
@@ -36,8 +38,6 @@ def stub(probs=(0.9, 0.05, 0.05)) -> Perception:
     return Perception(classifier=lambda crop: p)
 
 
-def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout)
 
 
 # --- stable-baselines3 on the registered env, unchanged ---------------------------------------
@@ -229,9 +229,9 @@ def test_resume_after_interruption_continues_from_the_checkpoint(smoke_run):
     assert eps == sorted(set(eps)) and eps[-1] == s["episodes"]
 
 
-def test_comparison_runs_every_method(smoke_run):
+def test_comparison_runs_every_method_with_two_training_seeds(smoke_run):
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 120, "agent.eval_episodes": 2,
-                                            "agent.dqn.learning_starts": 50})
+                                            "agent.dqn.learning_starts": 50, "evaluate.headline_seeds": 2})
     res = run_comparison(cfg, smoke_run / "s", reward="gain", epsilon="random")
     keys = [m["key"] for m in res["methods"]]
     expected = ["dqn", "sb3", "qlearning", "random", "heuristic", "raster"]
@@ -241,9 +241,32 @@ def test_comparison_runs_every_method(smoke_run):
     assert keys == expected
     for m in res["methods"]:
         assert m["summary"]["episodes"] == 2
+        if m["key"] not in ("dqn", "sb3", "qlearning"):
+            assert "seeds" not in m
+            continue
+        seed0, seed1 = m["seeds"]  # the headline run, then agent.seed + 1 in agent/seeds/
+        assert (seed0["seed"], seed1["seed"]) == (cfg.agent.seed, cfg.agent.seed + 1)
+        assert seed0["wins"] == m["summary"]["wins"] and seed1["episodes"] == 2
+        assert (smoke_run / "s" / "agent" / "seeds" / f"{m['key']}-gain-random-seed1" / "manifest.json").is_file()
+        rates = [seed0["success_rate"], seed1["success_rate"]]
+        sp = m["across_seeds"]["success_rate"]
+        assert sp["mean"] == pytest.approx(sum(rates) / 2) and sp["sd"] == pytest.approx(abs(rates[0] - rates[1]) / 2 ** 0.5)
     md = (smoke_run / "s" / "agent" / "comparison.md").read_text()
-    assert "success rate" in md and "conventional raster" in md
+    assert "success rate" in md and "conventional raster" in md and "Across training seeds" in md
     assert (smoke_run / "s" / "agent" / "comparison_episodes.csv").is_file()
+
+
+def test_seed_spread_known_values():
+    from pipelines.agents.comparison import format_spread, seed_spread
+
+    rows = [{"success_rate": r, "success_rate_metal": r + 0.1, "mean_steps": s} for r, s in ((0.2, 50), (0.3, 60), (0.1, 40))]
+    sp = seed_spread(rows)
+    assert sp["seeds"] == 3
+    assert sp["success_rate"]["mean"] == pytest.approx(0.2) and sp["success_rate"]["sd"] == pytest.approx(0.1)
+    assert (sp["mean_steps"]["min"], sp["mean_steps"]["max"]) == (40, 60) and sp["mean_steps"]["sd"] == pytest.approx(10)
+    assert format_spread(sp["success_rate"], pct=True) == "20.0 ± 10.0 % (10-30)"
+    assert seed_spread(rows[:1])["success_rate"]["sd"] == 0.0
+    assert seed_spread([{**rows[0], "success_rate_metal": None}])["success_rate_metal"] is None
 
 
 def test_cli_user_errors(smoke_run, tmp_path):
@@ -324,3 +347,18 @@ def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_
         check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")
     (tmp_path / CKPT_STAGE).write_text(json.dumps(key))
     check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")  # the same layout resumes
+
+
+def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
+    from pipelines.agents.stage_config import sb3_kwargs
+
+    base = preset("quick")
+    assert sb3_kwargs(base)["learning_rate"] == base.agent.dqn.learning_rate  # 0: the DQN's
+    tuned = apply_overrides(base, {"agent.sb3_learning_rate": 3e-4, "agent.sb3_exploration_fraction": 0.25})
+    kw = sb3_kwargs(tuned)
+    assert kw["learning_rate"] == 3e-4 and kw["exploration_fraction"] == 0.25
+    assert tuned.agent.dqn.learning_rate == base.agent.dqn.learning_rate  # ours is untouched
+    with pytest.raises(ConfigError, match="sb3_learning_rate"):
+        apply_overrides(base, {"agent.sb3_learning_rate": -1})
+    with pytest.raises(ConfigError, match="sb3_exploration_fraction"):
+        apply_overrides(base, {"agent.sb3_exploration_fraction": 0})

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from cli import run_cli
 from conftest import copy_smoke_run
 import torch
 
@@ -30,10 +32,6 @@ from pipelines.roi.detector import RoiDetectorConfig
 from pipelines.roi.stage import load_roi_detector
 
 
-def run_cli(*args: str, env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
-    """The real ``acgpr`` console script in a subprocess."""
-    return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, **(env or {})})
 
 
 #: build-roi on a one-point grid: a calibrated detector in a few seconds

@@ -17,7 +17,7 @@ from .baselines import RandomPolicy, RasterSurvey, SweepHeuristic
 from .evaluate import ROW_FIELDS, evaluate_policy
 from .policies import load_policy
 from .stage import make_env, run_train_agent, test_split_name, upstream_inputs
-from .stage_config import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING, agent_dir, sb3_available
+from .stage_config import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING, agent_dir, extra_seeds, sb3_available, seed_config, seed_stage_dir
 
 # --- the comparison ---------------------------------------------------------------------------
 
@@ -31,6 +31,15 @@ def _fmt(v, pct=False, digits=1):
     if v is None:
         return "n/a"
     return f"{100 * v:.{digits}f} %" if pct else f"{v:.{digits}f}"
+
+
+def format_spread(v: dict | None, pct: bool = False) -> str:
+    """One cell of :func:`seed_spread`'s entry: "mean ± sd (min-max)", in percent if ``pct``."""
+    if v is None:
+        return "n/a"
+    k = 100.0 if pct else 1.0
+    unit = " %" if pct else ""
+    return f"{k * v['mean']:.1f} ± {k * v['sd']:.1f}{unit} ({k * v['min']:.0f}-{k * v['max']:.0f})"
 
 
 def comparison_markdown(result: dict) -> str:
@@ -53,6 +62,16 @@ def comparison_markdown(result: dict) -> str:
               "right (with the survey's evidence: the belief's RoI and fused material); truncations (battery, area, trace or step limit) count as losses. Battery used is a "
               "fraction of the agent's capacity; the raster runs without the env's limits, so it can exceed "
               "100 % (it is reported, not truncated)."]
+    multi = [m for m in result["methods"] if len(m.get("seeds", [])) > 1]
+    if multi:
+        lines += ["", "Across training seeds (each seed evaluated on the same test episodes):", "",
+                  "| method | seeds | success rate, mean ± sd (min-max) | metal vs non-metal, mean ± sd | "
+                  "steps, mean ± sd | per seed |", "|---|---|---|---|---|---|"]
+        for m in multi:
+            sp = m["across_seeds"]
+            lines.append(f"| {m['label']} | {sp['seeds']} | {format_spread(sp['success_rate'], True)} | "
+                         f"{format_spread(sp['success_rate_metal'], True)} | {format_spread(sp['mean_steps'])} | "
+                         + ", ".join(f"seed {r['seed']}: {r['wins']}/{r['episodes']}" for r in m["seeds"]) + " |")
     views = [(m["label"], g) for m in result["methods"] for g in m["summary"].get("by_views", []) if g["episodes"]]
     if views:
         lines += ["", "Declared episodes by the number of views their belief fused:", "",
@@ -65,6 +84,28 @@ def comparison_markdown(result: dict) -> str:
     if d:
         lines += ["", "Diagnostics (test sites):", ""] + [f"- {k}: {v}" for k, v in d.items()]
     return "\n".join(lines) + "\n"
+
+
+SEED_METRICS = ("success_rate", "success_rate_metal", "mean_steps")
+
+
+def _seed_row(summary: dict) -> dict:
+    return {"wins": summary["wins"], "episodes": summary["episodes"], **{k: summary.get(k) for k in SEED_METRICS}}
+
+
+def seed_spread(rows: list[dict]) -> dict:
+    """Mean, sample standard deviation (0 for one seed), min and max across training seeds of
+    each of :data:`SEED_METRICS` in ``rows`` (one dict per seed); None where a seed has none."""
+    out: dict[str, Any] = {"seeds": len(rows)}
+    for k in SEED_METRICS:
+        vals = [r[k] for r in rows]
+        if not vals or any(v is None for v in vals):
+            out[k] = None
+            continue
+        mean = sum(vals) / len(vals)
+        sd = (sum((v - mean) ** 2 for v in vals) / (len(vals) - 1)) ** 0.5 if len(vals) > 1 else 0.0
+        out[k] = {"mean": mean, "sd": sd, "min": min(vals), "max": max(vals)}
+    return out
 
 
 def _diagnostics(methods: dict, run_dir: Path) -> dict:
@@ -116,6 +157,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     inputs = upstream_inputs(run_dir)
     notes: list[str] = []
     trained: dict[str, dict] = {}
+    peer_cfgs: dict[str, PipelineConfig] = {}
     cfg_peers = cfg
     for p in ("dqn", "qlearning", "sb3"):
         if p not in methods:
@@ -123,6 +165,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
         if p == "sb3" and not sb3_available():
             notes.append(f"SB3 DQN skipped: {SB3_MISSING}")
             continue
+        peer_cfgs[p] = cfg_peers
         trained[p] = run_train_agent(cfg_peers, run_dir, p, reward, epsilon, force=force, log=say)
         if p == "dqn" and cfg.agent.total_episodes:
             # an episode budget: the peers get exactly the env steps our DQN took
@@ -152,6 +195,16 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     for key, pol in policies.items():
         say(f"evaluating {METHOD_LABELS[key]} on {len(env.sites)} {split} sites, {a.eval_episodes} episodes")
         results[key] = evaluate_policy(env, pol, a.eval_episodes, seed=a.eval_seed, name=key, log=say)
+    seeds = {p: [{"seed": a.seed, **_seed_row(results[p]["summary"])}] for p in trained}
+    for seed in extra_seeds(cfg):
+        for p in trained:
+            scfg = seed_config(peer_cfgs[p], seed)
+            sdir = run_dir / seed_stage_dir(p, reward, epsilon, seed)
+            run_train_agent(scfg, run_dir, p, reward, epsilon, force=force, log=say, stage_dir=sdir)
+            say(f"evaluating {METHOD_LABELS[p]}, training seed {seed}, on {len(env.sites)} {split} sites")
+            res = evaluate_policy(env, load_policy(sdir, env, scfg), a.eval_episodes, seed=a.eval_seed,
+                                  name=f"{p}-seed{seed}")
+            seeds[p].append({"seed": seed, **_seed_row(res["summary"])})
     notes.append(f"the raster runs lines {a.raster_spacing} m apart at the middle frequency and the fast speed, "
                  "processed offline ("
                  + (f"windows of {a.raster_window} traces at half-window strides" if a.raster_window > 0
@@ -167,6 +220,8 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
             entry["training_steps"] = trained[key].get("steps")
             entry["training_episodes"] = trained[key].get("episodes")
             entry["training_seconds"] = trained[key].get("timings", {}).get("train_s")
+            entry["seeds"] = seeds[key]
+            entry["across_seeds"] = seed_spread(seeds[key])
         methods_out.append(entry)
     result = {"run": run_dir.name, "test_split": split, "test_sites": len(env.sites),
               "eval_episodes": a.eval_episodes, "eval_seed": a.eval_seed, "reward": reward, "epsilon": epsilon,

@@ -82,6 +82,24 @@ def wilson_interval(wins: int, n: int, z: float = 1.96) -> tuple[float, float] |
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
+def widest_half_width(n: int, z: float = 1.96) -> float:
+    """The widest half-width of the Wilson interval over all success rates of ``n`` episodes
+    (at a rate of 1/2, where the interval is widest), as a fraction."""
+    den = 1.0 + z * z / n
+    return z * math.sqrt(0.25 / n + z * z / (4 * n * n)) / den
+
+
+def episodes_for_half_width(half_width: float, z: float = 1.96) -> int:
+    """The fewest episodes whose Wilson interval is at most ``half_width`` (a fraction, e.g.
+    0.08) either side at every success rate."""
+    if not 0 < half_width < 0.5:
+        raise ValueError(f"half_width must be in (0, 0.5), got {half_width}")
+    n = 1
+    while widest_half_width(n, z) > half_width:
+        n += 1
+    return n
+
+
 def _mean(rows: list[dict], key: str) -> float | None:
     vals = [float(r[key]) for r in rows if r.get(key) is not None]
     return float(np.mean(vals)) if vals else None

@@ -29,6 +29,7 @@ Q_CKPT = "q_last.npz"
 COMPARISON_JSON = "comparison.json"
 COMPARISON_MD = "comparison.md"
 COMPARISON_CSV = "comparison_episodes.csv"
+SEEDS_DIR = "seeds"
 EPISODE_COLUMNS = ("episode", "step", "return", "length", "success", "declared", "distance", "traces", "battery",
                    "epsilon", "loss", "truncation_reason", "time_s")
 #: agent fields that do not change what a training run learns (budget, bookkeeping, evaluation,
@@ -92,7 +93,7 @@ def sb3_kwargs(cfg: PipelineConfig, epsilon: str = "decay") -> dict:
         eps = (d.epsilon.fixed, d.epsilon.fixed, 1.0)
     else:
         eps = (1.0, 1.0, 1.0)
-    return {"learning_rate": d.learning_rate, "buffer_size": d.buffer_size, "learning_starts": d.learning_starts,
+    return {"learning_rate": a.sb3_learning_rate or d.learning_rate, "buffer_size": d.buffer_size, "learning_starts": d.learning_starts,
             "batch_size": d.batch_size, "gamma": d.gamma, "train_freq": d.train_frequency,
             "target_update_interval": d.target_update, "exploration_initial_eps": eps[0],
             "exploration_final_eps": eps[1], "exploration_fraction": eps[2],
@@ -128,3 +129,19 @@ def resume_key(config: dict) -> dict:
     return out
 
 
+# --- training seeds of the headline ---------------------------------------------------------
+
+def extra_seeds(cfg: PipelineConfig) -> list[int]:
+    """The headline's training seeds after ``agent.seed`` (``evaluate.headline_seeds`` in all)."""
+    return [cfg.agent.seed + k for k in range(1, max(1, cfg.evaluate.headline_seeds))]
+
+
+def seed_stage_dir(policy: str, reward: str, epsilon: str, seed: int) -> str:
+    """Where a headline run with another agent seed lives, relative to the run directory
+    (``evaluate.headline_seeds``)."""
+    return f"{AGENT_DIR}/{SEEDS_DIR}/{policy}-{reward}-{epsilon}-seed{seed}"
+
+
+def seed_config(cfg: PipelineConfig, seed: int) -> PipelineConfig:
+    """``cfg`` with agent seed ``seed`` (the seed of every learned method's training)."""
+    return replace(cfg, agent=replace(cfg.agent, seed=int(seed)))

@@ -88,6 +88,8 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
 
 def _headline(metrics: dict) -> list[Block]:
     """Section 1: the headline comparison on the held-out test sites."""
+    from pipelines.agents.comparison import format_spread
+
     b: list[Block] = []
     h = metrics["headline"]
     b.append(("h2", "1. Headline comparison (held-out test sites)"))
@@ -102,6 +104,16 @@ def _headline(metrics: dict) -> list[Block]:
              str(m["training_steps"] or "-")] for m in h["methods"]]
     b.append(("table", header, rows))
     b.append(("img", "comparison.png", "Success rate (95 % Wilson interval) and mean steps per method."))
+    multi = [m for m in h["methods"] if len(m.get("seeds") or []) > 1]
+    if multi:
+        b.append(("p", "Across training seeds: each learned method trained again with other agent seeds "
+                       "(evaluate.headline_seeds), every seed evaluated on the same test episodes; the table above "
+                       f"is seed {multi[0]['seeds'][0]['seed']}. Mean ± sample standard deviation (min-max)."))
+        b.append(("table", ["method", "seeds", "success rate", "success, metal vs non-metal", "steps", "per seed"],
+                  [[m["label"], str(len(m["seeds"])), format_spread(m["across_seeds"]["success_rate"], True),
+                    format_spread(m["across_seeds"]["success_rate_metal"], True),
+                    format_spread(m["across_seeds"]["mean_steps"], False),
+                    ", ".join(f"{r['wins']}/{r['episodes']}" for r in m["seeds"])] for m in multi]))
     if h.get("per_medium"):
         keys = [m["key"] for m in h["methods"]]
         b.append(("p", "The same test episodes by medium (the four media of the dataset):"))
@@ -137,6 +149,13 @@ def _sweeps(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                    f"{e.sweep_sites} sites and {e.sweep_episodes} episodes per point and method. Each point is its own "
                    "dataset made by the generate stage (cached)."))
     b.append(("img", "fig7_clay_sand.png", "Success rate vs clay fraction (a) and sand fraction (b)."))
+    res = metrics.get("sweep_resolution")
+    if res and res.get("widest_half_width") is not None:
+        b.append(("p", f"Resolution: with {res['episodes_per_point']} episodes a point's 95 % interval is up to "
+                       f"±{100 * res['widest_half_width']:.0f} points wide; ±{100 * res['target_half_width']:.0f} "
+                       f"points needs {res['episodes_per_point_for_target']} episodes per point and method, about "
+                       f"{res['sweep_evaluate_s_for_target'] / 60:.0f} min of sweep evaluation at this run's pace "
+                       f"({res['sweep_evaluate_s']:.0f} s now; set evaluate.sweep_episodes)."))
     for f in ("clay", "sand"):
         b.append(("p", f"Paper: {sw[f]['comparison']['paper']} {sw[f]['comparison']['sentence']}"))
         b.append(("table", *_sweep_table(sw[f], methods)))

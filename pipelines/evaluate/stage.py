@@ -69,11 +69,30 @@ def _summary_row(s: dict) -> dict:
     return {k: s.get(k) for k in keys}
 
 
+#: the widest 95 % interval a sweep point of Figs. 7-8 should have (issue: +-8 points)
+SWEEP_TARGET_HALF_WIDTH = 0.08
+
+
+def _sweep_resolution(cfg: PipelineConfig, sweep_evaluate_s: float) -> dict:
+    """How finely the sweeps resolve a success rate: the widest Wilson half-width of a point at
+    ``evaluate.sweep_episodes`` and the episodes per point (and the evaluation time, at this
+    run's pace) that +-8 points needs."""
+    from pipelines.agents.evaluate import episodes_for_half_width, widest_half_width
+
+    n = cfg.evaluate.sweep_episodes
+    need = episodes_for_half_width(SWEEP_TARGET_HALF_WIDTH)
+    return {"episodes_per_point": n, "widest_half_width": widest_half_width(n) if n > 0 else None,
+            "target_half_width": SWEEP_TARGET_HALF_WIDTH, "episodes_per_point_for_target": need,
+            "sweep_evaluate_s": sweep_evaluate_s,
+            "sweep_evaluate_s_for_target": sweep_evaluate_s * need / n if n > 0 else None}
+
+
 def _headline(comparison: dict) -> dict:
     methods = []
     for m in comparison["methods"]:
         methods.append({"key": m["key"], "label": m["label"], **_summary_row(m["summary"]),
-                        "training_steps": m.get("training_steps"), "training_seconds": m.get("training_seconds")})
+                        "training_steps": m.get("training_steps"), "training_seconds": m.get("training_seconds"),
+                        **({k: m[k] for k in ("seeds", "across_seeds")} if "seeds" in m else {})})
     by = {m["key"]: m for m in methods}
     dqn = by.get("dqn")
     claims = {}
@@ -279,6 +298,7 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
         "config_hash": config_hash(config),
         "headline": headline,
         "sweeps": _sweep_metrics(points, methods),
+        "sweep_resolution": _sweep_resolution(cfg, timings["sweep_evaluate_s"]),
         "fig9": _fig9_metrics(clf),
         "convergence": _convergence_metrics(curves, cfg),
         "perception": {"roi_split": roi.get("split"), "roi": roi.get("overall"),

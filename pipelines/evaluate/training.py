@@ -2,7 +2,8 @@
 
 - the headline runs: AC-GPR's DQN, tabular Q-learning and stable-baselines3's DQN (when
   installed), reward ``gain``, epsilon ``decay``, ``agent.total_steps`` each, in
-  ``agent/<policy>-gain-decay/``;
+  ``agent/<policy>-gain-decay/``; with ``evaluate.headline_seeds`` > 1 the same runs again
+  with agent seeds ``agent.seed + 1``, ... in ``agent/seeds/<policy>-gain-decay-seed<k>/``;
 - the convergence grid of Fig. 10 / Table IV: the DQN under each epsilon policy of
   ``evaluate.convergence_epsilons`` and Q-learning (epsilon decay), each with each reward of
   ``evaluate.convergence_rewards``, ``evaluate.convergence_steps`` env steps each, in
@@ -22,9 +23,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
+from pipelines.agents.stage_config import SEEDS_DIR, extra_seeds, seed_config, seed_stage_dir
 from pipelines.config import ConfigError, PipelineConfig
 
-__all__ = ["TrainJob", "training_jobs", "run_training", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
+__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "extra_seeds", "seed_config", "seed_stage_dir",
+           "CONVERGENCE_DIR", "SEEDS_DIR", "HEADLINE_EPSILON"]
 
 CONVERGENCE_DIR = "convergence"
 HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
@@ -33,14 +36,16 @@ HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section'
 @dataclass(frozen=True)
 class TrainJob:
     """One training run: ``policy`` with ``reward`` and ``epsilon`` for ``steps`` env steps
-    (0 = the agent config's own budget) into ``stage_dir`` (relative to the run directory)."""
+    (0 = the agent config's own budget) into ``stage_dir`` (relative to the run directory),
+    with agent seed ``seed`` (None = the agent config's own)."""
 
     policy: str
     reward: str
     epsilon: str
     steps: int
     stage_dir: str
-    group: str  # "headline" or "convergence"
+    group: str  # "headline", "seed" or "convergence"
+    seed: int | None = None
 
     @property
     def label(self) -> str:
@@ -61,10 +66,15 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
                               f"(known: {', '.join(EPSILONS)})")
     if e.convergence_rewards and e.convergence_steps < 1:
         raise ConfigError(f"evaluate.convergence_steps must be at least 1 (got {e.convergence_steps})")
+    if e.headline_seeds < 1:
+        raise ConfigError(f"evaluate.headline_seeds must be at least 1 (got {e.headline_seeds})")
     peers = ["dqn", "sb3", "qlearning"] if include_sb3 else ["dqn", "qlearning"]
     reward = cfg.survey.reward
     jobs = [TrainJob(p, reward, HEADLINE_EPSILON, 0, f"agent/{p}-{reward}-{HEADLINE_EPSILON}", "headline")
             for p in peers]
+    for seed in extra_seeds(cfg):
+        jobs += [TrainJob(p, reward, HEADLINE_EPSILON, 0, seed_stage_dir(p, reward, HEADLINE_EPSILON, seed), "seed",
+                          seed) for p in peers]
     for eps in e.convergence_epsilons:
         for r in e.convergence_rewards:
             jobs.append(TrainJob("dqn", r, eps, e.convergence_steps, f"agent/{CONVERGENCE_DIR}/dqn-{r}-{eps}",
@@ -80,6 +90,8 @@ def job_config(cfg: PipelineConfig, job: TrainJob) -> PipelineConfig:
     and a per-step epsilon decay that reaches each algorithm's ``epsilon.end`` at half their
     budget, so a short run still ends exploiting (the headline runs keep the agent config's
     schedules)."""
+    if job.seed is not None:
+        cfg = seed_config(cfg, job.seed)
     if job.steps <= 0:
         return cfg
     a = cfg.agent
@@ -109,7 +121,20 @@ def _finished_with_other_config(cfg: PipelineConfig, run_dir: Path, job: TrainJo
     return not stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), upstream_inputs(run_dir))
 
 
-def _run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
+def _is_current(cfg: PipelineConfig, run_dir: Path, job: TrainJob) -> bool:
+    """Whether the job's stage directory holds a finished run of this config and inputs."""
+    from pipelines.agents.stage import upstream_inputs
+    from pipelines.agents.stage_config import stage_config
+    from pipelines.artefacts import stage_is_current
+    from pipelines.dataset import with_dataset_config
+
+    jcfg = with_dataset_config(job_config(cfg, job), run_dir)
+    return stage_is_current(run_dir / job.stage_dir, stage_config(jcfg, job.policy, job.reward, job.epsilon),
+                            upstream_inputs(run_dir))
+
+
+def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
+    """Train (or find current) one job; a finished run of another config is trained again."""
     from pipelines.agents.stage import run_train_agent
 
     t0 = time.perf_counter()
@@ -137,21 +162,30 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
         say("stable-baselines3 is not installed: the SB3 DQN peer is left out (pip install 'acgpr[sb3]')")
     n = max(1, int(workers if workers is not None else cfg.evaluate.workers))
     results: dict[str, dict] = {}
-    if n == 1 or len(jobs) == 1:
-        for job in jobs:
+    if not force:  # runs already current are read here, so a cached pipeline starts no process
+        for job in [j for j in jobs if _is_current(cfg, run_dir, j)]:
+            results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, False)
+            say(_line(r))
+        jobs_left = [j for j in jobs if j.stage_dir not in results]
+    else:
+        jobs_left = jobs
+    if not jobs_left:
+        pass
+    elif n == 1 or len(jobs_left) == 1:
+        for job in jobs_left:
             say(f"train-agent {job.label} ({job.group}) ...")
-            results[job.label + job.group] = r = _run_job(cfg, str(run_dir), job, force)
+            results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, force)
             say(_line(r))
     else:
         ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
-        with ProcessPoolExecutor(max_workers=min(n, len(jobs)), mp_context=ctx) as pool:
-            futures = {pool.submit(_run_job, cfg, str(run_dir), job, force): job for job in jobs}
-            say(f"train-agent: {len(jobs)} runs on {min(n, len(jobs))} processes")
+        with ProcessPoolExecutor(max_workers=min(n, len(jobs_left)), mp_context=ctx) as pool:
+            futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
+            say(f"train-agent: {len(jobs_left)} runs on {min(n, len(jobs_left))} processes")
             for fut in as_completed(futures):
                 job = futures[fut]
-                results[job.label + job.group] = r = fut.result()
+                results[job.stage_dir] = r = fut.result()
                 say(_line(r))
-    return [results[j.label + j.group] for j in jobs]
+    return [results[j.stage_dir] for j in jobs]
 
 
 def _line(r: dict) -> str:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import functools
 import importlib
 import json
 import os
@@ -549,10 +550,11 @@ def _plan_cell_updates(plan: Any, n_traces: int) -> float:
     return float(cells) * float(plan.iterations) * n_traces
 
 
-def paper_estimate(cells_per_second: float | None, max_scenes: int = 240) -> dict:
-    """The paper preset's cost by the cost model (cells x iterations x traces of its grids,
-    from ``scene_grid`` on an even subsample of its scenes), and its time on this machine's
-    measured throughput and on a GPU at an assumed throughput."""
+@functools.lru_cache(maxsize=4)
+def _paper_cell_updates(max_scenes: int) -> tuple[int, int, float, int]:
+    """(scenes, frequencies, mean cell updates per scene, scenes sampled) of the paper preset:
+    a fixed property of that preset, worked out once per process (every sweep dataset's card
+    quotes it)."""
     pcfg = preset("paper").generate
     sc = _scenes()
     specs = list(sc.sample_scenes(pcfg))
@@ -560,10 +562,18 @@ def paper_estimate(cells_per_second: float | None, max_scenes: int = 240) -> dic
     sample = specs[::step]
     per_scene = [sum(_plan_cell_updates(sc.scene_grid(s, pcfg, f), pcfg.n_traces) for f in pcfg.frequencies)
                  for s in sample]
-    total = float(np.mean(per_scene)) * len(specs)
-    out = {"scenes": len(specs), "bscans": len(specs) * len(pcfg.frequencies),
-           "cell_updates": total, "cell_updates_per_scene": float(np.mean(per_scene)),
-           "sampled_scenes": len(sample),
+    return len(specs), len(pcfg.frequencies), float(np.mean(per_scene)), len(sample)
+
+
+def paper_estimate(cells_per_second: float | None, max_scenes: int = 240) -> dict:
+    """The paper preset's cost by the cost model (cells x iterations x traces of its grids,
+    from ``scene_grid`` on an even subsample of its scenes), and its time on this machine's
+    measured throughput and on a GPU at an assumed throughput."""
+    n_scenes, n_freqs, per_scene, sampled = _paper_cell_updates(max_scenes)
+    total = per_scene * n_scenes
+    out = {"scenes": n_scenes, "bscans": n_scenes * n_freqs,
+           "cell_updates": total, "cell_updates_per_scene": per_scene,
+           "sampled_scenes": sampled,
            "assumed_gpu_cells_per_second": ASSUMED_GPU_CELLS_PER_SECOND,
            "gpu_hours": total / ASSUMED_GPU_CELLS_PER_SECOND / 3600}
     if cells_per_second:

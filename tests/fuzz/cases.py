@@ -285,34 +285,45 @@ def byte_cases(kind: str, seed: int, n: int, workdir: Path, seeds: list[tuple[st
     errors = _project_errors()
     tally = Tally(kind, seed)
     start = time.perf_counter()
-    for i in range(n):
-        rng = mutate.case_rng(seed, kind, i)
-        suffix, data = rng.choice(seeds)
-        path = workdir / f"{kind}-{i}{suffix}"
-        path.write_bytes(mutate.mutate_bytes(data, rng))
-        with warnings.catch_warnings(record=True) as seen:
-            warnings.simplefilter("always")
-            try:
-                with quiet_stderr():
-                    reader(path)
-            except errors as exc:
-                msg = str(exc)
-                if "\n" in msg or str(path) not in msg:
-                    outcome, detail = "bad message", f"{msg!r}"
-                else:
-                    outcome, detail = "error", msg
-            except Exception as exc:  # noqa: BLE001
-                outcome, detail = "traceback", _tb(exc)
-            else:
-                outcome, detail = "ok", ""
-            gc.collect()
-        leaks = [str(w.message) for w in seen if issubclass(w.category, ResourceWarning)]
-        if leaks:
-            outcome, detail = "traceback", f"ResourceWarning: {leaks[0]}"
-        tally.add(i, outcome, detail)
-        path.unlink()
+    gc.collect()
+    gc.freeze()  # the per-case collections below then walk only what the cases allocate
+    try:
+        for i in range(n):
+            _byte_case(kind, i, seed, workdir, seeds, reader, errors, tally)
+    finally:
+        gc.unfreeze()
     tally.seconds = time.perf_counter() - start
     return tally
+
+
+def _byte_case(kind: str, i: int, seed: int, workdir: Path, seeds: list[tuple[str, bytes]], reader, errors,
+               tally: Tally) -> None:
+    """Case ``i``: mutate one seed, read it, add the outcome to ``tally``."""
+    rng = mutate.case_rng(seed, kind, i)
+    suffix, data = rng.choice(seeds)
+    path = workdir / f"{kind}-{i}{suffix}"
+    path.write_bytes(mutate.mutate_bytes(data, rng))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        try:
+            with quiet_stderr():
+                reader(path)
+        except errors as exc:
+            msg = str(exc)
+            if "\n" in msg or str(path) not in msg:
+                outcome, detail = "bad message", f"{msg!r}"
+            else:
+                outcome, detail = "error", msg
+        except Exception as exc:  # noqa: BLE001
+            outcome, detail = "traceback", _tb(exc)
+        else:
+            outcome, detail = "ok", ""
+        gc.collect()
+    leaks = [str(w.message) for w in seen if issubclass(w.category, ResourceWarning)]
+    if leaks:
+        outcome, detail = "traceback", f"ResourceWarning: {leaks[0]}"
+    tally.add(i, outcome, detail)
+    path.unlink()
 
 
 def bscan_cases(seed: int, n: int, workdir: Path) -> Tally:
