@@ -534,7 +534,8 @@ class EvaluateConfig:
 
     ``pgpr_root``: the P-GPR dataset ("" = ``shared/datasets/p-gpr`` beside the checkout; a
     missing dataset is reported, not an error); ``pgpr_splits``: its splits evaluated (all are
-    test data: nothing is fitted to P-GPR). ``workers``: processes for the independent
+    test data: nothing is fitted to P-GPR); ``pgpr_images``: the first N images of each
+    split only (0 = all; the smoke preset reads 8). ``workers``: processes for the independent
     training runs and sweep evaluations (1 = in process). ``seed``: of the sweep scenes/sites.
 
     ``headline_seeds``: training seeds of each learned method in the headline (DQN, SB3 DQN,
@@ -560,9 +561,16 @@ class EvaluateConfig:
     convergence_tolerance: float = 0.1
     pgpr_root: str = ""
     pgpr_splits: tuple[str, ...] = ("val", "train")
+    pgpr_images: int = 0
     workers: int = 2
     seed: int = 7
     headline_seeds: int = 1
+
+    def __post_init__(self):
+        if self.headline_seeds < 1:
+            raise ValueError(f"headline_seeds must be at least 1 (got {self.headline_seeds})")
+        if self.pgpr_images < 0:
+            raise ValueError(f"pgpr_images must be >= 0 (0 = every image; got {self.pgpr_images})")
 
 
 @dataclass(frozen=True)
@@ -591,7 +599,7 @@ PRESETS: dict[str, PipelineConfig] = {
                                                     sweep_media=("dry_sand",), sweep_diameter=0.1,
                                                     sweep_depth=0.2, sweep_sites=2, sweep_episodes=2,
                                                     convergence_steps=150, convergence_window=5, pgpr_splits=("val",),
-                                                    headline_seeds=2),
+                                                    pgpr_images=8, headline_seeds=2),
                             agent=AgentConfig(total_steps=300, eval_episodes=6, checkpoint_every=5,
                                               dqn=replace(QUICK_DQN, buffer_size=2_000, batch_size=32,
                                                           learning_starts=100, target_update=100,

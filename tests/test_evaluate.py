@@ -110,8 +110,11 @@ def test_training_plan():
     from dataclasses import replace
     with pytest.raises(ConfigError, match="convergence_rewards"):
         training_jobs(replace(cfg, evaluate=replace(e, convergence_rewards=("fast",))))
+    from pipelines.config import apply_overrides
     with pytest.raises(ConfigError, match="headline_seeds"):
-        training_jobs(replace(cfg, evaluate=replace(e, headline_seeds=0)))
+        apply_overrides(cfg, {"evaluate.headline_seeds": 0})
+    with pytest.raises(ConfigError, match="pgpr_images"):
+        apply_overrides(cfg, {"evaluate.pgpr_images": -1})
 
 
 def test_training_plan_with_three_headline_seeds():

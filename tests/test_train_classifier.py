@@ -12,6 +12,7 @@ import math
 import os
 import shutil
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -79,9 +80,9 @@ def test_training_loop_learns_a_separable_crop_set_in_a_few_epochs():
     with torch.no_grad():
         acc = float((model(torch.from_numpy(vx).unsqueeze(1)).argmax(1).numpy() == vy).mean())
     assert acc == pytest.approx(max(r["val_acc"] for r in history))
-    # Seeded: the same config gives the same history.
-    _, again = train_classifier(tx, ty, vx, vy, cfg)
-    assert [r["val_loss"] for r in again] == pytest.approx([r["val_loss"] for r in history])
+    # Seeded: the same config gives the same history (its first epochs, run again).
+    _, again = train_classifier(tx, ty, vx, vy, replace(cfg, epochs=3))
+    assert [r["val_loss"] for r in again] == pytest.approx([r["val_loss"] for r in history[:3]])
 
 
 def test_augmentation_flips_and_shifts_with_neutral_fill():

@@ -205,10 +205,11 @@ def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
     det, a, b = load_roi_detector(run_dir)
     model, meta = load_classifier(run_dir)
     out: dict[str, Any] = {"available": True, "root": str(root), "splits": {}}
+    limit = cfg.evaluate.pgpr_images or None
     for split in cfg.evaluate.pgpr_splits:
         t0 = time.perf_counter()
         try:
-            res = evaluate_pgpr(root, det, model, meta, split=split, a=a, b=b)
+            res = evaluate_pgpr(root, det, model, meta, split=split, a=a, b=b, limit=limit)
         except (FileNotFoundError, ValueError) as exc:
             out["splits"][split] = {"error": str(exc)}
             continue
@@ -226,13 +227,15 @@ def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
         }
         if log:
             log(f"P-GPR {split}: {res['n_images']} images, pipe-vs-steel accuracy {c['accuracy']:.1%}")
-    out["learned"] = learned_detector_pgpr(root, cfg.evaluate.pgpr_splits, log)
+    out["learned"] = learned_detector_pgpr(root, cfg.evaluate.pgpr_splits, log, limit)
     return out
 
 
-def learned_detector_pgpr(root: Path, splits, log: Callable[[str], None] | None = None) -> dict:
+def learned_detector_pgpr(root: Path, splits, log: Callable[[str], None] | None = None,
+                          limit: int | None = None) -> dict:
     """The package's shipped learned detector (pipelines.detector; fine-tuned on P-GPR train,
-    chosen on val) on each split, with P-GPR's metrics; ``{"available": False}`` without it."""
+    chosen on val) on each split (its first ``limit`` images, None = all), with P-GPR's
+    metrics; ``{"available": False}`` without it."""
     from pipelines.artefacts import ArtefactError
     from pipelines.detector.infer import detect_image
     from pipelines.detector.metrics import detection_report
@@ -247,7 +250,7 @@ def learned_detector_pgpr(root: Path, splits, log: Callable[[str], None] | None 
                            "trained_on": model.meta.get("training", {}), "splits": {}}
     for split in splits:
         try:
-            images = load_split(root, split)
+            images = load_split(root, split)[:limit]
         except ArtefactError as exc:
             out["splits"][split] = {"error": str(exc)}
             continue

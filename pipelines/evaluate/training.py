@@ -66,8 +66,6 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
                               f"(known: {', '.join(EPSILONS)})")
     if e.convergence_rewards and e.convergence_steps < 1:
         raise ConfigError(f"evaluate.convergence_steps must be at least 1 (got {e.convergence_steps})")
-    if e.headline_seeds < 1:
-        raise ConfigError(f"evaluate.headline_seeds must be at least 1 (got {e.headline_seeds})")
     peers = ["dqn", "sb3", "qlearning"] if include_sb3 else ["dqn", "qlearning"]
     reward = cfg.survey.reward
     jobs = [TrainJob(p, reward, HEADLINE_EPSILON, 0, f"agent/{p}-{reward}-{HEADLINE_EPSILON}", "headline")
