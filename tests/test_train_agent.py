@@ -11,7 +11,6 @@ import csv
 import json
 import math
 import os
-import subprocess
 from pathlib import Path
 
 import gymnasium as gym
@@ -362,3 +361,19 @@ def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
         apply_overrides(base, {"agent.sb3_learning_rate": -1})
     with pytest.raises(ConfigError, match="sb3_exploration_fraction"):
         apply_overrides(base, {"agent.sb3_exploration_fraction": 0})
+
+
+def test_agent_variants_script_reads_named_override_sets():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "agent_variants.py"
+    spec = importlib.util.spec_from_file_location("agent_variants", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.parse_variant("lr 1e-4:agent.sb3_learning_rate=1e-4; agent.sb3_exploration_fraction = 0.25") == (
+        "lr 1e-4", {"agent.sb3_learning_rate": "1e-4", "agent.sb3_exploration_fraction": "0.25"})
+    for bad in ("no-colon", "name:", "name:key-without-value"):
+        with pytest.raises(SystemExit, match="--variant"):
+            mod.parse_variant(bad)
+    name, sets = mod.parse_variant("1-step returns:agent.dqn.n_step=1")
+    assert apply_overrides(preset("quick"), sets).agent.dqn.n_step == 1 and mod._slug(name) == "1-step-returns"
