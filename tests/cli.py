@@ -1,7 +1,8 @@
 """The ``acgpr`` command line, run by the tests.
 
 ``run_cli(*args)`` invokes the console script's own click group (``acgpr_cli.main:app``, what
-the installed ``acgpr`` script calls) in this process: the same parsing, commands, messages and
+the installed ``acgpr`` script calls) in this process, inside Typer's test runner's stream
+isolation: the same parsing, commands, messages and
 exit codes, without a new interpreter importing numpy and torch for every call, and counted by
 ``pytest --cov``. An exception the CLI lets through comes back as a traceback on stderr with
 exit code 1, as the script would print it. The process-wide state a command may change (the
@@ -21,7 +22,7 @@ import traceback
 import warnings
 from pathlib import Path
 
-from click.testing import CliRunner
+from typer.testing import CliRunner  # Typer carries its own click; no separate click install
 
 
 def run_cli(*args: str, env: dict[str, str] | None = None, cwd: str | Path | None = None) -> subprocess.CompletedProcess:
@@ -32,24 +33,31 @@ def run_cli(*args: str, env: dict[str, str] | None = None, cwd: str | Path | Non
     saved_format, saved_cwd = warnings.formatwarning, os.getcwd()
     torch = sys.modules.get("torch")
     threads = torch.get_num_threads() if torch is not None else None
+    code, error = 0, None
     try:
         if cwd is not None:
             os.chdir(cwd)
-        with warnings.catch_warnings():
-            result = CliRunner().invoke(app, list(args), env=env, catch_exceptions=True)
+        with warnings.catch_warnings(), CliRunner().isolation(env=env) as streams:
+            try:
+                app.main(args=list(args), prog_name="acgpr")
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            except Exception as exc:  # noqa: BLE001 - shown as the script would show it
+                code, error = 1, exc
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                stdout, stderr = (streams[0].getvalue().decode(errors="replace"),
+                                  streams[1].getvalue().decode(errors="replace"))
     finally:
         warnings.formatwarning = saved_format
         os.chdir(saved_cwd)
         if threads is not None:
             torch.set_num_threads(threads)
-    stderr = result.stderr
-    code = result.exit_code
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        exc = result.exception
+    if error is not None:
         stderr += "Traceback (most recent call last):\n" + "".join(
-            traceback.format_exception(type(exc), exc, exc.__traceback__)[1:])
-        code = 1
-    return subprocess.CompletedProcess(["acgpr", *args], code, result.stdout, stderr)
+            traceback.format_exception(type(error), error, error.__traceback__)[1:])
+    return subprocess.CompletedProcess(["acgpr", *args], code, stdout, stderr)
 
 
 def run_script(*args: str, env: dict[str, str] | None = None, timeout: float = 300,
