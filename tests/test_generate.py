@@ -29,7 +29,6 @@ from pipelines.generate import resample, shards, stage
 from pipelines.generate.resample import resample_traces, stored_times
 
 
-
 def shard_hashes(scenes_dir: Path) -> dict[str, str]:
     return json.loads((scenes_dir / "manifest.json").read_text())["checksums"]["shards"]
 

@@ -133,7 +133,7 @@ def resume_key(config: dict) -> dict:
 
 def extra_seeds(cfg: PipelineConfig) -> list[int]:
     """The headline's training seeds after ``agent.seed`` (``evaluate.headline_seeds`` in all)."""
-    return [cfg.agent.seed + k for k in range(1, max(1, cfg.evaluate.headline_seeds))]
+    return [cfg.agent.seed + k for k in range(1, cfg.evaluate.headline_seeds)]
 
 
 def seed_stage_dir(policy: str, reward: str, epsilon: str, seed: int) -> str:

@@ -23,11 +23,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
-from pipelines.agents.stage_config import SEEDS_DIR, extra_seeds, seed_config, seed_stage_dir
+from pipelines.agents.stage_config import extra_seeds, seed_config, seed_stage_dir
 from pipelines.config import ConfigError, PipelineConfig
 
-__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "extra_seeds", "seed_config", "seed_stage_dir",
-           "CONVERGENCE_DIR", "SEEDS_DIR", "HEADLINE_EPSILON"]
+__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
 
 CONVERGENCE_DIR = "convergence"
 HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
@@ -105,39 +104,30 @@ def job_config(cfg: PipelineConfig, job: TrainJob) -> PipelineConfig:
                                       qlearning=replace(a.qlearning, epsilon=short(a.qlearning.epsilon))))
 
 
-def _finished_with_other_config(cfg: PipelineConfig, run_dir: Path, job: TrainJob) -> bool:
-    """A completed run (manifest written) whose config or inputs are not this one's: its
-    checkpoint is the end of a finished run, so the pipeline retrains instead of refusing it.
-    (An interrupted run, without a manifest, still resumes or is refused by train-agent.)"""
-    from pipelines.agents.stage import upstream_inputs
+def _stage_state(cfg: PipelineConfig, run_dir: Path, job: TrainJob, inputs: dict[str, str]) -> str:
+    """``cfg`` being the job's config (:func:`job_config`) and ``inputs`` the run's upstream
+    artefacts (``upstream_inputs``): "current" when its stage directory holds a finished run of
+    this config and inputs, "other" when it holds a finished run of
+    another (its checkpoint is the end of a finished run, so the pipeline retrains instead of
+    refusing it), "none" otherwise (an interrupted run, without a manifest, still resumes or is
+    refused by train-agent)."""
     from pipelines.agents.stage_config import stage_config
     from pipelines.artefacts import stage_is_current
 
     stage_dir = run_dir / job.stage_dir
     if not (stage_dir / "manifest.json").exists():
-        return False
-    return not stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), upstream_inputs(run_dir))
-
-
-def _is_current(cfg: PipelineConfig, run_dir: Path, job: TrainJob) -> bool:
-    """Whether the job's stage directory holds a finished run of this config and inputs."""
-    from pipelines.agents.stage import upstream_inputs
-    from pipelines.agents.stage_config import stage_config
-    from pipelines.artefacts import stage_is_current
-    from pipelines.dataset import with_dataset_config
-
-    jcfg = with_dataset_config(job_config(cfg, job), run_dir)
-    return stage_is_current(run_dir / job.stage_dir, stage_config(jcfg, job.policy, job.reward, job.epsilon),
-                            upstream_inputs(run_dir))
+        return "none"
+    current = stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), inputs)
+    return "current" if current else "other"
 
 
 def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
     """Train (or find current) one job; a finished run of another config is trained again."""
-    from pipelines.agents.stage import run_train_agent
+    from pipelines.agents.stage import run_train_agent, upstream_inputs
 
     t0 = time.perf_counter()
     jcfg = job_config(cfg, job)
-    force = force or _finished_with_other_config(jcfg, Path(run_dir), job)
+    force = force or _stage_state(jcfg, Path(run_dir), job, upstream_inputs(run_dir)) == "other"
     s = run_train_agent(jcfg, run_dir, job.policy, job.reward, job.epsilon, force=force,
                         stage_dir=Path(run_dir) / job.stage_dir)
     return {"job": job.label, "group": job.group, "stage_dir": job.stage_dir, "skipped": bool(s["skipped"]),
@@ -154,27 +144,23 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
 
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
-    upstream_inputs(run_dir)  # one clear error naming the missing upstream stage, before any process starts
+    inputs = upstream_inputs(run_dir)  # one clear error naming the missing upstream stage, before any process starts
     jobs = training_jobs(cfg, include_sb3=sb3_available())
     if not sb3_available():
         say("stable-baselines3 is not installed: the SB3 DQN peer is left out (pip install 'acgpr[sb3]')")
     n = max(1, int(workers if workers is not None else cfg.evaluate.workers))
     results: dict[str, dict] = {}
-    if not force:  # runs already current are read here, so a cached pipeline starts no process
-        for job in [j for j in jobs if _is_current(cfg, run_dir, j)]:
+    for job in jobs:  # runs already current are read here, so a cached pipeline starts no process
+        if not force and _stage_state(job_config(cfg, job), run_dir, job, inputs) == "current":
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, False)
             say(_line(r))
-        jobs_left = [j for j in jobs if j.stage_dir not in results]
-    else:
-        jobs_left = jobs
-    if not jobs_left:
-        pass
-    elif n == 1 or len(jobs_left) == 1:
+    jobs_left = [j for j in jobs if j.stage_dir not in results]
+    if n == 1 or len(jobs_left) == 1:
         for job in jobs_left:
             say(f"train-agent {job.label} ({job.group}) ...")
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, force)
             say(_line(r))
-    else:
+    elif jobs_left:
         ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
         with ProcessPoolExecutor(max_workers=min(n, len(jobs_left)), mp_context=ctx) as pool:
             futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
