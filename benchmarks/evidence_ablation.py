@@ -1,12 +1,14 @@
 """The evidence ablation on the survey baselines (docs/experiments.md, "evidence over an episode").
 
-    python benchmarks/evidence_ablation.py data/quick [--episodes 100]
+    python benchmarks/evidence_ablation.py data/quick [--split val] [--episodes 100] [--gates 0,0.5,1]
 
-Evaluates the sweep heuristic and the offline raster on the run's test sites for each of
-last window / belief (``survey.evidence``) x raw / calibrated classifier probabilities, with
-the quick preset's survey and baseline settings, and prints success (three-class and metal vs
-non-metal), material accuracy, the declared rate and the mean steps. No training: it needs a
-run directory whose build-roi and train-classifier stages are done.
+Evaluates the sweep heuristic and the offline raster on the run's ``--split`` sites ("val" to
+choose a setting, "test" to report it) for each of last window / belief (``survey.evidence``,
+at each ``survey.belief_gate`` of ``--gates``) x raw / calibrated classifier probabilities,
+with the quick preset's survey and baseline settings, and prints success (three-class and
+metal vs non-metal), material accuracy, the declared rate, the mean views fused and the mean
+steps. No training: it needs a run directory whose build-roi and train-classifier stages are
+done.
 """
 
 from __future__ import annotations
@@ -20,8 +22,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir")
     ap.add_argument("--preset", default="quick")
+    ap.add_argument("--split", default="test", help="sites: val (to choose) or test (to report)")
     ap.add_argument("--episodes", type=int, default=None, help="episodes per method (default: the preset's)")
+    ap.add_argument("--gates", default="0", help="comma-separated survey.belief_gate values of the belief rows")
     args = ap.parse_args()
+    try:
+        gates = [float(g) for g in args.gates.split(",")]
+    except ValueError:
+        raise SystemExit(f"error: --gates {args.gates!r}: expected comma-separated numbers in [0, 1]") from None
 
     from pipelines.agents.baselines import RasterSurvey, SweepHeuristic
     from pipelines.agents.evaluate import evaluate_policy
@@ -32,22 +40,28 @@ def main() -> None:
     base = resolve_config(args.preset, [], [])
     a = base.agent
     n = args.episodes or a.eval_episodes
-    print(f"{'setting':32s} {'method':10s} {'success':>8s} {'metal':>7s} {'material':>9s} {'declared':>9s} {'steps':>6s}")
-    for evidence in (False, True):
+    print(f"{'setting':32s} {'method':10s} {'success':>8s} {'metal':>7s} {'material':>9s} {'declared':>9s} "
+          f"{'views':>6s} {'steps':>6s}")
+    for evidence, gate in [(False, 0.0)] + [(True, g) for g in gates]:
         for calibrated in (False, True):
-            cfg = replace(base, survey=replace(base.survey, evidence=evidence))
-            env = make_env(cfg, args.run_dir, "test", "gain",
+            cfg = replace(base, survey=replace(base.survey, evidence=evidence, belief_gate=gate))
+            env = make_env(cfg, args.run_dir, args.split, "gain",
                            perception=Perception.from_run(args.run_dir, calibrated=calibrated))
-            setting = f"{'belief' if evidence else 'last window'}, {'calibrated' if calibrated else 'raw softmax'}"
+            setting = (f"{f'belief gate {gate:g}' if evidence else 'last window'}, "
+                       f"{'calibrated' if calibrated else 'raw softmax'}")
             for name, pol in (("heuristic", SweepHeuristic(slow_ri=a.heuristic_slow_ri, pass_m=a.heuristic_pass_m,
                                                             shift_m=a.heuristic_shift_m,
                                                             declare_ri=a.heuristic_declare_ri)),
                               ("raster", RasterSurvey(spacing=a.raster_spacing, window=a.raster_window))):
                 t = time.perf_counter()
-                s = evaluate_policy(env, pol, n, seed=a.eval_seed, name=name)["summary"]
+                res = evaluate_policy(env, pol, n, seed=a.eval_seed, name=name)
+                s = res["summary"]
+                declared = [r for r in res["episodes"] if r["declared"]]
+                views = sum(r["views"] for r in declared) / len(declared) if declared else 0.0
                 ma = s["material_accuracy"]
                 print(f"{setting:32s} {name:10s} {s['success_rate']:8.1%} {s['success_rate_metal']:7.1%} "
-                      f"{'n/a' if ma is None else f'{ma:.1%}':>9s} {s['declared_rate']:9.1%} {s['mean_steps']:6.1f}"
+                      f"{'n/a' if ma is None else f'{ma:.1%}':>9s} {s['declared_rate']:9.1%} "
+                      f"{views:6.2f} {s['mean_steps']:6.1f}"
                       f"  ({time.perf_counter() - t:.0f} s)", flush=True)
 
 

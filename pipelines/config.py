@@ -295,6 +295,8 @@ class SurveyConfig:
     coordinates), show it in the platform vector and judge a declaration on it (**beyond the
     paper**, whose test is the current window's RoI and class; :mod:`pipelines.survey.env` doc).
     The stages then load the perceptor calibrated (``Perception.from_run(calibrated=True)``).
+    belief_gate: with ``evidence``, the belief fuses the views whose r_i is at least this
+    fraction of its best view's (0: every view, 1: the best only; :mod:`pipelines.survey.belief`).
     relative_actions: the direction and frequency of a move action are a turn from the
     current heading and a shift from the current frequency (:mod:`pipelines.survey.env` doc).
     start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
@@ -326,6 +328,7 @@ class SurveyConfig:
     detect_threshold: float = 0.5
     auto_declare: bool = False
     evidence: bool = False
+    belief_gate: float = 0.0
     relative_actions: bool = False
     start: str = "random"
     start_margin: float = 0.1
@@ -359,6 +362,8 @@ class SurveyConfig:
             raise ValueError(f"survey start_margin must be in [0, 0.5) (got {self.start_margin})")
         if not 0 < self.central <= 1:
             raise ValueError(f"survey central must be in (0, 1] (got {self.central})")
+        if not 0 <= self.belief_gate <= 1:
+            raise ValueError(f"survey belief_gate must be in [0, 1] (got {self.belief_gate})")
 
     @classmethod
     def from_dict(cls, d: dict) -> "SurveyConfig":

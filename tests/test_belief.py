@@ -46,8 +46,12 @@ def test_two_identical_views_are_sharper_than_one_and_contradicting_views_flatte
     q = p[::-1]  # the other material just as sure
     against = fuse_log_probabilities(np.log([p, q]), 1.0)
     assert normalised_entropy(against) > normalised_entropy(one) and against[0] == pytest.approx(against[2])
-    # tau = 1/2 counts two copies as one view
-    assert fuse_log_probabilities(np.log([p, p]), 0.5) == pytest.approx(p)
+    # tau = 0 counts two copies as one view; tau = 1/2 as 1.5 views (p^1.5, renormalised)
+    assert fuse_log_probabilities(np.log([p, p]), 0.0) == pytest.approx(p)
+    assert fuse_log_probabilities(np.log([p, p]), 0.5) == pytest.approx(p ** 1.5 / (p ** 1.5).sum())
+    # one view is its own posterior whatever the correction
+    for tau in (0.0, 0.4, 1.0):
+        assert fuse_log_probabilities(np.log(p)[None], tau) == pytest.approx(p)
     assert fuse_log_probabilities(np.zeros((0, 3)), 1.0) == pytest.approx([1 / 3] * 3)
     with pytest.raises(ValueError, match="tempering"):
         fuse_log_probabilities(np.log([p]), 1.5)
@@ -76,7 +80,7 @@ def _calibrated_views(rng, n_scenes, k, copies: bool):
 def test_the_independence_correction_counts_copies_once_and_independent_views_fully(k):
     rng = np.random.default_rng(0)
     probs, labels, groups = _calibrated_views(rng, 3000, k, copies=True)
-    assert fit_tempering(probs, labels, groups) == pytest.approx(1 / k, abs=0.05)
+    assert fit_tempering(probs, labels, groups) == pytest.approx(0.0, abs=0.05)
     probs, labels, groups = _calibrated_views(rng, 3000, k, copies=False)
     assert fit_tempering(probs, labels, groups) == pytest.approx(1.0, abs=0.05)
     # single views give nothing to fit
@@ -107,6 +111,27 @@ def test_the_belief_keeps_each_lines_best_view_and_declares_the_best_of_all():
     b = b.with_view(view(2, [0.7, 0.2, 0.1], r_i=0.3))
     assert b.n_views == 2 and b.declared_view.r_i == 0.9
     assert b.posterior == pytest.approx(fuse_log_probabilities(np.log([[0.7, 0.2, 0.1]] * 2), 1.0))
+
+
+def test_the_gate_fuses_only_views_nearly_as_hyperbola_like_as_the_best():
+    best, clutter = [0.8, 0.1, 0.1], [0.1, 0.1, 0.8]
+    views = [view(1, best, r_i=1.0), view(2, [0.6, 0.3, 0.1], r_i=0.7), view(3, clutter, r_i=0.2)]
+    beliefs = {}
+    for gate in (0.0, 0.5, 1.0):
+        b = Belief(3, 1.0, gate=gate)
+        for v in views:
+            b = b.with_view(v)
+        beliefs[gate] = b
+    assert [beliefs[g].n_fused for g in (0.0, 0.5, 1.0)] == [3, 2, 1]
+    assert all(b.n_views == 3 and b.declared_view.line == 1 for b in beliefs.values())
+    assert beliefs[1.0].posterior == pytest.approx(best)  # the best view alone
+    assert beliefs[0.5].posterior == pytest.approx(fuse_log_probabilities(np.log([best, [0.6, 0.3, 0.1]]), 1.0))
+    # the clutter line pulls the fused posterior towards its class
+    assert beliefs[0.0].posterior[2] > beliefs[0.5].posterior[2]
+    with pytest.raises(ValueError, match="gate"):
+        Belief(3, 1.0, gate=1.5)
+    with pytest.raises(ValueError, match="belief_gate"):
+        SurveyConfig(belief_gate=-0.1)
 
 
 # --- declarations judged on the belief ---------------------------------------------------

@@ -377,3 +377,20 @@ def test_agent_variants_script_reads_named_override_sets():
             mod.parse_variant(bad)
     name, sets = mod.parse_variant("1-step returns:agent.dqn.n_step=1")
     assert apply_overrides(preset("quick"), sets).agent.dqn.n_step == 1 and mod._slug(name) == "1-step-returns"
+
+
+def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "stopping_rule.py"
+    spec = importlib.util.spec_from_file_location("stopping_rule", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    # episode 1: declaring pays only at step 3 (margin -0.6); episode 2: greedy declares at step 2 and loses
+    eps = [{"margins": [-2.0, -1.2, -0.6, -0.9], "declare_rewards": [-2.0, -2.0, 10.0, -2.0]},
+           {"margins": [-0.4, 0.5], "declare_rewards": [10.0, -2.0]}]
+    greedy, loose, looser = (mod.stopping_rule(eps, d) for d in (0.0, 0.5, 1.0))
+    assert (greedy["wins"], greedy["declared"], greedy["mean_steps"]) == (0, 1, 3.0)  # 4 steps + 2 steps
+    assert (loose["wins"], loose["declared"], loose["mean_steps"]) == (1, 1, 2.5)  # ep 2 stops at step 1
+    assert (looser["wins"], looser["mean_steps"]) == (2, 2.0)  # ep 1 at step 3, ep 2 at step 1
+    assert mod.stopping_rule(eps, 1.5)["wins"] == 1  # ep 1 now stops at step 2, too early

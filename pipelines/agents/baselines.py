@@ -182,7 +182,7 @@ class RasterSurvey:
             pieces += [(k, ln["bscan"][i:i + self.window], ln["points"][i:i + self.window]) for i in starts]
         percepts = [per.perceive(b, s.dt) for _, b, _ in pieces]
         if c.evidence:
-            belief = Belief(per.n_classes, per.tempering)
+            belief = Belief(per.n_classes, per.tempering, gate=c.belief_gate)
             for (k, _, pts), p in zip(pieces, percepts):
                 if p.classified and p.box is not None:
                     belief = belief.with_view(View(k, freq, p.box, pts, np.log(np.clip(p.probabilities, 1e-12, None)),
@@ -194,7 +194,7 @@ class RasterSurvey:
             success = judge_belief(s, belief, per.classes, c.detect_threshold)
             success_metal = judge_belief(s, belief, per.classes, c.detect_threshold, metal_only=True)
             pred = None if belief.material_index is None else per.classes[belief.material_index]
-            confidence, views = belief.confidence, belief.n_views
+            confidence, views = belief.confidence, belief.n_fused
         else:
             scores = [p.r_i * p.confidence if p.classified else -math.inf for p in percepts]
             best_piece = int(np.argmax(scores))

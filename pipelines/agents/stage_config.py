@@ -116,8 +116,19 @@ def agent_dir(run_dir: str | Path, policy: str, reward: str, epsilon: str) -> Pa
     return Path(run_dir) / AGENT_DIR / f"{policy}-{reward}-{epsilon}"
 
 
+#: survey fields that act only with ``survey.evidence``: left out of a stage's identity without it
+EVIDENCE_ONLY_FIELDS = ("belief_gate",)
+
+
 def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str) -> dict:
-    return {"policy": policy, "reward": reward, "epsilon": epsilon, "survey": config_dict(cfg.survey),
+    """What identifies a train-agent run (its manifest's config): the policy, reward and
+    exploration, the survey and the agent sections; a setting that cannot act (a belief's
+    gate without ``evidence``) is left out, so it does not retrain a run it would not change."""
+    survey = config_dict(cfg.survey)
+    if not cfg.survey.evidence:
+        for k in EVIDENCE_ONLY_FIELDS:
+            survey.pop(k, None)
+    return {"policy": policy, "reward": reward, "epsilon": epsilon, "survey": survey,
             "agent": config_dict(cfg.agent)}
 
 

@@ -7,10 +7,12 @@ split) by minimising the negative log-likelihood; the arg-max, so the accuracy, 
 Because softmax(log p / T) = softmax(z / T) for any logits z with p = softmax(z), the
 functions take probabilities (N, K) and work on their logarithms.
 
-Fusing views: several calibrated looks at one pipe combine as log p(m | views) = tau * sum of
-their log-probabilities + const (a uniform prior). Views of one pipe are not independent, so
-tau in (0, 1] (1: independent; 1/k: k views worth one) is fitted on the val split's scenes,
-each seen at several frequencies, by minimising the fused posteriors' NLL.
+Fusing views: V calibrated looks at one pipe combine as log p(m | views) = (V_eff / V) * sum
+of their log-probabilities + const (a uniform prior), where V_eff = 1 + tau (V - 1) is the
+number of independent views they are worth. Views of one pipe are not independent, so tau in
+[0, 1] (1: independent, the product of the views; 0: V views worth one, their geometric mean)
+is fitted on the val split's scenes, each seen at several frequencies, by minimising the
+fused posteriors' NLL. One view is its own posterior whatever tau is.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ _TINY = 1e-12
 #: the temperatures searched (log-uniform bounds): a factor 20 either way of T = 1
 T_BOUNDS = (0.05, 20.0)
 #: the independence corrections searched by :func:`fit_tempering`
-TAU_BOUNDS = (0.05, 1.0)
+TAU_BOUNDS = (0.0, 1.0)
 
 
 def apply_temperature(probs: np.ndarray, temperature: float) -> np.ndarray:
@@ -100,16 +102,18 @@ def calibration_report(val_probs: np.ndarray, val_labels: np.ndarray, eval_probs
 
 
 def fuse_log_probabilities(log_probs: np.ndarray, tempering: float = 1.0) -> np.ndarray:
-    """The fused posterior (K,) of views' log-probabilities (V, K): softmax(tau * sum over
-    views), a uniform prior; uniform (1/K) for no views. ``tempering`` tau in (0, 1]."""
-    if not 0 < tempering <= 1:
-        raise ValueError(f"tempering must lie in (0, 1] (got {tempering})")
+    """The fused posterior (K,) of views' log-probabilities (V, K): softmax((V_eff / V) * sum
+    over views) with V_eff = 1 + tau (V - 1) (module doc), a uniform prior; uniform (1/K) for
+    no views, the view itself for one. ``tempering`` tau in [0, 1]."""
+    if not 0 <= tempering <= 1:
+        raise ValueError(f"tempering must lie in [0, 1] (got {tempering})")
     lp = np.asarray(log_probs, dtype=np.float64)
     if lp.ndim != 2:
         raise ValueError(f"log_probs must be (views, classes) (got shape {lp.shape})")
     if lp.shape[0] == 0:
         return np.full(lp.shape[1], 1.0 / lp.shape[1])
-    z = tempering * lp.sum(axis=0)
+    v = lp.shape[0]
+    z = ((1.0 + tempering * (v - 1)) / v) * lp.sum(axis=0)
     z -= z.max()
     e = np.exp(z)
     return e / e.sum()

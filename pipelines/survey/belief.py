@@ -5,11 +5,14 @@ frequency, and combines what each look showed. :class:`Belief` is that record: o
 :class:`View` per survey line (the line's most hyperbola-like window: the highest RoI reward
 r_i it has shown), and from the views
 
-- the material posterior: log p(m | views) = tau * sum_i log p_i(m) + const, renormalised,
-  with p_i the calibrated (temperature-scaled) class probabilities of view i and tau in
-  (0, 1] the independence correction: 1 treats the views as independent, 1/k counts k views
-  as one (:func:`pipelines.classifier.calibration.fit_tempering` fits it on the val split's
-  scenes, each seen at several frequencies);
+- the material posterior over the fused views: log p(m | views) = (V_eff / V) sum_i log p_i(m)
+  + const, renormalised, with p_i the calibrated (temperature-scaled) class probabilities of
+  view i and V_eff = 1 + tau (V - 1) the independence correction: tau 1 treats the V views as
+  independent, 0 counts them as one (:func:`pipelines.classifier.calibration.fit_tempering`
+  fits tau on the val split's scenes, each seen at several frequencies). The fused views are
+  those at least ``gate`` times as hyperbola-like as the best (r_i >= gate * max r_i): 0 fuses
+  every line, 1 only the best one; a line that never crossed the pipe shows clutter, whose
+  r_i is low, and its class probabilities are noise about the pipe;
 - the apex positions: each view's RoI centre trace mapped to its ground point (x, y), so
   crossings of the same pipe from several lines agree on where it lies;
 - the declaration: the RoI of the view with the highest r_i and the posterior's material.
@@ -64,11 +67,20 @@ class View:
 
 @dataclass(frozen=True)
 class Belief:
-    """The views of an episode (one per line) and what follows from them (module doc)."""
+    """The views of an episode (one per line) and what follows from them (module doc).
+
+    n_classes: K. tempering: tau in [0, 1]. gate: in [0, 1], the fused views' least r_i as a
+    fraction of the best view's. views: one per line.
+    """
 
     n_classes: int
     tempering: float = 1.0
     views: tuple[View, ...] = field(default_factory=tuple)
+    gate: float = 0.0
+
+    def __post_init__(self):
+        if not 0 <= self.gate <= 1:
+            raise ValueError(f"belief gate must lie in [0, 1] (got {self.gate})")
 
     def with_view(self, view: View) -> "Belief":
         """The belief with ``view`` in place of its line's view when it has the higher r_i
@@ -77,17 +89,31 @@ class Belief:
         if old is not None and old.r_i >= view.r_i:
             return self
         rest = tuple(v for v in self.views if v.line != view.line)
-        return Belief(self.n_classes, self.tempering, rest + (view,))
+        return Belief(self.n_classes, self.tempering, rest + (view,), self.gate)
 
     @property
     def n_views(self) -> int:
         return len(self.views)
 
+    @property
+    def n_fused(self) -> int:
+        """How many views the posterior fuses (:attr:`fused_views`)."""
+        return len(self.fused_views)
+
+    @cached_property
+    def fused_views(self) -> tuple[View, ...]:
+        """The views the posterior fuses: r_i >= gate * the best view's r_i."""
+        if not self.views:
+            return ()
+        least = self.gate * max(v.r_i for v in self.views)
+        return tuple(v for v in self.views if v.r_i >= least)
+
     @cached_property
     def posterior(self) -> np.ndarray:
         """The fused material posterior (K,), computed once per belief (the env reads it
         several times a step)."""
-        lp = np.array([v.log_probs for v in self.views]).reshape(len(self.views), self.n_classes)
+        views = self.fused_views
+        lp = np.array([v.log_probs for v in views]).reshape(len(views), self.n_classes)
         return fuse_log_probabilities(lp, self.tempering)
 
     @property

@@ -330,7 +330,7 @@ class SurveyEnv(gym.Env):
         self._line_count = 0
         self._s_next = 0.0
         self._percept = Percept.empty(self.perception.n_classes)
-        self._belief = Belief(self.perception.n_classes, self.perception.tempering)
+        self._belief = Belief(self.perception.n_classes, self.perception.tempering, gate=c.belief_gate)
         self._line_index = 0
         self._r_i = self._r_m = 0.0
         self._phi = 0.0
@@ -524,7 +524,7 @@ class SurveyEnv(gym.Env):
             bel, k = self._belief, self._belief_at
             v[k] = bel.confidence
             v[k + 1] = bel.entropy
-            v[k + 2] = min(bel.n_views, VIEWS_FULL) / VIEWS_FULL
+            v[k + 2] = min(bel.n_fused, VIEWS_FULL) / VIEWS_FULL
             if bel.declared_view is not None:
                 v[k + 3] = float(np.linalg.norm(bel.declared_view.apex_point - self._pos)) / A
         return np.clip(v, 0.0, self._platform_high)
@@ -540,7 +540,7 @@ class SurveyEnv(gym.Env):
             "predicted_material": None if p.predicted_index is None else self.perception.classes[p.predicted_index],
             "declared_material": self.declared_material(),
             "belief_confidence": self._belief.confidence,
-            "views": self._belief.n_views,
+            "views": self._belief.n_fused,
             "probabilities": np.asarray(p.probabilities, dtype=np.float64).copy(),
             "confidence": p.confidence,
             "true_material": self._site.material,

@@ -78,8 +78,8 @@ class Perception:
                  device: str = "cpu", threads: int | None = 1, temperature: float = 1.0, tempering: float = 1.0):
         if not temperature > 0:
             raise ValueError(f"temperature must be positive (got {temperature})")
-        if not 0 < tempering <= 1:
-            raise ValueError(f"tempering must lie in (0, 1] (got {tempering})")
+        if not 0 <= tempering <= 1:
+            raise ValueError(f"tempering must lie in [0, 1] (got {tempering})")
         self.temperature, self.tempering = float(temperature), float(tempering)
         self.detector = detector if detector is not None else RoiDetectorConfig()
         self.a = float(self.detector.a if a is None else a)
