@@ -237,3 +237,17 @@ def test_success_by_views_groups_the_declared_episodes():
     assert g["1"]["episodes"] == 2 and g["1"]["success_rate"] == 0.5 and g["1"]["material_accuracy"] == 0.5
     assert g["2"]["episodes"] == 1 and g["2"]["success_rate"] == 1.0
     assert g["3+"]["episodes"] == 1 and g["3+"]["success_rate"] == 0.0 and g["3+"]["material_accuracy"] == 1.0
+
+
+def test_the_env_and_the_raster_build_their_belief_with_the_configured_gate():
+    probs = [0.9, 0.05, 0.05]
+    env = SurveyEnv(sites=[crossing_site()], perception=stub(probs),
+                    config=SurveyConfig(evidence=True, belief_gate=0.7))
+    info = _cross_then_run_along(env)
+    assert env.belief.gate == 0.7 and info["views"] == env.belief.n_fused >= 1
+    views = {}
+    for gate in (0.0, 1.0):
+        genv = SurveyEnv(sites=[crossing_site()], perception=stub(probs),
+                         config=SurveyConfig(evidence=True, belief_gate=gate))
+        views[gate] = RasterSurvey(spacing=0.5).run_episode(genv, site=0, seed=0)["views"]
+    assert views[0.0] > views[1.0] >= 1  # every line's view fused, against the best line's (ties kept)

@@ -394,3 +394,15 @@ def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
     assert (loose["wins"], loose["declared"], loose["mean_steps"]) == (1, 1, 2.5)  # ep 2 stops at step 1
     assert (looser["wins"], looser["mean_steps"]) == (2, 2.0)  # ep 1 at step 3, ep 2 at step 1
     assert mod.stopping_rule(eps, 1.5)["wins"] == 1  # ep 1 now stops at step 2, too early
+
+
+def test_a_belief_gate_identifies_a_run_only_when_the_belief_is_kept():
+    from pipelines.agents.stage_config import stage_config
+
+    base = preset("quick")
+    gated = apply_overrides(base, {"survey.belief_gate": 0.8})
+    assert stage_config(gated, "dqn", "gain", "decay") == stage_config(base, "dqn", "gain", "decay")
+    on = apply_overrides(base, {"survey.evidence": True})
+    on_gated = apply_overrides(on, {"survey.belief_gate": 0.8})
+    assert stage_config(on_gated, "dqn", "gain", "decay")["survey"]["belief_gate"] == 0.8
+    assert stage_config(on_gated, "dqn", "gain", "decay") != stage_config(on, "dqn", "gain", "decay")
