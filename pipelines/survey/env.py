@@ -46,16 +46,17 @@ Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 +
   probability, 0 without an RoI), ``line_fill`` (traces on the window / W), ``roi_lag``
   (how far the RoI's centre lies behind the newest trace, / W; 0 without an RoI) and
   ``roi_width`` (the RoI's traces / W). A DQN can read them from the image in principle; in
-  a 20k-step budget it does not (docs/experiments.md);
+  a 20k-step budget it did not (2026-12-13), at the quick preset's 60,000 steps it does as
+  well without them (three seeds, docs/experiments.md 2026-12-18);
   with ``evidence`` (**beyond the paper**) four more, the episode's belief
   (:mod:`pipelines.survey.belief`): ``belief_confidence`` (the fused posterior's top
-  probability, 0 without views), ``belief_entropy`` (its entropy / log N), ``views`` (lines
-  with a classified RoI so far / 4, at most 1) and ``apex_distance`` (from the platform to the
+  probability, 0 without views), ``belief_entropy`` (its entropy / log N), ``views`` (the views
+  the posterior fuses / 4, at most 1) and ``apex_distance`` (from the platform to the
   declared view's apex on the ground / A).
 
 Evidence (``evidence``): every window with a classified RoI offers its line's view (the
-line's window with the highest r_i is kept); the material posterior fuses the views'
-calibrated log-probabilities with the perceptor's independence correction tau, and a
+line's window with the highest r_i is kept); the material posterior fuses the calibrated log-probabilities of the views that pass
+``belief_gate`` with the perceptor's independence correction tau, and a
 declaration reports the belief: the RoI of its highest-r_i view, on that view's window, and
 the posterior's material. ``info["declared_material"]`` is what a declaration would report,
 ``info["views"]`` how many lines it fuses.
