@@ -33,7 +33,7 @@ def main() -> None:
     try:
         gates = [float(g) for g in args.gates.split(",")]
     except ValueError:
-        raise SystemExit(f"error: --gates {args.gates!r}: expected comma-separated numbers in [0, 1]") from None
+        gates = [-1.0]
     if not all(0 <= g <= 1 for g in gates):
         raise SystemExit(f"error: --gates {args.gates!r}: expected comma-separated numbers in [0, 1]")
     if args.tau is not None and not 0 <= args.tau <= 1:

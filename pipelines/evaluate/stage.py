@@ -69,7 +69,7 @@ def _summary_row(s: dict) -> dict:
     return {k: s.get(k) for k in keys}
 
 
-#: the widest 95 % interval a sweep point of Figs. 7-8 should have (issue: +-8 points)
+#: the widest 95 % interval wanted of a sweep point of Figs. 7-8: +-8 points (docs/design.md section 9)
 SWEEP_TARGET_HALF_WIDTH = 0.08
 
 
