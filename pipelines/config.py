@@ -262,6 +262,7 @@ class ClassifierConfig:
 REWARD_KINDS: tuple[str, ...] = ("roi", "class", "combined", "gain")
 RM_FORMS: tuple[str, ...] = ("confidence", "literal")
 START_MODES: tuple[str, ...] = ("random", "centre")
+BELIEF_PROBABILITIES: tuple[str, ...] = ("calibrated", "raw")
 
 
 @dataclass(frozen=True)
@@ -294,9 +295,13 @@ class SurveyConfig:
     material posterior fused over the views' calibrated probabilities, the apexes in ground
     coordinates), show it in the platform vector and judge a declaration on it (**beyond the
     paper**, whose test is the current window's RoI and class; :mod:`pipelines.survey.env` doc).
-    The stages then load the perceptor calibrated (``Perception.from_run(calibrated=True)``).
-    belief_gate: with ``evidence``, the belief fuses the views whose r_i is at least this
-    fraction of its best view's (0: every view, 1: the best only; :mod:`pipelines.survey.belief`).
+    belief_gate: with ``evidence``, the belief fuses the views whose score (r_i x confidence) is
+    at least this fraction of its best view's (0: every view, 1: the best only;
+    :mod:`pipelines.survey.belief`).
+    belief_probabilities: with ``evidence``, which class probabilities the belief fuses and the
+    success test's ``detect_threshold`` reads: "calibrated" (the stages load the perceptor
+    temperature-scaled, :attr:`calibrated_perception`) or "raw" (the softmax every method reads
+    without evidence).
     relative_actions: the direction and frequency of a move action are a turn from the
     current heading and a shift from the current frequency (:mod:`pipelines.survey.env` doc).
     start: "random" (uniform in the area, ``start_margin`` x A from its edges) or "centre".
@@ -329,6 +334,7 @@ class SurveyConfig:
     auto_declare: bool = False
     evidence: bool = False
     belief_gate: float = 0.0
+    belief_probabilities: str = "calibrated"
     relative_actions: bool = False
     start: str = "random"
     start_margin: float = 0.1
@@ -364,6 +370,15 @@ class SurveyConfig:
             raise ValueError(f"survey central must be in (0, 1] (got {self.central})")
         if not 0 <= self.belief_gate <= 1:
             raise ValueError(f"survey belief_gate must be in [0, 1] (got {self.belief_gate})")
+        if self.belief_probabilities not in BELIEF_PROBABILITIES:
+            raise ValueError(f"survey belief_probabilities must be one of {', '.join(BELIEF_PROBABILITIES)} "
+                             f"(got {self.belief_probabilities!r})")
+
+    @property
+    def calibrated_perception(self) -> bool:
+        """Whether the stages load the perceptor temperature-scaled: with ``evidence`` and
+        ``belief_probabilities`` "calibrated"."""
+        return self.evidence and self.belief_probabilities == "calibrated"
 
     @classmethod
     def from_dict(cls, d: dict) -> "SurveyConfig":

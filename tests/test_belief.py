@@ -113,6 +113,28 @@ def test_the_belief_keeps_each_lines_best_view_and_declares_the_best_of_all():
     assert b.posterior == pytest.approx(fuse_log_probabilities(np.log([[0.7, 0.2, 0.1]] * 2), 1.0))
 
 
+def test_the_belief_ranks_windows_by_r_i_times_confidence_as_the_raster_does():
+    sharp_but_unsure = view(1, [0.40, 0.35, 0.25], r_i=1.0)  # score 0.40
+    weaker_but_sure = view(1, [0.10, 0.85, 0.05], r_i=0.6)  # score 0.51
+    assert sharp_but_unsure.score == pytest.approx(0.40) and weaker_but_sure.score == pytest.approx(0.51)
+    b = Belief(3, 1.0).with_view(sharp_but_unsure).with_view(weaker_but_sure)
+    assert b.n_views == 1 and b.declared_view is not sharp_but_unsure and b.material_index == 1
+    # across lines too: the declared view is the best score, not the best r_i
+    b = b.with_view(view(2, [0.5, 0.3, 0.2], r_i=0.9))  # score 0.45
+    assert b.declared_view.line == 1
+    # with gate 1 the declared RoI and the material come from the same window
+    gated = Belief(3, 1.0, gate=1.0).with_view(view(2, [0.5, 0.3, 0.2], r_i=0.9)).with_view(weaker_but_sure)
+    assert gated.n_fused == 1 and gated.fused_views[0] is gated.declared_view and gated.material_index == 1
+
+
+def test_the_belief_reads_calibrated_or_raw_probabilities_as_configured():
+    assert SurveyConfig(evidence=True).calibrated_perception  # the default: temperature-scaled
+    assert not SurveyConfig(evidence=True, belief_probabilities="raw").calibrated_perception
+    assert not SurveyConfig(evidence=False).calibrated_perception  # without evidence: the raw softmax
+    with pytest.raises(ValueError, match="belief_probabilities"):
+        SurveyConfig(belief_probabilities="softmax")
+
+
 def test_the_gate_fuses_only_views_nearly_as_hyperbola_like_as_the_best():
     best, clutter = [0.8, 0.1, 0.1], [0.1, 0.1, 0.8]
     views = [view(1, best, r_i=1.0), view(2, [0.6, 0.3, 0.1], r_i=0.7), view(3, clutter, r_i=0.2)]

@@ -363,13 +363,18 @@ def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
         apply_overrides(base, {"agent.sb3_exploration_fraction": 0})
 
 
-def test_agent_variants_script_reads_named_override_sets():
+def _benchmark(name: str):
     import importlib.util
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "agent_variants.py"
-    spec = importlib.util.spec_from_file_location("agent_variants", path)
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def test_agent_variants_script_reads_named_override_sets():
+    mod = _benchmark("agent_variants")
     assert mod.parse_variant("lr 1e-4:agent.sb3_learning_rate=1e-4; agent.sb3_exploration_fraction = 0.25") == (
         "lr 1e-4", {"agent.sb3_learning_rate": "1e-4", "agent.sb3_exploration_fraction": "0.25"})
     for bad in ("no-colon", "name:", "name:key-without-value"):
@@ -380,12 +385,7 @@ def test_agent_variants_script_reads_named_override_sets():
 
 
 def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "stopping_rule.py"
-    spec = importlib.util.spec_from_file_location("stopping_rule", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _benchmark("stopping_rule")
     # episode 1: declaring pays only at step 3 (margin -0.6); episode 2: greedy declares at step 2 and loses
     eps = [{"margins": [-2.0, -1.2, -0.6, -0.9], "declare_rewards": [-2.0, -2.0, 10.0, -2.0]},
            {"margins": [-0.4, 0.5], "declare_rewards": [10.0, -2.0]}]
@@ -396,7 +396,40 @@ def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
     assert mod.stopping_rule(eps, 1.5)["wins"] == 1  # ep 1 now stops at step 2, too early
 
 
-def test_a_belief_gate_identifies_a_run_only_when_the_belief_is_kept():
+def test_success_ceiling_sees_wins_only_on_the_lines_that_cross_the_pipe():
+    import math
+
+    from pipelines.survey import Perception, SurveyConfig, SurveyEnv, synthetic_site
+
+    mod = _benchmark("success_ceiling")
+    # the axis runs north through the centre: the 90-degree line drives along it, the others cross it
+    site = synthetic_site(material="metal", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)
+    metal = np.array([0.9, 0.05, 0.05])
+    env = SurveyEnv(sites=[site], perception=Perception(classifier=lambda crop: metal), config=SurveyConfig())
+    windows = mod.site_windows(env, 0, 64)
+    along = [w for w in windows if mod.HEADING_DEGREES[w["line"]] == 90]
+    assert along and not any(w["win"] for w in along)
+    for line in (0, 2, 3):
+        for f in range(3):
+            assert any(w["win"] for w in windows if w["line"] == line and w["freq"] == f)
+    steps = {mod.HEADING_DEGREES[w["line"]]: w["steps"] for w in windows}
+    assert steps == {0: 12, 90: 12, 45: 17, 135: 17}  # 3 m and 3 sqrt(2) m at 0.25 m a step
+    # the same site of PVC: the metal-saying classifier never wins, but wins metal vs non-metal nowhere either
+    pvc = SurveyEnv(sites=[synthetic_site(material="pvc", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)],
+                    perception=Perception(classifier=lambda crop: metal), config=SurveyConfig())
+    assert not any(w["win"] or w["win_metal"] for w in mod.site_windows(pvc, 0, 64))
+
+
+def test_success_ceilings_learned_selector_ranks_a_known_rule():
+    mod = _benchmark("success_ceiling")
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 3))
+    y = (x[:, 1] - 0.5 * x[:, 2] > 0).astype(float)
+    score = mod.fit_logistic(x, y)(x)
+    assert np.mean((score > 0) == (y > 0)) > 0.95
+
+
+def test_the_belief_settings_identify_a_run_only_when_the_belief_is_kept():
     from pipelines.agents.stage_config import stage_config
 
     base = preset("quick")
@@ -406,3 +439,7 @@ def test_a_belief_gate_identifies_a_run_only_when_the_belief_is_kept():
     on_gated = apply_overrides(on, {"survey.belief_gate": 0.8})
     assert stage_config(on_gated, "dqn", "gain", "decay")["survey"]["belief_gate"] == 0.8
     assert stage_config(on_gated, "dqn", "gain", "decay") != stage_config(on, "dqn", "gain", "decay")
+    raw = apply_overrides(base, {"survey.belief_probabilities": "raw"})
+    assert stage_config(raw, "dqn", "gain", "decay") == stage_config(base, "dqn", "gain", "decay")
+    on_raw = apply_overrides(on, {"survey.belief_probabilities": "raw"})
+    assert stage_config(on_raw, "dqn", "gain", "decay")["survey"]["belief_probabilities"] == "raw"

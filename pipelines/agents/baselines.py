@@ -16,7 +16,7 @@ run on every line (**offline**): on the whole line (``window=0``), or on windows
 ``window`` traces at half-window strides (``window`` = the agent's W: the same perception
 input the agent gets), and the line (window) with the highest r_i x confidence is declared,
 with its RoI and material; with the env's ``evidence`` the raster builds the same belief as
-the env (each line's highest-r_i window is its view, the views fused) and declares it. The
+the env (each line's best r_i x confidence window is its view, the views fused) and declares it. The
 platform is moved by a private :class:`~pipelines.survey.SurveyEnv` over the same site with
 the same perception and the same config except that its limits are lifted (battery, steps,
 traces, window length): the accounting (distance, traces recorded every ``trace_spacing``

@@ -175,7 +175,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
 
     from pipelines.survey import Perception
 
-    perception = Perception.from_run(run_dir, calibrated=cfg.survey.evidence)
+    perception = Perception.from_run(run_dir, calibrated=cfg.survey.calibrated_perception)
     env = make_env(cfg, run_dir, "test", reward, perception=perception)
     split = test_split_name(run_dir)
     if split != "test":

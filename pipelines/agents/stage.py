@@ -88,7 +88,7 @@ def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str =
         warnings.simplefilter("ignore")  # "no test scenes; test sites come from val" is said in the outputs
         sites = make_sites(run_dir, split, n or None, scfg.area, seed, central=scfg.central)
     if perception is None:
-        perception = Perception.from_run(run_dir, calibrated=scfg.evidence)
+        perception = Perception.from_run(run_dir, calibrated=scfg.calibrated_perception)
     return SurveyEnv(sites=sites, config=scfg, perception=perception)
 
 

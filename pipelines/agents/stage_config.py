@@ -117,7 +117,7 @@ def agent_dir(run_dir: str | Path, policy: str, reward: str, epsilon: str) -> Pa
 
 
 #: survey fields that act only with ``survey.evidence``: left out of a stage's identity without it
-EVIDENCE_ONLY_FIELDS = ("belief_gate",)
+EVIDENCE_ONLY_FIELDS = ("belief_gate", "belief_probabilities")
 
 
 def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str) -> dict:

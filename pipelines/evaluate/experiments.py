@@ -98,7 +98,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
     run_dir_p = Path(run_dir)
     e = cfg.evaluate
     points = sweep_points(e)
-    perception = Perception.from_run(run_dir_p, calibrated=cfg.survey.evidence)
+    perception = Perception.from_run(run_dir_p, calibrated=cfg.survey.calibrated_perception)
     scfg = survey_config(cfg)
     out = []
     for i in indices:

@@ -2,20 +2,22 @@
 
 An operator who is unsure looks again, across the pipe on another line or at another
 frequency, and combines what each look showed. :class:`Belief` is that record: one
-:class:`View` per survey line (the line's most hyperbola-like window: the highest RoI reward
-r_i it has shown), and from the views
+:class:`View` per survey line (the line's best window by the score r_i x confidence, the RoI
+reward times the top class probability: the raster's offline choice,
+:class:`pipelines.agents.baselines.RasterSurvey`), and from the views
 
 - the material posterior over the fused views: log p(m | views) = (V_eff / V) sum_i log p_i(m)
   + const, renormalised, with p_i the calibrated (temperature-scaled) class probabilities of
   view i and V_eff = 1 + tau (V - 1) the independence correction: tau 1 treats the V views as
   independent, 0 counts them as one (:func:`pipelines.classifier.calibration.fit_tempering`
   fits tau on the val split's scenes, each seen at several frequencies). The fused views are
-  those at least ``gate`` times as hyperbola-like as the best (r_i >= gate * max r_i): 0 fuses
-  every line, 1 only the best one; a line that never crossed the pipe shows clutter, whose
-  r_i is low, and its class probabilities are noise about the pipe;
+  those scoring at least ``gate`` times the best view's score: 0 fuses every line, 1 only the
+  best one (so the declared RoI and material come from one window); a line that never crossed
+  the pipe shows clutter, whose r_i is low, and its class probabilities are noise about the
+  pipe;
 - the apex positions: each view's RoI centre trace mapped to its ground point (x, y), so
   crossings of the same pipe from several lines agree on where it lies;
-- the declaration: the RoI of the view with the highest r_i and the posterior's material.
+- the declaration: the RoI of the best-scoring view and the posterior's material.
 
 Pure functions and a small immutable record; the survey env keeps one per episode.
 """
@@ -47,7 +49,8 @@ class View:
     line: the line's index in the episode. freq: its configuration index.
     box: the RoI (trace0, sample0, trace1, sample1) on ``points``' traces, exclusive ends.
     points: float (n, 2) ground points (metres) of the window's traces.
-    log_probs: float (K,) calibrated class log-probabilities of the RoI crop.
+    log_probs: float (K,) class log-probabilities of the RoI crop (calibrated or raw, as the
+    perceptor gives them).
     r_i: the RoI reward of the window.
     """
 
@@ -57,6 +60,11 @@ class View:
     points: np.ndarray
     log_probs: np.ndarray
     r_i: float
+
+    @property
+    def score(self) -> float:
+        """r_i x the top class probability: how the belief ranks windows (module doc)."""
+        return float(self.r_i * np.exp(np.max(self.log_probs)))
 
     @property
     def apex_point(self) -> np.ndarray:
@@ -69,8 +77,8 @@ class View:
 class Belief:
     """The views of an episode (one per line) and what follows from them (module doc).
 
-    n_classes: K. tempering: tau in [0, 1]. gate: in [0, 1], the fused views' least r_i as a
-    fraction of the best view's. views: one per line.
+    n_classes: K. tempering: tau in [0, 1]. gate: in [0, 1], the fused views' least score as
+    a fraction of the best view's. views: one per line.
     """
 
     n_classes: int
@@ -83,10 +91,10 @@ class Belief:
             raise ValueError(f"belief gate must lie in [0, 1] (got {self.gate})")
 
     def with_view(self, view: View) -> "Belief":
-        """The belief with ``view`` in place of its line's view when it has the higher r_i
-        (or when the line had none)."""
+        """The belief with ``view`` in place of its line's view when it scores higher (or
+        when the line had none)."""
         old = next((v for v in self.views if v.line == view.line), None)
-        if old is not None and old.r_i >= view.r_i:
+        if old is not None and old.score >= view.score:
             return self
         rest = tuple(v for v in self.views if v.line != view.line)
         return Belief(self.n_classes, self.tempering, rest + (view,), self.gate)
@@ -102,11 +110,11 @@ class Belief:
 
     @cached_property
     def fused_views(self) -> tuple[View, ...]:
-        """The views the posterior fuses: r_i >= gate * the best view's r_i."""
+        """The views the posterior fuses: score >= gate * the best view's score."""
         if not self.views:
             return ()
-        least = self.gate * max(v.r_i for v in self.views)
-        return tuple(v for v in self.views if v.r_i >= least)
+        least = self.gate * max(v.score for v in self.views)
+        return tuple(v for v in self.views if v.score >= least)
 
     @cached_property
     def posterior(self) -> np.ndarray:
@@ -132,8 +140,8 @@ class Belief:
 
     @property
     def declared_view(self) -> View | None:
-        """The view whose RoI a declaration reports: the highest r_i."""
-        return max(self.views, key=lambda v: v.r_i) if self.views else None
+        """The view whose RoI a declaration reports: the best score."""
+        return max(self.views, key=lambda v: v.score) if self.views else None
 
     def apex_points(self) -> np.ndarray:
         """Ground points (V, 2) of the views' apexes (metres)."""

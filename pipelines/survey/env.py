@@ -55,10 +55,11 @@ Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 +
   declared view's apex on the ground / A).
 
 Evidence (``evidence``): every window with a classified RoI offers its line's view (the
-line's window with the highest r_i is kept); the material posterior fuses the calibrated
-log-probabilities of the views that pass ``belief_gate`` with the perceptor's independence
-correction tau, and a declaration reports the belief: the RoI of its highest-r_i view, on
-that view's window, and the posterior's material. ``info["declared_material"]`` is what a
+line's window with the best r_i x confidence is kept); the material posterior fuses the
+log-probabilities (calibrated or raw: ``belief_probabilities``) of the views that pass
+``belief_gate`` with the perceptor's independence correction tau, and a declaration reports
+the belief: the RoI of its best-scoring view, on that view's window, and the posterior's
+material. ``info["declared_material"]`` is what a
 declaration would report, ``info["views"]`` how many views it fuses.
 
 Perception after every move: with at least ``min_line_traces`` traces on the window the
