@@ -36,9 +36,13 @@ HEADINGS: tuple[tuple[int, tuple[float, float]], ...] = (
 HEADING_DEGREES = (0, 90, 45, 135)
 
 
-def site_windows(env, site: int, window: int) -> list[dict]:
-    """Every window of the site's full lines (module doc): one dict per window."""
+def site_windows(env, site: int, window: int, with_crops: bool = False) -> list[dict]:
+    """Every window of the site's full lines (module doc): one dict per window; with
+    ``with_crops`` also the classifier's input crop (64, 64) of its RoI ("crop", None without
+    an RoI), the site's material ("material") and whether the RoI holds the true apex
+    ("apex_in": the success test with the right material)."""
     from pipelines.agents.baselines import RasterSurvey, room_along
+    from pipelines.classifier.data import classifier_input
     from pipelines.survey.judge import judge_window
 
     renv = RasterSurvey(spacing=env.sites[site].area, window=window).survey_env(env, site)
@@ -70,6 +74,11 @@ def site_windows(env, site: int, window: int) -> list[dict]:
                     "win": judge_window(s, pts, freq, p.box, pred, p.confidence, c.detect_threshold),
                     "win_metal": judge_window(s, pts, freq, p.box, pred, p.confidence, c.detect_threshold,
                                               metal_only=True)})
+                if with_crops:
+                    crop = (None if p.box is None else
+                            classifier_input(bscan[i:i + window], s.dt, per.crop_detector, p.box)[0])
+                    apex_in = judge_window(s, pts, freq, p.box, s.material, 1.0, c.detect_threshold)
+                    out[-1].update(crop=crop, material=s.material, apex_in=apex_in)
     return out
 
 

@@ -414,6 +414,13 @@ def test_success_ceiling_sees_wins_only_on_the_lines_that_cross_the_pipe():
             assert any(w["win"] for w in windows if w["line"] == line and w["freq"] == f)
     steps = {mod.HEADING_DEGREES[w["line"]]: w["steps"] for w in windows}
     assert steps == {0: 12, 90: 12, 45: 17, 135: 17}  # 3 m and 3 sqrt(2) m at 0.25 m a step
+    # with crops: each RoI's classifier input, and apex_in (the RoI holds the apex) true wherever a window wins
+    cropped = mod.site_windows(env, 0, 64, with_crops=True)
+    assert [w["win"] for w in cropped] == [w["win"] for w in windows]
+    assert all((w["crop"] is None) == (not w["classified"]) for w in cropped)
+    assert all(w["crop"].shape == (64, 64) for w in cropped if w["crop"] is not None)
+    assert all(w["apex_in"] for w in cropped if w["win"]) and not any(w["apex_in"] for w in cropped
+                                                                       if mod.HEADING_DEGREES[w["line"]] == 90)
     # the same site of PVC: the metal-saying classifier never wins, but wins metal vs non-metal nowhere either
     pvc = SurveyEnv(sites=[synthetic_site(material="pvc", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)],
                     perception=Perception(classifier=lambda crop: metal), config=SurveyConfig())
@@ -427,6 +434,64 @@ def test_success_ceilings_learned_selector_ranks_a_known_rule():
     y = (x[:, 1] - 0.5 * x[:, 2] > 0).astype(float)
     score = mod.fit_logistic(x, y)(x)
     assert np.mean((score > 0) == (y > 0)) > 0.95
+
+
+def test_survey_classifier_scores_windows_with_any_model():
+    import sys
+
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        mod = _benchmark("survey_classifier")
+    finally:
+        sys.path.pop(0)
+    classes = ["metal", "pvc", "concrete"]
+    bright, dark = np.ones((64, 64)), np.zeros((64, 64))
+
+    def w(crop, material, r_i, apex_in):
+        return {"crop": crop, "material": material, "r_i": r_i, "apex_in": apex_in}
+
+    # site 1: the apex window is bright metal, a clutter window scores higher r_i; site 2: pvc, no RoI at all
+    sites = [[w(bright, "metal", 0.5, True), w(dark, "metal", 0.9, False)], [{"crop": None}]]
+    x, y = mod.crops_and_labels(sites[0], classes)
+    assert x.shape == (2, 1, 64, 64) and list(y) == [0, 0]
+
+    class Brightness(torch.nn.Module):  # metal for a bright crop, pvc for a dark one, sure of either
+        def forward(self, t):
+            m = t.mean(dim=(1, 2, 3))
+            return torch.stack([10 * m, 10 * (1 - m), torch.zeros_like(m)], 1)
+
+    s = mod.window_scores(sites, Brightness(), classes, 0.5)
+    assert s["accuracy"] == 0.5  # the dark window says pvc on a metal site
+    assert s["oracle"] == 0.5  # site 1 has a winning window, site 2 none
+    assert s["rule"] == 0.0  # r_i x confidence picks the clutter window
+
+
+def test_survey_classifier_saves_a_run_with_its_weights_beside_the_original(tmp_path):
+    import sys
+
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        mod = _benchmark("survey_classifier")
+    finally:
+        sys.path.pop(0)
+    run = tmp_path / "run"
+    for d, f in (("scenes", "manifest.json"), ("roi", "roi.json"), ("classifier", "model.pt"), ("agent", "x")):
+        (run / d).mkdir(parents=True)
+        (run / d / f).write_text(d)
+    (run / "notes.txt").write_text("top level")
+    net = torch.nn.Linear(2, 3)
+    mod.save_run(run, tmp_path / "out", net)
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["classifier", "notes.txt", "roi", "scenes"]  # no agents
+    assert (out / "roi" / "roi.json").read_text() == "roi" and (run / "classifier" / "model.pt").read_text() == "classifier"
+    saved = torch.load(out / "classifier" / "model.pt", weights_only=True)
+    assert torch.equal(saved["weight"], net.weight.detach())
+    with pytest.raises(FileExistsError):
+        mod.save_run(run, out, net)
 
 
 def test_the_belief_settings_identify_a_run_only_when_the_belief_is_kept():
