@@ -59,7 +59,8 @@ def window_scores(sites: list[list[dict]], model, classes, threshold: float) -> 
     for ws in sites:
         kept = [w for w in ws if w["crop"] is not None]
         if not kept:
-            oracle.append(False), rule.append(False)
+            oracle.append(False)
+            rule.append(False)
             continue
         x, y = crops_and_labels(kept, classes)
         p = class_probabilities(model, x)
