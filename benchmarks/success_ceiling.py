@@ -45,6 +45,8 @@ def site_windows(env, site: int, window: int, with_crops: bool = False) -> list[
     from pipelines.classifier.data import classifier_input
     from pipelines.survey.judge import judge_window
 
+    if env.n_directions != 8:
+        raise ValueError(f"the ceiling's headings are indices of 8 directions (the env has {env.n_directions})")
     renv = RasterSurvey(spacing=env.sites[site].area, window=window).survey_env(env, site)
     s, per, c = renv.sites[0], renv.perception, env.config
     fast = int(np.argmax(c.speeds))

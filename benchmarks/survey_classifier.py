@@ -153,12 +153,12 @@ def main() -> None:
     run_perception = Perception.from_run(args.run_dir, calibrated=False)
     classes = list(run_perception.classes)
     _, meta = load_classifier(args.run_dir)
-    envs, sites = {}, {}
+    sites = {}
     for split, n in (("train", args.train_sites), ("val", None), ("test", None)):
         t = time.perf_counter()
-        envs[split] = make_env(cfg, args.run_dir, split, "gain", perception=run_perception)
-        count = len(envs[split].sites) if n is None else min(n, len(envs[split].sites))
-        sites[split] = [site_windows(envs[split], k, window, with_crops=True) for k in range(count)]
+        env = make_env(cfg, args.run_dir, split, "gain", perception=run_perception)
+        count = len(env.sites) if n is None else min(n, len(env.sites))
+        sites[split] = [site_windows(env, k, window, with_crops=True) for k in range(count)]
         print(f"{split}: {count} sites, {sum(map(len, sites[split]))} windows ({time.perf_counter() - t:.0f} s)",
               flush=True)
     x, y = crops_and_labels([w for ws in sites["train"] for w in ws], classes)

@@ -292,9 +292,10 @@ class SurveyConfig:
     auto_declare: declare automatically once the window has an RoI classified with
     confidence >= detect_threshold (with ``evidence``: once the belief's confidence is).
     evidence: keep the episode's belief (:mod:`pipelines.survey.belief`: one view per line, the
-    material posterior fused over the views' calibrated probabilities, the apexes in ground
-    coordinates), show it in the platform vector and judge a declaration on it (**beyond the
-    paper**, whose test is the current window's RoI and class; :mod:`pipelines.survey.env` doc).
+    material posterior fused over the views' class probabilities (``belief_probabilities``),
+    the apexes in ground coordinates), show it in the platform vector and judge a declaration
+    on it (**beyond the paper**, whose test is the current window's RoI and class;
+    :mod:`pipelines.survey.env` doc).
     belief_gate: with ``evidence``, the belief fuses the views whose score (r_i x confidence) is
     at least this fraction of its best view's (0: every view, 1: the best only;
     :mod:`pipelines.survey.belief`).

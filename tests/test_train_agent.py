@@ -364,12 +364,18 @@ def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
 
 
 def _benchmark(name: str):
+    """The module of ``benchmarks/<name>.py`` (its folder on sys.path while it loads, as when run)."""
     import importlib.util
+    import sys
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    sys.path.insert(0, str(folder))
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(folder))
     return mod
 
 
@@ -437,15 +443,9 @@ def test_success_ceilings_learned_selector_ranks_a_known_rule():
 
 
 def test_survey_classifier_scores_windows_with_any_model():
-    import sys
-
     import torch
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    try:
-        mod = _benchmark("survey_classifier")
-    finally:
-        sys.path.pop(0)
+    mod = _benchmark("survey_classifier")
     classes = ["metal", "pvc", "concrete"]
     bright, dark = np.ones((64, 64)), np.zeros((64, 64))
 
@@ -469,15 +469,9 @@ def test_survey_classifier_scores_windows_with_any_model():
 
 
 def test_survey_classifier_saves_a_run_with_its_weights_beside_the_original(tmp_path):
-    import sys
-
     import torch
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    try:
-        mod = _benchmark("survey_classifier")
-    finally:
-        sys.path.pop(0)
+    mod = _benchmark("survey_classifier")
     run = tmp_path / "run"
     for d, f in (("scenes", "manifest.json"), ("roi", "roi.json"), ("classifier", "model.pt"), ("agent", "x")):
         (run / d).mkdir(parents=True)

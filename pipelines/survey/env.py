@@ -59,8 +59,8 @@ line's window with the best r_i x confidence is kept); the material posterior fu
 log-probabilities (calibrated or raw: ``belief_probabilities``) of the views that pass
 ``belief_gate`` with the perceptor's independence correction tau, and a declaration reports
 the belief: the RoI of its best-scoring view, on that view's window, and the posterior's
-material. ``info["declared_material"]`` is what a
-declaration would report, ``info["views"]`` how many views it fuses.
+material. ``info["declared_material"]`` is what a declaration would report, ``info["views"]``
+how many views it fuses.
 
 Perception after every move: with at least ``min_line_traces`` traces on the window the
 RoI detector runs on it (r_i = its reward, 0 without a box) and the classifier on the RoI's
