@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import List, Optional
 
@@ -28,11 +29,14 @@ def train_classifier(
     set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Retrain even when the stage is current."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print per-epoch progress."),
+    workers: int = typer.Option(0, help="Processes that cut the survey windows (classifier.survey_sites > 0; "
+                                        "0: one per CPU core, at most 8)."),
 ) -> None:
     """Train the material classifier: model.pt, classifier.json, history.csv, metrics.json, figures."""
     cfg = resolve_config(preset, config, set_)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
-    summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log)
+    n = workers if workers > 0 else max(1, min(8, os.cpu_count() or 1))
+    summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log, workers=n)
     m = summary["metrics"]
     state = "skipped (current)" if summary["skipped"] else f"trained in {summary['timings'].get('total_s', 0):.1f} s"
     typer.echo(f"train-classifier: {summary['stage_dir']} {state}")
@@ -43,5 +47,10 @@ def train_classifier(
         t = m["on_truth_crops"]
         typer.echo(f"  same model on truth-box crops: accuracy {_pct(t['accuracy'])}, "
                    f"metal vs non-metal {_pct(t['metal_vs_nonmetal_accuracy'])}")
+    sw = m.get("survey_windows")
+    if sw:
+        typer.echo("  survey windows: " + ", ".join(
+            f"{split} {w['n']} with an RoI, accuracy {_pct(w.get('accuracy'))}" for split, w in sw.items()
+            if split in ("train", "val", "test") and w["n"]))
     if m["evaluated_split"] != "test":
         typer.echo(f"  note: {m['note']}")

@@ -222,7 +222,13 @@ class ClassifierConfig:
     this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed;
     learning_curve: fractions (each in (0, 1)) of the training scenes on which the stage also
     trains and scores the same network, to show how accuracy grows with data (metrics.json
-    ``learning_curve``; each costs about one more training; () skips it).
+    ``learning_curve``; each costs about one more training of the B-scan crops alone; () skips it).
+    survey_sites: survey sites laid out over the training scenes whose survey windows'
+    RoI crops join the training crops (0: B-scan crops only; full W-trace windows of lines
+    through the area's central square); then the val and test sites' windows (lines from a
+    random start, as an agent's) select the epoch, fit the temperature and are scored
+    (:mod:`pipelines.classifier.survey_windows`); survey_lines: lines per site;
+    survey_stride: traces between the ends of successive val and test windows on a line.
 
     Crop representations tried: docs/experiments.md, "Classifier crops (2026-12-13)".
     """
@@ -241,6 +247,9 @@ class ClassifierConfig:
     threads: int = 1
     seed: int = 0
     learning_curve: tuple[float, ...] = (0.25, 0.5)
+    survey_sites: int = 0
+    survey_lines: int = 8
+    survey_stride: int = 16
 
     def __post_init__(self):
         if self.crop_source not in ("detected", "truth"):
@@ -254,6 +263,11 @@ class ClassifierConfig:
             raise ValueError(f"dropout must be in [0, 1) (got {self.dropout})")
         if any(not 0 < f < 1 for f in self.learning_curve):
             raise ValueError(f"learning_curve fractions must lie in (0, 1) (got {list(self.learning_curve)})")
+        if self.survey_sites < 0:
+            raise ValueError(f"survey_sites must be >= 0 (got {self.survey_sites})")
+        for name in ("survey_lines", "survey_stride"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1 (got {getattr(self, name)})")
         if not 0 <= self.shift_pixels < 32:  # half the 64-pixel crop
             raise ValueError(f"shift_pixels must be in [0, 32) (got {self.shift_pixels})")
 
@@ -627,13 +641,19 @@ PRESETS: dict[str, PipelineConfig] = {
                                                           epsilon=replace(QUICK_EPSILON, decay=0.99)),
                                               qlearning=replace(QUICK_QLEARNING,
                                                                 epsilon=replace(QUICK_EPSILON, decay=0.99)))),
-    "quick": PipelineConfig("quick", GenerateConfig(), survey=SurveyStageConfig(), agent=AgentConfig()),
+    # quick: the classifier also trains on 400 survey sites' windows (docs/experiments.md, "2026-12-21"); with
+    # ~8x the crops per epoch its best val epochs came at 8-10, so patience 10; the learning curve's two extra
+    # trainings are left to the paper preset to keep `acgpr run` within 30 minutes
+    "quick": PipelineConfig("quick", GenerateConfig(),
+                            classifier=ClassifierConfig(survey_sites=400, patience=10, learning_curve=()),
+                            survey=SurveyStageConfig(), agent=AgentConfig()),
     "pgpr": PipelineConfig("pgpr", GenerateConfig(family="wall"), walls=WallConfig()),
     "paper": PipelineConfig("paper", GenerateConfig(scenes_per_material=4480, n_traces=64, n_samples=512,
                                                     frequencies=(400e6, 900e6, 1600e6),
                                                     depth=(0.1, 0.8), diameter=(0.02, 0.3),
                                                     line_length=1.2, trace_spacing=1.2 / 63, time_window=25e-9,
                                                     shard_size=64),
+                            classifier=ClassifierConfig(survey_sites=2000),
                             survey=SurveyStageConfig(n_train_sites=0),
                             evaluate=EvaluateConfig(diameter_values=(0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3),
                                                     depth_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),

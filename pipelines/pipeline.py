@@ -86,7 +86,7 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
         return s.skipped, f"{s.eval_split} hit rate {hit:.1%}" if hit is not None else ""
 
     def classifier(force: bool):
-        s = run_train_classifier(cfg, run_dir, force=force, log=say)
+        s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
         return s["skipped"], f"accuracy {s['metrics'].get('accuracy', float('nan')):.1%}"
 
     def agents(force: bool):

@@ -279,3 +279,48 @@ def test_detection_crop_equals_the_training_crop(smoke):
     perceptor.perceive(rec.bscan, rec.dt)
     assert np.array_equal(seen["crop"], train.crops[0])
     assert np.array_equal(crops_from(crop_image(rec.bscan, rec.dt, det, None), [box])[0], train.crops[0])
+
+
+def test_survey_windows_join_training_select_the_epoch_and_are_scored(calibrated, tmp_path):
+    """classifier.survey_sites: the survey sites' window crops join the B-scan crops, the val
+    sites' windows select the epoch, and metrics.json scores every split's windows."""
+    shutil.copytree(calibrated / "s", tmp_path / "s")
+    args = _train_args(tmp_path, "s", "--set", "classifier.survey_sites=4", "--set", "classifier.survey_lines=3",
+                       "--set", "classifier.learning_curve=[0.5]")
+    r = run_cli(*args)
+    assert r.returncode == 0, r.stderr
+    assert "survey windows: train" in r.stdout
+    stage = tmp_path / "s" / "classifier"
+    m = json.loads((stage / "metrics.json").read_text())
+    sw = m["survey_windows"]
+    assert sw["train"]["sites"] <= 4 and sw["train"]["n"] > 0 and sw["val"]["n"] > 0 and sw["test"]["n"] == 0  # the smoke dataset has no test
+    assert sw["train"]["windows"] >= sw["train"]["n"]
+    for split in ("train", "val"):
+        assert 0.0 <= sw[split]["accuracy"] <= 1.0 and 0.0 <= sw[split]["rule"] <= sw[split]["oracle"] <= 1.0
+    assert "survey windows" in m["selected_by"] and "calibration" not in sw  # no test split: no temperature
+    manifest = json.loads((stage / "manifest.json").read_text())
+    assert manifest["config"]["survey_windows"]["survey_sites"] == 4
+    assert manifest["counts"]["survey_windows"]["train"] == sw["train"]["n"]
+    history = (stage / "history.csv").read_text().splitlines()
+    assert len(history) == 3  # two epochs, selected on windows
+    (row,) = m["learning_curve"]  # the half of the scenes trains with those scenes' windows only
+    assert 0 <= row["windows"] <= sw["train"]["n"] and row["bscans"] == 3 * row["scenes"]
+    again = run_cli(*args[:-2], "--set", "classifier.survey_lines=2", "--set", "classifier.learning_curve=[]")
+    assert again.returncode == 0, again.stderr
+    assert "skipped" not in again.stdout and "survey windows: train" in again.stdout
+
+
+def test_survey_windows_do_not_depend_on_the_worker_count(calibrated):
+    from pipelines.classifier.survey_windows import build_window_sets
+    from pipelines.config import resolve_config
+
+    cfg = resolve_config("smoke", [], ["classifier.survey_sites=3", "classifier.survey_lines=2"])
+    det, a, b = load_roi_detector(calibrated / "s")
+    one = build_window_sets(calibrated / "s", cfg, det, a, b, CLASSES, workers=1)
+    two = build_window_sets(calibrated / "s", cfg, det, a, b, CLASSES, workers=2)
+    assert len(one["train"]) > 0 and len(one["val"]) > 0 and len(one["test"]) == 0
+    for split in one:
+        assert one[split].windows == two[split].windows
+        for name in ("crops", "labels", "r_i", "apex_in", "site", "freq", "traces"):
+            np.testing.assert_array_equal(getattr(one[split], name), getattr(two[split], name))
+    assert np.all(np.diff(one["train"].site) >= 0) and set(one["train"].site) <= {0, 1, 2}

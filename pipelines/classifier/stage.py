@@ -26,6 +26,11 @@ Outputs (docs/design.md section 2 and 6):
   seen at several frequencies) and, on the evaluated split's scenes, the accuracy and NLL of
   one view against the views fused (T and tau are also in ``classifier.json``, where the
   agents' perceptor reads them: its probabilities are calibrated, its belief fuses with tau);
+  ``survey_windows`` (with ``classifier.survey_sites`` > 0,
+  :mod:`pipelines.classifier.survey_windows`): the survey sites' window crops that joined the
+  training crops, per split their window accuracy and the oracle / r_i x confidence success
+  shares, and ``calibration``: the temperature fitted on the val windows (then the epoch is
+  selected on the val windows and classifier.json's temperature is this one);
 - ``confusion.png``, ``fig9_accuracy_vs_roi.png``, ``learning_curve.png``, ``reliability.png``
   (when a val split was there to fit T);
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
@@ -62,6 +67,7 @@ from .metrics import classification_metrics, metal_vs_nonmetal, physics_metrics,
 from .crops import CROP_SIZE
 from .data import CLASSES, build_crops, detector_config_from_dict
 from .model import MaterialCNN
+from .survey_windows import build_window_sets, window_config, window_metrics
 from .train import evaluate, train_classifier
 
 STAGE = "train-classifier"
@@ -110,20 +116,33 @@ def scene_subset(crops, fraction: float, seed: int) -> np.ndarray:
     return keep
 
 
-def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None]) -> list[dict]:
+def learning_curve(train, val, eval_set, ccfg, say: Callable[[str], None], windows: dict | None = None) -> list[dict]:
     """Train the same network on each ``ccfg.learning_curve`` fraction of the training scenes
-    (:func:`scene_subset`; the same validation split selects the epoch) and score it on
+    (:func:`scene_subset`; the same validation set selects the epoch) and score it on
     ``eval_set``: one row per fraction with fraction, scenes, bscans, accuracy and
-    metal_vs_nonmetal_accuracy. The stage's own model is the point at fraction 1."""
+    metal_vs_nonmetal_accuracy. The stage's own model is the point at fraction 1. With
+    survey ``windows`` (split -> WindowSet) the training windows of the chosen scenes join
+    each fraction's crops and the val windows select the epoch, as for the stage's model
+    (each row then also has ``windows``)."""
     rows = []
+    select_x, select_y = val.crops, val.labels
+    if windows is not None and len(windows["val"]):
+        select_x, select_y = windows["val"].crops, windows["val"].labels
     for fraction in sorted(ccfg.learning_curve):
         mask = scene_subset(train, fraction, ccfg.seed)
         sub = train.subset(mask)
-        say(f"learning curve: {fraction:g} of the training scenes ({len(sub)} B-scans)")
-        model, _ = train_classifier(sub.crops, sub.labels, val.crops, val.labels, ccfg, n_classes=len(CLASSES))
+        x, y, extra = sub.crops, sub.labels, {}
+        if windows is not None:
+            tw = windows["train"]
+            keep = np.isin(tw.scene, np.unique(sub.meta["scene_id"]))
+            x, y = np.concatenate([x, tw.crops[keep]]), np.concatenate([y, tw.labels[keep]])
+            extra = {"windows": int(keep.sum())}
+        say(f"learning curve: {fraction:g} of the training scenes ({len(sub)} B-scans"
+            + (f", {extra['windows']} survey windows)" if extra else ")"))
+        model, _ = train_classifier(x, y, select_x, select_y, ccfg, n_classes=len(CLASSES))
         _, acc, p = evaluate(model, eval_set.crops, eval_set.labels)
         rows.append({"fraction": float(fraction), "scenes": int(len(np.unique(sub.meta["scene_id"]))),
-                     "bscans": len(sub), "accuracy": acc,
+                     "bscans": len(sub), **extra, "accuracy": acc,
                      "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(p.argmax(1), eval_set.labels).mean())})
     return rows
 
@@ -140,6 +159,18 @@ def _diagnostic_set(*sets):
     labels = np.concatenate([c.labels for c in parts])
     return CropSet(np.zeros((len(labels), 0, 0), np.float32), labels,
                    {k: np.concatenate([c.meta[k] for c in parts]) for k in parts[0].meta}, None, feats)
+
+
+def survey_window_report(model, windows: dict, eval_split: str, detect_threshold: float) -> dict:
+    """``metrics.json``'s ``survey_windows``: :func:`window_metrics` of ``model`` on each split's
+    windows and ``calibration``: the temperature fitted on the val windows with the
+    ``eval_split`` windows' ECE before and after (absent without both)."""
+    probs = {s: evaluate(model, w.crops, w.labels)[2] for s, w in windows.items()}
+    out = {s: window_metrics(probs[s], w, detect_threshold) for s, w in windows.items()}
+    ev = windows[eval_split]
+    if eval_split != "val" and len(windows["val"]) and len(ev):
+        out["calibration"] = calibration_report(probs["val"], windows["val"].labels, probs[eval_split], ev.labels)
+    return out
 
 
 # --- figures -------------------------------------------------------------------------------
@@ -159,9 +190,10 @@ def _write_history(history: list[dict], path: Path) -> None:
 # --- the stage -----------------------------------------------------------------------------
 
 def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
-                         log: Callable[[str], None] | None = None) -> dict:
+                         log: Callable[[str], None] | None = None, workers: int = 1) -> dict:
     """Run the stage for ``run_dir`` (= data/<run>); returns a summary dict (``skipped``,
-    ``metrics``, ``stage_dir``, timings, counts). Raises ArtefactError / ConfigError with one
+    ``metrics``, ``stage_dir``, timings, counts). ``workers``: processes that cut the survey
+    windows (the result does not depend on it). Raises ArtefactError / ConfigError with one
     clear sentence for a missing or bad input."""
     say = log or (lambda msg: None)
     run_dir = Path(run_dir)
@@ -178,6 +210,8 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
     detector, a, b, roi_sha = load_detector(run_dir, dataset.manifest_sha256)
     stage_dir = run_dir / STAGE_DIR
     config = config_dict(ccfg)
+    if ccfg.survey_sites:
+        config["survey_windows"] = window_config(cfg)
     inputs = {"dataset_manifest": dataset.manifest_sha256, "roi": roi_sha}
     if not force and stage_is_current(stage_dir, config, inputs):
         metrics = json.loads((stage_dir / METRICS).read_text())
@@ -217,9 +251,19 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                             "so the classifier cannot be evaluated; regenerate it with generate.split "
                             "giving val/test a share")
 
+    windows, t_windows = None, 0.0
+    train_x, train_y, select_x, select_y = train.crops, train.labels, val.crops, val.labels
+    if ccfg.survey_sites:
+        t_w = time.perf_counter()
+        windows = build_window_sets(run_dir, cfg, detector, a, b, CLASSES, say, workers=workers)
+        t_windows = time.perf_counter() - t_w
+        train_x = np.concatenate([train.crops, windows["train"].crops])
+        train_y = np.concatenate([train.labels, windows["train"].labels])
+        if len(windows["val"]):
+            select_x, select_y = windows["val"].crops, windows["val"].labels
+
     t1 = time.perf_counter()
-    model, history = train_classifier(train.crops, train.labels, val.crops, val.labels, ccfg,
-                                      n_classes=len(CLASSES), log=say)
+    model, history = train_classifier(train_x, train_y, select_x, select_y, ccfg, n_classes=len(CLASSES), log=say)
     t_train = time.perf_counter() - t1
     best = max(history, key=lambda r: (r["val_acc"], -r["val_loss"]) if len(val)
                else (r["train_acc"], -r["train_loss"]))
@@ -253,14 +297,23 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                             "errors from detector errors)",
                     "accuracy": float((tpred == eval_set.labels).mean()),
                     "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(tpred, eval_set.labels).mean())}
+    survey = survey_window_report(model, windows, eval_split, cfg.survey.detect_threshold) if windows else None
+    if survey:
+        wc = survey.get("calibration")
+        say(f"survey windows: accuracy val {survey['val'].get('accuracy', float('nan')):.3f}, "
+            f"{eval_split} {survey[eval_split].get('accuracy', float('nan')):.3f}"
+            + (f"; temperature {wc['temperature']:.2f} (fitted on val windows): ECE {wc['ece_before']:.3f} -> "
+               f"{wc['ece_after']:.3f}" if wc else ""))
     pool = _diagnostic_set(train, val) if eval_split != "val" else train
     separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
     baselines = baseline_metrics(train, eval_set)
     physics = physics_metrics(_diagnostic_set(train, val, test))
-    curve = learning_curve(train, val, eval_set, ccfg, say) if ccfg.learning_curve else None
+    curve = learning_curve(train, val, eval_set, ccfg, say, windows) if ccfg.learning_curve else None
     metrics = {"evaluated_split": eval_split, "note": note, "crop_source": ccfg.crop_source,
                "selected_epoch": best["epoch"], "epochs_run": len(history),
-               "selected_by": "validation accuracy" if len(val) else "training accuracy (no validation split)",
+               "selected_by": ("validation accuracy on the val sites' survey windows" if survey and survey["val"]["n"]
+                               else "validation accuracy" if len(val) else "training accuracy (no validation split)"),
+               "survey_windows": survey,
                "val": val_metrics, "calibration": calibration, "on_truth_crops": on_truth, "baselines": baselines, "separability": separability,
                "physics": physics,
                "learning_curve": curve, "counts": counts,
@@ -288,7 +341,10 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         "dataset_config_hash": dataset.config_hash,
         "selected_epoch": best["epoch"],
         "evaluated_split": eval_split,
-        "temperature": calibration["temperature"] if calibration else 1.0,
+        "temperature": (survey["calibration"]["temperature"] if survey and survey.get("calibration")
+                        else calibration["temperature"] if calibration else 1.0),
+        "temperature_fitted_on": ("val survey windows" if survey and survey.get("calibration")
+                                  else "val B-scan crops" if calibration else None),
         "fusion_tempering": calibration["fusion"]["tempering"] if calibration else 1.0,
     }
     save_json(stage_dir / META, meta)
@@ -301,10 +357,12 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
     plot_learning_curve(metrics, stage_dir / LEARNING_CURVE_PNG, f"Learning curve ({title})")
     if calibration:
         plot_reliability(calibration, stage_dir / RELIABILITY_PNG, f"Reliability ({title})")
-    timings = {"crops_s": t_crops, "train_s": t_train, "total_s": time.perf_counter() - t_start}
+    timings = {"crops_s": t_crops, "survey_windows_s": t_windows, "train_s": t_train,
+               "total_s": time.perf_counter() - t_start}
     outputs = list(OUTPUTS) + ([RELIABILITY_PNG] if calibration else [])
     write_stage_manifest(stage_dir, STAGE, config, inputs, outputs, timings=timings,
-                         counts={**counts, "fallbacks": {s: int(c.meta["fallback"].sum()) if len(c) else 0
+                         counts={**counts, **({"survey_windows": {k: len(w) for k, w in windows.items()}}
+                                              if windows else {}), "fallbacks": {s: int(c.meta["fallback"].sum()) if len(c) else 0
                                                          for s, c in sets.items()}},
                          metrics={"evaluated_split": eval_split, "accuracy": metrics["accuracy"],
                                   "metal_vs_nonmetal_accuracy": metrics["metal_vs_nonmetal_accuracy"]})
