@@ -52,7 +52,7 @@ from pipelines.roi.metrics import apex_hit
 from pipelines.survey.belief import Belief, View
 from pipelines.survey.env import SurveyConfig, SurveyEnv
 from pipelines.survey.judge import judge_belief, judge_window, window_apex
-from pipelines.survey.sites import Site
+from pipelines.survey.sites import Site, room_along
 
 from .random_agent import RandomAgent
 
@@ -74,19 +74,6 @@ def battery_used(config: SurveyConfig, distance_m: float, traces: int) -> float:
     """Battery used as a fraction of ``config.battery_capacity`` by ``distance_m`` of motion
     and ``traces`` recorded traces (the env's drain rates; not clamped: may exceed 1)."""
     return float((config.drain_per_metre * distance_m + config.drain_per_trace * traces) / config.battery_capacity)
-
-
-def room_along(pos: np.ndarray, heading: float, area: float) -> float:
-    """How far from ``pos`` along the heading (rad) the square [0, area]^2 extends."""
-    u = np.array([math.cos(heading), math.sin(heading)])
-    u[np.abs(u) < 1e-12] = 0.0
-    room = math.inf
-    for i in range(2):
-        if u[i] > 0:
-            room = min(room, (area - pos[i]) / u[i])
-        elif u[i] < 0:
-            room = min(room, -pos[i] / u[i])
-    return max(room, 0.0)
 
 
 def _step_plan(distance: float, speeds: tuple[float, ...], at_most: bool = False) -> list[int]:

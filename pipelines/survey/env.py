@@ -120,7 +120,7 @@ from pipelines.classifier.reward import confidence_reward, entropy_reward_litera
 from .belief import Belief, View
 from .judge import judge_belief, judge_window, window_apex
 from .perception import Percept, Perception
-from .sites import Site, make_sites, traces_at
+from .sites import Site, heading_vector, make_sites, room_along, traces_at
 
 __all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
 
@@ -398,10 +398,9 @@ class SurveyEnv(gym.Env):
             self._s_next = 0.0
             self._line_index += 1
         xi = self.heading(direction)
-        u = np.array([math.cos(xi), math.sin(xi)])
-        u[np.abs(u) < 1e-12] = 0.0
+        u = heading_vector(xi)
         length = float(c.speeds[speed])
-        room = _distance_to_boundary(self._pos, u, self._site.area)
+        room = room_along(self._pos, xi, self._site.area)
         left = length > room + _EPS
         if left:
             length = max(room, 0.0)
@@ -592,17 +591,6 @@ class SurveyEnv(gym.Env):
         img = (self._image()[0] * 255).astype(np.uint8)
         img = cv2.resize(img, (size, size), interpolation=cv2.INTER_NEAREST)
         return np.concatenate([canvas, np.repeat(img[:, :, None], 3, axis=2)], axis=1)
-
-
-def _distance_to_boundary(pos: np.ndarray, u: np.ndarray, area: float) -> float:
-    """How far from ``pos`` along the unit vector ``u`` the square [0, area]^2 extends."""
-    room = math.inf
-    for i in range(2):
-        if u[i] > 0:
-            room = min(room, (area - pos[i]) / u[i])
-        elif u[i] < 0:
-            room = min(room, -pos[i] / u[i])
-    return room
 
 
 def make_survey_env(run_dir, split: str = "train", config: SurveyConfig | dict | None = None,

@@ -46,7 +46,9 @@ import numpy as np
 __all__ = [
     "Site",
     "make_sites",
+    "heading_vector",
     "perpendicular_distance",
+    "room_along",
     "trace_at",
     "traces_at",
     "synthetic_site",
@@ -150,6 +152,27 @@ def perpendicular_distance(point, axis_point, angle: float) -> np.ndarray | floa
     n = np.array([-math.sin(angle), math.cos(angle)])
     d = (p - a) @ n
     return float(d) if np.ndim(d) == 0 else d
+
+
+def heading_vector(heading: float) -> np.ndarray:
+    """The unit vector (2,) of ``heading`` (rad from +x, counter-clockwise), components below
+    1e-12 set to 0 (so that a heading along an axis never drifts off it)."""
+    u = np.array([math.cos(heading), math.sin(heading)])
+    u[np.abs(u) < 1e-12] = 0.0
+    return u
+
+
+def room_along(pos, heading: float, area: float) -> float:
+    """How far (m) from ``pos`` (x, y) along ``heading`` (rad) the square [0, area]^2 extends
+    (0 when ``pos`` is on its edge facing outwards)."""
+    u = heading_vector(heading)
+    room = math.inf
+    for i in range(2):
+        if u[i] > 0:
+            room = min(room, (area - pos[i]) / u[i])
+        elif u[i] < 0:
+            room = min(room, -pos[i] / u[i])
+    return max(room, 0.0)
 
 
 def traces_at(site: Site, points, freq_index: int) -> np.ndarray:

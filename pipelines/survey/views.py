@@ -1,4 +1,4 @@
-"""Survey windows of a site, cut the way a survey platform sees them (docs/design.md section 7).
+"""Survey windows of a site, cut the way a survey platform sees them (docs/design.md sections 6 and 7).
 
 The classifier is trained on crops of whole simulated B-scans, but a survey platform classifies
 the RoI of its current *window*: the last W traces of a straight line at any heading over the
@@ -28,7 +28,7 @@ import numpy as np
 from pipelines.roi.detector import RoiDetectorConfig, detect_roi, roi_reward
 
 from .judge import judge_window, window_apex
-from .sites import Site, traces_at
+from .sites import Site, heading_vector, room_along, traces_at
 
 __all__ = ["SurveyLine", "WindowSet", "crossing_lines", "line_points", "random_lines", "site_windows", "window_ends"]
 
@@ -99,16 +99,9 @@ def line_points(site: Site, line: SurveyLine, spacing: float) -> np.ndarray:
     area = site.area
     if not np.all((start >= -_EPS) & (start <= area + _EPS)):
         raise ValueError(f"line start {tuple(start)} is outside the area [0, {area}]^2")
-    u = np.array([math.cos(line.heading), math.sin(line.heading)])
-    u[np.abs(u) < 1e-12] = 0.0
-    room = math.inf
-    for k in range(2):
-        if u[k] > 0:
-            room = min(room, (area - start[k]) / u[k])
-        elif u[k] < 0:
-            room = min(room, -start[k] / u[k])
-    n = int(math.floor(max(room, 0.0) / spacing + _EPS)) + 1
-    return start[None, :] + (spacing * np.arange(n))[:, None] * u[None, :]
+    room = room_along(np.clip(start, 0.0, area), line.heading, area)
+    n = int(math.floor(room / spacing + _EPS)) + 1
+    return start[None, :] + (spacing * np.arange(n))[:, None] * heading_vector(line.heading)[None, :]
 
 
 def window_ends(n: int, min_traces: int, stride: int) -> list[int]:
@@ -147,10 +140,7 @@ def crossing_lines(rng: np.random.Generator, area: float, n_lines: int, n_direct
     for _ in range(int(n_lines)):
         p = rng.uniform(lo, hi, size=2)
         heading = 2.0 * math.pi * int(rng.integers(n_directions)) / n_directions
-        u = np.array([math.cos(heading), math.sin(heading)])
-        u[np.abs(u) < 1e-12] = 0.0
-        back = min(((p[k] if u[k] > 0 else area - p[k]) / abs(u[k]) for k in range(2) if u[k] != 0.0))
-        start = np.clip(p - back * u, 0.0, area)
+        start = np.clip(p - room_along(p, heading + math.pi, area) * heading_vector(heading), 0.0, area)
         lines.append(SurveyLine((float(start[0]), float(start[1])), heading, int(rng.integers(n_frequencies))))
     return lines
 
