@@ -43,6 +43,9 @@ def test_window_ends_and_their_errors():
         window_ends(40, 4, 0)
     with pytest.raises(ValueError, match="outside the area"):
         line_points(_site(), SurveyLine((3.5, 1.0), 0.0, 0), 0.02)
+    with pytest.raises(ValueError, match="'pvc' is not one of the classes metal, concrete"):
+        site_windows(_site("pvc"), [SurveyLine((0.8, 1.0), 0.0, 0)], RoiDetectorConfig(), RoiDetectorConfig(),
+                     ("metal", "concrete"))
 
 
 def test_random_lines_cover_headings_and_frequencies_inside_the_margin():

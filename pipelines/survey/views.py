@@ -162,6 +162,9 @@ def site_windows(site: Site, lines: list[SurveyLine], detector: RoiDetectorConfi
     a = float(detector.a if a is None else a)
     b = float(detector.b if b is None else b)
     spacing = float(spacing) if spacing > 0 else site.spacing
+    if site.material not in list(classes):
+        raise ValueError(f"site {site.scene_id}: material {site.material!r} is not one of the classes "
+                         f"{', '.join(classes)}")
     label = list(classes).index(site.material)
     crops, r_i, apex_in, crossed, freqs, traces = [], [], [], [], [], []
     n_windows = 0
