@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
 from pipelines.config import resolve_config
+from pipelines.pipeline import local_processes
 
 from . import options
 from .errors import user_errors
@@ -31,7 +31,7 @@ def build_roi(
     from pipelines.roi.stage import format_summary, run_build_roi
 
     cfg = resolve_config(preset, config, set_)
-    n = workers if workers > 0 else max(1, min(8, os.cpu_count() or 1))
+    n = local_processes(workers)
     summary = run_build_roi(cfg, data_dir / (run or preset), force=force, workers=n, progress=progress,
                             log=lambda msg: typer.echo(msg, err=True))
     typer.echo(format_summary(summary))

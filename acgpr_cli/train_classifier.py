@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import List, Optional
 
@@ -10,6 +9,7 @@ import typer
 
 from pipelines.classifier.stage import run_train_classifier
 from pipelines.config import resolve_config
+from pipelines.pipeline import local_processes
 
 from . import options
 from .errors import user_errors
@@ -35,7 +35,7 @@ def train_classifier(
     """Train the material classifier: model.pt, classifier.json, history.csv, metrics.json, figures."""
     cfg = resolve_config(preset, config, set_)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
-    n = workers if workers > 0 else max(1, min(8, os.cpu_count() or 1))
+    n = local_processes(workers)
     summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log, workers=n)
     m = summary["metrics"]
     state = "skipped (current)" if summary["skipped"] else f"trained in {summary['timings'].get('total_s', 0):.1f} s"

@@ -20,6 +20,12 @@ __all__ = ["STAGES", "StageRun", "run_pipeline", "format_pipeline_summary"]
 STAGES: tuple[str, ...] = ("generate", "build-roi", "train-classifier", "train-agent", "evaluate")
 
 
+
+def local_processes(requested: int = 0) -> int:
+    """Processes for a stage's independent local work: ``requested`` when above 0, else one
+    per CPU core, at most 8."""
+    return int(requested) if requested > 0 else max(1, min(8, os.cpu_count() or 1))
+
 @dataclass
 class StageRun:
     """What one stage did: its name, whether it was skipped (current), wall seconds, a detail."""
@@ -66,7 +72,7 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
     say = log or (lambda msg: None)
     result = PipelineResult(run_dir)
     n_workers = workers if workers is not None else cfg.evaluate.workers
-    cores = max(1, min(8, os.cpu_count() or 1))
+    cores = local_processes()
 
     def stage(name: str, fn) -> None:
         say(f"== {name}")

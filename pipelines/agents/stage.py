@@ -76,17 +76,11 @@ def upstream_inputs(run_dir: str | Path) -> dict[str, str]:
 def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str = "gain", perception=None):
     """A :class:`SurveyEnv` over the ``split`` sites ("train" or "test") of ``run_dir`` with
     the run's perception (or ``perception``)."""
-    import warnings
-
-    from pipelines.survey import Perception, SurveyEnv, make_sites
+    from pipelines.survey import Perception, SurveyEnv
+    from pipelines.survey.sites import stage_sites
 
     scfg = survey_config(cfg, reward)
-    s = cfg.survey
-    n = s.n_train_sites if split == "train" else s.n_test_sites
-    seed = s.site_seed if split == "train" else s.site_seed + 1
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "no test scenes; test sites come from val" is said in the outputs
-        sites = make_sites(run_dir, split, n or None, scfg.area, seed, central=scfg.central)
+    sites = stage_sites(cfg.survey, run_dir, split)
     if perception is None:
         perception = Perception.from_run(run_dir, calibrated=scfg.calibrated_perception)
     return SurveyEnv(sites=sites, config=scfg, perception=perception)

@@ -48,27 +48,15 @@ def window_config(cfg: PipelineConfig) -> dict:
             "n_test_sites": s.n_test_sites, "detect_threshold": s.detect_threshold}
 
 
-def _sites(run_dir: Path, cfg: PipelineConfig, split: str) -> list:
-    import warnings
-
-    from pipelines.survey.sites import make_sites
-
-    s = cfg.survey
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "no test scenes: test sites come from val" is said by the stage
-        if split == "train":
-            return make_sites(run_dir, "train", cfg.classifier.survey_sites, s.area, s.site_seed, central=s.central)
-        return make_sites(run_dir, split, s.n_test_sites or None, s.area, s.site_seed + 1, central=s.central)
-
-
 def _split_windows(job: tuple):
     """The windows of the sites ``i`` with i % n_workers == worker of one split (a
     :class:`WindowSet`, its ``site`` the index among all the split's sites) and the site count."""
+    from pipelines.survey.sites import stage_sites
     from pipelines.survey.views import WindowSet, crossing_lines, random_lines, site_windows
 
     run_dir, cfg, split, detector, a, b, classes, worker, n_workers = job
     s, c = cfg.survey, cfg.classifier
-    sites = _sites(Path(run_dir), cfg, split)
+    sites = stage_sites(s, run_dir, split, c.survey_sites if split == "train" else None)
     parts = []
     w = s.max_line_traces
     for i in range(worker, len(sites), n_workers):

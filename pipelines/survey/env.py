@@ -403,7 +403,7 @@ class SurveyEnv(gym.Env):
         room = room_along(self._pos, xi, self._site.area)
         left = length > room + _EPS
         if left:
-            length = max(room, 0.0)
+            length = room
         # traces at arc lengths s_next, s_next + spacing, ... <= line_length + length
         end = self._line_length + length
         n = int(math.floor((end - self._s_next) / self._spacing + _EPS)) + 1 if end + _EPS >= self._s_next else 0

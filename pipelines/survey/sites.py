@@ -46,6 +46,7 @@ import numpy as np
 __all__ = [
     "Site",
     "make_sites",
+    "stage_sites",
     "heading_vector",
     "perpendicular_distance",
     "room_along",
@@ -290,6 +291,20 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
             frequencies=frequencies, scene_id=sid, split=split, scene=dict(e["scene"]),
         ))
     return sites
+
+
+def stage_sites(survey, run_dir, split: str, n_sites: int | None = None) -> list[Site]:
+    """The sites of ``split`` that the stages lay out with the ``[survey]`` section ``survey``
+    (a :class:`pipelines.config.SurveyStageConfig`): train sites with ``n_train_sites`` and
+    ``site_seed``, val / test sites with ``n_test_sites`` and ``site_seed + 1`` (a count of 0:
+    one per scene); ``n_sites`` overrides the count. The "no test scenes: test sites come from
+    val" warning is silenced (the stages say it in their outputs)."""
+    train = split == "train"
+    n = n_sites if n_sites is not None else (survey.n_train_sites if train else survey.n_test_sites)
+    seed = survey.site_seed if train else survey.site_seed + 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return make_sites(run_dir, split, n or None, survey.area, seed, central=survey.central)
 
 
 def synthetic_site(material: str = "metal", area: float = 3.0, axis_point=(1.5, 1.5), axis_angle: float = 0.0,
