@@ -307,6 +307,34 @@ def test_qlearning_resume_after_interruption_continues_the_log(smoke_run):
 
 
 
+def test_a_checkpoint_on_other_upstream_artefacts_starts_over_and_a_config_change_is_still_refused(smoke_run):
+    from pipelines.agents.stage_config import CKPT_STAGE
+
+    cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
+                                            "survey.max_steps": 25})
+    run_dir = smoke_run / "s"
+    with pytest.raises(KeyboardInterrupt):
+        run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", force=True,
+                        callback=_interrupt_on_third_episode([]))
+    stage_json = agent_dir(run_dir, "qlearning", "roi", "fixed") / "checkpoints" / CKPT_STAGE
+    key = json.loads(stage_json.read_text())
+    key["inputs"]["classifier/model.pt"] = "0" * 64  # the checkpoint was trained before train-classifier was redone
+    stage_json.write_text(json.dumps(key))
+    # a config change on top is still refused, naming the field, and nothing is removed
+    other = apply_overrides(cfg, {"agent.qlearning.learning_rate": 0.3})
+    with pytest.raises(ArtefactError, match="checkpoint from another config .*learning_rate"):
+        run_train_agent(other, run_dir, "qlearning", "roi", "fixed")
+    assert stage_json.exists()
+    said: list[str] = []
+    s = run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", log=said.append)
+    assert s["resumed_from_episode"] is None and s["steps"] == 240
+    assert any("other upstream artefacts (classifier/model.pt changed)" in m for m in said)
+    with open(agent_dir(run_dir, "qlearning", "roi", "fixed") / "episodes.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["episode"]) for r in rows] == list(range(1, s["episodes"] + 1))
+    assert json.loads(stage_json.read_text())["inputs"]["classifier/model.pt"] != "0" * 64
+
+
 def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run):
     """The stage's own SB3 path (policy "sb3"): episodes logged, a checkpoint with SB3's counters,
     and an interrupted run resumed at the checkpoint's step and episode."""
@@ -502,3 +530,24 @@ def test_the_belief_settings_identify_a_run_only_when_the_belief_is_kept():
     assert stage_config(raw, "dqn", "gain", "decay") == stage_config(base, "dqn", "gain", "decay")
     on_raw = apply_overrides(on, {"survey.belief_probabilities": "raw"})
     assert stage_config(on_raw, "dqn", "gain", "decay")["survey"]["belief_probabilities"] == "raw"
+
+
+def test_window_agreement_fuses_and_measures_correlated_errors_on_known_sites():
+    mod = _benchmark("window_agreement")
+    right, wrong, unsure = [0.7, 0.2, 0.1], [0.2, 0.7, 0.1], [0.34, 0.33, 0.33]
+    # independent errors: each site has 2 of 3 windows right -> fused and majority right everywhere
+    indep = [(0, np.array([right, right, wrong])) for _ in range(4)]
+    g = mod.agreement(indep, min_windows=3)
+    assert (g["sites"], g["window"], g["fused"], g["majority"]) == (4, pytest.approx(2 / 3), 1.0, 1.0)
+    # every site alike: no between-site variance, the ICC at its floor -1 / (n - 1)
+    assert g["icc"] == pytest.approx(-0.5) and g["share_hist"] == [0, 0, 0, 4, 0]
+    # correlated errors: half the sites all right, half all wrong -> fusing gains nothing, ICC 1
+    corr = [(0, np.array([right] * 3)), (0, np.array([right] * 3)), (0, np.array([wrong] * 3)),
+            (0, np.array([wrong] * 3))]
+    g = mod.agreement(corr, min_windows=3)
+    assert (g["window"], g["fused"], g["majority"]) == (0.5, 0.5, 0.5) and g["icc"] == pytest.approx(1.0)
+    # a confident right window outweighs two unsure wrong-leaning ones in the log-sum, not in the vote
+    mixed = [(0, np.array([[0.98, 0.01, 0.01], [0.3, 0.4, 0.3], [0.3, 0.4, 0.3]]))]
+    g = mod.agreement(mixed + [(0, np.array([unsure]))], min_windows=3)  # the one-window site is left out
+    assert (g["sites"], g["fused"], g["majority"]) == (1, 1.0, 0.0)
+    assert mod.agreement([(0, np.array([right]))], min_windows=3) == {"sites": 0}

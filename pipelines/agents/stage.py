@@ -16,8 +16,10 @@ TRAIN sites (the dataset's train-split scenes under random pipe axes) and writes
   Q-learning: ``q_last.npz``) and ``stage.json``, the config the checkpoint belongs to. An
   interrupted run resumes from it (``resume=True``) with its step and episode counters; a
   checkpoint made with another config is refused (ArtefactError naming the fields) unless
-  ``force``. The replay memories are not checkpointed: after a resume learning waits until
-  the memory again holds ``learning_starts`` transitions (ours; SB3 trains on what it has);
+  ``force``; one made with the same config on other upstream artefacts (a redone generate,
+  build-roi or train-classifier) cannot continue and is discarded, with a message. The
+  replay memories are not checkpointed: after a resume learning waits until the memory again
+  holds ``learning_starts`` transitions (ours; SB3 trains on what it has);
 - ``manifest.json``: the config, the inputs (sha256 of the dataset manifest, roi.json and the
   classifier's model.pt), the outputs, timings and counts. A current manifest skips the stage.
 
@@ -131,9 +133,11 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
         shutil.rmtree(stage_dir)
     key = {**resume_key(config), "inputs": inputs}
     has_ckpt = ckpt_dir.exists() and any(p.name != CKPT_STAGE for p in ckpt_dir.iterdir())
-    if resume and has_ckpt:
-        check_checkpoint_stage(ckpt_dir, key, ckpt_dir)
-    elif has_ckpt:
+    stale = check_checkpoint_stage(ckpt_dir, key, ckpt_dir) if resume and has_ckpt else []
+    if stale:
+        say(f"{ckpt_dir}: checkpoint trained on other upstream artefacts ({', '.join(stale)} changed); "
+            "training starts over")
+    if has_ckpt and (stale or not resume):
         shutil.rmtree(ckpt_dir)
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     save_json(ckpt_dir / CKPT_STAGE, key)

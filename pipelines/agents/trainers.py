@@ -82,8 +82,14 @@ def plot_learning_curve(rows: list[dict], path: Path, title: str) -> None:
 
 # --- checkpoint compatibility -----------------------------------------------------------------
 
-def check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> None:
-    """Refuse (ArtefactError) a checkpoint whose stage.json differs from ``key``."""
+def check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> list[str]:
+    """Compare the checkpoint's stage.json with ``key`` (the resume key and ``inputs``, the
+    upstream artefacts' sha256). Returns [] when they match (the training resumes), or the
+    upstream artefacts that changed when only those differ: the checkpoint was trained on
+    another dataset, RoI calibration or classifier and cannot be continued (nor restored by
+    editing the config), so the caller starts over. Raises ArtefactError, naming the fields,
+    when the config differs: that may be an accidental change, and --force is the explicit
+    way to drop the training."""
     from .dqn import config_differences
 
     p = ckpt_dir / CKPT_STAGE
@@ -94,20 +100,23 @@ def check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> None:
     except (OSError, ValueError) as exc:
         raise ArtefactError(f"{p}: unreadable ({exc}); rerun with --force to start over") from exc
     if saved == key:
-        return
+        return []
     if isinstance(saved.get("agent"), dict) and "epsilon_start" in saved["agent"]:
         raise ArtefactError(f"{where}: checkpoint written by an acgpr from before the [agent] section embedded "
                             "the algorithms' configs (agent.dqn, agent.qlearning); its training cannot resume here: "
                             "rerun with --force to start over (a finished run's model still loads for evaluation)")
     diffs = []
-    for section in sorted(set(saved) | set(key)):
+    for section in sorted((set(saved) | set(key)) - {"inputs"}):
         a, b = saved.get(section), key.get(section)
         if isinstance(a, dict) and isinstance(b, dict):
             diffs += [f"{section}.{d}" for d in config_differences(a, b, ignore=frozenset())]
         elif a != b:
             diffs.append(f"{section}: checkpoint {a!r}, current {b!r}")
-    raise ArtefactError(f"{where}: checkpoint from another config ({'; '.join(diffs)}); rerun with --force "
-                        "to start over, or restore the config")
+    if diffs:
+        raise ArtefactError(f"{where}: checkpoint from another config ({'; '.join(diffs)}); rerun with --force "
+                            "to start over, or restore the config")
+    old, new = saved.get("inputs") or {}, key.get("inputs") or {}
+    return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
 
 
 # --- training loops ---------------------------------------------------------------------------
