@@ -14,8 +14,8 @@ training (``agent/<policy>-<reward>-decay``, cached when current); the others tr
 ``agent/variants/<policy>-<name>/`` (each cached by its manifest), ``--workers`` at a time.
 Every variant is then evaluated greedily on ``--episodes`` episodes of the ``--split`` sites
 ("val" to tune, "test" to report) with the same reset seeds, and the table is printed and
-written to ``agent/variants/<policy>-<split>.json``. The run's build-roi and train-classifier
-stages must be done.
+merged into ``agent/variants/<policy>-<split>.json`` (a variant evaluated again replaces its
+row; the other calls' rows stay). The run's build-roi and train-classifier stages must be done.
 """
 
 from __future__ import annotations
@@ -39,6 +39,12 @@ def parse_variant(text: str) -> tuple[str, dict[str, str]]:
             raise SystemExit(f"error: --variant {text!r}: {item!r} is not KEY=VALUE")
         out[key.strip()] = value.strip()
     return name.strip(), out
+
+
+def merge_rows(old: list[dict], new: list[dict]) -> list[dict]:
+    """``old`` rows whose variant name is not in ``new``, in their order, then ``new``."""
+    names = {r["variant"] for r in new}
+    return [r for r in old if r.get("variant") not in names] + list(new)
 
 
 def _slug(name: str) -> str:
@@ -102,8 +108,12 @@ def main() -> None:
               f"{s['declared_rate']:9.1%} {s['mean_steps']:6.1f} {t['train_s'] or 0:8.0f}", flush=True)
     out = run_dir / "agent" / "variants" / f"{args.policy}-{args.split}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        old = json.loads(out.read_text()).get("variants", []) if out.exists() else []
+    except (OSError, ValueError):
+        old = []  # an unreadable earlier table is replaced, not merged
     out.write_text(json.dumps({"policy": args.policy, "split": args.split, "preset": args.preset,
-                               "variants": rows}, indent=2))
+                               "variants": merge_rows(old, rows)}, indent=2))
     print(f"wrote {out}")
 
 

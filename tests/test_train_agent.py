@@ -416,6 +416,10 @@ def test_agent_variants_script_reads_named_override_sets():
             mod.parse_variant(bad)
     name, sets = mod.parse_variant("1-step returns:agent.dqn.n_step=1")
     assert apply_overrides(preset("quick"), sets).agent.dqn.n_step == 1 and mod._slug(name) == "1-step-returns"
+    # a later call's rows replace the same variants' rows and keep the others (seeds, then an ablation)
+    seeds = [{"variant": "headline", "wins": 28}, {"variant": "seed 1", "wins": 28}]
+    ablation = [{"variant": "headline", "wins": 27}, {"variant": "1-step returns", "wins": 20}]
+    assert mod.merge_rows(seeds, ablation) == [{"variant": "seed 1", "wins": 28}, *ablation]
 
 
 def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
