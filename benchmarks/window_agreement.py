@@ -13,16 +13,18 @@ gate that keeps exactly the windows over the apex. The script prints, over the s
 least ``--min-windows`` such windows:
 
 - ``window``: the mean accuracy of one apex window (site-weighted: each site counts once);
-- ``fused (sum log p)``: the material of the summed log-probabilities of the site's apex
-  windows (raw softmax; a temperature does not change the argmax of a sum);
+- ``fused (sum log p)``: the material of the episode belief's fusion
+  (:func:`pipelines.classifier.calibration.fuse_log_probabilities`) of the site's apex windows
+  (raw softmax; neither a temperature nor the independence correction tau changes the argmax
+  of a sum of log-probabilities);
 - ``majority``: the most frequent predicted class;
 - ``ICC``: the intra-site correlation of a window being right (0: the windows' errors are
   independent and fusing sharpens; 1: every window of a site is right or every one is wrong,
   and fusing gains nothing), from the one-way variance decomposition;
 - the sites' distribution over their share of right apex windows;
 
-per material, over all, and per material and fill (solid, air, water). No training; the run's build-roi and train-classifier stages must
-be done.
+per material, over all, and per material and fill (solid, air, water). No training; the run's
+build-roi and train-classifier stages must be done.
 """
 
 from __future__ import annotations
@@ -65,11 +67,13 @@ def site_apex_probabilities(run_dir: str, cfg, split: str, n_lines: int,
 
 def agreement(rows: list[tuple], min_windows: int) -> dict:
     """The module doc's figures over ``rows`` (label, probabilities (m, K), ...) with m >= min_windows."""
+    from pipelines.classifier.calibration import fuse_log_probabilities
+
     kept = [(r[0], r[1]) for r in rows if len(r[1]) >= min_windows]
     if not kept:
         return {"sites": 0}
     share = np.array([np.mean(p.argmax(1) == y) for y, p in kept])
-    fused = np.array([np.log(np.clip(p, 1e-12, None)).sum(0).argmax() == y for y, p in kept])
+    fused = np.array([fuse_log_probabilities(np.log(np.clip(p, 1e-12, None))).argmax() == y for y, p in kept])
     majority = np.array([np.bincount(p.argmax(1), minlength=p.shape[1]).argmax() == y for y, p in kept])
     n = np.array([len(p) for _, p in kept], dtype=np.float64)
     # one-way ANOVA estimate of the intra-class correlation of the 0/1 "window is right"
