@@ -164,6 +164,27 @@ def test_multi_otsu_matches_brute_force(values):
     assert np.sum(values >= t2) == counts[j + 1 :].sum()
 
 
+def test_compiled_otsu_gives_the_numpy_programme_s_splits_exactly():
+    from pipelines.roi.otsu import _best_splits, _native_splits
+
+    if _native_splits() is None:
+        pytest.skip("no C compiler: the NumPy programme is the only one")
+    rng = np.random.default_rng(5)
+    sets = list(_value_sets()) + [rng.integers(0, 4, 50).astype(float),  # ties between splits
+                                  np.round(rng.normal(size=300), 1), np.exp(3 * rng.normal(size=200))]
+    checked = 0
+    for values in sets:
+        for bins in (6, 40, 256):
+            p, edges = histogram(values, bins)
+            centres = 0.5 * (edges[:-1] + edges[1:])
+            for classes in (2, 3, 4):
+                native = _best_splits(p, centres, classes)
+                assert native == _best_splits(p, centres, classes, native=False)
+                assert len(native) == classes - 1 and list(native) == sorted(set(native))
+                checked += 1
+    assert checked == len(sets) * 9
+
+
 def test_otsu_of_a_curve_flat_to_round_off_gives_flat_thresholds():
     from pipelines.roi.otsu import multi_otsu_thresholds
 

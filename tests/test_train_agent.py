@@ -255,6 +255,22 @@ def test_comparison_runs_every_method_with_two_training_seeds(smoke_run):
     assert (smoke_run / "s" / "agent" / "comparison_episodes.csv").is_file()
 
 
+def test_methods_evaluated_on_two_processes_give_the_one_process_episodes(smoke_run):
+    from pipelines.agents.comparison import evaluate_methods
+    from pipelines.agents.stage import make_env
+
+    cfg = apply_overrides(preset("smoke"), {"agent.eval_episodes": 3})
+    env = make_env(cfg, smoke_run / "s", "test")
+    methods = ["random", "heuristic", "raster"]
+    one = evaluate_methods(cfg, smoke_run / "s", methods, env, "gain", "decay", workers=1)
+    two = evaluate_methods(cfg, smoke_run / "s", methods, env, "gain", "decay", workers=2)
+    assert list(one) == list(two) == methods
+    for m in methods:
+        cols = ("site", "declared", "success", "steps", "distance_m", "predicted_material", "return")
+        assert [[r[c] for c in cols] for r in one[m]["episodes"]] == [[r[c] for c in cols] for r in two[m]["episodes"]]
+        assert one[m]["summary"]["episodes"] == 3
+
+
 def test_seed_spread_known_values():
     from pipelines.agents.comparison import format_spread, seed_spread
 

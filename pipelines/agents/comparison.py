@@ -13,9 +13,8 @@ from typing import Any, Callable
 from pipelines.artefacts import (save_json)
 from pipelines.config import PipelineConfig, config_dict
 
-from .baselines import RandomPolicy, RasterSurvey, SweepHeuristic
 from .evaluate import ROW_FIELDS, evaluate_policy
-from .policies import load_policy
+from .policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
 from .stage import make_env, run_train_agent, test_split_name, upstream_inputs
 from .stage_config import (AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING, agent_dir,
                            extra_seeds, sb3_available, seed_config, seed_stage_dir)
@@ -148,11 +147,64 @@ def _diagnostics(methods: dict, run_dir: Path) -> dict:
     return out
 
 
+#: the methods in the order their evaluations are handed to worker processes: the longest first
+#: (SB3's per-step predict and the raster's 82-step surveys), so that 2 workers finish together
+EVALUATION_ORDER = ("sb3", "raster", "qlearning", "dqn", "heuristic", "random")
+
+
+def _evaluate_method(cfg: PipelineConfig, run_dir: str, method: str, reward: str, epsilon: str) -> dict:
+    """One method's :func:`evaluate_policy` on the test sites, with its own env and perception
+    (runs in a worker process, one torch thread)."""
+    import torch
+
+    from pipelines.survey import Perception
+
+    torch.set_num_threads(1)
+    perception = Perception.from_run(run_dir, calibrated=cfg.survey.calibrated_perception)
+    env = make_env(cfg, run_dir, "test", reward, perception=perception)
+    policy = method_policy(method, cfg, run_dir, env, reward, epsilon)
+    return evaluate_policy(env, policy, cfg.agent.eval_episodes, seed=cfg.agent.eval_seed, name=method)
+
+
+def evaluate_methods(cfg: PipelineConfig, run_dir: str | Path, methods: list[str], env, reward: str, epsilon: str,
+                     workers: int = 1, log: Callable[[str], None] | None = None) -> dict[str, dict]:
+    """:func:`evaluate_policy` of every method (same episodes, same reset seeds) on ``env``'s test
+    sites; ``workers`` > 1 evaluates the methods in that many spawned processes, each on its own
+    copy of the env (the results are the same: every episode resets with its own seed).
+    Returns {method: result}, in the order of ``methods``."""
+    say = log or (lambda msg: None)
+    a = cfg.agent
+    n = max(1, min(int(workers), len(methods)))
+    results: dict[str, dict] = {}
+    if n == 1:
+        for key in methods:
+            say(f"evaluating {METHOD_LABELS[key]} on {len(env.sites)} sites, {a.eval_episodes} episodes")
+            results[key] = evaluate_policy(env, method_policy(key, cfg, run_dir, env, reward, epsilon),
+                                           a.eval_episodes, seed=a.eval_seed, name=key, log=say)
+        return results
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    order = sorted(methods, key=lambda k: EVALUATION_ORDER.index(k) if k in EVALUATION_ORDER else len(EVALUATION_ORDER))
+    say(f"evaluating {len(methods)} methods on {len(env.sites)} sites, {a.eval_episodes} episodes each, "
+        f"on {n} processes")
+    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_evaluate_method, cfg, str(run_dir), key, reward, epsilon): key for key in order}
+        for fut in as_completed(futures):
+            key = futures[fut]
+            results[key] = res = fut.result()
+            say(f"{METHOD_LABELS[key]}: success {res['summary']['wins']}/{a.eval_episodes} "
+                f"({res['seconds']:.0f} s)")
+    return {key: results[key] for key in methods}
+
+
 def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain", epsilon: str = "decay",
                    force: bool = False, log: Callable[[str], None] | None = None,
-                   methods: tuple[str, ...] = ("dqn", "sb3", "qlearning", "random", "heuristic", "raster")) -> dict:
-    """Train what is missing and compare the methods on the held-out test sites (module doc).
-    Returns the comparison dict that is written to ``agent/comparison.json``."""
+                   methods: tuple[str, ...] = ("dqn", "sb3", "qlearning", "random", "heuristic", "raster"),
+                   workers: int | None = None) -> dict:
+    """Train what is missing and compare the methods on the held-out test sites (module doc),
+    evaluating them on ``workers`` processes (default ``evaluate.workers``). Returns the
+    comparison dict that is written to ``agent/comparison.json``."""
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
     inputs = upstream_inputs(run_dir)
@@ -181,21 +233,9 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     if split != "test":
         notes.append(f"the dataset has no test split: test sites come from the '{split}' split")
     a = cfg.agent
-    policies: dict[str, Any] = {}
-    for p in ("dqn", "sb3", "qlearning"):
-        if p in trained:
-            policies[p] = load_policy(agent_dir(run_dir, p, reward, epsilon), env, cfg)
-    if "random" in methods:
-        policies["random"] = RandomPolicy(seed=a.seed + 7)
-    if "heuristic" in methods:
-        policies["heuristic"] = SweepHeuristic(slow_ri=a.heuristic_slow_ri, pass_m=a.heuristic_pass_m,
-                                               shift_m=a.heuristic_shift_m, declare_ri=a.heuristic_declare_ri)
-    if "raster" in methods:
-        policies["raster"] = RasterSurvey(spacing=a.raster_spacing, window=a.raster_window)
-    results: dict[str, dict] = {}
-    for key, pol in policies.items():
-        say(f"evaluating {METHOD_LABELS[key]} on {len(env.sites)} {split} sites, {a.eval_episodes} episodes")
-        results[key] = evaluate_policy(env, pol, a.eval_episodes, seed=a.eval_seed, name=key, log=say)
+    keys = [p for p in LEARNED_METHODS if p in trained] + [m for m in BASELINE_METHODS if m in methods]
+    results = evaluate_methods(cfg, run_dir, keys, env, reward, epsilon,
+                               workers=cfg.evaluate.workers if workers is None else workers, log=say)
     seeds = {p: [{"seed": a.seed, **_seed_row(results[p]["summary"])}] for p in trained}
     for seed in extra_seeds(cfg):
         for p in trained:

@@ -65,23 +65,9 @@ def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = Fals
 
 
 def _policies(cfg: PipelineConfig, run_dir: Path, env, methods: tuple[str, ...]) -> dict[str, Any]:
-    from pipelines.agents.baselines import RandomPolicy, RasterSurvey, SweepHeuristic
-    from pipelines.agents.policies import load_policy
-    from pipelines.agents.stage_config import agent_dir
+    from pipelines.agents.policies import method_policy
 
-    a = cfg.agent
-    out: dict[str, Any] = {}
-    for m in methods:
-        if m == "dqn":
-            out[m] = load_policy(agent_dir(run_dir, "dqn", cfg.survey.reward, HEADLINE_EPSILON), env, cfg)
-        elif m == "raster":
-            out[m] = RasterSurvey(spacing=a.raster_spacing, window=a.raster_window)
-        elif m == "random":
-            out[m] = RandomPolicy(seed=a.seed + 7)
-        elif m == "heuristic":
-            out[m] = SweepHeuristic(slow_ri=a.heuristic_slow_ri, pass_m=a.heuristic_pass_m,
-                                    shift_m=a.heuristic_shift_m, declare_ri=a.heuristic_declare_ri)
-    return out
+    return {m: method_policy(m, cfg, run_dir, env, cfg.survey.reward, HEADLINE_EPSILON) for m in methods}
 
 
 def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> list[dict]:

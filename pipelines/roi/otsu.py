@@ -3,13 +3,23 @@
 The values (here: an entropy curve) are binned into ``bins`` equal bins over [min, max];
 ``classes`` contiguous groups of bins are chosen to maximise the between-class variance
 sum_c w_c (mu_c - mu)^2, with w_c the class's probability mass and mu_c its mean bin centre.
-The search is exact: a dynamic programme (vectorised over bins) over all partitions of the bins into contiguous
+The search is exact: a dynamic programme over all partitions of the bins into contiguous
 classes (for three classes it visits the same optima as an exhaustive search over bin pairs).
+It runs as a compiled loop (``otsu_dp.c``, built once with the system C compiler by
+:mod:`pipelines.native_build`; about 20x faster than the NumPy programme, which the survey env
+calls twice a step) and falls back to the NumPy programme, with identical results, when no
+compiler is available.
 """
 
 from __future__ import annotations
 
+import ctypes
+from functools import lru_cache
+from pathlib import Path
+
 import numpy as np
+
+from pipelines.native_build import load_library
 
 __all__ = ["multi_otsu_thresholds", "histogram", "between_class_variance"]
 
@@ -40,12 +50,36 @@ def between_class_variance(p: np.ndarray, centres: np.ndarray, splits: tuple[int
     return total
 
 
-def _best_splits(p: np.ndarray, centres: np.ndarray, classes: int) -> tuple[int, ...]:
-    """Indices of the last bin of each class but the last, maximising the between-class variance."""
-    nb = p.size
+@lru_cache(maxsize=1)
+def _native_splits():
+    """The compiled ``acgpr_otsu_splits``, or None when it cannot be built."""
+    lib = load_library(Path(__file__).with_name("otsu_dp.c"), ["-O2", "-std=c99", "-ffp-contract=off"])
+    if lib is None:
+        return None
+    fn = lib.acgpr_otsu_splits
+    fn.argtypes = [ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 5
+    fn.restype = None
+    return fn
+
+
+def _cumulative_moments(p: np.ndarray, centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(W, M), each (bins + 1,): mass and centred first moment of bins 0..k-1 at index k."""
     c = centres - float(np.sum(p * centres))  # centred: better conditioned, same optimum
-    W = np.concatenate([[0.0], np.cumsum(p)])  # W[k] = mass of bins 0..k-1
-    M = np.concatenate([[0.0], np.cumsum(p * c)])
+    return np.concatenate([[0.0], np.cumsum(p)]), np.concatenate([[0.0], np.cumsum(p * c)])
+
+
+def _best_splits(p: np.ndarray, centres: np.ndarray, classes: int, native: bool = True) -> tuple[int, ...]:
+    """Indices of the last bin of each class but the last, maximising the between-class variance
+    (``native=False``: always the NumPy programme)."""
+    nb = p.size
+    W, M = _cumulative_moments(p, centres)
+    fn = _native_splits() if native else None
+    if fn is not None:
+        F = np.empty(classes * nb, dtype=np.float64)
+        arg = np.empty(classes * nb, dtype=np.int32)
+        splits = np.empty(classes - 1, dtype=np.int32)
+        fn(nb, classes, W.ctypes.data, M.ctypes.data, F.ctypes.data, arg.ctypes.data, splits.ctypes.data)
+        return tuple(int(s) for s in splits)
 
     # F[k][b]: best score of bins 0..b split into k+1 classes; arg[k][b]: first bin of the last class
     F = np.full((classes, nb), -np.inf)
