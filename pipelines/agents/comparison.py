@@ -168,10 +168,12 @@ def _evaluate_method(cfg: PipelineConfig, run_dir: str, method: str, reward: str
 
 def evaluate_methods(cfg: PipelineConfig, run_dir: str | Path, methods: list[str], env, reward: str, epsilon: str,
                      workers: int = 1, log: Callable[[str], None] | None = None) -> dict[str, dict]:
-    """:func:`evaluate_policy` of every method (same episodes, same reset seeds) on ``env``'s test
-    sites; ``workers`` > 1 evaluates the methods in that many spawned processes, each on its own
-    copy of the env (the results are the same: every episode resets with its own seed).
-    Returns {method: result}, in the order of ``methods``."""
+    """:func:`evaluate_policy` of every method (same episodes, same reset seeds) on the test sites.
+    ``workers`` = 1: on ``env``, one method after the other. ``workers`` > 1: in that many spawned
+    processes, each building the env :func:`run_comparison` builds (``make_env(cfg, run_dir,
+    "test", reward)`` with the run's perception), so ``env`` must be that env; the episodes are the
+    same as on one process, since every episode resets with its own seed. Returns {method:
+    result}, in the order of ``methods``."""
     say = log or (lambda msg: None)
     a = cfg.agent
     n = max(1, min(int(workers), len(methods)))
