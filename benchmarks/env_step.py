@@ -68,7 +68,7 @@ def main() -> None:
 
     detector.multi_otsu_thresholds = recording
     try:
-        _steps(env, min(args.steps, 3000), args.seed)
+        _steps(env, args.steps, args.seed)
     finally:
         detector.multi_otsu_thresholds = real
     rows = []

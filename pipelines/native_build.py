@@ -3,7 +3,8 @@
 The library is built once per source, flags, compiler and CPU into the cache directory
 ($ACGPR_CACHE or ~/.cache/acgpr) and loaded with ctypes. :func:`load_library` returns None
 when no compiler is available, the build fails, or $ACGPR_NO_NATIVE is set; every caller
-then falls back to its NumPy or PyTorch path (same results).
+then falls back to its own path (the Otsu search to NumPy, identical thresholds; the FDTD to
+PyTorch, the same update).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from pipelines.config import PipelineConfig, config_dict
 from .evaluate import ROW_FIELDS, evaluate_policy
 from .policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
 from .stage import make_env, run_train_agent, test_split_name, upstream_inputs
-from .stage_config import (AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING, agent_dir,
+from .stage_config import (AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING,
                            extra_seeds, sb3_available, seed_config, seed_stage_dir)
 
 # --- the comparison ---------------------------------------------------------------------------

@@ -67,8 +67,6 @@ def load_policy(stage_dir: str | Path, env, cfg: PipelineConfig | None = None):
     raise ArtefactError(f"{stage_dir}: no loadable policy ({policy})")
 
 
-
-
 def method_policy(method: str, cfg: PipelineConfig, run_dir: str | Path, env, reward: str, epsilon: str):
     """The evaluation policy of one comparison ``method``: a learned one ("dqn", "sb3",
     "qlearning") loaded from ``agent/<method>-<reward>-<epsilon>/`` of ``run_dir`` (greedy), or

@@ -64,12 +64,6 @@ def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = Fals
     return out
 
 
-def _policies(cfg: PipelineConfig, run_dir: Path, env, methods: tuple[str, ...]) -> dict[str, Any]:
-    from pipelines.agents.policies import method_policy
-
-    return {m: method_policy(m, cfg, run_dir, env, cfg.survey.reward, HEADLINE_EPSILON) for m in methods}
-
-
 def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> list[dict]:
     """Evaluate the sweep methods on the points ``indices`` (runs in a worker process)."""
     import warnings
@@ -77,6 +71,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
     import torch
 
     from pipelines.agents.evaluate import evaluate_policy
+    from pipelines.agents.policies import method_policy
     from pipelines.agents.stage_config import survey_config
     from pipelines.survey import Perception, SurveyEnv, make_sites
 
@@ -96,7 +91,8 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
         env = SurveyEnv(sites=sites, config=scfg, perception=perception)
         visible = sum(any(s.in_window) for s in sites)
         methods = {}
-        for key, pol in _policies(cfg, run_dir_p, env, tuple(e.sweep_methods)).items():
+        for key in e.sweep_methods:
+            pol = method_policy(key, cfg, run_dir_p, env, cfg.survey.reward, HEADLINE_EPSILON)
             res = evaluate_policy(env, pol, e.sweep_episodes, seed=cfg.agent.eval_seed + 1_000 * (i + 1), name=key)
             methods[key] = {"summary": res["summary"], "seconds": res["seconds"]}
         out.append({"index": i, "factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,

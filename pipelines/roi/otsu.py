@@ -6,9 +6,10 @@ sum_c w_c (mu_c - mu)^2, with w_c the class's probability mass and mu_c its mean
 The search is exact: a dynamic programme over all partitions of the bins into contiguous
 classes (for three classes it visits the same optima as an exhaustive search over bin pairs).
 It runs as a compiled loop (``otsu_dp.c``, built once with the system C compiler by
-:mod:`pipelines.native_build`; about 20x faster than the NumPy programme, which the survey env
-calls twice a step) and falls back to the NumPy programme, with identical results, when no
-compiler is available.
+:mod:`pipelines.native_build`; the detector searches twice per window, and the whole threshold
+search, histogram included, is 4.9x faster than with the NumPy programme in
+``benchmarks/env_step.py``) and falls back to the NumPy programme, with identical results, when
+no compiler is available.
 """
 
 from __future__ import annotations
