@@ -15,19 +15,23 @@ def bench(
     repeat: int = typer.Option(3, help="Timed runs per backend (best is reported)."),
     torch_cpu: bool = typer.Option(True, help="Also time the PyTorch CPU backend."),
 ) -> None:
-    """Time the 60-trace cylinder_Bscan_2D model (120 x 105 cells, 637 iterations)."""
+    """Time the 60-trace cylinder_Bscan_2D model (120 x 105 cells, 637 iterations): the native
+    kernel with its light cone and over the whole grid, and the torch backend."""
     import torch
 
-    runs = [("cpu", "native")]
+    runs = [("cpu", "native", True), ("cpu", "native", False)]
     if torch_cpu:
-        runs.append(("cpu", "torch"))
+        runs.append(("cpu", "torch", False))
     if torch.cuda.is_available():
-        runs.append(("cuda", "torch"))
-    typer.echo(f"{'device':<8}{'backend':<9}{'traces':>7}{'seconds':>10}{'Mcells/s':>11}")
-    for device, backend in runs:
+        runs.append(("cuda", "torch", False))
+    typer.echo(f"{'device':<8}{'backend':<9}{'grid':<12}{'traces':>7}{'seconds':>10}{'Mcells/s':>11}")
+    for device, backend, cone in runs:
         try:
-            r = bench_engine(device, backend, traces, repeat)
+            r = bench_engine(device, backend, traces, repeat, light_cone=cone)
         except Exception as exc:  # a backend that cannot run here is reported, not fatal
             typer.echo(f"{device:<8}{backend:<9}  unavailable: {exc}")
             continue
-        typer.echo(f"{r.device:<8}{r.backend:<9}{r.traces:>7}{r.seconds:>10.3f}{r.mcells_per_second:>11.0f}")
+        grid = "light cone" if r.light_cone else "whole"
+        typer.echo(f"{r.device:<8}{r.backend:<9}{grid:<12}{r.traces:>7}{r.seconds:>10.3f}{r.mcells_per_second:>11.0f}")
+    typer.echo("Mcells/s: grid cells x iterations x traces / seconds, the whole grid counted also where the "
+               "light cone skips nodes (docs/design.md section 3)")

@@ -95,8 +95,8 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
         s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
         return s["skipped"], f"accuracy {s['metrics'].get('accuracy', float('nan')):.1%}"
 
-    def agents(force: bool):
-        jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say)
+    def agents(force: bool):  # the sweep datasets of evaluate fill the cores the trainings leave idle
+        jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say, sweeps=True)
         return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
 
     def evaluate(force: bool):

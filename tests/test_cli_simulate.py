@@ -77,5 +77,7 @@ def test_coarse_grid_warns_with_cells_per_wavelength(tmp_path):
 def test_bench_prints_mcells_per_second():
     p = run("bench", "--traces", 4, "--repeat", 1, "--no-torch-cpu")
     assert p.returncode == 0, p.stderr
-    row = [ln for ln in p.stdout.splitlines() if ln.startswith("cpu")][0].split()
-    assert row[1] == "native" and np.isfinite(float(row[-1])) and float(row[-1]) > 0  # Mcells/s
+    rows = [ln for ln in p.stdout.splitlines() if ln.startswith("cpu")]
+    assert len(rows) == 2 and "light cone" in rows[0] and "whole" in rows[1]  # the native kernel both ways
+    for row in (r.split() for r in rows):
+        assert row[1] == "native" and np.isfinite(float(row[-1])) and float(row[-1]) > 0  # Mcells/s

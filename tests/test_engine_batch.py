@@ -72,3 +72,38 @@ def test_a_run_leaves_the_callers_float_mode_alone(backend):
     simulate(m, n_traces=2, backend=backend)
     tiny = float("5e-324")
     assert tiny > 0.0 and tiny * 2 > tiny
+
+
+@pytest.mark.skipif(not native_available(), reason="native kernel unavailable")
+def test_light_cone_gives_the_whole_grid_s_samples_bit_for_bit():
+    """A quick-preset scene (Peplinski soil with Debye poles, PML, a pipe): traces at both ends
+    of the line and in its middle, where the source's cone meets the PML at different steps;
+    the receiver's Ez, Hx and Hy are the same bits with and without the light cone, on one
+    OpenMP thread and on the runtime's default."""
+    from pipelines.config import preset
+    from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.solver_native import run_native, set_native_threads
+    from pipelines.scenes import sample_scenes
+    from pipelines.scenes.build import build_scene_models
+
+    cfg = preset("quick").generate
+    model = build_scene_models(sample_scenes(cfg)[2], cfg)[0]  # 250 MHz: 136 x 73 cells, 336 steps
+    cm = compile_model(model, check_resolution=False)
+    assert cm.coeffs.dispersive and cm.model.pml_cells > 0
+    full = trace_set([cm], cfg.n_traces)
+    pick = np.array([0, cfg.n_traces // 2, cfg.n_traces - 1])
+    ts = type(full)(full.model_index[pick], full.src[pick], full.rx[pick], full.src_values[pick],
+                    full.src_pos[pick], full.rx_pos[pick])
+    whole = run_native([cm], ts, light_cone=False)
+    cone = run_native([cm], ts, light_cone=True)
+    try:
+        set_native_threads(1)
+        one_thread = run_native([cm], ts, light_cone=True)
+    finally:
+        set_native_threads(0)
+    for name in ("Ez", "Hx", "Hy"):
+        assert np.array_equal(whole[name], cone[name]) and np.array_equal(whole[name], one_thread[name])
+    # the pipe's echo and the ground wave are there: not a trace of zeros
+    assert np.abs(whole["Ez"]).max() > 1.0 and np.all(np.abs(whole["Ez"][:, -100:]).max(axis=1) > 0)
+    with pytest.raises(ValueError, match="threads"):
+        set_native_threads(-1)

@@ -218,6 +218,10 @@ def test_run_smoke_end_to_end(smoke_pipeline):
         assert (data / "smoke" / sub / "manifest.json").exists(), sub
     assert m["perception"]["roi_baselines"]["whole_image"]["hit_rate"] == 1.0
     assert set(m["fig9"]["baselines"]) == {"majority", "physical_logistic"}
+    # the sweep datasets were made on train-agent's processes, and evaluate found all 8 current
+    n_points = len(m["sweep_datasets"])
+    assert n_points == 8 and f"and {n_points} sweep datasets on 2 processes" in r.stderr, r.stderr[-3000:]
+    assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
 
 
 def _status(stdout: str) -> dict[str, str]:

@@ -25,7 +25,7 @@ from .convergence import moving_average, steps_to_convergence
 from .sweeps import SweepPoint, sweep_generate_config, sweep_points
 from .training import HEADLINE_EPSILON, training_jobs
 
-__all__ = ["SWEEPS_DIR", "generate_sweeps", "evaluate_sweeps", "convergence_curves", "run_pgpr",
+__all__ = ["SWEEPS_DIR", "generate_sweeps", "generate_sweep_point", "evaluate_sweeps", "convergence_curves", "run_pgpr",
            "default_pgpr_root", "pgpr_root"]
 
 SWEEPS_DIR = "evaluate/sweeps"
@@ -36,31 +36,37 @@ def point_dir(run_dir: Path, point: SweepPoint) -> Path:
     return Path(run_dir) / SWEEPS_DIR / point.name
 
 
-def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
-                    log: Callable[[str], None] | None = None) -> list[dict]:
-    """Make (or find cached) the dataset of every sweep point with the generate stage; one
-    dict per point (factor, value, medium, name, scenes, manifest sha256, seconds)."""
+def generate_sweep_point(cfg: PipelineConfig, run_dir: str | Path, index: int, force: bool = False) -> dict:
+    """Make (or find cached) the dataset of sweep point ``index`` of :func:`sweep_points` with
+    the generate stage; its dict (factor, value, medium, name, scenes, skipped, seconds,
+    manifest sha256)."""
     from pipelines.artefacts import sha256_of
     from pipelines.generate.stage import run_generate
 
-    run_dir = Path(run_dir)
+    p = sweep_points(cfg.evaluate)[index]
+    pcfg = replace(cfg, generate=sweep_generate_config(cfg.generate, p, cfg.evaluate, index=index))
+    s = run_generate(pcfg, point_dir(Path(run_dir), p), progress=False, force=force)
+    if not s.complete:
+        raise RuntimeError(f"{point_dir(Path(run_dir), p)}: the sweep dataset is incomplete ({s.messages[-1:]})")
+    return {"factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,
+            "scenes": s.n_scenes, "skipped": s.skipped, "seconds": s.wall_seconds,
+            "manifest_sha256": sha256_of(s.manifest)}
+
+
+def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
+                    log: Callable[[str], None] | None = None) -> list[dict]:
+    """Make (or find cached) the dataset of every sweep point, in this process
+    (:func:`generate_sweep_point`); one dict per point."""
     say = log or (lambda msg: None)
     out = []
-    points = sweep_points(cfg.evaluate)
+    n = len(sweep_points(cfg.evaluate))
     t_all = time.perf_counter()
-    for i, p in enumerate(points):
-        pcfg = replace(cfg, generate=sweep_generate_config(cfg.generate, p, cfg.evaluate, index=i))
-        s = run_generate(pcfg, point_dir(run_dir, p), progress=False, force=force)
-        if not s.complete:
-            raise RuntimeError(f"{point_dir(run_dir, p)}: the sweep dataset is incomplete ({s.messages[-1:]})")
-        out.append({"factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,
-                    "scenes": s.n_scenes, "skipped": s.skipped, "seconds": s.wall_seconds,
-                    "manifest_sha256": sha256_of(s.manifest)})
-        if not s.skipped:
-            say(f"  sweep {i + 1}/{len(points)} {p.name}: {s.n_scenes} scenes in {s.wall_seconds:.1f} s")
+    for i in range(n):
+        out.append(o := generate_sweep_point(cfg, run_dir, i, force))
+        if not o["skipped"]:
+            say(f"  sweep {i + 1}/{n} {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
     n_new = sum(not o["skipped"] for o in out)
-    say(f"sweeps: {len(points)} points ({n_new} generated, {len(points) - n_new} cached) in "
-        f"{time.perf_counter() - t_all:.1f} s")
+    say(f"sweeps: {n} points ({n_new} generated, {n - n_new} cached) in {time.perf_counter() - t_all:.1f} s")
     return out
 
 

@@ -11,7 +11,10 @@
 
 Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
 torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
-its manifest, resumable from its checkpoint.
+its manifest, resumable from its checkpoint. ``acgpr run`` also queues the evaluate stage's
+sweep datasets (:func:`.experiments.generate_sweep_point`, one point a task, one thread each)
+behind the trainings on the same processes: they need no trained agent, and they fill the
+core the shorter trainings leave idle while the longest one runs (docs/design.md section 2).
 """
 
 from __future__ import annotations
@@ -25,6 +28,8 @@ from typing import Callable
 
 from pipelines.agents.stage_config import extra_seeds, seed_config, seed_stage_dir
 from pipelines.config import ConfigError, PipelineConfig
+
+from .sweeps import sweep_points
 
 __all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
 
@@ -135,10 +140,24 @@ def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> di
             "train_s": s.get("timings", {}).get("train_s")}
 
 
+def _sweep_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
+    """Sweep point ``index``'s dataset made in a worker process with one compute thread, from
+    the config the evaluate stage reads (the run's own dataset's generate section)."""
+    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.executors import set_threads
+
+    from .experiments import generate_sweep_point
+
+    set_threads(1)
+    return generate_sweep_point(with_dataset_config(cfg, run_dir), run_dir, index)
+
+
 def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, workers: int | None = None,
-                 log: Callable[[str], None] | None = None) -> list[dict]:
+                 log: Callable[[str], None] | None = None, sweeps: bool = False) -> list[dict]:
     """Run every job of :func:`training_jobs` (cached ones are skipped by their manifests);
-    one summary dict per job, in job order."""
+    one summary dict per job, in job order. ``sweeps``: also make the sweep points' datasets
+    on the same processes, queued behind the trainings (module doc; only when the trainings
+    go to several processes: otherwise the evaluate stage makes them)."""
     from pipelines.agents.stage import upstream_inputs
     from pipelines.agents.stage_config import sb3_available
 
@@ -155,18 +174,26 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, False)
             say(_line(r))
     jobs_left = [j for j in jobs if j.stage_dir not in results]
-    if n == 1 or len(jobs_left) == 1:
+    points = list(range(len(sweep_points(cfg.evaluate)))) if sweeps and n > 1 and jobs_left else []
+    if n == 1 or len(jobs_left) + len(points) == 1:
         for job in jobs_left:
             say(f"train-agent {job.label} ({job.group}) ...")
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, force)
             say(_line(r))
     elif jobs_left:
         ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
-        with ProcessPoolExecutor(max_workers=min(n, len(jobs_left)), mp_context=ctx) as pool:
+        procs = min(n, len(jobs_left) + len(points))
+        with ProcessPoolExecutor(max_workers=procs, mp_context=ctx) as pool:
             futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
-            say(f"train-agent: {len(jobs_left)} runs on {min(n, len(jobs_left))} processes")
+            futures.update({pool.submit(_sweep_task, cfg, str(run_dir), i): i for i in points})
+            extra = f" and {len(points)} sweep datasets" if points else ""
+            say(f"train-agent: {len(jobs_left)} runs{extra} on {procs} processes")
             for fut in as_completed(futures):
                 job = futures[fut]
+                if isinstance(job, int):
+                    o = fut.result()
+                    say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
+                    continue
                 results[job.stage_dir] = r = fut.result()
                 say(_line(r))
     return [results[j.stage_dir] for j in jobs]

@@ -34,12 +34,16 @@ def threads_per_worker(workers: int) -> int:
 
 
 def set_threads(threads: int) -> None:
-    """Limit this process's compute threads (call before the engine first runs)."""
+    """Limit this process's compute threads: torch's, the native FDTD kernel's, and (through the
+    environment) those of libraries whose thread pools start later."""
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(threads)
     import torch
 
+    from pipelines.physics.solver_native import set_native_threads
+
     torch.set_num_threads(threads)
+    set_native_threads(threads)  # the environment is read once, when OpenMP starts: say it to the kernel
 
 
 def run_in_process(fn: Callable[[Any], Any], tasks: Iterable[Any]) -> Iterator[tuple[Any, Any]]:

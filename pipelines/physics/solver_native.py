@@ -13,16 +13,33 @@ from .native import load_kernel
 from .pml import oriented, slab_regions
 
 
+_threads = 0  # OpenMP threads of the kernel's runs in this process; 0 = the runtime's default
+
+
 def native_available() -> bool:
     return load_kernel() is not None
+
+
+def set_native_threads(threads: int) -> None:
+    """The OpenMP threads each later :func:`run_native` call of this process uses (0: the
+    runtime's default, one per core or ``OMP_NUM_THREADS``)."""
+    global _threads
+    if int(threads) < 0:
+        raise ValueError(f"threads must be >= 0 (got {threads})")
+    _threads = int(threads)
 
 
 def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
-def run_native(models: list[CompiledModel], traces: TraceSet) -> dict[str, np.ndarray]:
-    """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations)."""
+def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True) -> dict[str, np.ndarray]:
+    """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
+
+    light_cone: update, at each step, only the nodes the source can have reached and that can
+    still reach the receiver (native/fdtd2d.c; docs/design.md section 3, "Light cone"); the receiver's
+    samples are bit for bit those of the whole-grid update (``False``), in fewer node updates.
+    """
     fn = load_kernel()
     if fn is None:
         raise RuntimeError("the native kernel is not available (no C compiler?)")
@@ -60,7 +77,7 @@ def run_native(models: list[CompiledModel], traces: TraceSet) -> dict[str, np.nd
     failures = fn(B, nx, ny, n_iter, _ptr(index), _ptr(ca), _ptr(cb),
                   cm0.coeffs.dbx, cm0.coeffs.dby, cm0.coeffs.db, P, _ptr(e0eqt2), _ptr(eqt),
                   _ptr(zt), T, _ptr(pml), _ptr(src), _ptr(rx), _ptr(src_values),
-                  float(f32(1.0 / cm0.dx)), float(f32(1.0 / cm0.dy)), _ptr(out))
+                  float(f32(1.0 / cm0.dx)), float(f32(1.0 / cm0.dy)), int(bool(light_cone)), _threads, _ptr(out))
     if failures:
         raise MemoryError(f"the native kernel could not allocate the fields of {failures} traces")
     return {"Ez": out[:, 0].copy(), "Hx": out[:, 1].copy(), "Hy": out[:, 2].copy()}

@@ -26,6 +26,6 @@ def load_kernel():
         return None
     fn = lib.acgpr_fdtd2d_run
     f, i, p = ctypes.c_float, ctypes.c_int, ctypes.c_void_p
-    fn.argtypes = [i, i, i, i, p, p, p, f, f, f, i, p, p, p, i, p, p, p, p, f, f, p]
+    fn.argtypes = [i, i, i, i, p, p, p, f, f, f, i, p, p, p, i, p, p, p, p, f, f, i, i, p]
     fn.restype = ctypes.c_int
     return fn
