@@ -1,0 +1,81 @@
+"""The native FDTD kernel with its light cone against the whole-grid update, on dataset scenes.
+
+    python benchmarks/light_cone.py [--preset quick] [--scenes 12] [--rounds 2]
+
+Builds every ``len(scenes) // --scenes``-th scene of the preset's dataset at each of its
+frequencies (all its traces), runs the native kernel on each model with and without the light
+cone (docs/design.md section 3), alternating the order over ``--rounds`` rounds, and prints the
+summed seconds of each, their ratio, the share of node updates the cone skips (counted from the
+grids, the sources and the receivers), and whether every Ez, Hx and Hy sample is the same bits.
+Nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+
+def cone_share(nx: int, ny: int, iterations: int, src: np.ndarray, rx: np.ndarray, pad: int = 3) -> float:
+    """Node updates inside both diamonds over those of the whole grid, for traces with sources
+    ``src`` (B, 2) and receivers ``rx`` (B, 2) (node indices), as the kernel pads them."""
+    i = np.arange(nx + 1)[:, None]
+    j = np.arange(ny + 1)[None, :]
+    done = 0
+    for (si, sj), (ri, rj) in zip(src, rx):
+        d_src = np.abs(i - si) + np.abs(j - sj)
+        d_rx = np.abs(i - ri) + np.abs(j - rj)
+        first = np.maximum(d_src - pad, 0)  # first step a node is inside the source's diamond
+        last = np.minimum(iterations - 1, iterations + pad - d_rx)  # last step inside the receiver's
+        done += int(np.clip(last - first + 1, 0, None).sum())
+    return done / (len(src) * (nx + 1) * (ny + 1) * iterations)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--scenes", type=int, default=12, help="scenes spread over the dataset")
+    ap.add_argument("--rounds", type=int, default=2, help="timed runs of each way per model")
+    args = ap.parse_args()
+
+    from pipelines.config import resolve_config
+    from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.solver_native import native_available, run_native
+    from pipelines.scenes import sample_scenes
+    from pipelines.scenes.build import build_scene_models
+
+    if not native_available():
+        raise SystemExit("error: the native kernel could not be built (no C compiler?); nothing to compare")
+    gcfg = resolve_config(args.preset).generate
+    specs = sample_scenes(gcfg)
+    picked = specs[:: max(1, len(specs) // max(1, args.scenes))][: args.scenes]
+    seconds = {False: 0.0, True: 0.0}
+    same, shares, weights = True, [], []
+    for spec in picked:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            models = [compile_model(m) for m in build_scene_models(spec, gcfg)]
+        for cm in models:
+            ts = trace_set([cm], gcfg.n_traces)
+            out = {}
+            for k in range(args.rounds):
+                for cone in ((False, True) if k % 2 == 0 else (True, False)):
+                    t = time.perf_counter()
+                    out[cone] = run_native([cm], ts, light_cone=cone)
+                    seconds[cone] += time.perf_counter() - t
+            same &= all(np.array_equal(out[False][n], out[True][n]) for n in ("Ez", "Hx", "Hy"))
+            shares.append(cone_share(cm.nx, cm.ny, cm.iterations, ts.src, ts.rx))
+            weights.append((cm.nx + 1) * (cm.ny + 1) * cm.iterations)
+    skipped = 1.0 - float(np.average(shares, weights=weights))
+    print(f"{len(picked)} scenes x {len(gcfg.frequencies)} frequencies x {gcfg.n_traces} traces, "
+          f"{args.rounds} rounds each way")
+    print(f"  whole grid  {seconds[False]:8.1f} s")
+    print(f"  light cone  {seconds[True]:8.1f} s   {seconds[False] / seconds[True]:.2f}x, "
+          f"{skipped:.0%} of the node updates skipped, samples identical: {same}")
+
+
+if __name__ == "__main__":
+    main()
