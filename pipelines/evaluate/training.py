@@ -185,17 +185,15 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
         procs = min(n, len(jobs_left) + len(points))
         with ProcessPoolExecutor(max_workers=procs, mp_context=ctx) as pool:
             futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
-            futures.update({pool.submit(_sweep_task, cfg, str(run_dir), i): i for i in points})
+            sweep_futures = [pool.submit(_sweep_task, cfg, str(run_dir), i) for i in points]
             extra = f" and {len(points)} sweep datasets" if points else ""
             say(f"train-agent: {len(jobs_left)} runs{extra} on {procs} processes")
-            for fut in as_completed(futures):
-                job = futures[fut]
-                if isinstance(job, int):
-                    o = fut.result()
+            for fut in as_completed([*futures, *sweep_futures]):
+                if fut in futures:
+                    results[futures[fut].stage_dir] = r = fut.result()
+                    say(_line(r))
+                elif not (o := fut.result())["skipped"]:
                     say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
-                    continue
-                results[job.stage_dir] = r = fut.result()
-                say(_line(r))
     return [results[j.stage_dir] for j in jobs]
 
 
