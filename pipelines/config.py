@@ -571,7 +571,8 @@ class EvaluateConfig:
     missing dataset is reported, not an error); ``pgpr_splits``: its splits evaluated (all are
     test data: nothing is fitted to P-GPR); ``pgpr_images``: the first N images of each
     split only (0 = all; the smoke preset reads 8). ``workers``: processes for the independent
-    training runs and sweep evaluations (1 = in process). ``seed``: of the sweep scenes/sites.
+    training runs (in ``acgpr run`` with the sweep datasets queued behind them), the headline
+    comparison's methods and the sweep evaluations (1 = in process). ``seed``: of the sweep scenes/sites.
 
     ``headline_seeds``: training seeds of each learned method in the headline (DQN, SB3 DQN,
     Q-learning): ``agent.seed``, ``agent.seed + 1``, ...; the extra runs go to

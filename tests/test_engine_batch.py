@@ -82,6 +82,7 @@ def test_light_cone_gives_the_whole_grid_s_samples_bit_for_bit():
     OpenMP thread and on the runtime's default."""
     from pipelines.config import preset
     from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.simulate import _subset
     from pipelines.physics.solver_native import run_native, set_native_threads
     from pipelines.scenes import sample_scenes
     from pipelines.scenes.build import build_scene_models
@@ -90,10 +91,7 @@ def test_light_cone_gives_the_whole_grid_s_samples_bit_for_bit():
     model = build_scene_models(sample_scenes(cfg)[2], cfg)[0]  # 250 MHz: 136 x 73 cells, 336 steps
     cm = compile_model(model, check_resolution=False)
     assert cm.coeffs.dispersive and cm.model.pml_cells > 0
-    full = trace_set([cm], cfg.n_traces)
-    pick = np.array([0, cfg.n_traces // 2, cfg.n_traces - 1])
-    ts = type(full)(full.model_index[pick], full.src[pick], full.rx[pick], full.src_values[pick],
-                    full.src_pos[pick], full.rx_pos[pick])
+    ts = _subset(trace_set([cm], cfg.n_traces), np.array([0, cfg.n_traces // 2, cfg.n_traces - 1]))
     whole = run_native([cm], ts, light_cone=False)
     cone = run_native([cm], ts, light_cone=True)
     try:

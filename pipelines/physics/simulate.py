@@ -135,7 +135,7 @@ def _run(models: list[CompiledModel], traces: TraceSet, device: str, backend: st
     return run_torch(models, traces, device)
 
 
-def _subset(ts: TraceSet, sel: slice) -> TraceSet:
+def _subset(ts: TraceSet, sel: slice | np.ndarray) -> TraceSet:
     return TraceSet(ts.model_index[sel], ts.src[sel], ts.rx[sel], ts.src_values[sel],
                     ts.src_pos[sel], ts.rx_pos[sel])
 
