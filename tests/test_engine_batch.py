@@ -105,3 +105,33 @@ def test_light_cone_gives_the_whole_grid_s_samples_bit_for_bit():
     assert np.abs(whole["Ez"]).max() > 1.0 and np.all(np.abs(whole["Ez"][:, -100:]).max(axis=1) > 0)
     with pytest.raises(ValueError, match="threads"):
         set_native_threads(-1)
+
+
+@pytest.mark.skipif(not native_available(), reason="native kernel unavailable")
+def test_single_pole_fused_update_equals_the_generic_pole_passes():
+    """The kernel's one-pass update for a one-pole Debye soil against its general pole-major
+    passes, reached by giving the same model a second pole of zero strength (its auxiliary
+    field stays 0 and adds exactly 0): the receiver's samples are the same bits."""
+    from pipelines.config import preset
+    from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.simulate import _subset
+    from pipelines.physics.solver_native import run_native
+    from pipelines.scenes import sample_scenes
+    from pipelines.scenes.build import build_scene_models
+
+    cfg = preset("quick").generate
+    cm = compile_model(build_scene_models(sample_scenes(cfg)[2], cfg)[0], check_resolution=False)
+    c = cm.coeffs
+    assert c.dispersive and len(c.eqt) == 1
+    f32 = np.float32
+    two = replace(c, eqt=np.concatenate([c.eqt, f32([0.5])]), e0eqt2=np.concatenate([c.e0eqt2, f32([1e-12])]),
+                  zt=np.concatenate([c.zt, np.zeros_like(c.zt)]))
+    ts = _subset(trace_set([cm], cfg.n_traces), np.array([0, cfg.n_traces // 2]))
+    one_pole = run_native([cm], ts)
+    two_poles = run_native([replace(cm, coeffs=two)], ts)
+    for name in ("Ez", "Hx", "Hy"):
+        assert np.array_equal(one_pole[name], two_poles[name])
+    assert np.abs(one_pole["Ez"]).max() > 1.0
+    # the pole matters: without it the soil is another medium and the samples differ
+    lossless = replace(c, eqt=c.eqt[:0], e0eqt2=c.e0eqt2[:0], zt=c.zt[:0])
+    assert not np.array_equal(run_native([replace(cm, coeffs=lossless)], ts)["Ez"], one_pole["Ez"])

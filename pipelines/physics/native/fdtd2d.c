@@ -84,14 +84,16 @@ static void h_row(const Grid *g, int i, int j0, int j1) {
     if (i >= nx) return;
     for (int s = 0; s < 2; s++) {
         const float *c = g->pml + ((size_t)((2 + s) * 2 + 1) * 4) * T;
-        int js = s == 0 ? 0 : ny - T;
-        float *h = hxr + js, *pr = g->phy[s][1] + (size_t)i * T;
-        const float *e = ezr + js;
+        const float *restrict c0 = c, *restrict c1 = c + T, *restrict c2 = c + 2 * T, *restrict c3 = c + 3 * T;
+        const int js = s == 0 ? 0 : ny - T;
+        float *restrict h = hxr + js, *restrict pr = g->phy[s][1] + (size_t)i * T;
+        const float *restrict e = ezr + js;
+        const float idy = g->inv_dy;
         const int r0 = MAX(0, j0 - js), r1 = MIN(T - 1, j1 - js);
         for (int r = r0; r <= r1; r++) {
-            float de = (e[r + 1] - e[r]) * g->inv_dy;
-            h[r] -= db * (c[r] * de + c[T + r] * pr[r]);
-            pr[r] = c[2 * T + r] * pr[r] - c[3 * T + r] * de;
+            float de = (e[r + 1] - e[r]) * idy;
+            h[r] -= db * (c0[r] * de + c1[r] * pr[r]);
+            pr[r] = c2[r] * pr[r] - c3[r] * de;
         }
     }
 }
@@ -113,6 +115,19 @@ static void e_row(const Grid *g, int i, int j0, int j1) {
         if (P == 0) {
             for (int j = ja; j <= jb; j++)
                 ezr[j] = car[j] * ezr[j] + (cbr[j] * idx) * (hyr[j] - hyp[j]) - (cbr[j] * idy) * (hxr[j] - hxr[j - 1]);
+        } else if (P == 1) {
+            /* one pole (every soil of the datasets): the three passes below fused into one, the
+             * same operations per node in the same order (0 + ep tb, as the accumulator starts) */
+            float *restrict t = g->tz + o;
+            const float *restrict z = g->zt + o;
+            const float ep = g->e0eqt2[0], eq = g->eqt[0];
+            for (int j = ja; j <= jb; j++) {
+                const float e = ezr[j], tb = t[j] - z[j] * e;
+                const float phi = 0.0f + ep * tb;
+                t[j] = eq * tb + z[j] * e;
+                ezr[j] = car[j] * e + (cbr[j] * idx) * (hyr[j] - hyp[j]) - (cbr[j] * idy) * (hxr[j] - hxr[j - 1])
+                         - cbr[j] * phi;
+            }
         } else {
             /* pole-major passes over the row keep every loop vectorisable */
             float *restrict pr = g->phirow;
@@ -151,14 +166,16 @@ static void e_row(const Grid *g, int i, int j0, int j1) {
     /* y slabs: Ez on columns 1..T and ny-T..ny-1 of every row < nx */
     for (int s = 0; s < 2; s++) {
         const float *c = g->pml + ((size_t)((2 + s) * 2) * 4) * T;
-        int js = s == 0 ? 1 : ny - T;
-        float *e = ezr + js, *pr = g->phy[s][0] + (size_t)i * T;
-        const float *h = hxr + js, *cbs = cbr + js;
+        const float *restrict c0 = c, *restrict c1 = c + T, *restrict c2 = c + 2 * T, *restrict c3 = c + 3 * T;
+        const int js = s == 0 ? 1 : ny - T;
+        float *restrict e = ezr + js, *restrict pr = g->phy[s][0] + (size_t)i * T;
+        const float *restrict h = hxr + js, *restrict cbs = cbr + js;
+        const float idy = g->inv_dy;
         const int r0 = MAX(0, j0 - js), r1 = MIN(T - 1, j1 - js);
         for (int r = r0; r <= r1; r++) {
-            float dh = (h[r] - h[r - 1]) * g->inv_dy;
-            e[r] -= cbs[r] * (c[r] * dh + c[T + r] * pr[r]);
-            pr[r] = c[2 * T + r] * pr[r] - c[3 * T + r] * dh;
+            float dh = (h[r] - h[r - 1]) * idy;
+            e[r] -= cbs[r] * (c0[r] * dh + c1[r] * pr[r]);
+            pr[r] = c2[r] * pr[r] - c3[r] * dh;
         }
     }
 }
