@@ -351,10 +351,14 @@ def test_a_checkpoint_on_other_upstream_artefacts_starts_over_and_a_config_chang
     assert json.loads(stage_json.read_text())["inputs"]["classifier/model.pt"] != "0" * 64
 
 
-def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run):
-    """The stage's own SB3 path (policy "sb3"): episodes logged, a checkpoint with SB3's counters,
-    and an interrupted run resumed at the checkpoint's step and episode."""
+def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run, tmp_path, monkeypatch):
+    """The stage's own SB3 path (policy "sb3"): episodes logged (with SB3's training loss), a
+    checkpoint with SB3's counters, an interrupted run resumed at the checkpoint's step and
+    episode, and no SB3-<time> log folder left in the temp directory."""
     pytest.importorskip("stable_baselines3")
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 200, "agent.checkpoint_every": 1,
                                             "agent.dqn.learning_starts": 50, "survey.max_steps": 25})
     run_dir = smoke_run / "s"
@@ -374,6 +378,9 @@ def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run):
         eps = [int(r["episode"]) for r in csv.DictReader(fh)]
     assert eps == list(range(1, s["episodes"] + 1))
     assert (out / "model.pt").exists() and (out / "sb3.json").exists()
+    with open(out / "episodes.csv", newline="") as fh:
+        assert any(math.isfinite(float(r["loss"])) for r in csv.DictReader(fh))
+    assert not list(tmp_path.glob("SB3-*"))
 
 
 def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_on(tmp_path):

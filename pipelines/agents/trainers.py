@@ -230,6 +230,7 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     import torch
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     from pipelines.survey import ENV_ID
 
@@ -244,6 +245,9 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     genv = gym.make(ENV_ID, sites=env.sites, config=env.config, perception=env.perception)
     model = DQN("MultiInputPolicy", genv, device=cfg.agent.device if cfg.agent.device != "auto" else "auto",
                 verbose=0, **kwargs)
+    # SB3's default logger makes an empty tempdir/SB3-<time> folder per learn() call: keep its
+    # values in memory only (the callback below reads train/loss from them)
+    model.set_logger(Logger(folder=None, output_formats=[]))
     ckpt = stage_dir / CKPT_DIR / SB3_CKPT
     log = EpisodeLog(stage_dir / EPISODES)
     state = {"episode": 0, "train_time": 0.0}
