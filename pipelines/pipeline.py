@@ -7,6 +7,7 @@ hashes its successors read, so they redo themselves where their inputs really ch
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -63,7 +64,9 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
                  log: Callable[[str], None] | None = None) -> PipelineResult:
     """Run every stage of :data:`STAGES` for ``run_dir`` (module doc)."""
     from pipelines.classifier.stage import run_train_classifier
-    from pipelines.evaluate import run_evaluate, run_training
+    from pipelines.evaluate import run_evaluate, run_training, sweep_points
+    from pipelines.evaluate.background_sweeps import BackgroundSweeps
+    from pipelines.evaluate.experiments import point_dir
     from pipelines.generate.stage import run_generate
     from pipelines.roi.stage import run_build_roi
 
@@ -91,12 +94,38 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
         hit = (s.overall or {}).get("hit_rate")
         return s.skipped, f"{s.eval_split} hit rate {hit:.1%}" if hit is not None else ""
 
+    # evaluate's sweep datasets fill the cores the one-thread classifier and the trainings leave idle
+    side: dict = {"left": None, "proc": None}
+
     def classifier(force: bool):
-        s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
+        points = sweep_points(cfg.evaluate)
+        missing = [k for k, p in enumerate(points) if not (point_dir(run_dir, p) / "manifest.json").exists()]
+        if cores > 1 and n_workers > 1 and missing:
+            side["proc"] = BackgroundSweeps(cfg, run_dir, list(range(len(points)))).start()
+        try:
+            s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
+        except BaseException:
+            if side["proc"] is not None:
+                side["proc"].stop()
+                with contextlib.suppress(Exception):  # the classifier's error is the one to report
+                    side["proc"].join()
+            raise
+        if side["proc"] is not None:
+            side["left"] = side["proc"].stop()
         return s["skipped"], f"accuracy {s['metrics'].get('accuracy', float('nan')):.1%}"
 
-    def agents(force: bool):  # the sweep datasets of evaluate fill the cores the trainings leave idle
-        jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say, sweeps=True)
+    def agents(force: bool):
+        try:
+            jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say, sweeps=True,
+                                sweep_indices=side["left"])
+        finally:
+            if side["proc"] is not None:
+                made = side["proc"].join()
+                for o in made:
+                    if not o["skipped"]:
+                        say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
+                say(f"beside the classifier: {len(made)} sweep datasets "
+                    f"({sum(not o['skipped'] for o in made)} generated)")
         return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
 
     def evaluate(force: bool):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -93,6 +94,36 @@ def test_sweep_config_widens_the_domain_for_a_large_pipe():
     assert all(abs(s.x_offset) + 0.6 <= s.line_length / 2 + cfg.margin for s in scenes)
     with pytest.raises(ConfigError, match="clay_values"):
         sweep_generate_config(base, SweepPoint("clay", 1.2, "heterogeneous"), EvaluateConfig())
+
+
+def test_background_sweeps_make_each_point_once_and_report_a_missing_dataset(tmp_path):
+    """Points made in the background process are the generate stage's datasets (the same files
+    the in-process path writes); the ones it left after stop() are disjoint from those it made;
+    a point that cannot be written fails with its index and path."""
+    from pipelines.evaluate.background_sweeps import BackgroundSweeps
+    from pipelines.evaluate.experiments import generate_sweep_point, point_dir
+
+    cfg = preset("smoke")
+    pts = sweep_points(cfg.evaluate)
+    data = copy_smoke_run(tmp_path / "a", "smoke")
+    run = data / "smoke"
+    made = BackgroundSweeps(cfg, run, [1]).start().join()  # no stop: it makes every point
+    assert [o["name"] for o in made] == [pts[1].name] and not made[0]["skipped"]
+    twin = copy_smoke_run(tmp_path / "b", "smoke") / "smoke"
+    again = generate_sweep_point(cfg, twin, 1)  # the same point in this process, elsewhere
+    assert not again["skipped"] and again["scenes"] == made[0]["scenes"]
+    shards = sorted(point_dir(run, pts[1]).rglob("shard-*.npz"))
+    assert shards
+    for shard in shards:
+        assert shard.read_bytes() == (point_dir(twin, pts[1]) / shard.relative_to(point_dir(run, pts[1]))).read_bytes()
+    bs = BackgroundSweeps(cfg, run, [2, 3, 4, 5]).start()
+    left = bs.stop()
+    done = [o["name"] for o in bs.join()]
+    assert [pts[k].name for k in [2, 3, 4, 5] if k not in left] == done  # claimed ones, in order
+    not_a_dir = tmp_path / "c"
+    not_a_dir.write_text("a file where the run directory should be")
+    with pytest.raises(RuntimeError, match=f"sweep point 0: .*{not_a_dir.name}"):
+        BackgroundSweeps(cfg, not_a_dir, [0]).start().join()
 
 
 def test_training_plan():
@@ -218,9 +249,13 @@ def test_run_smoke_end_to_end(smoke_pipeline):
         assert (data / "smoke" / sub / "manifest.json").exists(), sub
     assert m["perception"]["roi_baselines"]["whole_image"]["hit_rate"] == 1.0
     assert set(m["fig9"]["baselines"]) == {"majority", "physical_logistic"}
-    # the sweep datasets were made on train-agent's processes, and evaluate found all 8 current
+    # the sweep datasets were made beside the classifier and on train-agent's processes, each
+    # point once, and evaluate found all 8 current
     n_points = len(m["sweep_datasets"])
-    assert n_points == 8 and f"and {n_points} sweep datasets on 2 processes" in r.stderr, r.stderr[-3000:]
+    beside = re.search(r"beside the classifier: (\d+) sweep datasets \((\d+) generated\)", r.stderr)
+    queued = re.search(r"train-agent: \d+ runs and (\d+) sweep datasets on 2 processes", r.stderr)
+    assert beside and beside.group(1) == beside.group(2), r.stderr[-3000:]
+    assert n_points == 8 and int(beside.group(1)) + (int(queued.group(1)) if queued else 0) == n_points, r.stderr[-3000:]
     assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
 
 

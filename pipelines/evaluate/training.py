@@ -153,11 +153,14 @@ def _sweep_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
 
 
 def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, workers: int | None = None,
-                 log: Callable[[str], None] | None = None, sweeps: bool = False) -> list[dict]:
+                 log: Callable[[str], None] | None = None, sweeps: bool = False,
+                 sweep_indices: list[int] | None = None) -> list[dict]:
     """Run every job of :func:`training_jobs` (cached ones are skipped by their manifests);
     one summary dict per job, in job order. ``sweeps``: also make the sweep points' datasets
     on the same processes, queued behind the trainings (module doc; only when the trainings
-    go to several processes: otherwise the evaluate stage makes them)."""
+    go to several processes: otherwise the evaluate stage makes them); ``sweep_indices``: only
+    those points (None: every point), e.g. the ones a :class:`.background_sweeps.BackgroundSweeps`
+    left."""
     from pipelines.agents.stage import upstream_inputs
     from pipelines.agents.stage_config import sb3_available
 
@@ -174,7 +177,8 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, False)
             say(_line(r))
     jobs_left = [j for j in jobs if j.stage_dir not in results]
-    points = list(range(len(sweep_points(cfg.evaluate)))) if sweeps and n > 1 and jobs_left else []
+    every_point = range(len(sweep_points(cfg.evaluate)))
+    points = list(every_point if sweep_indices is None else sweep_indices) if sweeps and n > 1 and jobs_left else []
     if n == 1 or len(jobs_left) + len(points) == 1:
         for job in jobs_left:
             say(f"train-agent {job.label} ({job.group}) ...")

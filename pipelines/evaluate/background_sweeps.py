@@ -1,0 +1,95 @@
+"""The evaluate stage's sweep datasets made in one background process while a one-core stage runs.
+
+``acgpr run`` trains the classifier on one thread (its fastest setting), which leaves the other
+core of a 2-core machine idle for about two minutes. :class:`BackgroundSweeps` fills it: one
+spawned process makes the sweep points' datasets (:func:`.experiments.generate_sweep_point`,
+one compute thread) in index order until :meth:`BackgroundSweeps.stop` is called. A point is
+claimed under a shared lock before it is started, so after ``stop`` the points it did not claim
+can go to other processes (train-agent's pool) while the one it is making is finished beside
+them; :meth:`BackgroundSweeps.join` waits for it and raises the first failure, naming the point.
+Each point's dataset is seeded by its index alone, so it is the same whichever process makes it
+(docs/design.md section 2).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import queue
+from pathlib import Path
+
+from pipelines.config import PipelineConfig
+
+__all__ = ["BackgroundSweeps"]
+
+
+def _make_points(cfg: PipelineConfig, run_dir: str, indices: list[int], claimed, stop, results) -> None:
+    """Worker loop: claim the next unclaimed entry of ``indices`` (``claimed``: how many are
+    claimed) unless ``stop`` is set, make its dataset, put its dict (or the error) on ``results``."""
+    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.executors import set_threads
+
+    from .experiments import generate_sweep_point
+
+    set_threads(1)
+    try:
+        pcfg = with_dataset_config(cfg, run_dir)
+    except Exception as exc:  # e.g. no dataset yet: reported by join() in the parent
+        results.put(("error", None, f"{type(exc).__name__}: {exc}"))
+        return
+    while True:
+        with claimed.get_lock():
+            if stop.is_set() or claimed.value >= len(indices):
+                break
+            k = indices[claimed.value]
+            claimed.value += 1
+        try:
+            results.put(("done", k, generate_sweep_point(pcfg, run_dir, k)))
+        except Exception as exc:  # reported by join() in the parent, with the point's index
+            results.put(("error", k, f"{type(exc).__name__}: {exc}"))
+            return
+
+
+class BackgroundSweeps:
+    """Sweep points ``indices`` (of :func:`.sweeps.sweep_points`) made by one background
+    process of ``run_dir``'s run (module doc). Use :meth:`start`, then :meth:`stop` (the
+    indices left for others), then :meth:`join` (the dicts of the points it made)."""
+
+    def __init__(self, cfg: PipelineConfig, run_dir: str | Path, indices: list[int]):
+        self.cfg, self.run_dir, self.indices = cfg, str(run_dir), list(indices)
+        ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
+        self._claimed = ctx.Value("i", 0)
+        self._stop = ctx.Event()
+        self._results = ctx.Queue()
+        self._proc = ctx.Process(target=_make_points, daemon=True,
+                                 args=(cfg, self.run_dir, self.indices, self._claimed, self._stop, self._results))
+
+    def start(self) -> "BackgroundSweeps":
+        self._proc.start()
+        return self
+
+    def stop(self) -> list[int]:
+        """Claim no further point; the indices no process has claimed (in order)."""
+        self._stop.set()
+        with self._claimed.get_lock():
+            return self.indices[self._claimed.value:]
+
+    def join(self) -> list[dict]:
+        """Wait for the process: for the point in progress after :meth:`stop`, for every point
+        without it. The dicts of the points made here, in order; raises RuntimeError naming the
+        point whose dataset failed."""
+        made, error = [], None
+        while self._proc.is_alive() or not self._results.empty():
+            try:
+                kind, k, value = self._results.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            if kind == "error":
+                error = error or (f"sweep point {k}: {value}" if k is not None else f"sweep datasets: {value}")
+            else:
+                made.append(value)
+        self._proc.join()
+        if error is None and self._proc.exitcode not in (0, None):
+            error = f"the background sweep process exited with code {self._proc.exitcode}"
+        if error:
+            raise RuntimeError(error)
+        return made
