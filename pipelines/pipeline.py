@@ -118,14 +118,17 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
         try:
             jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say, sweeps=True,
                                 sweep_indices=side["left"])
-        finally:
+        except BaseException:
             if side["proc"] is not None:
-                made = side["proc"].join()
-                for o in made:
-                    if not o["skipped"]:
-                        say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
-                say(f"beside the classifier: {len(made)} sweep datasets "
-                    f"({sum(not o['skipped'] for o in made)} generated)")
+                with contextlib.suppress(Exception):  # the training's error is the one to report
+                    side["proc"].join()
+            raise
+        if side["proc"] is not None:
+            made = side["proc"].join()
+            for o in made:
+                if not o["skipped"]:
+                    say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
+            say(f"beside the classifier: {len(made)} sweep datasets ({sum(not o['skipped'] for o in made)} generated)")
         return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
 
     def evaluate(force: bool):
