@@ -98,9 +98,8 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
     side: dict = {"left": None, "proc": None}
 
     def classifier(force: bool):
-        points = sweep_points(cfg.evaluate)
-        missing = [k for k, p in enumerate(points) if not (point_dir(run_dir, p) / "manifest.json").exists()]
-        if cores > 1 and n_workers > 1 and missing:
+        points = sweep_points(cfg.evaluate)  # every point: a made one is checked current and skipped
+        if cores > 1 and n_workers > 1 and any(not (point_dir(run_dir, p) / "manifest.json").exists() for p in points):
             side["proc"] = BackgroundSweeps(cfg, run_dir, list(range(len(points)))).start()
         try:
             s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
