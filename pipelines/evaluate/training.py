@@ -12,7 +12,8 @@
 Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
 torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
 its manifest, resumable from its checkpoint. ``acgpr run`` also queues the evaluate stage's
-sweep datasets (:func:`.experiments.generate_sweep_point`, one point a task, one thread each)
+sweep datasets (:func:`.experiments.generate_sweep_point`, one point a task, one thread each;
+those a :class:`.background_sweeps.BackgroundSweeps` beside the classifier did not claim)
 behind the trainings on the same processes: they need no trained agent, and they fill the
 core the shorter trainings leave idle while the longest one runs (docs/design.md section 2).
 """
