@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 
 import numpy as np
@@ -254,8 +255,10 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     n_points = len(m["sweep_datasets"])
     beside = re.search(r"beside the classifier: (\d+) sweep datasets \((\d+) generated\)", r.stderr)
     queued = re.search(r"train-agent: \d+ runs and (\d+) sweep datasets on 2 processes", r.stderr)
-    assert beside and beside.group(1) == beside.group(2), r.stderr[-3000:]
-    assert n_points == 8 and int(beside.group(1)) + (int(queued.group(1)) if queued else 0) == n_points, r.stderr[-3000:]
+    assert beside or os.cpu_count() == 1, r.stderr[-3000:]  # one core: no background process
+    assert beside is None or beside.group(1) == beside.group(2), r.stderr[-3000:]
+    made = sum(int(m.group(1)) for m in (beside, queued) if m)
+    assert n_points == 8 and made == n_points, r.stderr[-3000:]
     assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
 
 
