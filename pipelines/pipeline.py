@@ -7,7 +7,6 @@ hashes its successors read, so they redo themselves where their inputs really ch
 
 from __future__ import annotations
 
-import contextlib
 import os
 import time
 from dataclasses import dataclass, field
@@ -106,8 +105,7 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
         except BaseException:
             if side["proc"] is not None:
                 side["proc"].stop()
-                with contextlib.suppress(Exception):  # the classifier's error is the one to report
-                    side["proc"].join()
+                side["proc"].join()
             raise
         if side["proc"] is not None:
             side["left"] = side["proc"].stop()
@@ -119,8 +117,7 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
                                 sweep_indices=side["left"])
         except BaseException:
             if side["proc"] is not None:
-                with contextlib.suppress(Exception):  # the training's error is the one to report
-                    side["proc"].join()
+                side["proc"].join()
             raise
         if side["proc"] is not None:
             made = side["proc"].join()
@@ -128,6 +125,8 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
                 if not o["skipped"]:
                     say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
             say(f"beside the classifier: {len(made)} sweep datasets ({sum(not o['skipped'] for o in made)} generated)")
+            for e in side["proc"].errors:
+                say(f"beside the classifier: {e}; the evaluate stage makes what is missing")
         return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
 
     def evaluate(force: bool):

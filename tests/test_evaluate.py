@@ -8,6 +8,7 @@ import json
 import math
 import os
 import re
+import time
 
 import numpy as np
 import pytest
@@ -100,7 +101,7 @@ def test_sweep_config_widens_the_domain_for_a_large_pipe():
 def test_background_sweeps_make_each_point_once_and_report_a_missing_dataset(tmp_path):
     """Points made in the background process are the generate stage's datasets (the same files
     the in-process path writes); the ones it left after stop() are disjoint from those it made;
-    a point that cannot be written fails with its index and path."""
+    a point that cannot be written stops it with an error naming the point and the path."""
     from pipelines.evaluate.background_sweeps import BackgroundSweeps
     from pipelines.evaluate.experiments import generate_sweep_point, point_dir
 
@@ -118,13 +119,19 @@ def test_background_sweeps_make_each_point_once_and_report_a_missing_dataset(tmp
     for shard in shards:
         assert shard.read_bytes() == (point_dir(twin, pts[1]) / shard.relative_to(point_dir(run, pts[1]))).read_bytes()
     bs = BackgroundSweeps(cfg, run, [2, 3, 4, 5]).start()
+    deadline = time.monotonic() + 120
+    while bs.claimed < 1 and time.monotonic() < deadline:  # stop once it is making a point
+        time.sleep(0.05)
     left = bs.stop()
     done = [o["name"] for o in bs.join()]
-    assert [pts[k].name for k in [2, 3, 4, 5] if k not in left] == done  # claimed ones, in order
+    claimed = [k for k in [2, 3, 4, 5] if k not in left]
+    assert claimed and left == [2, 3, 4, 5][len(claimed):]  # stopped early: a split of the points
+    assert [pts[k].name for k in claimed] == done and not bs.errors  # the claimed ones made, in order
     not_a_dir = tmp_path / "c"
     not_a_dir.write_text("a file where the run directory should be")
-    with pytest.raises(RuntimeError, match=f"sweep point 0: .*{not_a_dir.name}"):
-        BackgroundSweeps(cfg, not_a_dir, [0]).start().join()
+    failing = BackgroundSweeps(cfg, not_a_dir, [0, 1]).start()
+    assert failing.join() == []  # not raised: the evaluate stage makes what is missing
+    assert len(failing.errors) == 1 and re.search(f"sweep point 0: .*{not_a_dir.name}", failing.errors[0])
 
 
 def test_training_plan():
@@ -259,6 +266,8 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     assert beside is None or beside.group(1) == beside.group(2), r.stderr[-3000:]
     made = sum(int(m.group(1)) for m in (beside, queued) if m)
     assert n_points == 8 and made == n_points, r.stderr[-3000:]
+    names = re.findall(r"^  sweep (\S+): \d+ scenes in", r.stderr, flags=re.M)  # each made once
+    assert sorted(names) == sorted(p["name"] for p in m["sweep_datasets"]), r.stderr[-3000:]
     assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
 
 

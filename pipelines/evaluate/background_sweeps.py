@@ -6,9 +6,11 @@ spawned process makes the sweep points' datasets (:func:`.experiments.generate_s
 one compute thread) in index order until :meth:`BackgroundSweeps.stop` is called. A point is
 claimed under a shared lock before it is started, so after ``stop`` the points it did not claim
 can go to other processes (train-agent's pool) while the one it is making is finished beside
-them; :meth:`BackgroundSweeps.join` waits for it and raises the first failure, naming the point.
-Each point's dataset is seeded by its index alone, so it is the same whichever process makes it
-(docs/design.md section 2).
+them; :meth:`BackgroundSweeps.join` waits for it. A failure is not fatal here: the process stops,
+the failed point and every unclaimed one stay unmade, :attr:`BackgroundSweeps.errors` names them,
+and the evaluate stage makes what is missing itself (and reports its own error if it fails
+again). Each point's dataset is seeded by its index alone, so it is the same whichever process
+makes it (docs/design.md section 2).
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ def _make_points(cfg: PipelineConfig, run_dir: str, indices: list[int], claimed,
 class BackgroundSweeps:
     """Sweep points ``indices`` (of :func:`.sweeps.sweep_points`) made by one background
     process of ``run_dir``'s run (module doc). Use :meth:`start`, then :meth:`stop` (the
-    indices left for others), then :meth:`join` (the dicts of the points it made)."""
+    indices left for others), then :meth:`join` (the dicts of the points it made; failures in
+    :attr:`errors`)."""
 
     def __init__(self, cfg: PipelineConfig, run_dir: str | Path, indices: list[int]):
         self.cfg, self.run_dir, self.indices = cfg, str(run_dir), list(indices)
@@ -62,10 +65,17 @@ class BackgroundSweeps:
         self._results = ctx.Queue()
         self._proc = ctx.Process(target=_make_points, daemon=True,
                                  args=(cfg, self.run_dir, self.indices, self._claimed, self._stop, self._results))
+        self.errors: list[str] = []
 
     def start(self) -> "BackgroundSweeps":
         self._proc.start()
         return self
+
+    @property
+    def claimed(self) -> int:
+        """How many of :attr:`indices` the process has claimed so far."""
+        with self._claimed.get_lock():
+            return int(self._claimed.value)
 
     def stop(self) -> list[int]:
         """Claim no further point; the indices no process has claimed (in order)."""
@@ -75,21 +85,19 @@ class BackgroundSweeps:
 
     def join(self) -> list[dict]:
         """Wait for the process: for the point in progress after :meth:`stop`, for every point
-        without it. The dicts of the points made here, in order; raises RuntimeError naming the
-        point whose dataset failed."""
-        made, error = [], None
+        without it. The dicts of the points made here, in order; what failed is in
+        :attr:`errors` (one line each, naming the point), not raised (module doc)."""
+        made = []
         while self._proc.is_alive() or not self._results.empty():
             try:
                 kind, k, value = self._results.get(timeout=0.5)
             except queue.Empty:
                 continue
             if kind == "error":
-                error = error or (f"sweep point {k}: {value}" if k is not None else f"sweep datasets: {value}")
+                self.errors.append(f"sweep point {k}: {value}" if k is not None else f"sweep datasets: {value}")
             else:
                 made.append(value)
         self._proc.join()
-        if error is None and self._proc.exitcode not in (0, None):
-            error = f"the background sweep process exited with code {self._proc.exitcode}"
-        if error:
-            raise RuntimeError(error)
+        if not self.errors and self._proc.exitcode not in (0, None):
+            self.errors.append(f"the background sweep process exited with code {self._proc.exitcode}")
         return made
