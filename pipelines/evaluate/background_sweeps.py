@@ -2,7 +2,7 @@
 
 ``acgpr run`` trains the classifier on one thread (its fastest setting), which leaves the other
 core of a 2-core machine idle for about two minutes. :class:`BackgroundSweeps` fills it: one
-spawned process makes the sweep points' datasets (:func:`.experiments.generate_sweep_point`,
+spawned process makes the sweep points' datasets (:func:`.experiments.sweep_point_task`,
 one compute thread) in index order until :meth:`BackgroundSweeps.stop` is called. A point is
 claimed under a shared lock before it is started, so after ``stop`` the points it did not claim
 can go to other processes (train-agent's pool) while the one it is making is finished beside
@@ -27,17 +27,8 @@ __all__ = ["BackgroundSweeps"]
 def _make_points(cfg: PipelineConfig, run_dir: str, indices: list[int], claimed, stop, results) -> None:
     """Worker loop: claim the next unclaimed entry of ``indices`` (``claimed``: how many are
     claimed) unless ``stop`` is set, make its dataset, put its dict (or the error) on ``results``."""
-    from pipelines.dataset import with_dataset_config
-    from pipelines.generate.executors import set_threads
+    from .experiments import sweep_point_task
 
-    from .experiments import generate_sweep_point
-
-    set_threads(1)
-    try:
-        pcfg = with_dataset_config(cfg, run_dir)
-    except Exception as exc:  # e.g. no dataset yet: reported by join() in the parent
-        results.put(("error", None, f"{type(exc).__name__}: {exc}"))
-        return
     while True:
         with claimed.get_lock():
             if stop.is_set() or claimed.value >= len(indices):
@@ -45,7 +36,7 @@ def _make_points(cfg: PipelineConfig, run_dir: str, indices: list[int], claimed,
             k = indices[claimed.value]
             claimed.value += 1
         try:
-            results.put(("done", k, generate_sweep_point(pcfg, run_dir, k)))
+            results.put(("done", k, sweep_point_task(cfg, run_dir, k)))
         except Exception as exc:  # reported by join() in the parent, with the point's index
             results.put(("error", k, f"{type(exc).__name__}: {exc}"))
             return
@@ -94,7 +85,7 @@ class BackgroundSweeps:
             except queue.Empty:
                 continue
             if kind == "error":
-                self.errors.append(f"sweep point {k}: {value}" if k is not None else f"sweep datasets: {value}")
+                self.errors.append(f"sweep point {k}: {value}")
             else:
                 made.append(value)
         self._proc.join()

@@ -53,6 +53,17 @@ def generate_sweep_point(cfg: PipelineConfig, run_dir: str | Path, index: int, f
             "manifest_sha256": sha256_of(s.manifest)}
 
 
+def sweep_point_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
+    """Sweep point ``index``'s dataset made in a worker process with one compute thread, from
+    the config the evaluate stage reads (the run's own dataset's generate section): what
+    train-agent's pool and :class:`.background_sweeps.BackgroundSweeps` run for each point."""
+    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.executors import set_threads
+
+    set_threads(1)
+    return generate_sweep_point(with_dataset_config(cfg, run_dir), run_dir, index)
+
+
 def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
                     log: Callable[[str], None] | None = None) -> list[dict]:
     """Make (or find cached) the dataset of every sweep point, in this process

@@ -12,7 +12,7 @@
 Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
 torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
 its manifest, resumable from its checkpoint. ``acgpr run`` also queues the evaluate stage's
-sweep datasets (:func:`.experiments.generate_sweep_point`, one point a task, one thread each;
+sweep datasets (:func:`.experiments.sweep_point_task`, one point a task, one thread each;
 those a :class:`.background_sweeps.BackgroundSweeps` beside the classifier did not claim)
 behind the trainings on the same processes: they need no trained agent, and they fill the
 core the shorter trainings leave idle while the longest one runs (docs/design.md section 2).
@@ -141,18 +141,6 @@ def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> di
             "train_s": s.get("timings", {}).get("train_s")}
 
 
-def _sweep_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
-    """Sweep point ``index``'s dataset made in a worker process with one compute thread, from
-    the config the evaluate stage reads (the run's own dataset's generate section)."""
-    from pipelines.dataset import with_dataset_config
-    from pipelines.generate.executors import set_threads
-
-    from .experiments import generate_sweep_point
-
-    set_threads(1)
-    return generate_sweep_point(with_dataset_config(cfg, run_dir), run_dir, index)
-
-
 def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, workers: int | None = None,
                  log: Callable[[str], None] | None = None, sweeps: bool = False,
                  sweep_indices: list[int] | None = None) -> list[dict]:
@@ -164,6 +152,8 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
     left."""
     from pipelines.agents.stage import upstream_inputs
     from pipelines.agents.stage_config import sb3_available
+
+    from .experiments import sweep_point_task  # experiments imports this module
 
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
@@ -190,7 +180,7 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
         procs = min(n, len(jobs_left) + len(points))
         with ProcessPoolExecutor(max_workers=procs, mp_context=ctx) as pool:
             futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
-            sweep_futures = [pool.submit(_sweep_task, cfg, str(run_dir), i) for i in points]
+            sweep_futures = [pool.submit(sweep_point_task, cfg, str(run_dir), i) for i in points]
             extra = f" and {len(points)} sweep datasets" if points else ""
             say(f"train-agent: {len(jobs_left)} runs{extra} on {procs} processes")
             for fut in as_completed([*futures, *sweep_futures]):
