@@ -1,0 +1,256 @@
+"""The separability ceiling: how well a pipe's class can be told from its apex echo.
+
+Inputs are the random matched triplets of :mod:`pipelines.probe.study` (echoes relative to the
+direct wave's peak). Each echo gets band-limited noise of RMS ``NOISE_DB`` dB of the direct
+wave (receiver noise and clutter as one floor; a seeded draw per echo), then two models are
+scored by 5-fold cross-validation grouped by triplet (a scene's three pipes never straddle
+train and test), every prediction out of fold:
+
+* logistic regression on physical features (:data:`FEATURES`, :func:`physical_features`);
+* a small 1-D CNN on the echo from 2 periods before its onset, scaled to its own peak, with
+  the log peak ratio and the soil's eps_r beside it (a B-scan gives the soil's velocity from
+  the hyperbola's shape, so the classifier may know it).
+
+Tasks: metal vs non-metal (air and partly filled), metal vs water-filled non-metal, PVC vs
+concrete (every fill; the pipes share the diameter band and the depths), the three classes;
+and, as the floor, PVC vs concrete from diameter and depth alone. Accuracy is reported by
+frequency, overall and per band of the scene's contrast |eps_r(soil) - eps_r(wall)|
+(steel's contrast is undefined: metal tasks are reported overall), with Wilson 95 % intervals.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.probe.echo import band_noise
+
+NOISE_DB = -60.0
+FEATURES = ("log10 peak / direct", "largest lobe sign", "first lobe sign", "onset (periods)",
+            "late energy share", "second peak delay (periods)", "second / first peak",
+            "spectral centroid / f", "soil eps_r")
+CONTRAST_BANDS = ((0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (4.0, math.inf))
+SEGMENT = 256  # samples of the CNN's input (32 periods at 8 samples per period)
+FOLDS = 5
+CLASSES = ("steel", "pvc", "concrete")
+
+
+def with_noise(echoes: np.ndarray, dt: float, frequency: float, level_db: float,
+               seed: int) -> np.ndarray:
+    """``echoes`` (..., n) relative to the direct wave, each with its own band noise of RMS
+    10^(level_db / 20)."""
+    rng = np.random.default_rng(seed)
+    flat = echoes.reshape(-1, echoes.shape[-1]).astype(np.float64)
+    level = 10.0 ** (level_db / 20.0)
+    out = np.stack([e + band_noise(len(e), dt, frequency, level, rng) for e in flat])
+    return out.reshape(echoes.shape)
+
+
+def _lobes(echo: np.ndarray) -> np.ndarray:
+    """Indices of the local extrema of |echo| (sign changes of the derivative)."""
+    d = np.diff(echo)
+    return np.flatnonzero((d[:-1] > 0) != (d[1:] > 0)) + 1
+
+
+def physical_features(echo: np.ndarray, dt: float, frequency: float, eps_soil: float) -> np.ndarray:
+    """The :data:`FEATURES` of one echo (n,) relative to the direct wave; float64 (9,)."""
+    a = np.abs(echo)
+    peak = float(a.max()) + 1e-30
+    k_peak = int(np.argmax(a))
+    onset = int(np.argmax(a >= 0.1 * peak))
+    lobes = _lobes(echo)
+    strong = lobes[a[lobes] >= 0.3 * peak] if len(lobes) else np.array([k_peak])
+    first = int(strong[0]) if len(strong) else k_peak
+    period = 1.0 / (frequency * dt)  # samples per period
+    energy = echo ** 2
+    late = float(energy[int(onset + 3 * period):].sum() / (energy.sum() + 1e-60))
+    # the second envelope peak: the largest lobe at least one period away from the first
+    far = lobes[np.abs(lobes - k_peak) >= period] if len(lobes) else lobes
+    if len(far):
+        k2 = int(far[np.argmax(a[far])])
+        second_delay, second_ratio = (k2 - k_peak) / period, float(echo[k2] / echo[k_peak])
+    else:
+        second_delay, second_ratio = 0.0, 0.0
+    spec = np.abs(np.fft.rfft(echo[max(onset - int(2 * period), 0):]))
+    fr = np.fft.rfftfreq(len(echo[max(onset - int(2 * period), 0):]), dt)
+    centroid = float((spec * fr).sum() / (spec.sum() + 1e-30) / frequency)
+    return np.array([math.log10(peak), np.sign(echo[k_peak]), np.sign(echo[first]), onset / period,
+                     late, second_delay, second_ratio, centroid, eps_soil])
+
+
+def cnn_segment(echo: np.ndarray, dt: float, frequency: float, length: int = SEGMENT) -> np.ndarray:
+    """The echo from 2 periods before its onset, ``length`` samples, scaled to its own peak."""
+    a = np.abs(echo)
+    peak = float(a.max()) + 1e-30
+    onset = int(np.argmax(a >= 0.1 * peak))
+    start = max(0, onset - int(round(2.0 / (frequency * dt))))
+    seg = np.zeros(length)
+    part = echo[start:start + length]
+    seg[:len(part)] = part / peak
+    return seg
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score 95 % interval of a proportion."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (centre - half, centre + half)
+
+
+def logistic_oof(X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int) -> np.ndarray:
+    """Out-of-fold predictions of a standardised logistic regression (grouped 5-fold)."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.model_selection import StratifiedGroupKFold
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    pred = np.empty(len(y), dtype=int)
+    for tr, te in StratifiedGroupKFold(FOLDS, shuffle=True, random_state=seed).split(X, y, groups):
+        model = make_pipeline(StandardScaler(), LogisticRegression(max_iter=2000))
+        model.fit(X[tr], y[tr])
+        pred[te] = model.predict(X[te])
+    return pred
+
+
+def cnn_oof(segments: np.ndarray, scalars: np.ndarray, y: np.ndarray, groups: np.ndarray,
+            seed: int, epochs: int = 40) -> np.ndarray:
+    """Out-of-fold predictions of the small 1-D CNN (grouped 5-fold; Adam 1e-3, batch 64)."""
+    import torch
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    n_classes = int(y.max()) + 1
+    pred = np.empty(len(y), dtype=int)
+    for fold, (tr, te) in enumerate(StratifiedGroupKFold(FOLDS, shuffle=True, random_state=seed)
+                                    .split(segments, y, groups)):
+        torch.manual_seed(seed * 100 + fold)
+        mu, sd = scalars[tr].mean(0), scalars[tr].std(0) + 1e-9
+        xs = torch.tensor(segments[:, None, :], dtype=torch.float32)
+        xv = torch.tensor((scalars - mu) / sd, dtype=torch.float32)
+        yt = torch.tensor(y, dtype=torch.long)
+        net = EchoNet(scalars.shape[1], n_classes)
+        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+        gen = torch.Generator().manual_seed(seed * 100 + fold)
+        trt = torch.tensor(tr)
+        for _ in range(epochs):
+            net.train()
+            for idx in trt[torch.randperm(len(tr), generator=gen)].split(64):
+                opt.zero_grad()
+                loss = torch.nn.functional.cross_entropy(net(xs[idx], xv[idx]), yt[idx])
+                loss.backward()
+                opt.step()
+        net.eval()
+        with torch.no_grad():
+            pred[te] = net(xs[te], xv[te]).argmax(1).numpy()
+    return pred
+
+
+def _echo_net():
+    import torch.nn as nn
+
+    class Net(nn.Module):
+        """Three strided 1-D convolutions, pooled to 8, beside the scalars; two dense layers."""
+
+        def __init__(self, n_scalars: int, n_classes: int):
+            super().__init__()
+            self.conv = nn.Sequential(
+                nn.Conv1d(1, 16, 7, stride=2, padding=3), nn.ReLU(),
+                nn.Conv1d(16, 32, 5, stride=2, padding=2), nn.ReLU(),
+                nn.Conv1d(32, 32, 5, stride=2, padding=2), nn.ReLU(), nn.AdaptiveAvgPool1d(8),
+                nn.Flatten())
+            self.head = nn.Sequential(nn.Linear(32 * 8 + n_scalars, 64), nn.ReLU(),
+                                      nn.Linear(64, n_classes))
+
+        def forward(self, x, s):
+            import torch
+
+            return self.head(torch.cat([self.conv(x), s], dim=1))
+
+    return Net
+
+
+def EchoNet(n_scalars: int, n_classes: int):  # noqa: N802 (a class factory: torch imported lazily)
+    return _echo_net()(n_scalars, n_classes)
+
+
+TASKS = ("metal vs non-metal (air, partial)", "metal vs water-filled non-metal", "pvc vs concrete",
+         "three-class")
+
+
+def task_samples(fill: np.ndarray, task: str) -> list[tuple[int, int, int]]:
+    """(triplet, member, label) of every sample of ``task``; members 0 steel, 1 pvc, 2 concrete;
+    ``fill`` (n,) indexes air, water, partial."""
+    out = []
+    for k, f in enumerate(fill.astype(int)):
+        if task == TASKS[0] and f != 1:
+            out += [(k, 0, 0), (k, 1, 1), (k, 2, 1)]
+        elif task == TASKS[1] and f == 1:
+            out += [(k, 0, 0), (k, 1, 1), (k, 2, 1)]
+        elif task == TASKS[2]:
+            out += [(k, 1, 0), (k, 2, 1)]
+        elif task == TASKS[3]:
+            out += [(k, 0, 0), (k, 1, 1), (k, 2, 2)]
+    return out
+
+
+def band_name(lo: float, hi: float) -> str:
+    return f"{lo:g}+" if math.isinf(hi) else f"{lo:g}-{hi:g}"
+
+
+def score_rows(frequency: float, task: str, model: str, pred: np.ndarray, y: np.ndarray,
+               contrast: np.ndarray | None) -> list[dict]:
+    """Accuracy overall and per contrast band (when ``contrast`` is given), with intervals."""
+    rows = []
+    bands = [("all", np.ones(len(y), dtype=bool))]
+    if contrast is not None:
+        bands += [(band_name(lo, hi), (contrast >= lo) & (contrast < hi)) for lo, hi in CONTRAST_BANDS]
+    for name, sel in bands:
+        n = int(sel.sum())
+        hits = int((pred[sel] == y[sel]).sum())
+        lo, hi = wilson(hits, n)
+        rows.append({"frequency_mhz": frequency / 1e6, "task": task, "model": model, "contrast": name,
+                     "n": n, "accuracy": round(hits / n, 3) if n else float("nan"),
+                     "ci95": f"{lo:.2f}-{hi:.2f}" if n else ""})
+    return rows
+
+
+def study_rows(out: Path, frequencies: list[float], seed: int = 0,
+               noise_db: float = NOISE_DB, with_cnn: bool = True) -> list[dict]:
+    """The separability table from the ``triplets-<MHz>.npz`` files under ``out``."""
+    rows: list[dict] = []
+    for fi, f in enumerate(frequencies):
+        data = np.load(Path(out) / f"triplets-{int(f / 1e6)}.npz", allow_pickle=False)
+        dt = float(data["dt"])
+        echoes = with_noise(data["echoes"], dt, f, noise_db, seed + 1000 * fi)
+        eps = data["eps_soil"]
+        rows += _frequency_rows(f, echoes, dt, eps, data, seed, with_cnn)
+    return rows
+
+
+def _frequency_rows(f: float, echoes: np.ndarray, dt: float, eps: np.ndarray, data, seed: int,
+                    with_cnn: bool) -> list[dict]:
+    rows: list[dict] = []
+    fill = data["fill"]
+    wall_eps = np.stack([np.full(len(eps), np.nan), data["eps_pvc"], data["eps_concrete"]], axis=1)
+    for task in TASKS:
+        samples = task_samples(fill, task)
+        if not samples:
+            continue
+        k, m, y = (np.array(v) for v in zip(*samples))
+        X = np.stack([physical_features(echoes[a, b], dt, f, eps[a]) for a, b in zip(k, m)])
+        contrast = np.abs(eps[k] - wall_eps[k, m]) if task == TASKS[2] else None
+        rows += score_rows(f, task, "logistic (features)", logistic_oof(X, y, k, seed), y, contrast)
+        if with_cnn:
+            seg = np.stack([cnn_segment(echoes[a, b], dt, f) for a, b in zip(k, m)])
+            scal = X[:, [0, 8]]
+            rows += score_rows(f, task, "1-D CNN", cnn_oof(seg, scal, y, k, seed), y, contrast)
+        if task == TASKS[2]:
+            size = np.stack([data["diameter"][k], data["depth"][k]], axis=1)
+            rows += score_rows(f, task, "logistic (diameter, depth)", logistic_oof(size, y, k, seed), y,
+                               contrast)
+    return rows
