@@ -5,6 +5,7 @@
     python benchmarks/pipe_physics.py simulate    [--triplets 480] [--out data/probe]
     python benchmarks/pipe_physics.py separability [--out data/probe]
     python benchmarks/pipe_physics.py cost        [--out data/probe]
+    python benchmarks/pipe_physics.py summary     [--out data/probe]
 
 Each part prints its table as markdown and writes it (``<part>.json`` and ``<part>.md``)
 under ``--out``; ``simulate`` stores the random triplets' echoes (``triplets-<MHz>.npz``)
@@ -106,9 +107,28 @@ def part_simulate(args) -> None:
                             seconds=res.seconds, cell_updates=res.cell_updates, **table)
 
 
+def part_summary(args) -> None:
+    """Condensed tables of the parts already run under --out (docs/experiments.md quotes them)."""
+    text = ""
+    conv = args.out / "convergence.json"
+    if conv.exists():
+        text += "Grid convergence (aligned change vs reference, max over the group's scenes; early / whole window):\n\n"
+        text += markdown(study.convergence_summary(json.loads(conv.read_text())))
+    sep = args.out / "separability.json"
+    if sep.exists():
+        from pipelines.probe import separability
+
+        rows = json.loads(sep.read_text())
+        text += "\nSeparability, all scenes of each task (accuracy, Wilson 95 %):\n\n"
+        text += markdown(separability.overall_table(rows))
+        text += "\nPVC vs concrete by contrast band |eps_soil - eps_wall|:\n\n"
+        text += markdown(separability.band_table(rows))
+    save(args.out, "summary", {}, text)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("part", choices=["canonical", "convergence", "simulate", "separability", "cost"])
+    ap.add_argument("part", choices=["canonical", "convergence", "simulate", "separability", "cost", "summary"])
     ap.add_argument("--out", type=Path, default=ROOT / "data" / "probe")
     ap.add_argument("--triplets", type=int, default=420)
     ap.add_argument("--seed", type=int, default=0)
@@ -116,16 +136,18 @@ def main(argv=None) -> None:
                     help="MHz (simulate, separability)")
     ap.add_argument("--depth-max", type=float, default=study.DEPTH_BAND[1], help="deepest crown (m)")
     ap.add_argument("--no-cnn", action="store_true", help="separability: the logistic regressions only")
+    ap.add_argument("--first", type=int, default=None, help="separability: the first N triplets of each file")
     args = ap.parse_args(argv)
     args.frequencies = [f * 1e6 for f in args.frequencies]
     {"canonical": part_canonical, "convergence": part_convergence, "simulate": part_simulate,
-     "separability": part_separability, "cost": part_cost}[args.part](args)
+     "separability": part_separability, "cost": part_cost, "summary": part_summary}[args.part](args)
 
 
 def part_separability(args) -> None:
     from pipelines.probe import separability
 
-    rows = separability.study_rows(args.out, args.frequencies, seed=args.seed, with_cnn=not args.no_cnn)
+    rows = separability.study_rows(args.out, args.frequencies, seed=args.seed, with_cnn=not args.no_cnn,
+                                   n_triplets=args.first)
     save(args.out, "separability", rows, markdown(rows))
 
 

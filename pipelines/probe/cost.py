@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -109,10 +109,6 @@ PRESETS: tuple[WorldPlan, ...] = (
 def preset_rows(rate: float, plans: tuple[WorldPlan, ...] = PRESETS, draws: int = 400) -> list[dict]:
     """:func:`project` of each plan at ``rate`` cell updates per second."""
     return [project(p, rate, draws) for p in plans]
-
-
-def with_rule(plan: WorldPlan, rule: GridRule) -> WorldPlan:
-    return replace(plan, rule=rule)
 
 
 def nyquist_samples(window: float, top_frequency: float) -> int:

@@ -28,7 +28,7 @@ world's scenes do). Lengths in metres, times in seconds, frequencies in Hz, sigm
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 from pipelines.physics.constants import C0, EPS0
@@ -224,7 +224,6 @@ class Layout:
     antenna_y: float
     time_window: float
     iterations: int
-    extra: dict = field(default_factory=dict)
 
     @property
     def cells(self) -> int:

@@ -15,19 +15,25 @@ Tasks: metal vs non-metal (air and partly filled), metal vs water-filled non-met
 concrete (every fill; the pipes share the diameter band and the depths), the three classes;
 and, as the floor, PVC vs concrete from diameter and depth alone. Accuracy is reported by
 frequency, overall and per band of the scene's contrast |eps_r(soil) - eps_r(wall)|
-(steel's contrast is undefined: metal tasks are reported overall), with Wilson 95 % intervals.
+(steel's contrast is undefined: metal tasks are reported overall), with Wilson 95 % intervals;
+each also over the visible echoes alone (noise-free peak >= ``VISIBLE_SNR`` x the noise RMS).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
+import torch
+from torch import nn
 
 from pipelines.probe.echo import band_noise
 
 NOISE_DB = -60.0
+#: An echo is visible when its noise-free peak is at least this many times the noise RMS (20 dB).
+VISIBLE_SNR = 10.0
 FEATURES = ("log10 peak / direct", "largest lobe sign", "first lobe sign", "onset (periods)",
             "late energy share", "second peak delay (periods)", "second / first peak",
             "spectral centroid / f", "soil eps_r")
@@ -121,7 +127,6 @@ def logistic_oof(X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int) ->
 def cnn_oof(segments: np.ndarray, scalars: np.ndarray, y: np.ndarray, groups: np.ndarray,
             seed: int, epochs: int = 40) -> np.ndarray:
     """Out-of-fold predictions of the small 1-D CNN (grouped 5-fold; Adam 1e-3, batch 64)."""
-    import torch
     from sklearn.model_selection import StratifiedGroupKFold
 
     n_classes = int(y.max()) + 1
@@ -150,32 +155,21 @@ def cnn_oof(segments: np.ndarray, scalars: np.ndarray, y: np.ndarray, groups: np
     return pred
 
 
-def _echo_net():
-    import torch.nn as nn
+class EchoNet(nn.Module):
+    """Three strided 1-D convolutions pooled to 8 positions, beside ``n_scalars`` scalars,
+    then two dense layers to ``n_classes`` logits. Input (batch, 1, SEGMENT), (batch, n_scalars)."""
 
-    class Net(nn.Module):
-        """Three strided 1-D convolutions, pooled to 8, beside the scalars; two dense layers."""
+    def __init__(self, n_scalars: int, n_classes: int):
+        super().__init__()
+        self.conv = nn.Sequential(
+            nn.Conv1d(1, 16, 7, stride=2, padding=3), nn.ReLU(),
+            nn.Conv1d(16, 32, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv1d(32, 32, 5, stride=2, padding=2), nn.ReLU(), nn.AdaptiveAvgPool1d(8),
+            nn.Flatten())
+        self.head = nn.Sequential(nn.Linear(32 * 8 + n_scalars, 64), nn.ReLU(), nn.Linear(64, n_classes))
 
-        def __init__(self, n_scalars: int, n_classes: int):
-            super().__init__()
-            self.conv = nn.Sequential(
-                nn.Conv1d(1, 16, 7, stride=2, padding=3), nn.ReLU(),
-                nn.Conv1d(16, 32, 5, stride=2, padding=2), nn.ReLU(),
-                nn.Conv1d(32, 32, 5, stride=2, padding=2), nn.ReLU(), nn.AdaptiveAvgPool1d(8),
-                nn.Flatten())
-            self.head = nn.Sequential(nn.Linear(32 * 8 + n_scalars, 64), nn.ReLU(),
-                                      nn.Linear(64, n_classes))
-
-        def forward(self, x, s):
-            import torch
-
-            return self.head(torch.cat([self.conv(x), s], dim=1))
-
-    return Net
-
-
-def EchoNet(n_scalars: int, n_classes: int):  # noqa: N802 (a class factory: torch imported lazily)
-    return _echo_net()(n_scalars, n_classes)
+    def forward(self, x: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.conv(x), s], dim=1))
 
 
 TASKS = ("metal vs non-metal (air, partial)", "metal vs water-filled non-metal", "pvc vs concrete",
@@ -202,55 +196,139 @@ def band_name(lo: float, hi: float) -> str:
     return f"{lo:g}+" if math.isinf(hi) else f"{lo:g}-{hi:g}"
 
 
-def score_rows(frequency: float, task: str, model: str, pred: np.ndarray, y: np.ndarray,
-               contrast: np.ndarray | None) -> list[dict]:
-    """Accuracy overall and per contrast band (when ``contrast`` is given), with intervals."""
+def score_rows(frequency: float | str, task: str, model: str, pred: np.ndarray, y: np.ndarray,
+               contrast: np.ndarray | None, visible: np.ndarray | None = None) -> list[dict]:
+    """Accuracy overall and per contrast band (when ``contrast`` is given), with intervals;
+    with ``visible`` (bool per sample) also over the visible samples alone ("visible", and
+    each band's "<band> visible"). ``frequency`` in Hz, or a label such as "all"."""
     rows = []
-    bands = [("all", np.ones(len(y), dtype=bool))]
+    everyone = np.ones(len(y), dtype=bool)
+    bands = [("all", everyone)]
+    if visible is not None:
+        bands.append(("visible", visible))
     if contrast is not None:
-        bands += [(band_name(lo, hi), (contrast >= lo) & (contrast < hi)) for lo, hi in CONTRAST_BANDS]
+        for lo, hi in CONTRAST_BANDS:
+            sel = (contrast >= lo) & (contrast < hi)
+            bands.append((band_name(lo, hi), sel))
+            if visible is not None:
+                bands.append((band_name(lo, hi) + " visible", sel & visible))
     for name, sel in bands:
         n = int(sel.sum())
         hits = int((pred[sel] == y[sel]).sum())
         lo, hi = wilson(hits, n)
-        rows.append({"frequency_mhz": frequency / 1e6, "task": task, "model": model, "contrast": name,
-                     "n": n, "accuracy": round(hits / n, 3) if n else float("nan"),
-                     "ci95": f"{lo:.2f}-{hi:.2f}" if n else ""})
+        majority = float(np.bincount(y[sel]).max() / n) if n else float("nan")
+        recalls = [float((pred[sel & (y == c)] == c).mean()) for c in np.unique(y[sel])] if n else []
+        rows.append({"frequency_mhz": frequency / 1e6 if isinstance(frequency, float) else frequency,
+                     "task": task, "model": model, "contrast": name, "n": n,
+                     "accuracy": round(hits / n, 3) if n else float("nan"),
+                     "ci95": f"{lo:.2f}-{hi:.2f}" if n else "", "majority": round(majority, 3),
+                     "balanced": round(float(np.mean(recalls)), 3) if n else float("nan")})
     return rows
 
 
 def study_rows(out: Path, frequencies: list[float], seed: int = 0,
-               noise_db: float = NOISE_DB, with_cnn: bool = True) -> list[dict]:
-    """The separability table from the ``triplets-<MHz>.npz`` files under ``out``."""
+               noise_levels: tuple[float, ...] = (NOISE_DB, -40.0, -80.0),
+               with_cnn: bool = True, n_triplets: int | None = None) -> list[dict]:
+    """The separability table from the ``triplets-<MHz>.npz`` files under ``out``: at each
+    noise level (dB of the direct wave; the CNN at the first only), every task per frequency
+    and with the features of all frequencies side by side (``frequency_mhz`` "all").
+    ``n_triplets``: the first that many triplets of each file (None: all; the files must agree)."""
+    data = [_first(np.load(Path(out) / f"triplets-{int(f / 1e6)}.npz", allow_pickle=False), n_triplets)
+            for f in frequencies]
+    if len({len(d["fill"]) for d in data}) > 1:
+        raise ValueError(f"the triplet files under {out} hold different numbers of triplets; pass n_triplets")
     rows: list[dict] = []
-    for fi, f in enumerate(frequencies):
-        data = np.load(Path(out) / f"triplets-{int(f / 1e6)}.npz", allow_pickle=False)
-        dt = float(data["dt"])
-        echoes = with_noise(data["echoes"], dt, f, noise_db, seed + 1000 * fi)
-        eps = data["eps_soil"]
-        rows += _frequency_rows(f, echoes, dt, eps, data, seed, with_cnn)
+    for level in noise_levels:
+        per_f = []
+        for fi, (f, d) in enumerate(zip(frequencies, data)):
+            dt = float(d["dt"])
+            echoes = with_noise(d["echoes"], dt, f, level, seed + 1000 * fi)
+            visible = np.abs(d["echoes"]).max(axis=-1) >= VISIBLE_SNR * 10.0 ** (level / 20.0)
+            r, feats = _frequency_rows(f, echoes, visible, dt, d, seed, with_cnn and level == noise_levels[0])
+            rows += [dict(x, noise_db=level) for x in r]
+            per_f.append(feats)
+        if len(per_f) > 1:
+            for task in per_f[0]:
+                X = np.hstack([feats[task][0] for feats in per_f])
+                _, y, k, contrast, vis = per_f[0][task]
+                vis = np.any([feats[task][4] for feats in per_f], axis=0)  # visible at some frequency
+                rows += [dict(x, noise_db=level) for x in
+                         score_rows("all", task, "logistic (features)", logistic_oof(X, y, k, seed), y,
+                                    contrast, vis)]
     return rows
 
 
-def _frequency_rows(f: float, echoes: np.ndarray, dt: float, eps: np.ndarray, data, seed: int,
-                    with_cnn: bool) -> list[dict]:
+def _first(data, n: int | None) -> dict:
+    """The arrays of a triplets file, cut to its first ``n`` triplets (scalars kept)."""
+    out = {k: data[k] for k in data.files}
+    if n is not None:
+        out = {k: (v[:n] if v.ndim and len(v) == len(data["fill"]) else v) for k, v in out.items()}
+    return out
+
+
+def _frequency_rows(f: float, echoes: np.ndarray, visible: np.ndarray, dt: float, data, seed: int,
+                    with_cnn: bool) -> tuple[list[dict], dict]:
+    """Rows of every task at one frequency, and each task's (features, labels, triplets,
+    contrast, visible). ``visible``: bool (n_triplets, 3)."""
     rows: list[dict] = []
+    feats = {}
+    eps = data["eps_soil"]
     fill = data["fill"]
     wall_eps = np.stack([np.full(len(eps), np.nan), data["eps_pvc"], data["eps_concrete"]], axis=1)
     for task in TASKS:
         samples = task_samples(fill, task)
-        if not samples:
+        if len({a for a, _, _ in samples}) < FOLDS:
+            warnings.warn(f"separability: '{task}' has fewer than {FOLDS} triplets at "
+                          f"{f / 1e6:g} MHz; left out")
             continue
         k, m, y = (np.array(v) for v in zip(*samples))
         X = np.stack([physical_features(echoes[a, b], dt, f, eps[a]) for a, b in zip(k, m)])
         contrast = np.abs(eps[k] - wall_eps[k, m]) if task == TASKS[2] else None
-        rows += score_rows(f, task, "logistic (features)", logistic_oof(X, y, k, seed), y, contrast)
+        vis = visible[k, m]
+        feats[task] = (X, y, k, contrast, vis)
+        rows += score_rows(f, task, "logistic (features)", logistic_oof(X, y, k, seed), y, contrast, vis)
         if with_cnn:
             seg = np.stack([cnn_segment(echoes[a, b], dt, f) for a, b in zip(k, m)])
             scal = X[:, [0, 8]]
-            rows += score_rows(f, task, "1-D CNN", cnn_oof(seg, scal, y, k, seed), y, contrast)
+            rows += score_rows(f, task, "1-D CNN", cnn_oof(seg, scal, y, k, seed), y, contrast, vis)
         if task == TASKS[2]:
             size = np.stack([data["diameter"][k], data["depth"][k]], axis=1)
             rows += score_rows(f, task, "logistic (diameter, depth)", logistic_oof(size, y, k, seed), y,
-                               contrast)
-    return rows
+                               contrast, vis)
+    return rows, feats
+
+
+def overall_table(rows: list[dict]) -> list[dict]:
+    """One row per task x model, a column per frequency: overall accuracy [interval]."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        if r["contrast"] != "all":
+            continue
+        key = (r["noise_db"], r["task"], r["model"])
+        row = out.setdefault(key, {"noise dB": r["noise_db"], "task": r["task"], "model": r["model"], "n": r["n"],
+                                   "majority": r["majority"]})
+        row[_freq(r)] = _cell(r)
+    return list(out.values())
+
+
+def _cell(r: dict, with_n: bool = False) -> str:
+    if not r["n"]:
+        return "-"
+    text = f"{r['accuracy']:.2f} [{r['ci95']}]"
+    return text + (f" n {r['n']}, balanced {r['balanced']:.2f}, majority {r['majority']:.2f}" if with_n else "")
+
+
+def _freq(r: dict) -> str:
+    f = r["frequency_mhz"]
+    return f"{f} (fused)" if isinstance(f, str) else f"{f:g} MHz"
+
+
+def band_table(rows: list[dict]) -> list[dict]:
+    """PVC vs concrete: one row per model x contrast band, a column per frequency."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        if r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != NOISE_DB:
+            continue
+        row = out.setdefault((r["model"], r["contrast"]), {"model": r["model"], "contrast": r["contrast"]})
+        row[_freq(r)] = _cell(r, with_n=True)
+    return list(out.values())

@@ -277,3 +277,27 @@ def study_window(frequency: float, far_side: bool, depth_max: float = DEPTH_BAND
     worst = Pipe("concrete", DIAMETER_BAND[1], concrete_wall(DIAMETER_BAND[1]) * 1.1, CONCRETE_EPS[1],
                  0.0, "water" if far_side else "air")
     return time_window([worst], Soil(25.0, 0.0), depth_max, frequency, far_side)
+
+
+#: Scene groups of the convergence summary.
+CONVERGENCE_GROUPS = {"steel, air-filled": ("steel", "pvc_air", "concrete_air"),
+                      "water-filled": ("pvc_water", "concrete_water"), "half-filled": ("concrete_partial",)}
+
+
+def convergence_summary(rows: list[dict]) -> list[dict]:
+    """Per rule, scene group and frequency: the largest aligned change (early / whole window),
+    the largest raw change, and the mean cell updates of one run."""
+    out = []
+    keys = sorted({(r["rule"], r["frequency_mhz"]) for r in rows}, key=lambda k: (k[0], k[1]))
+    for rule, f in keys:
+        for group, scenes in CONVERGENCE_GROUPS.items():
+            sel = [r for r in rows if r["rule"] == rule and r["frequency_mhz"] == f and r["scene"] in scenes]
+            if not sel:
+                continue
+            out.append({"rule": rule, "frequency_mhz": f, "scenes": group,
+                        "aligned early": max(r["vs_ref_aligned_early"] for r in sel),
+                        "aligned whole": max(r["vs_ref_aligned"] for r in sel),
+                        "raw whole": max(r["vs_ref_raw"] for r in sel),
+                        "delay ps": max(abs(r["delay_ps"]) for r in sel),
+                        "cell updates": float(f"{np.mean([r['cell_updates'] for r in sel]):.3g}")})
+    return out
