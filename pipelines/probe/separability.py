@@ -30,6 +30,7 @@ import torch
 from torch import nn
 
 from pipelines.probe.echo import band_noise
+from pipelines.probe.scene import Pipe, soil_at, time_window
 
 NOISE_DB = -60.0
 #: An echo is visible when its noise-free peak is at least this many times the noise RMS (20 dB).
@@ -231,31 +232,52 @@ def study_rows(out: Path, frequencies: list[float], seed: int = 0,
                with_cnn: bool = True, n_triplets: int | None = None) -> list[dict]:
     """The separability table from the ``triplets-<MHz>.npz`` files under ``out``: at each
     noise level (dB of the direct wave; the CNN at the first only), every task per frequency
-    and with the features of all frequencies side by side (``frequency_mhz`` "all").
+    and with the features of all frequencies side by side (``frequency_mhz`` "all"); and at
+    the first level once more with the echoes cut at the bore's top (:func:`bore_top_echoes`,
+    ``window`` "bore top" against "far side").
     ``n_triplets``: the first that many triplets of each file (None: all; the files must agree)."""
     data = [_first(np.load(Path(out) / f"triplets-{int(f / 1e6)}.npz", allow_pickle=False), n_triplets)
             for f in frequencies]
     if len({len(d["fill"]) for d in data}) > 1:
         raise ValueError(f"the triplet files under {out} hold different numbers of triplets; pass n_triplets")
     rows: list[dict] = []
-    for level in noise_levels:
+    runs = [(level, "far side") for level in noise_levels] + [(noise_levels[0], "bore top")]
+    for level, window in runs:
         per_f = []
         for fi, (f, d) in enumerate(zip(frequencies, data)):
             dt = float(d["dt"])
-            echoes = with_noise(d["echoes"], dt, f, level, seed + 1000 * fi)
-            visible = np.abs(d["echoes"]).max(axis=-1) >= VISIBLE_SNR * 10.0 ** (level / 20.0)
-            r, feats = _frequency_rows(f, echoes, visible, dt, d, seed, with_cnn and level == noise_levels[0])
-            rows += [dict(x, noise_db=level) for x in r]
+            clean = d["echoes"] if window == "far side" else bore_top_echoes(d, f)
+            echoes = with_noise(clean, dt, f, level, seed + 1000 * fi)
+            visible = np.abs(clean).max(axis=-1) >= VISIBLE_SNR * 10.0 ** (level / 20.0)
+            cnn = with_cnn and level == noise_levels[0] and window == "far side"
+            r, feats = _frequency_rows(f, echoes, visible, dt, d, seed, cnn)
+            rows += [dict(x, noise_db=level, window=window) for x in r]
             per_f.append(feats)
         if len(per_f) > 1:
             for task in per_f[0]:
                 X = np.hstack([feats[task][0] for feats in per_f])
                 _, y, k, contrast, vis = per_f[0][task]
                 vis = np.any([feats[task][4] for feats in per_f], axis=0)  # visible at some frequency
-                rows += [dict(x, noise_db=level) for x in
+                rows += [dict(x, noise_db=level, window=window) for x in
                          score_rows("all", task, "logistic (features)", logistic_oof(X, y, k, seed), y,
                                     contrast, vis)]
     return rows
+
+
+def bore_top_echoes(data: dict, frequency: float) -> np.ndarray:
+    """The triplets' echoes cut after the window a bore-top survey would record: each
+    triplet's latest bore top (:func:`pipelines.probe.scene.two_way_times`) plus the
+    window's tail (``WINDOW_TAIL_PERIODS``); zero after it. Same shape as ``data["echoes"]``."""
+    echoes = np.array(data["echoes"], copy=True)
+    dt = float(data["dt"])
+    for k in range(len(echoes)):
+        soil = soil_at(data["sand"][k], data["clay"][k], data["mv"][k], frequency)
+        pipes = [Pipe("pvc", data["diameter"][k], data["wall_pvc"][k], data["eps_pvc"][k], 0.0, "air"),
+                 Pipe("concrete", data["diameter"][k], data["wall_concrete"][k], data["eps_concrete"][k],
+                      data["sigma_concrete"][k], "air")]
+        end = time_window(pipes, soil, float(data["depth"][k]), frequency, far_side=False)
+        echoes[k, :, int(math.ceil(end / dt)):] = 0.0
+    return echoes
 
 
 def _first(data, n: int | None) -> dict:
@@ -304,9 +326,9 @@ def overall_table(rows: list[dict]) -> list[dict]:
     for r in rows:
         if r["contrast"] != "all":
             continue
-        key = (r["noise_db"], r["task"], r["model"])
-        row = out.setdefault(key, {"noise dB": r["noise_db"], "task": r["task"], "model": r["model"], "n": r["n"],
-                                   "majority": r["majority"]})
+        key = (r["window"], r["noise_db"], r["task"], r["model"])
+        row = out.setdefault(key, {"window": r["window"], "noise dB": r["noise_db"], "task": r["task"],
+                                   "model": r["model"], "n": r["n"], "majority": r["majority"]})
         row[_freq(r)] = _cell(r)
     return list(out.values())
 
@@ -314,8 +336,8 @@ def overall_table(rows: list[dict]) -> list[dict]:
 def _cell(r: dict, with_n: bool = False) -> str:
     if not r["n"]:
         return "-"
-    text = f"{r['accuracy']:.2f} [{r['ci95']}]"
-    return text + (f" n {r['n']}, balanced {r['balanced']:.2f}, majority {r['majority']:.2f}" if with_n else "")
+    text = f"{r['accuracy']:.2f} [{r['ci95']}] bal. {r['balanced']:.2f}"
+    return text + (f", n {r['n']}, majority {r['majority']:.2f}" if with_n else "")
 
 
 def _freq(r: dict) -> str:
@@ -327,7 +349,8 @@ def band_table(rows: list[dict]) -> list[dict]:
     """PVC vs concrete: one row per model x contrast band, a column per frequency."""
     out: dict[tuple, dict] = {}
     for r in rows:
-        if r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != NOISE_DB:
+        if (r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != NOISE_DB
+                or r["window"] != "far side"):
             continue
         row = out.setdefault((r["model"], r["contrast"]), {"model": r["model"], "contrast": r["contrast"]})
         row[_freq(r)] = _cell(r, with_n=True)
