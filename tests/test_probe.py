@@ -186,3 +186,20 @@ def test_pipe_physics_benchmark_on_a_tiny_case(tmp_path):
     rows = json.loads((tmp_path / "separability.json").read_text())
     tasks = {r["task"] for r in rows}
     assert "pvc vs concrete" in tasks and all(0 <= r["accuracy"] <= 1 for r in rows if r["n"])
+
+
+def test_a_rebar_cage_keeps_its_bars_at_every_frequency():
+    pipe = Pipe("concrete", 0.4, 0.05, 8.0, 0.03, "air", cage_bars=8, bar_diameter=0.012)
+    soil = Soil(9.0, 0.01)
+    for f in (250e6, 1000e6):
+        dx = cell_size(f, soil, [pipe], GridRule(10.0))
+        lay = layout(0.5, pipe.outer_diameter, dx, 10e-9)
+        n = math.ceil(0.44 / dx)
+        i0, j0 = int((lay.centre[0] - 0.22) / dx), int((lay.centre[1] - 0.22) / dx)
+        mmap, _ = averaged_map(pipe_paints(pipe, lay.centre, dx), Material("soil", 9.0, 0.01),
+                               (i0, j0, n, n), dx, dx)
+        pec = np.array([m == "pec" for m in mmap.materials])[mmap.index]
+        from scipy.ndimage import label
+        assert label(pec)[1] == 8, f"{f / 1e6:g} MHz"  # eight separate bars, none lost
+    with pytest.raises(ModelError, match="cage_bars"):
+        Pipe("pvc", 0.4, 0.02, 3.0, cage_bars=4)

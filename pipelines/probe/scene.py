@@ -99,7 +99,9 @@ class Pipe:
 
     material: steel (PEC), pvc or concrete. outer_diameter (m). wall (m), eps_wall, sigma_wall
     (S/m): the wall of a pvc or concrete pipe (ignored for steel). fill: air, water or
-    partial, with fill_level the water's share of the bore's height (0..1; partial only)."""
+    partial, with fill_level the water's share of the bore's height (0..1; partial only).
+    cage_bars: longitudinal steel bars of ``bar_diameter`` (m) evenly round the wall's
+    mid-radius of a concrete pipe (its rebar cage as the 2-D cross-section cuts it; 0: none)."""
 
     material: PipeMaterial
     outer_diameter: float
@@ -108,8 +110,15 @@ class Pipe:
     sigma_wall: float = 0.0
     fill: Fill = "air"
     fill_level: float = 0.0
+    cage_bars: int = 0
+    bar_diameter: float = 0.012
 
     def __post_init__(self) -> None:
+        if self.cage_bars and self.material != "concrete":
+            raise ModelError(f"cage_bars: only a concrete pipe has a rebar cage (got '{self.material}')")
+        if self.cage_bars < 0 or not (0 < self.bar_diameter < self.wall or not self.cage_bars):
+            raise ModelError(f"cage_bars must be >= 0 and bar_diameter below the wall {self.wall:g} m "
+                             f"(got {self.cage_bars}, {self.bar_diameter})")
         if self.material not in PIPE_MATERIALS:
             raise ModelError(f"pipe material must be one of {', '.join(PIPE_MATERIALS)} (got '{self.material}')")
         if self.fill not in FILLS:
@@ -275,7 +284,7 @@ def probe_model(pipe: Pipe | None, soil: Soil, frequency: float, lay: Layout,
     model.materials["soil"] = soil_m
     model.geometry.append(Box(0.0, 0.0, nx * d, lay.ground_cells * d, "soil"))
     if pipe is not None:
-        paints = pipe_paints(pipe, lay.centre)
+        paints = pipe_paints(pipe, lay.centre, d)
         if representation == "averaged":
             r = pipe.outer_diameter / 2 + 2 * d
             i0, j0 = max(0, math.floor((lay.centre[0] - r) / d)), max(0, math.floor((lay.centre[1] - r) / d))
@@ -294,8 +303,11 @@ def probe_model(pipe: Pipe | None, soil: Soil, frequency: float, lay: Layout,
     return model
 
 
-def pipe_paints(pipe: Pipe, centre: tuple[float, float]) -> list[Paint]:
-    """The pipe as shapes painted in order: the outer disc of wall, the bore of air, the water."""
+def pipe_paints(pipe: Pipe, centre: tuple[float, float], dx: float = 0.0) -> list[Paint]:
+    """The pipe as shapes painted in order: the outer disc of wall, the bore of air, the water,
+    the cage's bars. A bar thinner than a cell ``dx`` would fall under the half-cover rule of
+    a perfect conductor (:mod:`pipelines.physics.subcell`) and vanish: it is floored to the one
+    cell that holds its centre (centre snapped to that cell's centre, radius 0.6 dx)."""
     cx, cy = centre
     r = pipe.outer_diameter / 2
     out = [Paint(disc(cx, cy, r), pipe.wall_material())]
@@ -305,6 +317,13 @@ def pipe_paints(pipe: Pipe, centre: tuple[float, float]) -> list[Paint]:
     out.append(Paint(disc(cx, cy, rb), AIR))
     if pipe.water_level > 0:
         out.append(Paint(disc_below(cx, cy, rb, cy - rb + 2 * rb * pipe.water_level), WATER))
+    mid = r - pipe.wall / 2
+    for k in range(pipe.cage_bars):
+        a = 2 * math.pi * k / pipe.cage_bars
+        bx, by, rad = cx + mid * math.cos(a), cy + mid * math.sin(a), pipe.bar_diameter / 2
+        if dx > 0 and rad < 0.6 * dx:
+            bx, by, rad = (math.floor(bx / dx) + 0.5) * dx, (math.floor(by / dx) + 0.5) * dx, 0.6 * dx
+        out.append(Paint(disc(bx, by, rad), PEC))
     return out
 
 
@@ -317,6 +336,8 @@ def staircase_pipe(pipe: Pipe, centre: tuple[float, float], dx: float) -> list:
     out: list = [Cylinder(cx, cy, r, wall.name)]
     if pipe.material == "steel":
         return out
+    if pipe.cage_bars:
+        raise ModelError("the staircase representation holds no rebar cage")
     rb = r - max(pipe.wall, dx)
     if rb < dx:
         return out

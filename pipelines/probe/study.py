@@ -46,8 +46,9 @@ PARTIAL_LEVEL = (0.2, 0.8)
 
 
 def canonical_pipes(diameter: float = CANONICAL_DIAMETER) -> dict[str, Pipe]:
-    """Steel, PVC and concrete with air, water and half fills, and solid PVC and concrete
-    discs of the same outer diameter (the references of the wall-delay measure)."""
+    """Steel, PVC and concrete with air, water and half fills, an air-filled concrete pipe with
+    a rebar cage (12 mm bars at mid-wall, :data:`CAGE_SPACING` apart), and solid PVC and
+    concrete discs of the same outer diameter (the references of the wall-delay measure)."""
     eps_p, frac = CANONICAL_PVC
     eps_c, sig_c = CANONICAL_CONCRETE
     wp, wc = frac * diameter, concrete_wall(diameter)
@@ -55,6 +56,8 @@ def canonical_pipes(diameter: float = CANONICAL_DIAMETER) -> dict[str, Pipe]:
     for fill, level in (("air", 0.0), ("water", 0.0), ("partial", 0.5)):
         out[f"pvc_{fill}"] = Pipe("pvc", diameter, wp, eps_p, 0.0, fill, level)
         out[f"concrete_{fill}"] = Pipe("concrete", diameter, wc, eps_c, sig_c, fill, level)
+    out["concrete_cage_air"] = Pipe("concrete", diameter, wc, eps_c, sig_c, "air",
+                                    cage_bars=cage_bars(diameter - wc))
     solid = diameter / 2 * (1 - 1e-9)
     out["pvc_solid"] = Pipe("pvc", diameter, solid, eps_p, 0.0)
     out["concrete_solid"] = Pipe("concrete", diameter, solid, eps_c, sig_c)
@@ -64,7 +67,15 @@ def canonical_pipes(diameter: float = CANONICAL_DIAMETER) -> dict[str, Pipe]:
 #: The echo pairs the canonical table compares (1 - peak normalised cross-correlation).
 CANONICAL_PAIRS = (("pvc_air", "concrete_air"), ("pvc_water", "concrete_water"),
                    ("pvc_partial", "concrete_partial"), ("pvc_water", "steel"),
-                   ("concrete_water", "steel"), ("pvc_air", "steel"))
+                   ("concrete_water", "steel"), ("pvc_air", "steel"),
+                   ("concrete_cage_air", "concrete_air"), ("concrete_cage_air", "steel"))
+#: Circumferential spacing of a cage's longitudinal bars (m).
+CAGE_SPACING = 0.15
+
+
+def cage_bars(mid_diameter: float) -> int:
+    """Longitudinal bars round a wall of mean diameter ``mid_diameter`` (m) at ``CAGE_SPACING``."""
+    return max(4, round(math.pi * mid_diameter / CAGE_SPACING))
 
 
 def canonical_rows(frequencies: list[float], rule: GridRule = GridRule(),
