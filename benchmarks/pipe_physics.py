@@ -114,15 +114,15 @@ def part_summary(args) -> None:
     if conv.exists():
         text += "Grid convergence (aligned change vs reference, max over the group's scenes; early / whole window):\n\n"
         text += markdown(study.convergence_summary(json.loads(conv.read_text())))
-    sep = args.out / "separability.json"
-    if sep.exists():
-        from pipelines.probe import separability
+    from pipelines.probe import separability
 
+    for sep in sorted(args.out.glob("separability*.json")):
         rows = json.loads(sep.read_text())
-        text += "\nSeparability, all scenes of each task (accuracy, Wilson 95 %):\n\n"
+        level = rows[0]["noise_db"] if rows else separability.NOISE_DB
+        text += f"\nSeparability ({sep.name}), all scenes of each task (accuracy, Wilson 95 %, balanced):\n\n"
         text += markdown(separability.overall_table(rows))
-        text += "\nPVC vs concrete by contrast band |eps_soil - eps_wall|:\n\n"
-        text += markdown(separability.band_table(rows))
+        text += f"\nPVC vs concrete by contrast band |eps_soil - eps_wall|, noise {level:g} dB:\n\n"
+        text += markdown(separability.band_table(rows, level))
     save(args.out, "summary", {}, text)
 
 
@@ -137,6 +137,9 @@ def main(argv=None) -> None:
     ap.add_argument("--depth-max", type=float, default=study.DEPTH_BAND[1], help="deepest crown (m)")
     ap.add_argument("--no-cnn", action="store_true", help="separability: the logistic regressions only")
     ap.add_argument("--first", type=int, default=None, help="separability: the first N triplets of each file")
+    ap.add_argument("--noise", type=float, nargs="+", default=None,
+                    help="separability: noise levels, dB of the direct wave (the CNN at the first; "
+                         "default -60 -40 -80, written to separability.json; others to separability_noise<...>.json)")
     args = ap.parse_args(argv)
     args.frequencies = [f * 1e6 for f in args.frequencies]
     {"canonical": part_canonical, "convergence": part_convergence, "simulate": part_simulate,
@@ -146,9 +149,11 @@ def main(argv=None) -> None:
 def part_separability(args) -> None:
     from pipelines.probe import separability
 
-    rows = separability.study_rows(args.out, args.frequencies, seed=args.seed, with_cnn=not args.no_cnn,
-                                   n_triplets=args.first)
-    save(args.out, "separability", rows, markdown(rows))
+    levels = tuple(args.noise) if args.noise else (separability.NOISE_DB, -40.0, -80.0)
+    rows = separability.study_rows(args.out, args.frequencies, seed=args.seed, noise_levels=levels,
+                                   with_cnn=not args.no_cnn, n_triplets=args.first)
+    name = "separability" + ("" if not args.noise else "_noise" + "_".join(f"{abs(n):g}" for n in args.noise))
+    save(args.out, name, rows, markdown(rows))
 
 
 def part_cost(args) -> None:
@@ -158,7 +163,7 @@ def part_cost(args) -> None:
     measured = []
     pipe = Pipe("concrete", 0.4, concrete_wall(0.4), 8.0, 0.03, "water")
     for f in FREQUENCIES:
-        updates, seconds = cost.measure_bscan(f, soil_at(0.5, 0.2, 0.10, f), pipe, 0.8, cost.PRESETS[0].rule,
+        updates, seconds = cost.measure_bscan(f, soil_at(0.5, 0.2, 0.10, f), pipe, 0.8, STUDY_RULE,
                                               n_traces=8)
         measured.append({"frequency_mhz": f / 1e6, "traces": 8, "cell_updates": float(f"{updates:.3g}"),
                          "seconds": round(seconds, 1), "Mcells/s": round(updates / seconds / 1e6)})

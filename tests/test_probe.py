@@ -127,8 +127,8 @@ def test_delay_and_alignment_measure_known_shifts():
 def test_steel_echo_moves_with_depth_at_the_soil_velocity():
     soil = Soil(4.0, 0.001)
     steel = Pipe("steel", 0.2)
-    onsets = [onset_time(run_apex([steel], soil, d, 1e9).echoes[0], run_apex([steel], soil, d, 1e9).dt)
-              for d in (0.2, 0.3)]
+    runs = [run_apex([steel], soil, d, 1e9) for d in (0.2, 0.3)]
+    onsets = [onset_time(r.echoes[0], r.dt) for r in runs]
     expected = 2 * 0.1 * math.sqrt(4.0) / C0
     assert onsets[1] - onsets[0] == pytest.approx(expected, rel=0.03)
 

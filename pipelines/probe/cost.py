@@ -39,7 +39,7 @@ class WorldPlan:
     depth: tuple[float, float] = (0.3, 1.5)
     diameter: tuple[float, float] = (0.05, 0.6)
     mv: tuple[float, float] = (0.02, 0.25)
-    rule: GridRule = GridRule(10.0, 5.0)
+    rule: GridRule = GridRule(15.0, 10.0)
     far_side: bool = True
     common_grid: bool = False
 
@@ -94,15 +94,34 @@ def measure_bscan(frequency: float, soil: Soil, pipe: Pipe, depth: float, rule: 
     return lay.cost * n_traces, time.perf_counter() - start
 
 
+#: The rule the probe decided (docs/design.md section 4), and the same without counting water
+#: (what a subgrid round the bore would approach: water's fine cells only inside it).
+DECIDED_RULE = GridRule(15.0, 10.0)
+NO_WATER_RULE = GridRule(15.0, 0.0)
+_QUICK = dict(n_traces=16, line_length=1.2, depth=(0.3, 0.8), diameter=(0.05, 0.45))
+
 #: Candidate worlds whose cost the probe projects (docs/design.md section 4 has the decision).
 PRESETS: tuple[WorldPlan, ...] = (
-    WorldPlan("utilities, full bands", 300, (250e6, 500e6, 1000e6)),
-    WorldPlan("utilities, full bands, common grid", 300, (250e6, 500e6, 1000e6), common_grid=True),
-    WorldPlan("utilities, 1.6 GHz top", 300, (250e6, 500e6, 1600e6)),
-    WorldPlan("utilities, bore-top windows", 300, (250e6, 500e6, 1000e6), far_side=False),
-    WorldPlan("quick candidate: depth 0.3-0.8, 16 traces", 300, (250e6, 500e6, 1000e6),
-              n_traces=16, line_length=1.2, depth=(0.3, 0.8), diameter=(0.05, 0.45), far_side=False),
-    WorldPlan("standard candidate", 3000, (250e6, 500e6, 1000e6), n_traces=32, line_length=2.0),
+    WorldPlan("utilities, 300 scenes", 300, (250e6, 500e6, 1000e6)),
+    WorldPlan("utilities, 300 scenes, one common grid", 300, (250e6, 500e6, 1000e6), common_grid=True),
+    WorldPlan("utilities, 300 scenes, 1.6 GHz top", 300, (250e6, 500e6, 1600e6)),
+    WorldPlan("utilities, 300 scenes, water not counted (subgrid)", 300, (250e6, 500e6, 1000e6),
+              rule=NO_WATER_RULE),
+    WorldPlan("utilities, 300 scenes, today's rule (10, no water)", 300, (250e6, 500e6, 1000e6),
+              rule=GridRule(10.0, 0.0)),
+    WorldPlan("quick candidate: 300 scenes, crowns 0.3-0.8 m, 16 traces", 300, (250e6, 500e6, 1000e6),
+              **_QUICK),
+    WorldPlan("quick candidate, water not counted (subgrid)", 300, (250e6, 500e6, 1000e6),
+              rule=NO_WATER_RULE, **_QUICK),
+    WorldPlan("standard candidate: 3,000 scenes", 3000, (250e6, 500e6, 1000e6)),
+    WorldPlan("standard candidate, water not counted (subgrid)", 3000, (250e6, 500e6, 1000e6),
+              rule=NO_WATER_RULE),
+    WorldPlan("quick decision: 150 scenes, 12 soil / 6 water", 150, (250e6, 500e6, 1000e6),
+              rule=GridRule(12.0, 6.0), **_QUICK),
+    WorldPlan("quick, 150 scenes, the decided rule", 150, (250e6, 500e6, 1000e6), **_QUICK),
+    WorldPlan("standard decision: 600 scenes", 600, (250e6, 500e6, 1000e6)),
+    WorldPlan("standard, 600 scenes, water not counted (subgrid)", 600, (250e6, 500e6, 1000e6),
+              rule=NO_WATER_RULE),
 )
 
 

@@ -345,11 +345,11 @@ def _freq(r: dict) -> str:
     return f"{f} (fused)" if isinstance(f, str) else f"{f:g} MHz"
 
 
-def band_table(rows: list[dict]) -> list[dict]:
-    """PVC vs concrete: one row per model x contrast band, a column per frequency."""
+def band_table(rows: list[dict], noise_db: float = NOISE_DB) -> list[dict]:
+    """PVC vs concrete at ``noise_db``: one row per model x contrast band, a column per frequency."""
     out: dict[tuple, dict] = {}
     for r in rows:
-        if (r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != NOISE_DB
+        if (r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != noise_db
                 or r["window"] != "far side"):
             continue
         row = out.setdefault((r["model"], r["contrast"]), {"model": r["model"], "contrast": r["contrast"]})
