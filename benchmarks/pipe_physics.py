@@ -123,6 +123,8 @@ def part_summary(args) -> None:
         text += markdown(separability.overall_table(rows))
         text += f"\nPVC vs concrete by contrast band |eps_soil - eps_wall|, noise {level:g} dB:\n\n"
         text += markdown(separability.band_table(rows, level))
+        text += f"\nBy fill (PVC vs concrete, three classes), noise {level:g} dB:\n\n"
+        text += markdown(separability.fill_table(rows, level))
     save(args.out, "summary", {}, text)
 
 

@@ -198,15 +198,26 @@ def band_name(lo: float, hi: float) -> str:
 
 
 def score_rows(frequency: float | str, task: str, model: str, pred: np.ndarray, y: np.ndarray,
-               contrast: np.ndarray | None, visible: np.ndarray | None = None) -> list[dict]:
+               contrast: np.ndarray | None, visible: np.ndarray | None = None,
+               fill: np.ndarray | None = None) -> list[dict]:
     """Accuracy overall and per contrast band (when ``contrast`` is given), with intervals;
     with ``visible`` (bool per sample) also over the visible samples alone ("visible", and
-    each band's "<band> visible"). ``frequency`` in Hz, or a label such as "all"."""
+    each band's "<band> visible"); with ``fill`` (index into air, water, partial per sample)
+    also per fill ("fill <name>", with visible-only and >= 2 contrast variants). ``frequency``
+    in Hz, or a label such as "all"."""
     rows = []
     everyone = np.ones(len(y), dtype=bool)
     bands = [("all", everyone)]
     if visible is not None:
         bands.append(("visible", visible))
+    if fill is not None:
+        for k, name in enumerate(("air", "water", "partial")):
+            sel = fill == k
+            bands.append((f"fill {name}", sel))
+            if visible is not None:
+                bands.append((f"fill {name} visible", sel & visible))
+                if contrast is not None:
+                    bands.append((f"fill {name} visible, contrast 2+", sel & visible & (contrast >= 2.0)))
     if contrast is not None:
         for lo, hi in CONTRAST_BANDS:
             sel = (contrast >= lo) & (contrast < hi)
@@ -256,11 +267,11 @@ def study_rows(out: Path, frequencies: list[float], seed: int = 0,
         if len(per_f) > 1:
             for task in per_f[0]:
                 X = np.hstack([feats[task][0] for feats in per_f])
-                _, y, k, contrast, vis = per_f[0][task]
+                _, y, k, contrast, vis, by_fill = per_f[0][task]
                 vis = np.any([feats[task][4] for feats in per_f], axis=0)  # visible at some frequency
                 rows += [dict(x, noise_db=level, window=window) for x in
                          score_rows("all", task, "logistic (features)", logistic_oof(X, y, k, seed), y,
-                                    contrast, vis)]
+                                    contrast, vis, by_fill)]
     return rows
 
 
@@ -291,7 +302,7 @@ def _first(data, n: int | None) -> dict:
 def _frequency_rows(f: float, echoes: np.ndarray, visible: np.ndarray, dt: float, data, seed: int,
                     with_cnn: bool) -> tuple[list[dict], dict]:
     """Rows of every task at one frequency, and each task's (features, labels, triplets,
-    contrast, visible). ``visible``: bool (n_triplets, 3)."""
+    contrast, visible, fill). ``visible``: bool (n_triplets, 3)."""
     rows: list[dict] = []
     feats = {}
     eps = data["eps_soil"]
@@ -307,12 +318,15 @@ def _frequency_rows(f: float, echoes: np.ndarray, visible: np.ndarray, dt: float
         X = np.stack([physical_features(echoes[a, b], dt, f, eps[a]) for a, b in zip(k, m)])
         contrast = np.abs(eps[k] - wall_eps[k, m]) if task == TASKS[2] else None
         vis = visible[k, m]
-        feats[task] = (X, y, k, contrast, vis)
-        rows += score_rows(f, task, "logistic (features)", logistic_oof(X, y, k, seed), y, contrast, vis)
+        by_fill = fill[k].astype(int) if task in (TASKS[2], TASKS[3]) else None
+        feats[task] = (X, y, k, contrast, vis, by_fill)
+        rows += score_rows(f, task, "logistic (features)", logistic_oof(X, y, k, seed), y, contrast, vis,
+                           by_fill)
         if with_cnn:
             seg = np.stack([cnn_segment(echoes[a, b], dt, f) for a, b in zip(k, m)])
             scal = X[:, [0, 8]]
-            rows += score_rows(f, task, "1-D CNN", cnn_oof(seg, scal, y, k, seed), y, contrast, vis)
+            rows += score_rows(f, task, "1-D CNN", cnn_oof(seg, scal, y, k, seed), y, contrast, vis,
+                               by_fill)
         if task == TASKS[2]:
             size = np.stack([data["diameter"][k], data["depth"][k]], axis=1)
             rows += score_rows(f, task, "logistic (diameter, depth)", logistic_oof(size, y, k, seed), y,
@@ -350,8 +364,22 @@ def band_table(rows: list[dict], noise_db: float = NOISE_DB) -> list[dict]:
     out: dict[tuple, dict] = {}
     for r in rows:
         if (r["task"] != TASKS[2] or r["contrast"] == "all" or r["noise_db"] != noise_db
-                or r["window"] != "far side"):
+                or r["window"] != "far side" or r["contrast"].startswith("fill")):
             continue
         row = out.setdefault((r["model"], r["contrast"]), {"model": r["model"], "contrast": r["contrast"]})
+        row[_freq(r)] = _cell(r, with_n=True)
+    return list(out.values())
+
+
+def fill_table(rows: list[dict], noise_db: float = NOISE_DB) -> list[dict]:
+    """PVC vs concrete and three classes per fill at ``noise_db`` (far-side windows): one row
+    per task x model x fill subset, a column per frequency."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        if (not r["contrast"].startswith("fill") or r["noise_db"] != noise_db
+                or r["window"] != "far side"):
+            continue
+        key = (r["task"], r["model"], r["contrast"])
+        row = out.setdefault(key, {"task": r["task"], "model": r["model"], "subset": r["contrast"]})
         row[_freq(r)] = _cell(r, with_n=True)
     return list(out.values())
