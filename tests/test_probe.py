@@ -203,3 +203,18 @@ def test_a_rebar_cage_keeps_its_bars_at_every_frequency():
         assert label(pec)[1] == 8, f"{f / 1e6:g} MHz"  # eight separate bars, none lost
     with pytest.raises(ModelError, match="cage_bars"):
         Pipe("pvc", 0.4, 0.02, 3.0, cage_bars=4)
+
+
+def test_cost_projection_scales_as_the_cost_model_says():
+    from dataclasses import replace
+
+    from pipelines.probe.cost import WorldPlan, nyquist_samples, scene_costs
+
+    plan = WorldPlan("t", 10, (250e6, 500e6), n_traces=4, line_length=0.5, depth=(0.3, 0.4),
+                     diameter=(0.1, 0.2))
+    base = scene_costs(plan, draws=6)
+    assert np.allclose(scene_costs(replace(plan, n_traces=8), draws=6), 2 * base)
+    common = scene_costs(replace(plan, common_grid=True), draws=6)
+    assert np.allclose(common[:, 1], base[:, 1]) and np.all(common[:, 0] > 4 * base[:, 0])
+    assert np.all(base[:, 1] > 4 * base[:, 0])  # ~f^3: twice the frequency, about 8x
+    assert nyquist_samples(10e-9, 1e9) == 56

@@ -23,6 +23,12 @@ from pipelines.probe.scene import (CONCRETE_EPS, GridRule, Pipe, Soil, cell_size
                                    layout, probe_model, soil_at, time_window)
 
 
+#: The rule the probe decided (docs/design.md section 4), and the same without counting water
+#: (what a subgrid round the bore would approach: water's fine cells only inside it).
+DECIDED_RULE = GridRule(15.0, 10.0)
+NO_WATER_RULE = GridRule(15.0, 0.0)
+
+
 @dataclass(frozen=True)
 class WorldPlan:
     """A candidate dataset: ``scenes`` scenes, each a B-scan of ``n_traces`` traces over
@@ -39,7 +45,7 @@ class WorldPlan:
     depth: tuple[float, float] = (0.3, 1.5)
     diameter: tuple[float, float] = (0.05, 0.6)
     mv: tuple[float, float] = (0.02, 0.25)
-    rule: GridRule = GridRule(15.0, 10.0)
+    rule: GridRule = DECIDED_RULE
     far_side: bool = True
     common_grid: bool = False
 
@@ -94,10 +100,6 @@ def measure_bscan(frequency: float, soil: Soil, pipe: Pipe, depth: float, rule: 
     return lay.cost * n_traces, time.perf_counter() - start
 
 
-#: The rule the probe decided (docs/design.md section 4), and the same without counting water
-#: (what a subgrid round the bore would approach: water's fine cells only inside it).
-DECIDED_RULE = GridRule(15.0, 10.0)
-NO_WATER_RULE = GridRule(15.0, 0.0)
 _QUICK = dict(n_traces=16, line_length=1.2, depth=(0.3, 0.8), diameter=(0.05, 0.45))
 
 #: Candidate worlds whose cost the probe projects (docs/design.md section 4 has the decision).
