@@ -41,7 +41,6 @@ FEATURES = ("log10 peak / direct", "largest lobe sign", "first lobe sign", "onse
 CONTRAST_BANDS = ((0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (4.0, math.inf))
 SEGMENT = 256  # samples of the CNN's input (32 periods at 8 samples per period)
 FOLDS = 5
-CLASSES = ("steel", "pvc", "concrete")
 
 
 def with_noise(echoes: np.ndarray, dt: float, frequency: float, level_db: float,
