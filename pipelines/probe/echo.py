@@ -31,6 +31,14 @@ def echo_peak_ratio(echo: np.ndarray, background: np.ndarray) -> float:
     return float(np.max(np.abs(echo))) / max(direct_peak(background), 1e-300)
 
 
+def _circular_xcorr(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """sum_k a[k + lag] b[k] for every lag, by FFT on a power-of-two length that holds the full
+    linear correlation: lag L >= 0 at index L, lag -L at index size - L."""
+    n = len(a) + len(b) - 1
+    size = 1 << (n - 1).bit_length()
+    return np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(b, size)), size)
+
+
 def echo_difference(a: np.ndarray, b: np.ndarray) -> float:
     """1 - the peak normalised cross-correlation of two echoes (same dt), in [0, 2]: 0 for
     echoes of one shape at any delay and scale. Polarity counts, but only as far as no delay
@@ -40,9 +48,7 @@ def echo_difference(a: np.ndarray, b: np.ndarray) -> float:
     na, nb = np.linalg.norm(a), np.linalg.norm(b)
     if na == 0 or nb == 0:
         return 1.0
-    n = len(a) + len(b) - 1
-    size = 1 << (n - 1).bit_length()
-    xc = np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(b, size)), size)
+    xc = _circular_xcorr(a, b)
     return float(1.0 - xc.max() / (na * nb))
 
 
@@ -57,9 +63,7 @@ def delay_by_correlation(signal: np.ndarray, template: np.ndarray, dt: float) ->
     by a parabola through the peak and its neighbours."""
     s = np.asarray(signal, dtype=np.float64)
     t = np.asarray(template, dtype=np.float64)
-    n = len(s) + len(t) - 1
-    size = 1 << (n - 1).bit_length()
-    xc = np.abs(np.fft.irfft(np.fft.rfft(s, size) * np.conj(np.fft.rfft(t, size)), size))
+    xc = np.abs(_circular_xcorr(s, t))
     k = int(np.argmax(xc[: len(s)]))  # non-negative lags only
     if 0 < k < len(s) - 1:
         y0, y1, y2 = xc[k - 1], xc[k], xc[k + 1]
@@ -114,9 +118,7 @@ def aligned_change(trace: np.ndarray, reference: np.ndarray, dt: float) -> tuple
     time-zero correction and the soil's unknown velocity absorb) from a change of shape."""
     a = np.asarray(trace, dtype=np.float64)
     ref = np.asarray(reference, dtype=np.float64)
-    n = len(a) + len(ref) - 1
-    size = 1 << (n - 1).bit_length()
-    xc = np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(ref, size)), size)
+    xc = _circular_xcorr(a, ref)
     xc = np.concatenate([xc[-(len(ref) - 1):], xc[: len(a)]]) if len(ref) > 1 else xc[: len(a)]
     k = int(np.argmax(xc))
     frac = 0.0

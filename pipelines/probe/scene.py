@@ -37,6 +37,7 @@ from pipelines.physics.model import (PEC, Box, Cylinder, Material, Model, ModelE
                                      Source, Waveform)
 from pipelines.physics.peplinski import peplinski_at, TAU_WATER
 from pipelines.physics.subcell import Paint, averaged_map, disc, disc_below
+from pipelines.scenes.grid import tidy_cell
 
 PipeMaterial = Literal["steel", "pvc", "concrete"]
 Fill = Literal["air", "water", "partial"]
@@ -185,12 +186,7 @@ def cell_size(frequency: float, soil: Soil, pipes: list[Pipe], rule: GridRule) -
     dx = lam / math.sqrt(eps) / rule.cells_per_wavelength
     if rule.water_cells_per_wavelength > 0 and any(p.water_level > 0 and p.material != "steel" for p in pipes):
         dx = min(dx, lam / math.sqrt(WATER.eps_r) / rule.water_cells_per_wavelength)
-    return _tidy(dx) / rule.refine
-
-
-def _tidy(dx: float) -> float:
-    step = 10.0 ** (math.floor(math.log10(dx)) - 1)
-    return round(math.floor(dx / step + 1e-9) * step, 12)
+    return tidy_cell(dx) / rule.refine
 
 
 def two_way_times(pipe: Pipe, soil: Soil, depth: float) -> dict[str, float]:
