@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from pipelines.config import resolve_config
-from pipelines.pipeline import local_processes
+from pipelines.stages.pipeline import local_processes
 
 from . import options
 from .errors import user_errors
@@ -28,7 +28,7 @@ def build_roi(
 ) -> None:
     """Calibrate the Renyi/Otsu RoI detector and reward weights on the training split; score it on the
     test split: roi.json, metrics.json, fig5_examples.png, hit_rate_by_medium_material.png."""
-    from pipelines.roi.stage import format_summary, run_build_roi
+    from pipelines.stages.build_roi import format_summary, run_build_roi
 
     cfg = resolve_config(preset, config, set_)
     n = local_processes(workers)

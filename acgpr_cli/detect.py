@@ -127,10 +127,10 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
 
 def _entropy(paths, run, data_dir, index, freq, max_rois, out, overlay, many):
     """The paper's detector and the run's classifier on each file (the former ``acgpr detect``)."""
-    from pipelines.classifier.stage import load_classifier
-    from pipelines.evaluate.entropy_inference import detect_and_classify, nominal_dt, plot_detection
+    from pipelines.stages.train_classifier import load_classifier
+    from pipelines.classifier.entropy_inference import detect_and_classify, nominal_dt, plot_detection
     from pipelines.roi.inputs import load_bscan
-    from pipelines.roi.stage import load_roi_detector
+    from pipelines.stages.build_roi import load_roi_detector
 
     run_dir = data_dir / run
     config, a, b = load_roi_detector(run_dir)

@@ -26,7 +26,7 @@ def evaluate(
 ) -> None:
     """Figs. 7-10, Table IV, the headline comparison and P-GPR results: report/index.html, report.md,
     metrics.json, figures/."""
-    from pipelines.evaluate import run_evaluate
+    from pipelines.stages.evaluate import run_evaluate
 
     cfg = resolve_config(preset, config, set_)
     s = run_evaluate(cfg, data_dir / (run or preset), report_dir=report_dir, force=force, workers=workers,

@@ -8,7 +8,7 @@ from typing import List, Optional
 import typer
 
 from pipelines.config import resolve_config
-from pipelines.generate import format_summary, run_generate
+from pipelines.stages.generate import format_summary, run_generate
 from pipelines.generate.shards import parse_shard
 
 from . import options

@@ -28,7 +28,7 @@ def run(
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress bars."),
 ) -> None:
     """generate -> build-roi -> train-classifier -> train-agent -> evaluate, with a summary."""
-    from pipelines.pipeline import format_pipeline_summary, run_pipeline
+    from pipelines.stages.pipeline import format_pipeline_summary, run_pipeline
 
     cfg = resolve_config(preset, config, set_)
     r = run_pipeline(cfg, data_dir / (run_name or preset), force=force, report_dir=report_dir, workers=workers,

@@ -8,8 +8,8 @@ from typing import List, Optional
 
 import typer
 
-from pipelines.agents.comparison import run_comparison
-from pipelines.agents.stage import run_train_agent
+from pipelines.stages.comparison import run_comparison
+from pipelines.stages.train_agent import run_train_agent
 from pipelines.agents.stage_config import EPSILONS, POLICIES, REWARDS
 from pipelines.config import ConfigError, resolve_config
 

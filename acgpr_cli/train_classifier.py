@@ -7,9 +7,9 @@ from typing import List, Optional
 
 import typer
 
-from pipelines.classifier.stage import run_train_classifier
+from pipelines.stages.train_classifier import run_train_classifier
 from pipelines.config import resolve_config
-from pipelines.pipeline import local_processes
+from pipelines.stages.pipeline import local_processes
 
 from . import options
 from .errors import user_errors

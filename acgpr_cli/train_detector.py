@@ -32,7 +32,7 @@ def train_detector(
 ) -> None:
     """Pretrain on simulated walls, fine-tune on P-GPR train, score every experiment on P-GPR val."""
     from pipelines.config import resolve_config
-    from pipelines.detector.stage import run_train_detector, ship_model
+    from pipelines.stages.train_detector import run_train_detector, ship_model
 
     cfg = resolve_config(preset, config, set_)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None

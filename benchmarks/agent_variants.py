@@ -67,10 +67,10 @@ def main() -> None:
 
     from pipelines.agents.evaluate import evaluate_policy
     from pipelines.agents.policies import load_policy
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.train_agent import make_env
     from pipelines.config import apply_overrides, resolve_config
-    from pipelines.dataset import with_dataset_config
-    from pipelines.evaluate.training import TrainJob, run_job
+    from pipelines.generate.dataset import with_dataset_config
+    from pipelines.stages.agent_trainings import TrainJob, run_job
 
     run_dir = Path(args.run_dir)
     base = with_dataset_config(resolve_config(args.preset, [], []), run_dir)

@@ -24,7 +24,8 @@ from pipelines.artefacts import ArtefactError
 from pipelines.detector.infer import detect_image
 from pipelines.detector.metrics import detection_report
 from pipelines.detector.model_file import load_detector
-from pipelines.detector.pgpr import CLASS_NAMES, default_pgpr_root, load_split
+from pipelines.vocabulary import DETECTOR_CLASSES
+from pipelines.detector.pgpr import default_pgpr_root, load_split
 
 #: P-GPR's README, test split, both classes: (precision, recall, mAP@0.5); COCO-pretrained.
 PGPR_PUBLISHED = {"YOLOv8n": (0.880, 0.875, 0.919), "Faster R-CNN": (0.752, 0.968, 0.917),
@@ -39,7 +40,7 @@ def score_split(model, images) -> dict:
         d = detect_image(model, im.image, 0.01)
         preds.append((d.boxes, d.classes, d.scores))
     seconds = time.perf_counter() - t0
-    rep = detection_report(preds, [(im.boxes, im.classes) for im in images], CLASS_NAMES, model.score_threshold)
+    rep = detection_report(preds, [(im.boxes, im.classes) for im in images], DETECTOR_CLASSES, model.score_threshold)
     rep["seconds_per_image"] = seconds / max(1, len(images))
     return rep
 

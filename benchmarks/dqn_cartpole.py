@@ -34,7 +34,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from pipelines.agents import DQNConfig, EpsilonSchedule, evaluate_agent, train_dqn
+from pipelines.agents import evaluate_agent, train_dqn
+from pipelines.config import DQNConfig, EpsilonSchedule
 
 CARTPOLE = DQNConfig(
     network="mlp", mlp_hidden=(256, 256), dueling=False, double_dqn=False,

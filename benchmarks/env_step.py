@@ -44,9 +44,9 @@ def main() -> None:
 
     import torch
 
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.train_agent import make_env
     from pipelines.config import resolve_config
-    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.dataset import with_dataset_config
     from pipelines.roi import otsu
 
     torch.set_num_threads(1)

@@ -41,9 +41,9 @@ def main() -> None:
 
     from pipelines.agents.baselines import RasterSurvey, SweepHeuristic
     from pipelines.agents.evaluate import evaluate_policy
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.train_agent import make_env
     from pipelines.config import resolve_config
-    from pipelines.survey import Perception
+    from pipelines.stages.upstream import load_perception
 
     base = resolve_config(args.preset, [], [])
     a = base.agent
@@ -54,7 +54,7 @@ def main() -> None:
     for evidence, gate in rows:
         for calibrated in (False, True):
             cfg = replace(base, survey=replace(base.survey, evidence=evidence, belief_gate=gate))
-            perception = Perception.from_run(args.run_dir, calibrated=calibrated)
+            perception = load_perception(args.run_dir, calibrated=calibrated)
             if args.tau is not None:
                 perception.tempering = args.tau
             env = make_env(cfg, args.run_dir, args.split, "gain", perception=perception)

@@ -70,9 +70,9 @@ def main() -> None:
     args = ap.parse_args()
 
     from pipelines.agents.policies import load_policy
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.train_agent import make_env
     from pipelines.config import resolve_config
-    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.dataset import with_dataset_config
 
     run_dir = Path(args.run_dir)
     cfg = with_dataset_config(resolve_config(args.preset, [], args.set), run_dir)

@@ -130,13 +130,13 @@ def main() -> None:
     if args.train_sites < 0:
         raise SystemExit(f"error: --train-sites {args.train_sites}: expected a count >= 0")
 
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.train_agent import make_env
     from pipelines.config import resolve_config
-    from pipelines.survey import Perception
+    from pipelines.stages.upstream import load_perception
 
     cfg = resolve_config(args.preset, [], [])
     window = cfg.agent.raster_window or cfg.survey.max_line_traces
-    perception = Perception.from_run(args.run_dir, calibrated=False)
+    perception = load_perception(args.run_dir, calibrated=False)
     t = time.perf_counter()
     env = make_env(cfg, args.run_dir, args.split, "gain", perception=perception)
     sites = [site_windows(env, k, window) for k in range(len(env.sites))]

@@ -109,17 +109,17 @@ def save_run(run_dir: Path, out: Path, model) -> None:
     weights as the classifier (module doc)."""
     import torch
 
-    from pipelines.classifier.stage import MODEL, STAGE_DIR
-    from pipelines.dataset import SCENES_DIR
-    from pipelines.roi.stage import ROI_DIR
+    from pipelines.layout import CLASSIFIER_DIR, CLASSIFIER_MODEL
+    from pipelines.generate.dataset import SCENES_DIR
+    from pipelines.layout import ROI_DIR
 
     out.mkdir(parents=True)
     for item in run_dir.iterdir():
         if item.is_file():
             shutil.copy2(item, out / item.name)
-    for name in (SCENES_DIR, ROI_DIR, STAGE_DIR):
+    for name in (SCENES_DIR, ROI_DIR, CLASSIFIER_DIR):
         shutil.copytree(run_dir / name, out / name)
-    torch.save(model.state_dict(), out / STAGE_DIR / MODEL)
+    torch.save(model.state_dict(), out / CLASSIFIER_DIR / CLASSIFIER_MODEL)
 
 
 def main() -> None:
@@ -141,16 +141,16 @@ def main() -> None:
 
     from pipelines.agents.baselines import RasterSurvey, SweepHeuristic
     from pipelines.agents.evaluate import evaluate_policy
-    from pipelines.agents.stage import make_env
-    from pipelines.classifier.stage import load_classifier
+    from pipelines.stages.train_agent import make_env
+    from pipelines.stages.train_classifier import load_classifier
     from pipelines.config import resolve_config
-    from pipelines.survey import Perception
+    from pipelines.stages.upstream import load_perception
 
     torch.set_num_threads(1)
     cfg = resolve_config(args.preset, [], [])
     a, window = cfg.agent, cfg.agent.raster_window or cfg.survey.max_line_traces
     threshold = cfg.survey.detect_threshold
-    run_perception = Perception.from_run(args.run_dir, calibrated=False)
+    run_perception = load_perception(args.run_dir, calibrated=False)
     classes = list(run_perception.classes)
     _, meta = load_classifier(args.run_dir)
     sites = {}

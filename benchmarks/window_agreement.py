@@ -39,9 +39,9 @@ def site_apex_probabilities(run_dir: str, cfg, split: str, n_lines: int,
                             seed: int) -> tuple[list[tuple[int, np.ndarray, str]], tuple[str, ...]]:
     """(label, probabilities (m, K) of the site's apex windows, the pipe's fill) per site of
     ``split``, and the classifier's class names (the labels index them)."""
-    from pipelines.classifier.stage import load_classifier
+    from pipelines.stages.train_classifier import load_classifier
     from pipelines.classifier.train import evaluate
-    from pipelines.roi.stage import load_roi_detector
+    from pipelines.stages.build_roi import load_roi_detector
     from pipelines.survey.sites import stage_sites
     from pipelines.survey.views import crossing_lines, site_windows
 
@@ -91,7 +91,7 @@ def agreement(rows: list[tuple], min_windows: int) -> dict:
 
 def main() -> None:
     from pipelines.config import preset
-    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.dataset import with_dataset_config
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir")

@@ -14,13 +14,11 @@ from gymnasium import spaces
 from torch import nn
 
 from pipelines.agents.networks import network_input
+from pipelines.config import DQNConfig, EpsilonSchedule, QLearningConfig
 from pipelines.agents import (
     Batch,
     DQNAgent,
-    DQNConfig,
-    EpsilonSchedule,
     QHead,
-    QLearningConfig,
     ReplayMemory,
     StopTraining,
     SurveyDiscretiser,

@@ -18,7 +18,8 @@ from pipelines.roi import RoiDetectorConfig, apex_hit, box_iou, detect_roi, synt
 from pipelines.roi.calibrate import (CalibrationSample, calibrate, detector_config_from_dict, detector_config_to_dict,
                                      detector_grid, evaluate_grid, fit_reward_weights, parse_gain, select_samples,
                                      truth_box)
-from pipelines.roi.stage import FIG5, FIG_BARS, METRICS_JSON, ROI_JSON, load_roi_detector
+from pipelines.stages.build_roi import load_roi_detector
+from pipelines.layout import METRICS, ROI_BARS_PNG, ROI_FIG5, ROI_JSON
 
 
 
@@ -111,11 +112,11 @@ def test_build_roi_writes_artefacts_and_is_cached(smoke_run):
     r = run_cli(*args)
     assert r.returncode == 0, r.stderr
     roi_dir = smoke_run / "s" / "roi"
-    for name in (ROI_JSON, METRICS_JSON, FIG5, FIG_BARS, "manifest.json"):
+    for name in (ROI_JSON, METRICS, ROI_FIG5, ROI_BARS_PNG, "manifest.json"):
         assert (roi_dir / name).is_file(), name
-    for name in (FIG5, FIG_BARS):
+    for name in (ROI_FIG5, ROI_BARS_PNG):
         assert (roi_dir / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    metrics = json.loads((roi_dir / METRICS_JSON).read_text())
+    metrics = json.loads((roi_dir / METRICS).read_text())
     assert metrics["split"] == "val" and "no test split" in metrics["split_note"]   # smoke has no test split
     o = metrics["overall"]
     assert o["n"] > 0
@@ -183,7 +184,7 @@ def test_build_roi_user_errors(smoke_run, tmp_path):
 
 def test_later_stages_take_the_generate_config_from_the_manifest(smoke_run):
     from pipelines.config import preset
-    from pipelines.dataset import with_dataset_config
+    from pipelines.generate.dataset import with_dataset_config
 
     quick = preset("quick")
     cfg = with_dataset_config(quick, smoke_run / "s")

@@ -194,7 +194,7 @@ def test_soil_permittivity_from_the_truth_travel_time():
 
 def test_scene_subset_keeps_whole_scenes_of_every_material():
     from pipelines.classifier.data import CropSet
-    from pipelines.classifier.stage import scene_subset
+    from pipelines.stages.train_classifier import scene_subset
 
     scene = np.repeat(np.arange(12), 3)  # 12 scenes x 3 frequencies
     labels = (scene // 4).astype(np.int64)  # 4 scenes per material

@@ -22,7 +22,7 @@ from pipelines.classifier import MaterialCNN
 from pipelines.config import ConfigError
 from pipelines.roi import RoiDetectorConfig, synthetic_hyperbola
 from pipelines.roi.inputs import image_to_bscan, load_bscan
-from pipelines.evaluate.entropy_inference import detect_and_classify, plot_detection
+from pipelines.classifier.entropy_inference import detect_and_classify, plot_detection
 from pipelines.evaluate.pgpr_entropy import evaluate_pgpr, plot_pgpr_examples, read_yolo_labels, yolo_box
 
 PGPR = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "p-gpr"
@@ -41,20 +41,21 @@ def _hyperbola_npz(path: Path) -> Path:
 def _fake_run(root: Path, name: str = "fake") -> Path:
     """A run directory with a roi.json and a model.pt + classifier.json in the formats of the
     build-roi and train-classifier stages (default detector, random classifier)."""
-    from pipelines.classifier import stage as cs
-    from pipelines.roi import stage as rs
+    from pipelines.layout import RunLayout
     from pipelines.roi.calibrate import detector_config_to_dict
+    from pipelines.stages import build_roi as rs
 
     run = root / name
-    (run / rs.ROI_DIR).mkdir(parents=True)
-    (run / cs.STAGE_DIR).mkdir(parents=True)
+    lay = RunLayout(run)
+    lay.roi.mkdir(parents=True)
+    lay.classifier.mkdir(parents=True)
     det = RoiDetectorConfig()
-    (run / rs.ROI_DIR / rs.ROI_JSON).write_text(json.dumps(
+    lay.roi_json.write_text(json.dumps(
         {"format": rs.FORMAT, "format_version": rs.FORMAT_VERSION, "detector": detector_config_to_dict(det),
          "a": det.a, "b": det.b}))
     torch.manual_seed(0)
-    torch.save(MaterialCNN().state_dict(), run / cs.STAGE_DIR / cs.MODEL)
-    (run / cs.STAGE_DIR / cs.META).write_text(json.dumps(
+    torch.save(MaterialCNN().state_dict(), lay.classifier_model)
+    lay.classifier_meta.write_text(json.dumps(
         {"classes": CLASSES, "crop_size": 64, "model": {"n_classes": 3, "dropout": 0.3, "hidden": 256},
          "detector": asdict(det)}))
     return run

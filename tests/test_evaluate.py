@@ -17,8 +17,10 @@ from cli import run_cli
 from conftest import copy_smoke_run
 
 from pipelines.config import ConfigError, EvaluateConfig, preset
-from pipelines.evaluate import (FIGURES, SweepPoint, compare_trend, convergence_index, moving_average,
-                                steps_to_convergence, sweep_generate_config, sweep_points, training_jobs, trend)
+from pipelines.evaluate import (SweepPoint, compare_trend, convergence_index, moving_average, steps_to_convergence,
+                                sweep_generate_config, sweep_points, trend)
+from pipelines.stages.agent_trainings import training_jobs
+from pipelines.stages.evaluate import FIGURES
 from pipelines.scenes.sampler import sample_scenes
 
 
@@ -102,8 +104,8 @@ def test_background_sweeps_make_each_point_once_and_report_a_missing_dataset(tmp
     """Points made in the background process are the generate stage's datasets (the same files
     the in-process path writes); the ones it left after stop() are disjoint from those it made;
     a point that cannot be written stops it with an error naming the point and the path."""
-    from pipelines.evaluate.background_sweeps import BackgroundSweeps
-    from pipelines.evaluate.experiments import generate_sweep_point, point_dir
+    from pipelines.stages.background_sweeps import BackgroundSweeps
+    from pipelines.stages.sweep_datasets import generate_sweep_point, point_dir
 
     cfg = preset("smoke")
     pts = sweep_points(cfg.evaluate)
@@ -157,7 +159,7 @@ def test_training_plan():
 def test_training_plan_with_three_headline_seeds():
     from dataclasses import replace
 
-    from pipelines.evaluate.training import job_config
+    from pipelines.stages.agent_trainings import job_config
 
     cfg = preset("quick")
     cfg = replace(cfg, agent=replace(cfg.agent, seed=5), evaluate=replace(cfg.evaluate, headline_seeds=3))

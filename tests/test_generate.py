@@ -25,7 +25,8 @@ from conftest import smoke_dataset
 
 from pipelines.artefacts import ArtefactError, sha256_of
 from pipelines.config import ConfigError, preset
-from pipelines.generate import resample, shards, stage
+from pipelines.generate import resample, shards
+from pipelines.stages import generate as stage
 from pipelines.generate.resample import resample_traces, stored_times
 
 
@@ -336,7 +337,8 @@ def test_ray_executor_makes_the_same_dataset(reference, tmp_path):
 
 
 def test_coerce_types_and_errors():
-    from pipelines.config import ConfigError, GenerateConfig, _coerce, apply_overrides, preset
+    from pipelines.config import ConfigError, GenerateConfig, apply_overrides, preset
+    from pipelines.config.overrides import _coerce
 
     assert _coerce("yes", True, "k") is True and _coerce("0", True, "k") is False
     assert _coerce("3", 1, "k") == 3 and _coerce(4.0, 1, "k") == 4 and _coerce("2.5e-9", 1.0, "k") == 2.5e-9

@@ -160,7 +160,7 @@ def test_cli_simulate_refuses_the_1e10_cell_model_in_one_line(tmp_path):
 
 def test_generate_refuses_a_config_whose_largest_scene_does_not_fit():
     from pipelines.config import preset
-    from pipelines.generate.stage import check_scene_memory
+    from pipelines.stages.generate import check_scene_memory
     from pipelines.scenes import sample_scenes
 
     cfg = preset("smoke").generate

@@ -14,11 +14,12 @@ from conftest import smoke_dataset
 from gymnasium.utils.env_checker import check_env
 
 from pipelines.classifier.reward import confidence_reward, entropy_reward_literal
-from pipelines.dataset import Dataset
+from pipelines.generate.dataset import Dataset
 from pipelines.roi.detector import detect_roi, roi_reward
 from pipelines.roi.preprocess import remove_background
-from pipelines.survey import (ENV_ID, Perception, Site, SurveyConfig, SurveyEnv, make_sites, make_survey_env,
-                              perpendicular_distance, synthetic_site, trace_at, traces_at)
+from pipelines.stages.upstream import make_survey_env
+from pipelines.survey import (ENV_ID, Perception, Site, SurveyConfig, SurveyEnv, make_sites, perpendicular_distance,
+                              synthetic_site, trace_at, traces_at)
 
 
 

@@ -23,8 +23,8 @@ import torch
 
 from pipelines.agents.baselines import RandomPolicy, RasterSurvey, SweepHeuristic, battery_used
 from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
-from pipelines.agents.comparison import run_comparison
-from pipelines.agents.stage import run_train_agent
+from pipelines.stages.comparison import run_comparison
+from pipelines.stages.train_agent import run_train_agent
 from pipelines.agents.stage_config import agent_dir, sb3_available
 from pipelines.artefacts import ArtefactError
 from pipelines.config import ConfigError, apply_overrides, preset
@@ -138,8 +138,8 @@ def test_truncations_count_as_losses():
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory) -> Path:
     """generate -> build-roi (a small grid) -> train-classifier (one epoch), in process."""
-    from pipelines.classifier.stage import run_train_classifier
-    from pipelines.roi.stage import run_build_roi
+    from pipelines.stages.train_classifier import run_train_classifier
+    from pipelines.stages.build_roi import run_build_roi
 
     data = tmp_path_factory.mktemp("agent")
     cfg = apply_overrides(preset("smoke"), {"roi.alphas": "1,2", "roi.gains": "none,power:2",
@@ -256,8 +256,8 @@ def test_comparison_runs_every_method_with_two_training_seeds(smoke_run):
 
 
 def test_methods_evaluated_on_two_processes_give_the_one_process_episodes(smoke_run):
-    from pipelines.agents.comparison import evaluate_methods
-    from pipelines.agents.stage import make_env
+    from pipelines.stages.comparison import evaluate_methods
+    from pipelines.stages.train_agent import make_env
 
     cfg = apply_overrides(preset("smoke"), {"agent.eval_episodes": 3})
     env = make_env(cfg, smoke_run / "s", "test")
@@ -272,7 +272,7 @@ def test_methods_evaluated_on_two_processes_give_the_one_process_episodes(smoke_
 
 
 def test_seed_spread_known_values():
-    from pipelines.agents.comparison import format_spread, seed_spread
+    from pipelines.evaluate.spread import format_spread, seed_spread
 
     rows = [{"success_rate": r, "success_rate_metal": r + 0.1, "mean_steps": s} for r, s in ((0.2, 50), (0.3, 60), (0.1, 40))]
     sp = seed_spread(rows)
@@ -324,7 +324,7 @@ def test_qlearning_resume_after_interruption_continues_the_log(smoke_run):
 
 
 def test_a_checkpoint_on_other_upstream_artefacts_starts_over_and_a_config_change_is_still_refused(smoke_run):
-    from pipelines.agents.stage_config import CKPT_STAGE
+    from pipelines.layout import CHECKPOINT_STAGE
 
     cfg = apply_overrides(preset("smoke"), {"agent.total_steps": 240, "agent.checkpoint_every": 1,
                                             "survey.max_steps": 25})
@@ -332,7 +332,7 @@ def test_a_checkpoint_on_other_upstream_artefacts_starts_over_and_a_config_chang
     with pytest.raises(KeyboardInterrupt):
         run_train_agent(cfg, run_dir, "qlearning", "roi", "fixed", force=True,
                         callback=_interrupt_on_third_episode([]))
-    stage_json = agent_dir(run_dir, "qlearning", "roi", "fixed") / "checkpoints" / CKPT_STAGE
+    stage_json = agent_dir(run_dir, "qlearning", "roi", "fixed") / "checkpoints" / CHECKPOINT_STAGE
     key = json.loads(stage_json.read_text())
     key["inputs"]["classifier/model.pt"] = "0" * 64  # the checkpoint was trained before train-classifier was redone
     stage_json.write_text(json.dumps(key))
@@ -384,7 +384,8 @@ def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run, tmp_path, monkeypat
 
 
 def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_on(tmp_path):
-    from pipelines.agents.stage_config import CKPT_STAGE, resume_key, stage_config
+    from pipelines.agents.stage_config import resume_key, stage_config
+    from pipelines.layout import CHECKPOINT_STAGE
     from pipelines.agents.trainers import check_checkpoint_stage
 
     cfg = preset("smoke")
@@ -392,10 +393,10 @@ def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_
     old = json.loads(json.dumps(key))
     old["agent"] = {k: v for k, v in old["agent"].items() if k not in ("dqn", "qlearning")}
     old["agent"].update(epsilon_start=1.0, epsilon_end=0.05, learning_rate=5e-4, q_learning_rate=0.1)
-    (tmp_path / CKPT_STAGE).write_text(json.dumps(old))
+    (tmp_path / CHECKPOINT_STAGE).write_text(json.dumps(old))
     with pytest.raises(ArtefactError, match="before the \\[agent\\] section embedded .* --force"):
         check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")
-    (tmp_path / CKPT_STAGE).write_text(json.dumps(key))
+    (tmp_path / CHECKPOINT_STAGE).write_text(json.dumps(key))
     check_checkpoint_stage(tmp_path, key, tmp_path / "last.pt")  # the same layout resumes
 
 

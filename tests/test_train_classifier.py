@@ -23,12 +23,12 @@ import torch
 from pipelines.artefacts import ArtefactError, sha256_of
 from pipelines.classifier.data import CLASSES, build_crops, classifier_input, truth_box
 from pipelines.classifier.model import MaterialCNN
-from pipelines.classifier.stage import load_classifier
+from pipelines.stages.train_classifier import load_classifier
 from pipelines.classifier.train import augment_batch, train_classifier
 from pipelines.config import ClassifierConfig
-from pipelines.dataset import Dataset
+from pipelines.generate.dataset import Dataset
 from pipelines.roi.detector import RoiDetectorConfig
-from pipelines.roi.stage import load_roi_detector
+from pipelines.stages.build_roi import load_roi_detector
 
 
 
@@ -263,7 +263,7 @@ def test_detection_crop_equals_the_training_crop(smoke):
     """One crop path: what the survey perceptor and acgpr detect classify for a B-scan is what
     train-classifier trained on for that B-scan (same detected box, same preprocessing)."""
     from pipelines.classifier.data import classifier_input, crops_from
-    from pipelines.evaluate.entropy_inference import crop_image
+    from pipelines.classifier.entropy_inference import crop_image
     from pipelines.survey.perception import Perception
 
     ds = Dataset(smoke / "s")
@@ -311,7 +311,7 @@ def test_survey_windows_join_training_select_the_epoch_and_are_scored(calibrated
 
 
 def test_survey_windows_do_not_depend_on_the_worker_count(calibrated):
-    from pipelines.classifier.survey_windows import build_window_sets
+    from pipelines.survey.windows import build_window_sets
     from pipelines.config import resolve_config
 
     cfg = resolve_config("smoke", [], ["classifier.survey_sites=3", "classifier.survey_lines=2"])

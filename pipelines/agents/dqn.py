@@ -43,7 +43,7 @@ instead of from the few random declarations epsilon-greedy makes (measured on th
 9 random declarations per 100 training episodes, none successful). It uses ground truth at
 training time only, as every reward does; acting never sees it.
 
-**Epsilon schedules**: :class:`~pipelines.agents.settings.EpsilonSchedule` (decay, fixed, random, linear).
+**Epsilon schedules**: :class:`~pipelines.config.EpsilonSchedule` (decay, fixed, random, linear).
 
 **Target update unit.** Table III ("number of time steps before the target network is updated")
 and Algorithm 1 line 18 ("every H steps") say steps; section IV-B's text says "after every H
@@ -82,7 +82,7 @@ from torch import nn
 from .episodes import EpisodeCallback, EpisodeLog, finish_episode
 from .networks import QNetwork, check_space, make_q_network, network_input
 from .replay import Batch, ReplayMemory
-from .settings import RESUMABLE_FIELDS, DQNConfig
+from pipelines.config import RESUMABLE_FIELDS, DQNConfig
 
 CHECKPOINT_FORMAT = "acgpr-dqn-1"
 CHECKPOINT_NAME = "last.pt"

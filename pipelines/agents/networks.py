@@ -51,7 +51,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from .settings import NETWORK_KINDS
+from pipelines.config import NETWORK_KINDS
 
 
 # --------------------------------------------------------------------------------------------

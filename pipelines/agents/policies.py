@@ -10,7 +10,8 @@ from pipelines.artefacts import (ArtefactError)
 from pipelines.config import PipelineConfig
 
 from .evaluate import AgentPolicy, SB3Policy
-from .stage_config import MODEL, Q_TABLE, SB3_META, agent_dir
+from .stage_config import agent_dir
+from pipelines.layout import AGENT_MODEL, Q_TABLE, SB3_META
 
 #: the methods :func:`method_policy` builds: the trained ones, then the hand-written ones
 LEARNED_METHODS = ("dqn", "sb3", "qlearning")
@@ -27,7 +28,7 @@ def load_policy(stage_dir: str | Path, env, cfg: PipelineConfig | None = None):
     if policy == "dqn":
         from .dqn import DQNAgent
 
-        path = stage_dir / MODEL
+        path = stage_dir / AGENT_MODEL
         if not path.exists():
             raise ArtefactError(f"{path}: no trained DQN; run `acgpr train-agent --policy dqn` first")
         try:
@@ -54,7 +55,7 @@ def load_policy(stage_dir: str | Path, env, cfg: PipelineConfig | None = None):
 
         from pipelines.survey import ENV_ID
 
-        path, meta_path = stage_dir / MODEL, stage_dir / SB3_META
+        path, meta_path = stage_dir / AGENT_MODEL, stage_dir / SB3_META
         if not path.exists() or not meta_path.exists():
             raise ArtefactError(f"{path}: no trained SB3 DQN; run `acgpr train-agent --policy sb3` first")
         kwargs = json.loads(meta_path.read_text())["kwargs"]

@@ -31,7 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .networks import check_space
-from .settings import IMAGE_STORAGE
+from pipelines.config import IMAGE_STORAGE
 
 
 

@@ -8,28 +8,14 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from pipelines.layout import AGENT_CURVE_PNG, AGENT_DIR, AGENT_MODEL, CHECKPOINTS_DIR, CHECKPOINT_STAGE, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, DQN_CHECKPOINT, EPISODES_CSV, Q_CHECKPOINT, Q_TABLE, SB3_CHECKPOINT, SB3_META, SEEDS_DIR
 from pipelines.config import REWARD_KINDS, ConfigError, PipelineConfig, config_dict
 
 
 STAGE = "train-agent"
-AGENT_DIR = "agent"
 POLICIES: tuple[str, ...] = ("dqn", "qlearning", "sb3", "random")
 REWARDS: tuple[str, ...] = REWARD_KINDS  # one list, declared with the survey config
 EPSILONS: tuple[str, ...] = ("decay", "fixed", "random")
-MODEL = "model.pt"
-Q_TABLE = "q_table.npz"
-SB3_META = "sb3.json"
-EPISODES = "episodes.csv"
-CURVE = "learning_curve.png"
-CKPT_DIR = "checkpoints"
-CKPT_STAGE = "stage.json"
-DQN_CKPT = "last.pt"
-SB3_CKPT = "sb3_last.pt"
-Q_CKPT = "q_last.npz"
-COMPARISON_JSON = "comparison.json"
-COMPARISON_MD = "comparison.md"
-COMPARISON_CSV = "comparison_episodes.csv"
-SEEDS_DIR = "seeds"
 EPISODE_COLUMNS = ("episode", "step", "return", "length", "success", "declared", "distance", "traces", "battery",
                    "epsilon", "loss", "truncation_reason", "time_s")
 #: agent fields that do not change what a training run learns (budget, bookkeeping, evaluation,

@@ -11,7 +11,7 @@ the default; for the survey env's Dict observation :class:`SurveyDiscretiser` is
 position grid x battery bins x the current configuration x whether the RoI reward is above a
 threshold). Unvisited states have Q = 0 (the table is a dict, grown as states are met; ties in
 the greedy choice are broken uniformly at random, so an untrained table acts randomly).
-Exploration uses the DQN's schedule type (:class:`pipelines.agents.settings.EpsilonSchedule`).
+Exploration uses the DQN's schedule type (:class:`pipelines.config.EpsilonSchedule`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .episodes import EpisodeCallback, EpisodeLog, finish_episode
-from .settings import QLearningConfig
+from pipelines.config import QLearningConfig
 
 
 class SurveyDiscretiser:

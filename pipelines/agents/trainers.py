@@ -18,7 +18,8 @@ from pipelines.artefacts import (ArtefactError, save_json)
 from pipelines.config import ConfigError
 
 from .baselines import battery_used
-from .stage_config import CKPT_DIR, CKPT_STAGE, DQN_CKPT, EPISODES, MODEL, Q_CKPT, Q_TABLE, SB3_CKPT, SB3_META, SB3_MISSING, discretiser_args, dqn_config, qlearning_config, sb3_available, sb3_kwargs
+from .stage_config import SB3_MISSING, discretiser_args, dqn_config, qlearning_config, sb3_available, sb3_kwargs
+from pipelines.layout import AGENT_MODEL, CHECKPOINTS_DIR, CHECKPOINT_STAGE, DQN_CHECKPOINT, EPISODES_CSV, Q_CHECKPOINT, Q_TABLE, SB3_CHECKPOINT, SB3_META
 
 # --- logging helpers ------------------------------------------------------------------------
 
@@ -92,9 +93,9 @@ def check_checkpoint_stage(ckpt_dir: Path, key: dict, where: Path) -> list[str]:
     way to drop the training."""
     from .dqn import config_differences
 
-    p = ckpt_dir / CKPT_STAGE
+    p = ckpt_dir / CHECKPOINT_STAGE
     if not p.exists():
-        raise ArtefactError(f"{where}: checkpoint without its {CKPT_STAGE}; rerun with --force to start over")
+        raise ArtefactError(f"{where}: checkpoint without its {CHECKPOINT_STAGE}; rerun with --force to start over")
     try:
         saved = json.loads(p.read_text())
     except (OSError, ValueError) as exc:
@@ -125,10 +126,10 @@ def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     import torch
 
     from .dqn import config_differences, train_dqn
-    from .settings import DQNConfig
+    from pipelines.config import DQNConfig
 
     dcfg = dqn_config(cfg, epsilon)
-    ckpt = stage_dir / CKPT_DIR / DQN_CKPT
+    ckpt = stage_dir / CHECKPOINTS_DIR / DQN_CHECKPOINT
     if resume and ckpt.exists():
         try:
             saved = torch.load(ckpt, map_location="cpu", weights_only=True)
@@ -147,13 +148,13 @@ def _train_dqn(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
 
     every = max(1, cfg.agent.checkpoint_every)
     res = train_dqn(env, dcfg, total_steps=dcfg.total_steps or None, episodes=dcfg.total_episodes or None,
-                    callback=cb, checkpoint_dir=stage_dir / CKPT_DIR, checkpoint_every=every, resume=resume,
-                    log_path=stage_dir / EPISODES, print_every=0)
-    res.agent.save(stage_dir / MODEL, extra={"policy": "dqn", "epsilon": epsilon})
+                    callback=cb, checkpoint_dir=stage_dir / CHECKPOINTS_DIR, checkpoint_every=every, resume=resume,
+                    log_path=stage_dir / EPISODES_CSV, print_every=0)
+    res.agent.save(stage_dir / AGENT_MODEL, extra={"policy": "dqn", "epsilon": epsilon})
     if res.resumed_from_episode is not None:
         say(f"resumed from episode {res.resumed_from_episode}")
     return {"steps": res.agent.global_step, "episodes": res.agent.episode, "updates": res.agent.updates,
-            "resumed_from_episode": res.resumed_from_episode, "outputs": [MODEL],
+            "resumed_from_episode": res.resumed_from_episode, "outputs": [AGENT_MODEL],
             "network": dcfg.network, "dqn_config": dcfg.to_dict()}
 
 
@@ -163,8 +164,8 @@ def _train_qlearning(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say,
     qcfg = qlearning_config(cfg, epsilon)
     disc_args = discretiser_args(cfg, env)
     agent = QLearningAgent(env.action_space, qcfg, SurveyDiscretiser(env.observation_space, **disc_args))
-    ckpt = stage_dir / CKPT_DIR / Q_CKPT
-    log_path = stage_dir / EPISODES
+    ckpt = stage_dir / CHECKPOINTS_DIR / Q_CHECKPOINT
+    log_path = stage_dir / EPISODES_CSV
     resumed = None
     train_time = 0.0
     if resume and ckpt.exists():
@@ -248,8 +249,8 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     # SB3's default logger makes an empty tempdir/SB3-<time> folder per learn() call: keep its
     # values in memory only (the callback below reads train/loss from them)
     model.set_logger(Logger(folder=None, output_formats=[]))
-    ckpt = stage_dir / CKPT_DIR / SB3_CKPT
-    log = EpisodeLog(stage_dir / EPISODES)
+    ckpt = stage_dir / CHECKPOINTS_DIR / SB3_CHECKPOINT
+    log = EpisodeLog(stage_dir / EPISODES_CSV)
     state = {"episode": 0, "train_time": 0.0}
     resumed = None
     if resume and ckpt.exists():
@@ -314,9 +315,9 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
         save()
         raise
     save()
-    tmp = stage_dir / f".{MODEL}.part"
+    tmp = stage_dir / f".{AGENT_MODEL}.part"
     torch.save(model.policy.state_dict(), tmp)
-    os.replace(tmp, stage_dir / MODEL)
+    os.replace(tmp, stage_dir / AGENT_MODEL)
     import stable_baselines3
 
     save_json(stage_dir / SB3_META, {"algorithm": "stable_baselines3.DQN", "policy": "MultiInputPolicy",
@@ -325,7 +326,7 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
     if resumed is not None:
         say(f"resumed from episode {resumed}")
     return {"steps": int(model.num_timesteps), "episodes": state["episode"], "resumed_from_episode": resumed,
-            "outputs": [MODEL, SB3_META], "sb3_version": stable_baselines3.__version__}
+            "outputs": [AGENT_MODEL, SB3_META], "sb3_version": stable_baselines3.__version__}
 
 
 def _train_random(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
@@ -334,7 +335,7 @@ def _train_random(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, ca
 
     budget = cfg.agent.total_steps or None
     budget_eps = cfg.agent.total_episodes or 10 ** 9
-    log_path = stage_dir / EPISODES
+    log_path = stage_dir / EPISODES_CSV
     if log_path.exists():
         log_path.unlink()
 

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .data import CLASSES, CropSet
+from pipelines.vocabulary import CLASSES
+
+from .data import CropSet
 from .separability import BASELINE_FEATURES, fit_logistic, predict_logistic
 
 __all__ = ["baseline_metrics", "baseline_features"]

@@ -1,6 +1,6 @@
 """The classifier's crop dataset: every B-scan of a generated dataset -> one 64 x 64 RoI crop.
 
-For each stored B-scan (``pipelines.dataset.BScanRecord``, (n_traces, n_samples)):
+For each stored B-scan (``pipelines.generate.dataset.BScanRecord``, (n_traces, n_samples)):
 
 1. preprocess it exactly as the RoI detector does (``detector.preprocess``: DC and
    background removal, gain, ... as calibrated by ``build-roi``);
@@ -32,8 +32,8 @@ from pipelines.roi.preprocess import PreprocessConfig, preprocess
 
 from .crops import CROP_SIZE, roi_crop
 from .separability import BASELINE_FEATURES, FEATURES, crop_features
+from pipelines.vocabulary import CLASSES
 
-CLASSES: tuple[str, ...] = ("metal", "pvc", "concrete")
 CROP_SOURCES: tuple[str, ...] = ("detected", "truth")
 
 Box = tuple[int, int, int, int]
@@ -175,7 +175,7 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
                 splits: Iterable[str] = ("train", "val", "test"), size: int = CROP_SIZE,
                 on_record: Callable[[], None] | None = None,
                 truth_crops_for: Iterable[str] = (), features: bool = False) -> dict[str, CropSet]:
-    """Crops of every B-scan of ``dataset`` (a :class:`pipelines.dataset.Dataset`) in ``splits``,
+    """Crops of every B-scan of ``dataset`` (a :class:`pipelines.generate.dataset.Dataset`) in ``splits``,
     in one pass over the shards. Returns split -> :class:`CropSet` (empty ones included).
 
     detector: the (calibrated) detector config; crop_source: "detected" or "truth" (module

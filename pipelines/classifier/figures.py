@@ -10,7 +10,7 @@ import numpy as np
 
 from pipelines.artefacts import save_png
 
-from .data import CLASSES
+from pipelines.vocabulary import CLASSES
 
 def _pyplot():
     import matplotlib

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .contrast import SOIL_BANDS, amplitude_overlap, contrast_table, soil_bands
-from .data import CLASSES
+from pipelines.vocabulary import CLASSES
 
 AREA_BINS = 4  # Fig. 9: RoI-size bins (quantiles of the evaluated crops' box areas)
 DEPTH_BINS = 4  # PVC vs concrete: equal bins over the generated depth range

@@ -21,7 +21,9 @@ import numpy as np
 from pipelines.artefacts import ArtefactError
 
 from .geometry import ImageMapping, bscan_image, image_identity
-from .pgpr import IMAGE_SUFFIXES, read_gray_image
+from pipelines.vocabulary import IMAGE_SUFFIXES
+
+from .pgpr import read_gray_image
 
 __all__ = ["DetectorInput", "read_for_detector", "expand_inputs", "READABLE_SUFFIXES"]
 

@@ -18,13 +18,12 @@ import numpy as np
 from pipelines.artefacts import ArtefactError
 
 from .boxes import from_yolo
+from pipelines.vocabulary import IMAGE_SUFFIXES
 
 __all__ = ["PgprImage", "default_pgpr_root", "load_split", "read_labels", "read_gray_image", "PGPR_ENV",
-           "CLASS_NAMES", "IMAGE_SUFFIXES"]
+           ]
 
 PGPR_ENV = "ACGPR_PGPR_ROOT"
-CLASS_NAMES: tuple[str, ...] = ("steel", "pipe")
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def default_pgpr_root() -> Path:

@@ -4,7 +4,7 @@ baseline, pipe-vs-steel accuracy against the majority (docs/design.md section 9)
 fitted or chosen on P-GPR: it is a test set. Pipe-vs-steel reads "metal" as steel and every
 other material as pipe (P-GPR's pipes are PPR and PVC, non-metal). :func:`plot_pgpr_examples`
 draws a few images with their labelled and detected boxes. The learned detector's P-GPR
-metrics are :func:`pipelines.evaluate.experiments.learned_detector_pgpr`.
+metrics are :func:`pipelines.stages.experiments.learned_detector_pgpr`.
 """
 
 from __future__ import annotations
@@ -20,18 +20,18 @@ from ..artefacts import ArtefactError
 from ..artefacts import save_png as _save_png
 from ..plotting import new_figure as _figure
 from ..roi.detector import RoiDetectorConfig, detect_rois, roi_reward
-from ..roi.inputs import IMAGE_SUFFIXES, load_bscan
+from ..roi.inputs import load_bscan
+from ..vocabulary import DETECTOR_CLASSES, IMAGE_SUFFIXES
 from ..roi.metrics import apex_hit, box_iou
 
 from ..classifier.data import crops_from
-from .entropy_inference import PGPR_TIME_WINDOW, class_probabilities, crop_image, draw_box, show_bscan
+from pipelines.classifier.entropy_inference import PGPR_TIME_WINDOW, class_probabilities, crop_image, draw_box, show_bscan
 
-__all__ = ["PGPR_CLASSES", "IOU_MATCH", "yolo_box", "read_yolo_labels", "pgpr_files", "evaluate_pgpr",
+__all__ = ["IOU_MATCH", "yolo_box", "read_yolo_labels", "pgpr_files", "evaluate_pgpr",
            "plot_pgpr_examples"]
 
 Box = tuple[int, int, int, int]
 
-PGPR_CLASSES = ("steel", "pipe")  # YOLO class ids 0 and 1 (P-GPR data.yaml)
 IOU_MATCH = 0.3  # IoU at which a detected box matches a labelled one
 METAL = "metal"
 
@@ -155,13 +155,13 @@ def _detection_summary(records: list[dict], iou_threshold: float) -> dict:
                            "images_without_detection": sum(1 for r in records if not r["boxes"])}
     out["detections_per_image"] = out["n_detections"] / max(1, len(records))
     for name, key in (("hit_rate_centre", "lab_centre"), ("hit_rate_iou", "lab_iou"), ("mean_best_iou", "lab_best")):
-        out[name] = {"all": _rate(labs(key)), **{PGPR_CLASSES[c]: _rate(labs(key, c)) for c in (0, 1)}}
+        out[name] = {"all": _rate(labs(key)), **{DETECTOR_CLASSES[c]: _rate(labs(key, c)) for c in (0, 1)}}
     for name, key, ckey in (("precision_centre", "det_centre", "det_cls_centre"),
                             ("precision_iou", "det_iou", "det_cls_iou")):
         n_det = out["n_detections"]
         sets = dets(ckey)
         out[name] = {"all": _rate(dets(key)),
-                     **{f"matches_{PGPR_CLASSES[c]}": (sum(1 for s in sets if c in s) / n_det if n_det else None)
+                     **{f"matches_{DETECTOR_CLASSES[c]}": (sum(1 for s in sets if c in s) / n_det if n_det else None)
                         for c in (0, 1)}}
     out["iou_threshold"] = iou_threshold
     return out
@@ -248,7 +248,7 @@ def evaluate_pgpr(
                                         else None) for kk in draws[0][k]}
                                for k in ("hit_rate_centre", "hit_rate_iou", "precision_centre", "precision_iou")}
         detection["chance"]["draws"] = chance_draws
-    n_lab = {PGPR_CLASSES[c]: sum(1 for r in records for (cc, _, _) in r["labels"] if cc == c) for c in (0, 1)}
+    n_lab = {DETECTOR_CLASSES[c]: sum(1 for r in records for (cc, _, _) in r["labels"] if cc == c) for c in (0, 1)}
     n_lab["all"] = n_lab["steel"] + n_lab["pipe"]
     out: dict[str, Any] = {
         "dataset": "P-GPR", "root": str(root), "split": split, "n_images": len(records), "n_labels": n_lab,
@@ -287,7 +287,7 @@ def evaluate_pgpr(
     out["per_source"] = per_source
     if keep_images:
         out["images"] = [{"file": r["file"], "width": r["width"], "height": r["height"],
-                          "labels": [{"class": PGPR_CLASSES[c], "box": list(bx)} for c, bx, _ in r["labels"]],
+                          "labels": [{"class": DETECTOR_CLASSES[c], "box": list(bx)} for c, bx, _ in r["labels"]],
                           "detections": [{"box": list(bx), "r_i": ri} for bx, ri in zip(r["boxes"], r["r_i"])],
                           "predicted": r["predicted"]} for r in records]
     out["seconds"] = time.perf_counter() - start
@@ -312,8 +312,8 @@ def _classification_summary(true: np.ndarray, pred_pipe: np.ndarray, probs: np.n
         "recall": recall,
         "majority_baseline": float(max(is_pipe.mean(), 1 - is_pipe.mean())),
         "auc_p_metal_steel_vs_pipe": _auc(probs[~is_pipe, metal], probs[is_pipe, metal]),
-        "confusion": {"rows_true": list(PGPR_CLASSES), "columns_predicted": list(PGPR_CLASSES), "matrix": conf},
-        "material_confusion": {"rows_true": list(PGPR_CLASSES), "columns_predicted": list(classes), "matrix": mat},
+        "confusion": {"rows_true": list(DETECTOR_CLASSES), "columns_predicted": list(DETECTOR_CLASSES), "matrix": conf},
+        "material_confusion": {"rows_true": list(DETECTOR_CLASSES), "columns_predicted": list(classes), "matrix": mat},
         "mean_p_metal": {"steel": float(probs[~is_pipe, metal].mean()) if (~is_pipe).any() else None,
                          "pipe": float(probs[is_pipe, metal].mean()) if is_pipe.any() else None},
         "mean_confidence_r_m": float(r_m.mean()),

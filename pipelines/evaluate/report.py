@@ -16,7 +16,7 @@ from pipelines.artefacts import save_json
 from pipelines.config import PipelineConfig
 
 from .paper import PAPER, TABLE_IV
-from .stage import FIGURES_DIR
+from pipelines.layout import FIGURES_DIR
 
 __all__ = ["build_blocks", "render_markdown", "render_html", "write_report"]
 
@@ -88,7 +88,7 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
 
 def _headline(metrics: dict) -> list[Block]:
     """Section 1: the headline comparison on the held-out test sites."""
-    from pipelines.agents.comparison import format_spread
+    from pipelines.evaluate.spread import format_spread
 
     b: list[Block] = []
     h = metrics["headline"]

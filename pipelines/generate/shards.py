@@ -252,7 +252,7 @@ def load_shard(path: str | Path, verify: bool = True) -> dict[str, np.ndarray]:
 
 def _check_wall_shard(path: Path, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Shapes of a wall-family shard (pipelines.generate.walls)."""
-    from .walls import SCALAR_FIELDS
+    from pipelines.scenes.walls import SCALAR_FIELDS
 
     needed = ("n_traces", "n_boxes", "box_label", "box_x0", "box_x1", "box_t0", "box_t1", "dt") + SCALAR_FIELDS
     missing = [k for k in needed if k not in data]

@@ -18,19 +18,17 @@ Per scene, shard arrays (n scenes in a shard, T = ``max_traces``, O = ``max_obje
 
 from __future__ import annotations
 
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..scenes.walls import WallSpec, wall_models, wall_truth
+from ..scenes.walls import SCALAR_FIELDS, WallSpec, wall_models, wall_truth
 from .resample import resample_traces
 
 __all__ = ["simulate_wall", "wall_shard_arrays", "wall_records", "SCALAR_FIELDS", "MAX_OBJECTS"]
 
 MAX_OBJECTS = 64
-SCALAR_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(WallSpec) if f.name != "objects")
 
 
 def max_traces(cfg) -> int:
@@ -174,29 +172,3 @@ def write_wall_card(path: str | Path, cfg, specs: list[WallSpec], manifest: dict
              f"Engine time per scene: mean {cost['mean_seconds']:.3g} s; {cost['mean_cell_updates']:.3g} cell updates.",
              "", f"Config hash `{manifest['config_hash'][:16]}`.", ""]
     return _atomic_text(Path(path), "\n".join(lines))
-
-
-def plot_wall_examples(scenes_dir: str | Path, out: str | Path, n: int = 4) -> Path:
-    """A figure of ``n`` rendered wall lines with their label boxes (steel red, pipe green)."""
-    from matplotlib.patches import Rectangle
-
-    from ..artefacts import save_png
-    from ..detector.render import render_record
-    from ..plotting import new_figure
-
-    recs = wall_records(scenes_dir)[:n]
-    fig = new_figure(10, 2.6 * max(1, len(recs)))
-    axes = np.atleast_1d(fig.subplots(max(1, len(recs)), 1))
-    for k, (ax, r) in enumerate(zip(axes, recs)):
-        img, boxes, classes = render_record(r["traces"], r["spacing"], r["dt"], r["boxes_m"], r["classes"],
-                                            np.random.default_rng(k))
-        ax.imshow(img, cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
-        for b, c in zip(boxes, classes):
-            ax.add_patch(Rectangle((b[0], b[1]), b[2] - b[0], b[3] - b[1], fill=False,
-                                   color="tab:red" if c == 0 else "tab:green", lw=1))
-        ax.set_title(f"wall scene {r['scene_id']} ({r['split']}): {len(boxes)} label boxes "
-                     "(steel red, pipe green)", fontsize=8)
-        ax.set_ylabel("row")
-    axes[-1].set_xlabel("column")
-    fig.tight_layout()
-    return save_png(fig, out, dpi=100)

@@ -30,10 +30,10 @@ import numpy as np
 
 from ..artefacts import ArtefactError, load_npz
 from ..config import ConfigError
+from ..vocabulary import IMAGE_SUFFIXES
 
-__all__ = ["load_bscan", "image_to_bscan", "IMAGE_SUFFIXES", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
+__all__ = ["load_bscan", "image_to_bscan", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 GPRMAX_SUFFIXES = (".out", ".h5", ".hdf5")
 GPRMAX_EXTRA_HINT = 'pip install "acgpr[gprmax]"'
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"

@@ -37,7 +37,8 @@ from pipelines.physics.constants import C0
 from pipelines.physics.peplinski import peplinski_at
 from pipelines.scenes.line import line_length_of
 from pipelines.scenes.media import BULK_DENSITY, HETEROGENEOUS_WINDOW, MOISTURE_BANDS, SAND_DENSITY
-from pipelines.scenes.spec import FILLS, MATERIALS, MEDIA, SPLITS, SURFACES, SceneSpec
+from pipelines.scenes.spec import MEDIA, SPLITS, SURFACES, SceneSpec
+from pipelines.vocabulary import FILLS, MATERIALS
 from pipelines.scenes.surfaces import ROUGH_PEAK_TO_PEAK
 
 RANGE_FIELDS = ("diameter", "depth", "x_offset", "sand", "clay", "mv")

@@ -10,16 +10,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Literal
 
+
 Material = Literal["metal", "pvc", "concrete"]
 Medium = Literal["dry_sand", "wet_sand", "pavement", "heterogeneous"]
 Surface = Literal["smooth", "rough", "water", "grass"]
 Fill = Literal["solid", "air", "water"]
 Split = Literal["train", "val", "test"]
 
-MATERIALS: tuple[str, ...] = ("metal", "pvc", "concrete")
 MEDIA: tuple[str, ...] = ("dry_sand", "wet_sand", "pavement", "heterogeneous")
 SURFACES: tuple[str, ...] = ("smooth", "rough", "water", "grass")
-FILLS: tuple[str, ...] = ("solid", "air", "water")
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 
 

@@ -26,7 +26,7 @@ chunk of traces (:func:`trace_chunks`), each on its own domain that holds the ch
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -38,7 +38,6 @@ from pipelines.scenes.grid import BANDWIDTH_FACTOR, PML_CELLS, tidy_cell
 WALL_TYPES: tuple[str, ...] = ("concrete", "brick")
 PIPE_KINDS: tuple[str, ...] = ("ppr", "pvc")
 #: Label classes, as P-GPR's data.yaml numbers them.
-CLASS_NAMES: tuple[str, ...] = ("steel", "pipe")
 WATER = Material("water", 80.0, 0.05)
 TX_RX_OFFSET = 0.04
 PPR_WALL_FRACTION = 0.15
@@ -61,7 +60,7 @@ class WallObject:
 
     @property
     def label(self) -> int:
-        """Index into :data:`CLASS_NAMES`."""
+        """Index into :data:`pipelines.vocabulary.DETECTOR_CLASSES`."""
         return 0 if self.kind == "rebar" else 1
 
 
@@ -101,6 +100,10 @@ class WallSpec:
     def cover(self) -> float:
         """Tile + plaster in front of the structural wall (m)."""
         return self.tile_thickness + self.plaster_thickness
+
+
+#: The per-scene scalar fields of a :class:`WallSpec` (every field but its objects), as a shard stores them.
+SCALAR_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(WallSpec) if f.name != "objects")
 
 
 def check_wall_config(cfg) -> None:
@@ -422,5 +425,5 @@ def wall_truth(spec: WallSpec, cfg) -> list[WallTruth]:
     return out
 
 
-__all__ = ["CLASS_NAMES", "WallObject", "check_wall_config", "WallPlan", "WallSpec", "WallTruth", "sample_walls", "trace_chunks",
+__all__ = ["SCALAR_FIELDS", "WallObject", "check_wall_config", "WallPlan", "WallSpec", "WallTruth", "sample_walls", "trace_chunks",
            "wall_models", "wall_plan", "wall_truth"]

@@ -120,9 +120,9 @@ from pipelines.classifier.reward import confidence_reward, entropy_reward_litera
 from .belief import Belief, View
 from .judge import judge_belief, judge_window, window_apex
 from .perception import Percept, Perception
-from .sites import Site, heading_vector, make_sites, room_along, traces_at
+from .sites import Site, heading_vector, room_along, traces_at
 
-__all__ = ["SurveyConfig", "SurveyEnv", "make_survey_env", "REWARD_KINDS", "RM_FORMS"]
+__all__ = ["SurveyConfig", "SurveyEnv", "REWARD_KINDS", "RM_FORMS"]
 
 #: The platform fields ``percept_obs`` appends (module doc), and the clip of the r_i field.
 PERCEPT_FIELDS: tuple[str, ...] = ("r_i", "confidence", "line_fill", "roi_lag", "roi_width")
@@ -136,15 +136,13 @@ _EPS = 1e-9
 class SurveyEnv(gym.Env):
     """The survey environment (module doc). Registered as ``acgpr/Survey-v0``.
 
-    sites: the sites to survey (e.g. :func:`~pipelines.survey.sites.make_sites`); or
-    run_dir (+ split, n_sites, seed) to make them from a generated dataset.
+    sites: the sites to survey (e.g. :func:`~pipelines.survey.sites.make_sites`; a run's
+    sites and perceptor: :func:`pipelines.stages.upstream.make_survey_env`).
     config: a :class:`SurveyConfig` or a dict of its fields (None: defaults).
-    perception: a :class:`~pipelines.survey.perception.Perception`; None: loaded from
-    ``run_dir`` (:meth:`Perception.from_run`); the string "untrained": default detector and
-    an untrained CNN (tests, demos).
+    perception: a :class:`~pipelines.survey.perception.Perception`, or the string
+    "untrained": default detector and an untrained CNN (tests, demos).
     render_mode: None or "rgb_array" (area map with pipe and path beside the observed B-scan).
-    seed: seeds the site layout when sites are made from ``run_dir`` (episodes are seeded by
-    ``reset(seed=...)``).
+    Episodes are seeded by ``reset(seed=...)``.
 
     reset(seed=..., options=...): options "site" (index into ``sites``; default: drawn with
     the env's seeded RNG), "position" ((x, y) start; default per ``config.start``),
@@ -153,18 +151,13 @@ class SurveyEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, sites: list[Site] | None = None, config: SurveyConfig | dict | None = None,
-                 perception: Perception | str | None = None, run_dir=None, split: str = "train",
-                 n_sites: int | None = None, seed: int = 0, render_mode: str | None = None):
+    def __init__(self, sites: list[Site], config: SurveyConfig | dict | None = None,
+                 perception: Perception | str | None = None, render_mode: str | None = None):
         if config is None:
             config = SurveyConfig()
         elif isinstance(config, dict):
             config = SurveyConfig.from_dict(config)
         self.config: SurveyConfig = config
-        if sites is None:
-            if run_dir is None:
-                raise ValueError("SurveyEnv needs sites or a run_dir to make them from")
-            sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
         self.sites: list[Site] = list(sites)
         if not self.sites:
             raise ValueError("SurveyEnv needs at least one site")
@@ -176,10 +169,8 @@ class SurveyEnv(gym.Env):
             raise ValueError(f"survey start_freq {config.start_freq} is not one of the sites' "
                              f"{self.n_frequencies} configurations")
         if perception is None:
-            if run_dir is None:
-                raise ValueError("SurveyEnv needs a perception, or a run_dir to load one from")
-            perception = Perception.from_run(run_dir)
-        elif isinstance(perception, str):
+            raise ValueError("SurveyEnv needs a perception (a run's: pipelines.stages.upstream.load_perception)")
+        if isinstance(perception, str):
             if perception != "untrained":
                 raise ValueError(f"perception must be a Perception, None or 'untrained' (got {perception!r})")
             perception = Perception.untrained()
@@ -591,19 +582,3 @@ class SurveyEnv(gym.Env):
         img = (self._image()[0] * 255).astype(np.uint8)
         img = cv2.resize(img, (size, size), interpolation=cv2.INTER_NEAREST)
         return np.concatenate([canvas, np.repeat(img[:, :, None], 3, axis=2)], axis=1)
-
-
-def make_survey_env(run_dir, split: str = "train", config: SurveyConfig | dict | None = None,
-                    perception: Perception | str | None = None, n_sites: int | None = None, seed: int = 0,
-                    render_mode: str | None = None) -> SurveyEnv:
-    """A :class:`SurveyEnv` over sites of ``run_dir``'s dataset (``split`` "train" for training,
-    "test" for held-out sites: the test split, or val when there is none), with the run's
-    calibrated detector and trained classifier unless ``perception`` is given."""
-    if config is None:
-        config = SurveyConfig()
-    elif isinstance(config, dict):
-        config = SurveyConfig.from_dict(config)
-    sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
-    if perception is None:
-        perception = Perception.from_run(run_dir)
-    return SurveyEnv(sites=sites, config=config, perception=perception, render_mode=render_mode)

@@ -3,22 +3,22 @@
 :class:`Perception` bundles what the survey environment needs to turn a line's B-scan
 (n_traces, n_samples) into the paper's two sub-rewards: the calibrated Renyi/Otsu detector
 (``build-roi``: config and the r_i weights a, b), the trained :class:`MaterialCNN`
-(``train-classifier``) and the preprocessing both were built with. Load it from a run
-directory (:meth:`Perception.from_run`) or build it by hand / inject a stand-in (tests:
-:meth:`Perception.untrained`, or any ``classifier`` callable crop (64, 64) -> probabilities).
+(``train-classifier``) and the preprocessing both were built with. A run's perceptor is
+loaded by :func:`pipelines.stages.upstream.load_perception`; build one by hand or inject a
+stand-in (tests: :meth:`Perception.untrained`, or any ``classifier`` callable crop (64, 64) ->
+probabilities).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 import numpy as np
 
 from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi, roi_reward
+from pipelines.vocabulary import CLASSES
 
 __all__ = ["Percept", "Perception", "CLASSES"]
 
-CLASSES: tuple[str, ...] = ("metal", "pvc", "concrete")
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,23 +96,6 @@ class Perception:
             self.classifier = classifier.to(device).eval()
 
     # --- construction ------------------------------------------------------------------
-
-    @classmethod
-    def from_run(cls, run_dir: str | Path, device: str = "cpu", threads: int | None = 1,
-                 calibrated: bool = True) -> "Perception":
-        """The calibrated detector (``roi/roi.json``) and the trained classifier
-        (``classifier/``) of ``run_dir``, with the classifier's temperature and the fusion's
-        tempering from ``classifier.json`` (``calibrated=False``: the raw softmax, T = 1, as
-        the paper's per-window test uses it); raises ArtefactError naming the missing stage."""
-        from pipelines.classifier.stage import load_classifier
-        from pipelines.roi.stage import load_roi_detector
-
-        detector, a, b = load_roi_detector(run_dir)
-        model, meta = load_classifier(run_dir)
-        return cls(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
-                   device=device, threads=threads,
-                   temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
-                   tempering=float(meta.get("fusion_tempering", 1.0)))
 
     @classmethod
     def untrained(cls, seed: int = 0, detector: RoiDetectorConfig | None = None) -> "Perception":

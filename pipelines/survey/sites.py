@@ -229,7 +229,7 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
                central: float = 0.5, require_apex: bool = True) -> list[Site]:
     """Survey sites from the scenes of one split of a generated dataset.
 
-    dataset: a :class:`pipelines.dataset.Dataset` or its run directory (``data/<run>``).
+    dataset: a :class:`pipelines.generate.dataset.Dataset` or its run directory (``data/<run>``).
     split: "train" for training sites; "test" for test sites (the dataset's ``val`` split
     when it has no test scenes, with a warning); any other split name is taken as is.
     n_sites: how many sites (None: one per scene). Scenes are used in a seeded random order
@@ -241,7 +241,7 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
     at least (elsewhere the pipe leaves no hyperbola at all and no episode can succeed).
     seed: seeds the scene order and the axes.
     """
-    from pipelines.dataset import Dataset
+    from pipelines.generate.dataset import Dataset
 
     if isinstance(dataset, (str, Path)):
         dataset = Dataset(dataset)

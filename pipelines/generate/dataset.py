@@ -15,10 +15,9 @@ from typing import Iterator
 
 import numpy as np
 
-from .artefacts import ArtefactError
+from pipelines.layout import MANIFEST, SCENES_DIR
+from pipelines.artefacts import ArtefactError
 
-SCENES_DIR = "scenes"
-MANIFEST = "manifest.json"
 
 
 @dataclass
@@ -64,14 +63,14 @@ class Dataset:
         return [float(f) for f in self.config["generate"]["frequencies"]]
 
     def iter_shards(self) -> Iterator[dict[str, np.ndarray]]:
-        from .generate.shards import load_shard
+        from pipelines.generate.shards import load_shard
 
         for name in self.shards:
             yield load_shard(self.scenes_dir / name)
 
     def records(self, split: str | None = None, freq_index: int | None = None) -> Iterator[BScanRecord]:
         """Every B-scan (optionally of one split and one frequency), shard by shard."""
-        from .generate.shards import SPEC_FIELDS
+        from pipelines.generate.shards import SPEC_FIELDS
 
         for data in self.iter_shards():
             dt = float(data["dt"])
@@ -102,7 +101,7 @@ def with_dataset_config(cfg, run_dir: str | Path):
     manifest (the stage then names the command that makes it)."""
     from dataclasses import fields, replace
 
-    from .config import apply_overrides
+    from pipelines.config import apply_overrides
 
     path = Path(run_dir) / SCENES_DIR / MANIFEST
     if not path.exists():

@@ -62,12 +62,14 @@ def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...
                  report_dir: str | Path | None = None, workers: int | None = None, progress: bool = True,
                  log: Callable[[str], None] | None = None) -> PipelineResult:
     """Run every stage of :data:`STAGES` for ``run_dir`` (module doc)."""
-    from pipelines.classifier.stage import run_train_classifier
-    from pipelines.evaluate import run_evaluate, run_training, sweep_points
-    from pipelines.evaluate.background_sweeps import BackgroundSweeps
-    from pipelines.evaluate.experiments import point_dir
-    from pipelines.generate.stage import run_generate
-    from pipelines.roi.stage import run_build_roi
+    from pipelines.stages.train_classifier import run_train_classifier
+    from pipelines.evaluate import sweep_points
+    from pipelines.stages.agent_trainings import run_training
+    from pipelines.stages.evaluate import run_evaluate
+    from pipelines.stages.background_sweeps import BackgroundSweeps
+    from pipelines.stages.sweep_datasets import point_dir
+    from pipelines.stages.generate import run_generate
+    from pipelines.stages.build_roi import run_build_roi
 
     forced = _forced(force)
     run_dir = Path(run_dir)

@@ -35,26 +35,27 @@ from typing import Callable
 
 import numpy as np
 
+from pipelines.layout import DETECTOR_DIR
 from pipelines.artefacts import ArtefactError, save_json, sha256_of, stage_is_current, write_stage_manifest
 from pipelines.config import ConfigError, PipelineConfig, config_dict
 
-from .metrics import detection_report
-from .model_file import save_detector
-from .pgpr import CLASS_NAMES, default_pgpr_root, load_split
+from pipelines.detector.metrics import detection_report
+from pipelines.detector.model_file import save_detector
+from pipelines.vocabulary import DETECTOR_CLASSES
+from pipelines.detector.pgpr import default_pgpr_root, load_split
 
-STAGE_DIR = "detector"
 OUTPUTS = ("model.npz", "model_card.md", "metrics.json", "examples.png")
 
-__all__ = ["run_train_detector", "choose_threshold", "entropy_predictions", "ship_model", "STAGE_DIR"]
+__all__ = ["run_train_detector", "choose_threshold", "entropy_predictions", "ship_model"]
 
 
 def choose_threshold(preds, truths, grid=np.round(np.arange(0.05, 0.951, 0.025), 3)) -> float:
     """The score threshold with the highest F1 of precision and recall at IoU 0.5 (ties: the lower)."""
-    from .metrics import precision_recall
+    from pipelines.detector.metrics import precision_recall
 
     best, best_f1 = float(grid[0]), -1.0
     for t in grid:
-        pr = precision_recall(preds, truths, len(CLASS_NAMES), float(t), 0.5)
+        pr = precision_recall(preds, truths, len(DETECTOR_CLASSES), float(t), 0.5)
         p, r = pr["precision"] or 0.0, pr["recall"] or 0.0
         f1 = 2 * p * r / (p + r) if p + r > 0 else 0.0
         if f1 > best_f1 + 1e-12:
@@ -82,11 +83,11 @@ def entropy_predictions(images) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
 def _predict_all(model, images, flip: bool = False):
     """Predictions (boxes, classes, scores >= 0.01) of a trained CenterNet on every image, through
     the numpy inference ``acgpr detect`` uses (weights exported as they are shipped)."""
-    from .infer import detect_image
-    from .model_file import DetectorModel
-    from .numpy_net import export_weights
+    from pipelines.detector.infer import detect_image
+    from pipelines.detector.model_file import DetectorModel
+    from pipelines.detector.numpy_net import export_weights
 
-    m = DetectorModel(export_weights(model.state_dict()), {"classes": list(CLASS_NAMES), "score_threshold": 0.01})
+    m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01})
     out = []
     for im in images:
         d = detect_image(m, im.image, 0.01, flip_average=flip)
@@ -103,7 +104,7 @@ def _score(model, images) -> tuple[dict, float, bool]:
     for flip in (False, True):
         preds = _predict_all(model, images, flip)
         thr = choose_threshold(preds, truths)
-        rep = detection_report(preds, truths, CLASS_NAMES, thr)
+        rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
         rep["flip_average"] = flip
         if best is None or (rep["map50"] or 0) > (best[0]["map50"] or 0):
             best = (rep, thr, flip)
@@ -119,8 +120,8 @@ def _subset(images, fraction: float, seed: int):
 
 def _sim_val_images(records, seed: int, n: int = 48):
     """Fixed renderings of the simulated val walls (a real-label-free checkpoint choice)."""
-    from .pgpr import PgprImage
-    from .render import render_record
+    from pipelines.detector.pgpr import PgprImage
+    from pipelines.detector.render import render_record
 
     rng = np.random.default_rng(seed)
     out = []
@@ -188,7 +189,7 @@ def _plot_examples(model, images, threshold: float, out: Path, flip: bool = Fals
             if sc >= threshold:
                 ax.add_patch(Rectangle((box[0], box[1]), box[2] - box[0], box[3] - box[1], fill=False,
                                        color="tab:red" if cl == 0 else "tab:green", lw=1.2))
-                ax.text(box[0], box[1] - 2, f"{CLASS_NAMES[cl]} {sc:.2f}", color="white", fontsize=6)
+                ax.text(box[0], box[1] - 2, f"{DETECTOR_CLASSES[cl]} {sc:.2f}", color="white", fontsize=6)
         ax.set_title(f"{im.name}: labels dashed yellow, detections (steel red, pipe green)", fontsize=8)
     fig.tight_layout()
     save_png(fig, out, dpi=90)
@@ -211,9 +212,9 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
 
     from pipelines.generate.walls import wall_records
 
-    from .network import CenterNet
-    from .numpy_net import export_weights
-    from .train import DetectorTrainConfig, ImageSource, SimSource, train_detector
+    from pipelines.detector.network import CenterNet
+    from pipelines.detector.numpy_net import export_weights
+    from pipelines.detector.train import DetectorTrainConfig, ImageSource, SimSource, train_detector
 
     say = log or (lambda _m: None)
     dcfg = cfg.detector
@@ -232,7 +233,7 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
             raise ConfigError(f"detector.real_fractions must lie in (0, 1) (got {f})")
     if dcfg.crop_width % 32 or dcfg.crop_width < 64:
         raise ConfigError(f"detector.crop_width must be a multiple of 32, at least 64 (got {dcfg.crop_width})")
-    stage_dir = run_dir / STAGE_DIR
+    stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
     inputs = {"scenes/manifest.json": sha256_of(scenes / "manifest.json"),
               "pgpr_train_val": _pgpr_digest(root)}
@@ -310,7 +311,7 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     thr_d = choose_threshold(preds_d, truths)
     experiments["entropy"] = {"what": "the paper's Renyi-entropy RoI detector (detect_rois, detector defaults), "
                                       "every box class steel, score r_i / max r_i of the image",
-                              "val": detection_report(preds_d, truths, CLASS_NAMES, thr_d)}
+                              "val": detection_report(preds_d, truths, DETECTOR_CLASSES, thr_d)}
     total = time.perf_counter() - t_start
     metrics = {"split": "val", "pgpr_root": str(root), "images": len(real_val), "experiments": experiments,
                "shipped": "sim_then_real", "score_threshold": thr_c,
@@ -318,7 +319,7 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
                "seconds": round(total, 1)}
     stage_dir.mkdir(parents=True, exist_ok=True)
     (stage_dir / "manifest.json").unlink(missing_ok=True)
-    meta = {"classes": list(CLASS_NAMES), "score_threshold": thr_c, "flip_average": flip_c, "width": model_c.width,
+    meta = {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c, "width": model_c.width,
             "stride": 4,
             "image_rows": 256,
             "training": {"sim_records": len(sim_train), "real_images": len(real_train), "seconds": t_pre + t_c,
@@ -338,7 +339,7 @@ def ship_model(stage_dir: str | Path) -> Path:
     """Copy a trained stage's model and card into the package (the default of ``acgpr detect``)."""
     import shutil
 
-    from .model_file import MODELS_DIR, SHIPPED, load_detector
+    from pipelines.detector.model_file import MODELS_DIR, SHIPPED, load_detector
 
     stage_dir = Path(stage_dir)
     load_detector(stage_dir / "model.npz")  # refuse to ship anything else

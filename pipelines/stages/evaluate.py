@@ -24,28 +24,28 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
+from pipelines.layout import FIGURES_DIR, REPORT_DIR
 from pipelines.artefacts import (ArtefactError, config_hash, sha256_of, stage_is_current,
                                  write_stage_manifest)
 from pipelines.config import PipelineConfig, config_dict
-from pipelines.dataset import with_dataset_config
+from pipelines.generate.dataset import with_dataset_config
 
-from . import figures
-from .experiments import convergence_curves, evaluate_sweeps, generate_sweeps, pgpr_root, run_pgpr
-from .paper import PAPER, TABLE_IV, compare_trend
-from .training import HEADLINE_EPSILON, run_training
+from pipelines.evaluate import figures
+from pipelines.stages.experiments import convergence_curves, evaluate_sweeps, pgpr_root, run_pgpr
+from pipelines.stages.sweep_datasets import generate_sweeps
+from pipelines.evaluate.paper import PAPER, TABLE_IV, compare_trend
+from pipelines.stages.agent_trainings import HEADLINE_EPSILON, run_training
 
 __all__ = ["run_evaluate", "check_upstream", "REPORT_DIR", "STAGE", "FIGURES"]
 
 STAGE = "evaluate"
-REPORT_DIR = "report"
-FIGURES_DIR = "figures"
 #: the figures every report has (P-GPR example figures are added when the dataset is there)
 FIGURES = ("comparison.png", "fig5_roi_examples.png", "roi_hit_rate.png", "confusion.png", "learning_curve.png",
            "fig7_clay_sand.png", "fig8_diameter_depth.png", "fig9_accuracy_vs_roi.png", "fig10_convergence.png")
 
 def check_upstream(run_dir: Path) -> dict[str, str]:
     """sha256 of the upstream artefacts; ArtefactError naming the first stage not run yet."""
-    from pipelines.agents.stage import upstream_inputs
+    from pipelines.stages.train_agent import upstream_inputs
 
     return upstream_inputs(run_dir)
 
@@ -221,7 +221,7 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
                  log: Callable[[str], None] | None = None) -> dict:
     """Run the stage (module doc); returns ``{"skipped", "report_dir", "index", "metrics",
     "timings"}``."""
-    from pipelines.agents.comparison import run_comparison
+    from pipelines.stages.comparison import run_comparison
     from pipelines.classifier.figures import plot_fig9
 
     t0 = time.perf_counter()
@@ -311,7 +311,7 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
         "training_runs": [{k: j[k] for k in ("job", "group", "stage_dir", "steps", "episodes", "train_s")}
                           for j in jobs],
     }
-    from .report import write_report
+    from pipelines.evaluate.report import write_report
 
     timings["total_s"] = time.perf_counter() - t0
     metrics["timings"] = timings

@@ -27,7 +27,7 @@ Outputs (docs/design.md section 2 and 6):
   one view against the views fused (T and tau are also in ``classifier.json``, where the
   agents' perceptor reads them: its probabilities are calibrated, its belief fuses with tau);
   ``survey_windows`` (with ``classifier.survey_sites`` > 0,
-  :mod:`pipelines.classifier.survey_windows`): the survey sites' window crops that joined the
+  :mod:`pipelines.survey.windows`): the survey sites' window crops that joined the
   training crops, per split their window accuracy and the oracle / r_i x confidence success
   shares, and ``calibration``: the temperature fitted on the val windows (then the epoch is
   selected on the val windows and classifier.json's temperature is this one);
@@ -54,34 +54,27 @@ from typing import Callable
 import numpy as np
 import torch
 
+from pipelines.layout import CLASSIFIER_DIR, CLASSIFIER_HISTORY, CLASSIFIER_META, CLASSIFIER_MODEL, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG, METRICS, RELIABILITY_PNG
 from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
                                  write_stage_manifest)
 from pipelines.config import PipelineConfig, config_dict
-from pipelines.dataset import Dataset, with_dataset_config
+from pipelines.generate.dataset import Dataset, with_dataset_config
 from pipelines.roi.detector import RoiDetectorConfig
 
-from .baselines import baseline_metrics
-from .calibration import apply_temperature, calibration_report, fusion_report
-from .figures import plot_confusion, plot_fig9, plot_learning_curve, plot_reliability
-from .metrics import classification_metrics, metal_vs_nonmetal, physics_metrics, separability_metrics
-from .crops import CROP_SIZE
-from .data import CLASSES, build_crops, detector_config_from_dict
-from .model import MaterialCNN
-from .survey_windows import build_window_sets, window_config, window_metrics
-from .train import evaluate, train_classifier
+from pipelines.classifier.baselines import baseline_metrics
+from pipelines.classifier.calibration import apply_temperature, calibration_report, fusion_report
+from pipelines.classifier.figures import plot_confusion, plot_fig9, plot_learning_curve, plot_reliability
+from pipelines.classifier.metrics import classification_metrics, metal_vs_nonmetal, physics_metrics, separability_metrics
+from pipelines.classifier.crops import CROP_SIZE
+from pipelines.classifier.data import build_crops, detector_config_from_dict
+from pipelines.vocabulary import CLASSES
+from pipelines.classifier.model import MaterialCNN
+from pipelines.survey.windows import build_window_sets, window_config, window_metrics
+from pipelines.classifier.train import evaluate, train_classifier
 
 STAGE = "train-classifier"
-STAGE_DIR = "classifier"
 ROI_JSON = Path("roi") / "roi.json"
-MODEL = "model.pt"
-META = "classifier.json"
-HISTORY = "history.csv"
-METRICS = "metrics.json"
-CONFUSION_PNG = "confusion.png"
-FIG9_PNG = "fig9_accuracy_vs_roi.png"
-LEARNING_CURVE_PNG = "learning_curve.png"
-RELIABILITY_PNG = "reliability.png"
-OUTPUTS = (MODEL, META, HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG)
+OUTPUTS = (CLASSIFIER_MODEL, CLASSIFIER_META, CLASSIFIER_HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG)
 
 
 
@@ -94,7 +87,7 @@ def load_detector(run_dir: Path, dataset_sha256: str | None = None) -> tuple[Roi
     if not path.exists():
         raise ArtefactError(f"{path}: no calibrated RoI detector; run `acgpr build-roi --run {run_dir.name}` first")
     try:
-        from pipelines.roi.stage import load_roi_detector
+        from pipelines.stages.build_roi import load_roi_detector
     except ImportError as exc:
         raise ArtefactError(f"{path} exists but this acgpr cannot read it (no build-roi stage: {exc})") from exc
     detector, a, b = load_roi_detector(run_dir, dataset_sha256=dataset_sha256)
@@ -151,7 +144,7 @@ def _diagnostic_set(*sets):
     """The non-empty CropSets of ``sets`` as one, for the diagnostics that read only labels,
     metadata and features: the crops themselves are not copied (an (N, 0, 0) placeholder;
     at the paper's scale they are ~660 MB) and truth crops are dropped."""
-    from .data import CropSet
+    from pipelines.classifier.data import CropSet
 
     parts = [c for c in sets if len(c)] or list(sets[:1])
     feats = (np.concatenate([c.features for c in parts]) if all(c.features is not None for c in parts)
@@ -208,7 +201,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                             "so the classifier cannot be evaluated; regenerate it with generate.split "
                             "giving val/test a share")
     detector, a, b, roi_sha = load_detector(run_dir, dataset.manifest_sha256)
-    stage_dir = run_dir / STAGE_DIR
+    stage_dir = run_dir / CLASSIFIER_DIR
     config = config_dict(ccfg)
     if ccfg.survey_sites:
         config["survey_windows"] = window_config(cfg)
@@ -321,9 +314,9 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                **metrics}
 
     stage_dir.mkdir(parents=True, exist_ok=True)
-    tmp = stage_dir / f".{MODEL}.part"
+    tmp = stage_dir / f".{CLASSIFIER_MODEL}.part"
     torch.save(model.state_dict(), tmp)
-    os.replace(tmp, stage_dir / MODEL)
+    os.replace(tmp, stage_dir / CLASSIFIER_MODEL)
     meta = {
         "classes": list(CLASSES),
         "crop_size": CROP_SIZE,
@@ -347,8 +340,8 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                                   else "val B-scan crops" if calibration else None),
         "fusion_tempering": calibration["fusion"]["tempering"] if calibration else 1.0,
     }
-    save_json(stage_dir / META, meta)
-    _write_history(history, stage_dir / HISTORY)
+    save_json(stage_dir / CLASSIFIER_META, meta)
+    _write_history(history, stage_dir / CLASSIFIER_HISTORY)
     save_json(stage_dir / METRICS, metrics)
     title = f"{run_dir.name}: {eval_split} split, {ccfg.crop_source} RoIs, n = {metrics['n']}"
     plot_confusion(np.asarray(metrics["confusion_matrix"]["counts"]), stage_dir / CONFUSION_PNG,
@@ -381,8 +374,8 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
     missing model, a corrupt file, or a state_dict that does not fit the recorded architecture.
     """
     run_dir = Path(run_dir)
-    stage_dir = run_dir / STAGE_DIR
-    model_path, meta_path = stage_dir / MODEL, stage_dir / META
+    stage_dir = run_dir / CLASSIFIER_DIR
+    model_path, meta_path = stage_dir / CLASSIFIER_MODEL, stage_dir / CLASSIFIER_META
     hint = f"run `acgpr train-classifier --run {run_dir.name}` first"
     if not model_path.exists():
         raise ArtefactError(f"{model_path}: no trained classifier; {hint}")

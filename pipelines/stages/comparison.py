@@ -13,11 +13,12 @@ from typing import Any, Callable
 from pipelines.artefacts import (save_json)
 from pipelines.config import PipelineConfig, config_dict
 
-from .evaluate import ROW_FIELDS, evaluate_policy
-from .policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
-from .stage import make_env, run_train_agent, test_split_name, upstream_inputs
-from .stage_config import (AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, SB3_MISSING,
-                           extra_seeds, sb3_available, seed_config, seed_stage_dir)
+from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
+from pipelines.agents.policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
+from pipelines.stages.train_agent import make_env, run_train_agent, test_split_name, upstream_inputs
+from pipelines.agents.stage_config import SB3_MISSING, extra_seeds, sb3_available, seed_config, seed_stage_dir
+from pipelines.evaluate.spread import format_spread, seed_row, seed_spread
+from pipelines.layout import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD
 
 # --- the comparison ---------------------------------------------------------------------------
 
@@ -31,15 +32,6 @@ def _fmt(v, pct=False, digits=1):
     if v is None:
         return "n/a"
     return f"{100 * v:.{digits}f} %" if pct else f"{v:.{digits}f}"
-
-
-def format_spread(v: dict | None, pct: bool = False) -> str:
-    """One cell of :func:`seed_spread`'s entry: "mean ± sd (min-max)", in percent if ``pct``."""
-    if v is None:
-        return "n/a"
-    k = 100.0 if pct else 1.0
-    unit = " %" if pct else ""
-    return f"{k * v['mean']:.1f} ± {k * v['sd']:.1f}{unit} ({k * v['min']:.0f}-{k * v['max']:.0f})"
 
 
 def comparison_markdown(result: dict) -> str:
@@ -84,28 +76,6 @@ def comparison_markdown(result: dict) -> str:
     if d:
         lines += ["", "Diagnostics (test sites):", ""] + [f"- {k}: {v}" for k, v in d.items()]
     return "\n".join(lines) + "\n"
-
-
-SEED_METRICS = ("success_rate", "success_rate_metal", "mean_steps")
-
-
-def _seed_row(summary: dict) -> dict:
-    return {"wins": summary["wins"], "episodes": summary["episodes"], **{k: summary.get(k) for k in SEED_METRICS}}
-
-
-def seed_spread(rows: list[dict]) -> dict:
-    """Mean, sample standard deviation (0 for one seed), min and max across training seeds of
-    each of :data:`SEED_METRICS` in ``rows`` (one dict per seed); None where a seed has none."""
-    out: dict[str, Any] = {"seeds": len(rows)}
-    for k in SEED_METRICS:
-        vals = [r[k] for r in rows]
-        if not vals or any(v is None for v in vals):
-            out[k] = None
-            continue
-        mean = sum(vals) / len(vals)
-        sd = (sum((v - mean) ** 2 for v in vals) / (len(vals) - 1)) ** 0.5 if len(vals) > 1 else 0.0
-        out[k] = {"mean": mean, "sd": sd, "min": min(vals), "max": max(vals)}
-    return out
 
 
 def _diagnostics(methods: dict, run_dir: Path) -> dict:
@@ -157,10 +127,10 @@ def _evaluate_method(cfg: PipelineConfig, run_dir: str, method: str, reward: str
     (runs in a worker process, one torch thread)."""
     import torch
 
-    from pipelines.survey import Perception
+    from pipelines.stages.upstream import load_perception
 
     torch.set_num_threads(1)
-    perception = Perception.from_run(run_dir, calibrated=cfg.survey.calibrated_perception)
+    perception = load_perception(run_dir, calibrated=cfg.survey.calibrated_perception)
     env = make_env(cfg, run_dir, "test", reward, perception=perception)
     policy = method_policy(method, cfg, run_dir, env, reward, epsilon)
     return evaluate_policy(env, policy, cfg.agent.eval_episodes, seed=cfg.agent.eval_seed, name=method)
@@ -227,9 +197,9 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
             cfg_peers = replace(cfg, agent=replace(cfg.agent, total_steps=int(trained["dqn"]["steps"]),
                                                    total_episodes=0))
 
-    from pipelines.survey import Perception
+    from pipelines.stages.upstream import load_perception
 
-    perception = Perception.from_run(run_dir, calibrated=cfg.survey.calibrated_perception)
+    perception = load_perception(run_dir, calibrated=cfg.survey.calibrated_perception)
     env = make_env(cfg, run_dir, "test", reward, perception=perception)
     split = test_split_name(run_dir)
     if split != "test":
@@ -238,7 +208,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     keys = [p for p in LEARNED_METHODS if p in trained] + [m for m in BASELINE_METHODS if m in methods]
     results = evaluate_methods(cfg, run_dir, keys, env, reward, epsilon,
                                workers=cfg.evaluate.workers if workers is None else workers, log=say)
-    seeds = {p: [{"seed": a.seed, **_seed_row(results[p]["summary"])}] for p in trained}
+    seeds = {p: [{"seed": a.seed, **seed_row(results[p]["summary"])}] for p in trained}
     for seed in extra_seeds(cfg):
         for p in trained:
             scfg = seed_config(peer_cfgs[p], seed)
@@ -247,7 +217,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
             say(f"evaluating {METHOD_LABELS[p]}, training seed {seed}, on {len(env.sites)} {split} sites")
             res = evaluate_policy(env, load_policy(sdir, env, scfg), a.eval_episodes, seed=a.eval_seed,
                                   name=f"{p}-seed{seed}")
-            seeds[p].append({"seed": seed, **_seed_row(res["summary"])})
+            seeds[p].append({"seed": seed, **seed_row(res["summary"])})
     notes.append(f"the raster runs lines {a.raster_spacing} m apart at the middle frequency and the fast speed, "
                  "processed offline ("
                  + (f"windows of {a.raster_window} traces at half-window strides" if a.raster_window > 0

@@ -36,22 +36,19 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..artefacts import ArtefactError, save_json, sha256_of
-from ..artefacts import config_hash as artefact_hash
-from ..config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
-from ..scenes.spec import SceneSpec
-from . import shards
-from .executors import EXECUTORS, run_tasks
-from .resample import resample_traces, stored_dt
+from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, SCENES_CSV
+from pipelines.artefacts import ArtefactError, save_json, sha256_of
+from pipelines.artefacts import config_hash as artefact_hash
+from pipelines.config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
+from pipelines.scenes.spec import SceneSpec
+from pipelines.generate import shards
+from pipelines.generate.executors import EXECUTORS, run_tasks
+from pipelines.generate.resample import resample_traces, stored_dt
 
 #: Assumed sustained throughput of one modern GPU for the paper-preset estimate (cell updates/s).
 ASSUMED_GPU_CELLS_PER_SECOND = 20e9
 STORE_DTYPES = ("float16", "float32")
 FAMILIES = ("soil", "wall")
-MANIFEST_NAME = "manifest.json"
-CSV_NAME = "scenes.csv"
-CARD_NAME = "card.md"
-EXAMPLES_NAME = "examples.png"
 
 
 def _scenes():
@@ -124,7 +121,7 @@ def _truth_dict(truth: Any) -> dict[str, np.ndarray]:
 def simulate_scene(spec: SceneSpec, cfg: GenerateConfig, device: str = "cpu",
                    max_memory: int | None = None) -> dict[str, Any]:
     """Simulate one scene at every frequency; resampled traces, truth and costs."""
-    from ..physics.simulate import simulate_many
+    from pipelines.physics.simulate import simulate_many
 
     sc = _scenes()
     models = sc.build_scene_models(spec, cfg)
@@ -211,7 +208,7 @@ def compute_shard(task: ShardTask, on_scene: Callable[[float], None] | None = No
 
 
 def _compute_wall_shard(task: ShardTask, on_scene: Callable[[float], None] | None) -> ShardResult:
-    from . import walls
+    from pipelines.generate import walls
 
     per_scene = []
     for spec in task.specs:
@@ -276,7 +273,7 @@ def _probe_writable(scenes_dir: Path) -> None:
 
 def _clear(scenes_dir: Path, shard_indices: list[int] | None) -> None:
     """Remove generated files (all, or only these shards' files plus the summary files)."""
-    for name in (MANIFEST_NAME, CARD_NAME, EXAMPLES_NAME):
+    for name in (MANIFEST, CARD, EXAMPLES_PNG):
         (scenes_dir / name).unlink(missing_ok=True)
     if shard_indices is None:
         for name in shards.shard_names_on_disk(scenes_dir):
@@ -330,7 +327,7 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     if shard is not None and not 1 <= shard[0] <= shard[1]:
         raise ConfigError(f"--shard must be K/N with 1 <= K <= N (got {shard[0]}/{shard[1]})")
     if device != "cpu":
-        from ..physics.simulate import resolve_backend
+        from pipelines.physics.simulate import resolve_backend
 
         resolve_backend(device, "auto")  # clear error when CUDA is not there
     messages: list[str] = []
@@ -343,7 +340,7 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     wall = gcfg.family == "wall"
     fcfg = family_config(cfg)
     if wall:
-        from ..scenes.walls import check_wall_config, sample_walls
+        from pipelines.scenes.walls import check_wall_config, sample_walls
 
         check_wall_config(fcfg)
         specs = sample_walls(fcfg)
@@ -391,7 +388,7 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
                 shards.record_shard(scenes_dir, name, None)
         todo.append(k)
 
-    manifest_path = scenes_dir / MANIFEST_NAME
+    manifest_path = scenes_dir / MANIFEST
     others_bad = None
     if not todo and manifest_path.exists() and _manifest_current(manifest_path, h, len(ranges)):
         others_bad = shards.verify_shards(scenes_dir)  # the shards of other --shard jobs too
@@ -407,7 +404,7 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     for name, problem in others_bad or []:
         say(f"{scenes_dir / name}: {problem} (the manifest is withdrawn until it is redone)")
     if todo or others_bad:  # the dataset is not complete: no manifest or card may claim it is
-        for name in (MANIFEST_NAME, CARD_NAME, EXAMPLES_NAME):
+        for name in (MANIFEST, CARD, EXAMPLES_PNG):
             (scenes_dir / name).unlink(missing_ok=True)
     if summary.kept:
         say(f"resuming: {len(summary.kept)} of {len(selected)} shard(s) already complete")
@@ -486,8 +483,8 @@ def check_scene_memory(specs: list[SceneSpec], gcfg: GenerateConfig, processes: 
     plan_fn = getattr(_scenes(), "scene_grid", None)
     if plan_fn is None or not specs:
         return max_memory
-    from ..physics import resources
-    from ..physics.simulate import resolve_backend
+    from pipelines.physics import resources
+    from pipelines.physics.simulate import resolve_backend
 
     f_top = max(gcfg.frequencies)
     sample = specs[::max(1, len(specs) // max_sampled)]
@@ -584,14 +581,14 @@ def paper_estimate(cells_per_second: float | None, max_scenes: int = 240) -> dic
 
 def _finalise(cfg: PipelineConfig, scenes_dir: Path, specs: list[SceneSpec], ranges, index: dict, h: str,
               summary: GenerateSummary, run_info: dict) -> Path:
-    from . import card, walls
+    from pipelines.generate import card, walls
 
     wall = cfg.generate.family == "wall"
     if wall:
-        csv_path = walls.write_walls_csv(scenes_dir / CSV_NAME, specs)
+        csv_path = walls.write_walls_csv(scenes_dir / SCENES_CSV, specs)
         counts = walls.wall_counts(specs, cfg.walls)
     else:
-        csv_path = card.write_scenes_csv(scenes_dir / CSV_NAME, specs, cfg.generate)
+        csv_path = card.write_scenes_csv(scenes_dir / SCENES_CSV, specs, cfg.generate)
         counts = card.factor_counts(specs, cfg.generate)
     per_scene = []
     for k, (lo, hi) in enumerate(ranges):
@@ -620,19 +617,19 @@ def _finalise(cfg: PipelineConfig, scenes_dir: Path, specs: list[SceneSpec], ran
                     **counts, "truth_boxes_inside_line": card.box_coverage(scenes_dir, len(ranges))}),
         "checksums": {"shards": {shards.shard_name(k): index["shards"][shards.shard_name(k)]["sha256"]
                                  for k in range(len(ranges))},
-                      CSV_NAME: sha256_of(csv_path)},
+                      SCENES_CSV: sha256_of(csv_path)},
         "cost": cost,
         "timings": {**run_info, "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     "wall_seconds": round(summary.wall_seconds, 3)},
     }
     if wall:
-        walls.write_wall_card(scenes_dir / CARD_NAME, cfg, specs, manifest)
-        walls.plot_wall_examples(scenes_dir, scenes_dir / EXAMPLES_NAME)
+        walls.write_wall_card(scenes_dir / CARD, cfg, specs, manifest)
+        _plot_wall_examples(scenes_dir, scenes_dir / EXAMPLES_PNG)
     else:
-        card.write_card(scenes_dir / CARD_NAME, cfg, specs, manifest)
-        card.plot_examples(scenes_dir, specs, cfg.generate, scenes_dir / EXAMPLES_NAME)
-    manifest["checksums"][CARD_NAME] = sha256_of(scenes_dir / CARD_NAME)
-    path = save_json(scenes_dir / MANIFEST_NAME, manifest)
+        card.write_card(scenes_dir / CARD, cfg, specs, manifest)
+        card.plot_examples(scenes_dir, specs, cfg.generate, scenes_dir / EXAMPLES_PNG)
+    manifest["checksums"][CARD] = sha256_of(scenes_dir / CARD)
+    path = save_json(scenes_dir / MANIFEST, manifest)
     return path
 
 
@@ -656,3 +653,30 @@ def format_summary(s: GenerateSummary) -> str:
     if s.manifest:
         lines.append(f"manifest: {s.manifest}")
     return "\n".join(lines)
+
+
+def _plot_wall_examples(scenes_dir: str | Path, out: str | Path, n: int = 4) -> Path:
+    """A figure of ``n`` rendered wall lines with their label boxes (steel red, pipe green)."""
+    from matplotlib.patches import Rectangle
+
+    from pipelines.artefacts import save_png
+    from pipelines.detector.render import render_record
+    from pipelines.generate.walls import wall_records
+    from pipelines.plotting import new_figure
+
+    recs = wall_records(scenes_dir)[:n]
+    fig = new_figure(10, 2.6 * max(1, len(recs)))
+    axes = np.atleast_1d(fig.subplots(max(1, len(recs)), 1))
+    for k, (ax, r) in enumerate(zip(axes, recs)):
+        img, boxes, classes = render_record(r["traces"], r["spacing"], r["dt"], r["boxes_m"], r["classes"],
+                                            np.random.default_rng(k))
+        ax.imshow(img, cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
+        for b, c in zip(boxes, classes):
+            ax.add_patch(Rectangle((b[0], b[1]), b[2] - b[0], b[3] - b[1], fill=False,
+                                   color="tab:red" if c == 0 else "tab:green", lw=1))
+        ax.set_title(f"wall scene {r['scene_id']} ({r['split']}): {len(boxes)} label boxes "
+                     "(steel red, pipe green)", fontsize=8)
+        ax.set_ylabel("row")
+    axes[-1].set_xlabel("column")
+    fig.tight_layout()
+    return save_png(fig, out, dpi=100)

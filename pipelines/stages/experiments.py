@@ -12,7 +12,6 @@ import math
 import multiprocessing as mp
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -21,64 +20,15 @@ import numpy as np
 from pipelines.config import PipelineConfig
 from pipelines.detector.pgpr import default_pgpr_root
 
-from .convergence import moving_average, steps_to_convergence
-from .sweeps import SweepPoint, sweep_generate_config, sweep_points
-from .training import HEADLINE_EPSILON, training_jobs
+from pipelines.evaluate.convergence import moving_average, steps_to_convergence
+from pipelines.evaluate.sweeps import sweep_points
+from pipelines.stages.agent_trainings import HEADLINE_EPSILON, training_jobs
+from pipelines.stages.sweep_datasets import point_dir
 
-__all__ = ["SWEEPS_DIR", "generate_sweeps", "generate_sweep_point", "evaluate_sweeps", "convergence_curves", "run_pgpr",
+__all__ = ["evaluate_sweeps", "convergence_curves", "run_pgpr",
            "default_pgpr_root", "pgpr_root"]
 
-SWEEPS_DIR = "evaluate/sweeps"
 SWEEP_METHODS = ("dqn", "raster", "random", "heuristic")
-
-
-def point_dir(run_dir: Path, point: SweepPoint) -> Path:
-    return Path(run_dir) / SWEEPS_DIR / point.name
-
-
-def generate_sweep_point(cfg: PipelineConfig, run_dir: str | Path, index: int, force: bool = False) -> dict:
-    """Make (or find cached) the dataset of sweep point ``index`` of :func:`sweep_points` with
-    the generate stage; its dict (factor, value, medium, name, scenes, skipped, seconds,
-    manifest sha256)."""
-    from pipelines.artefacts import sha256_of
-    from pipelines.generate.stage import run_generate
-
-    p = sweep_points(cfg.evaluate)[index]
-    pcfg = replace(cfg, generate=sweep_generate_config(cfg.generate, p, cfg.evaluate, index=index))
-    s = run_generate(pcfg, point_dir(Path(run_dir), p), progress=False, force=force)
-    if not s.complete:
-        raise RuntimeError(f"{point_dir(Path(run_dir), p)}: the sweep dataset is incomplete ({s.messages[-1:]})")
-    return {"factor": p.factor, "value": p.value, "medium": p.medium, "name": p.name,
-            "scenes": s.n_scenes, "skipped": s.skipped, "seconds": s.wall_seconds,
-            "manifest_sha256": sha256_of(s.manifest)}
-
-
-def sweep_point_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
-    """Sweep point ``index``'s dataset made in a worker process with one compute thread, from
-    the config the evaluate stage reads (the run's own dataset's generate section): what
-    train-agent's pool and :class:`.background_sweeps.BackgroundSweeps` run for each point."""
-    from pipelines.dataset import with_dataset_config
-    from pipelines.generate.executors import set_threads
-
-    set_threads(1)
-    return generate_sweep_point(with_dataset_config(cfg, run_dir), run_dir, index)
-
-
-def generate_sweeps(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
-                    log: Callable[[str], None] | None = None) -> list[dict]:
-    """Make (or find cached) the dataset of every sweep point, in this process
-    (:func:`generate_sweep_point`); one dict per point."""
-    say = log or (lambda msg: None)
-    out = []
-    n = len(sweep_points(cfg.evaluate))
-    t_all = time.perf_counter()
-    for i in range(n):
-        out.append(o := generate_sweep_point(cfg, run_dir, i, force))
-        if not o["skipped"]:
-            say(f"  sweep {i + 1}/{n} {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
-    n_new = sum(not o["skipped"] for o in out)
-    say(f"sweeps: {n} points ({n_new} generated, {n - n_new} cached) in {time.perf_counter() - t_all:.1f} s")
-    return out
 
 
 def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> list[dict]:
@@ -90,13 +40,14 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
     from pipelines.agents.evaluate import evaluate_policy
     from pipelines.agents.policies import method_policy
     from pipelines.agents.stage_config import survey_config
-    from pipelines.survey import Perception, SurveyEnv, make_sites
+    from pipelines.stages.upstream import load_perception
+    from pipelines.survey import SurveyEnv, make_sites
 
     torch.set_num_threads(1)
     run_dir_p = Path(run_dir)
     e = cfg.evaluate
     points = sweep_points(e)
-    perception = Perception.from_run(run_dir_p, calibrated=cfg.survey.calibrated_perception)
+    perception = load_perception(run_dir_p, calibrated=cfg.survey.calibrated_perception)
     scfg = survey_config(cfg)
     out = []
     for i in indices:
@@ -194,9 +145,9 @@ def run_pgpr(cfg: PipelineConfig, run_dir: str | Path, figures_dir: Path,
              log: Callable[[str], None] | None = None) -> dict:
     """The simulation-trained detector and classifier on the real P-GPR B-scans, per split;
     ``{"available": False, "reason": ...}`` when the dataset is not there."""
-    from pipelines.classifier.stage import load_classifier
+    from pipelines.stages.train_classifier import load_classifier
     from pipelines.evaluate.pgpr_entropy import evaluate_pgpr, plot_pgpr_examples
-    from pipelines.roi.stage import load_roi_detector
+    from pipelines.stages.build_roi import load_roi_detector
 
     root = pgpr_root(cfg)
     if not root.is_dir():
@@ -239,7 +190,8 @@ def learned_detector_pgpr(root: Path, splits, log: Callable[[str], None] | None 
     from pipelines.detector.infer import detect_image
     from pipelines.detector.metrics import detection_report
     from pipelines.detector.model_file import load_detector
-    from pipelines.detector.pgpr import CLASS_NAMES, load_split
+    from pipelines.vocabulary import DETECTOR_CLASSES
+    from pipelines.detector.pgpr import load_split
 
     try:
         model = load_detector()
@@ -258,7 +210,7 @@ def learned_detector_pgpr(root: Path, splits, log: Callable[[str], None] | None 
         for im in images:
             d = detect_image(model, im.image, 0.01)
             preds.append((d.boxes, d.classes, d.scores))
-        rep = detection_report(preds, [(im.boxes, im.classes) for im in images], CLASS_NAMES, model.score_threshold)
+        rep = detection_report(preds, [(im.boxes, im.classes) for im in images], DETECTOR_CLASSES, model.score_threshold)
         rep["seconds"] = round(time.perf_counter() - t0, 2)
         rep["note"] = {"train": "the split it was fine-tuned on", "val": "the split its checkpoint and threshold were "
                        "chosen on"}.get(split, "held out")

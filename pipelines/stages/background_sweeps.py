@@ -2,7 +2,7 @@
 
 ``acgpr run`` trains the classifier on one thread (its fastest setting), which leaves the other
 core of a 2-core machine idle for about two minutes. :class:`BackgroundSweeps` fills it: one
-spawned process makes the sweep points' datasets (:func:`.experiments.sweep_point_task`,
+spawned process makes the sweep points' datasets (:func:`.sweep_datasets.sweep_point_task`,
 one compute thread) in index order until :meth:`BackgroundSweeps.stop` is called. A point is
 claimed under a shared lock before it is started, so after ``stop`` the points it did not claim
 can go to other processes (train-agent's pool) while the one it is making is finished beside
@@ -27,7 +27,7 @@ __all__ = ["BackgroundSweeps"]
 def _make_points(cfg: PipelineConfig, run_dir: str, indices: list[int], claimed, stop, results) -> None:
     """Worker loop: claim the next unclaimed entry of ``indices`` (``claimed``: how many are
     claimed) unless ``stop`` is set, make its dataset, put its dict (or the error) on ``results``."""
-    from .experiments import sweep_point_task
+    from pipelines.stages.sweep_datasets import sweep_point_task
 
     while True:
         with claimed.get_lock():

@@ -20,13 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from ..artefacts import ArtefactError
-from ..artefacts import save_png as _save_png
-from ..plotting import new_figure as _figure
-from ..config import ConfigError
-from ..roi.detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
-from ..roi.preprocess import preprocess
-from ..classifier.data import crops_from
+from pipelines.artefacts import ArtefactError
+from pipelines.artefacts import save_png as _save_png
+from pipelines.plotting import new_figure as _figure
+from pipelines.config import ConfigError
+from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
+from pipelines.roi.preprocess import preprocess
+from pipelines.classifier.data import crops_from
 
 __all__ = ["RoiFinding", "Findings", "nominal_dt", "crop_image", "class_probabilities", "detect_and_classify",
            "plot_detection", "show_bscan", "draw_box", "PGPR_TIME_WINDOW"]
@@ -62,7 +62,7 @@ def crop_image(bscan: np.ndarray, dt: float, detector_config: RoiDetectorConfig,
     ``meta["detector_config"]``, the detector recorded in classifier.json, which
     ``load_classifier`` puts there), or with ``detector_config`` when the metadata has none.
     float64, same shape as ``bscan``."""
-    from ..classifier.data import prepared_bscan
+    from pipelines.classifier.data import prepared_bscan
 
     det = (meta or {}).get("detector_config")
     return prepared_bscan(bscan, dt, det if isinstance(det, RoiDetectorConfig) else detector_config)
@@ -158,7 +158,7 @@ def detect_and_classify(
         if probs.shape[1] != len(classes):
             raise ArtefactError(f"the classifier gives {probs.shape[1]} classes but its metadata names "
                                 f"{len(classes)} ({', '.join(classes)})")
-    from ..classifier.reward import confidence_reward
+    from pipelines.classifier.reward import confidence_reward
 
     rois = []
     for i, r in enumerate(results):

@@ -12,7 +12,7 @@
 Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
 torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
 its manifest, resumable from its checkpoint. ``acgpr run`` also queues the evaluate stage's
-sweep datasets (:func:`.experiments.sweep_point_task`, one point a task, one thread each;
+sweep datasets (:func:`.sweep_datasets.sweep_point_task`, one point a task, one thread each;
 those a :class:`.background_sweeps.BackgroundSweeps` beside the classifier did not claim)
 behind the trainings on the same processes: they need no trained agent, and they fill the
 core the shorter trainings leave idle while the longest one runs (docs/design.md section 2).
@@ -27,14 +27,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
+from pipelines.layout import CONVERGENCE_DIR
 from pipelines.agents.stage_config import extra_seeds, seed_config, seed_stage_dir
 from pipelines.config import ConfigError, PipelineConfig
 
-from .sweeps import sweep_points
+from pipelines.evaluate.sweeps import sweep_points
 
 __all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
 
-CONVERGENCE_DIR = "convergence"
 HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
 
 
@@ -129,7 +129,7 @@ def _stage_state(cfg: PipelineConfig, run_dir: Path, job: TrainJob, inputs: dict
 
 def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> dict:
     """Train (or find current) one job; a finished run of another config is trained again."""
-    from pipelines.agents.stage import run_train_agent, upstream_inputs
+    from pipelines.stages.train_agent import run_train_agent, upstream_inputs
 
     t0 = time.perf_counter()
     jcfg = job_config(cfg, job)
@@ -150,10 +150,10 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
     go to several processes: otherwise the evaluate stage makes them); ``sweep_indices``: only
     those points (None: every point), e.g. the ones a :class:`.background_sweeps.BackgroundSweeps`
     left."""
-    from pipelines.agents.stage import upstream_inputs
+    from pipelines.stages.train_agent import upstream_inputs
     from pipelines.agents.stage_config import sb3_available
 
-    from .experiments import sweep_point_task  # experiments imports this module
+    from pipelines.stages.sweep_datasets import sweep_point_task
 
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)

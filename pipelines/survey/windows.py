@@ -31,7 +31,7 @@ import numpy as np
 from pipelines.config import PipelineConfig
 from pipelines.roi.detector import RoiDetectorConfig
 
-from .metrics import metal_vs_nonmetal
+from pipelines.classifier.metrics import metal_vs_nonmetal
 
 __all__ = ["SPLITS", "window_config", "build_window_sets", "window_metrics"]
 
@@ -80,7 +80,7 @@ def build_window_sets(run_dir: str | Path, cfg: PipelineConfig, detector: RoiDet
     (module doc; a split without scenes gives an empty set), windows in site order. Each site's
     lines are drawn from its own seed (the classifier's seed, the split, the site index), so
     ``workers`` (processes sharing the sites) does not change the result."""
-    from pipelines.dataset import Dataset
+    from pipelines.generate.dataset import Dataset
     from pipelines.survey.views import WindowSet
 
     run_dir = Path(run_dir)

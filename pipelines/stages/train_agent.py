@@ -45,10 +45,12 @@ from typing import Callable
 from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of,
                                  stage_is_current, write_stage_manifest)
 from pipelines.config import PipelineConfig
-from pipelines.dataset import with_dataset_config
+from pipelines.generate.dataset import with_dataset_config
 
-from .stage_config import CKPT_DIR, CKPT_STAGE, CURVE, EPISODES, EPSILONS, POLICIES, REWARDS, SB3_MISSING, STAGE, agent_dir, check_choice, resume_key, sb3_available, stage_config, survey_config
-from .trainers import TRAINERS, check_checkpoint_stage, plot_learning_curve, read_episodes
+from pipelines.agents.stage_config import EPSILONS, POLICIES, REWARDS, SB3_MISSING, STAGE, agent_dir, check_choice, resume_key, sb3_available, stage_config, survey_config
+
+from pipelines.layout import AGENT_CURVE_PNG, CHECKPOINTS_DIR, CHECKPOINT_STAGE, EPISODES_CSV
+from pipelines.agents.trainers import TRAINERS, check_checkpoint_stage, plot_learning_curve, read_episodes
 
 # --- upstream artefacts ---------------------------------------------------------------------
 
@@ -78,18 +80,19 @@ def upstream_inputs(run_dir: str | Path) -> dict[str, str]:
 def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str = "gain", perception=None):
     """A :class:`SurveyEnv` over the ``split`` sites ("train" or "test") of ``run_dir`` with
     the run's perception (or ``perception``)."""
-    from pipelines.survey import Perception, SurveyEnv
+    from pipelines.stages.upstream import load_perception
+    from pipelines.survey import SurveyEnv
     from pipelines.survey.sites import stage_sites
 
     scfg = survey_config(cfg, reward)
     sites = stage_sites(cfg.survey, run_dir, split)
     if perception is None:
-        perception = Perception.from_run(run_dir, calibrated=scfg.calibrated_perception)
+        perception = load_perception(run_dir, calibrated=scfg.calibrated_perception)
     return SurveyEnv(sites=sites, config=scfg, perception=perception)
 
 
 def test_split_name(run_dir: Path) -> str:
-    from pipelines.dataset import Dataset
+    from pipelines.generate.dataset import Dataset
     from pipelines.survey.sites import TEST_SPLITS
 
     ds = Dataset(run_dir)
@@ -128,11 +131,11 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
         say(f"{stage_dir}: current (same config and inputs); skipped (use --force to redo)")
         return {"skipped": True, "stage_dir": str(stage_dir), **m.get("counts", {}),
                 "timings": m.get("timings", {})}
-    ckpt_dir = stage_dir / CKPT_DIR
+    ckpt_dir = stage_dir / CHECKPOINTS_DIR
     if force and stage_dir.exists():
         shutil.rmtree(stage_dir)
     key = {**resume_key(config), "inputs": inputs}
-    has_ckpt = ckpt_dir.exists() and any(p.name != CKPT_STAGE for p in ckpt_dir.iterdir())
+    has_ckpt = ckpt_dir.exists() and any(p.name != CHECKPOINT_STAGE for p in ckpt_dir.iterdir())
     stale = check_checkpoint_stage(ckpt_dir, key, ckpt_dir) if resume and has_ckpt else []
     if stale:
         say(f"{ckpt_dir}: checkpoint trained on other upstream artefacts ({', '.join(stale)} changed); "
@@ -140,7 +143,7 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     if has_ckpt and (stale or not resume):
         shutil.rmtree(ckpt_dir)
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    save_json(ckpt_dir / CKPT_STAGE, key)
+    save_json(ckpt_dir / CHECKPOINT_STAGE, key)
 
     t0 = time.perf_counter()
     env = make_env(cfg, run_dir, "train", reward)
@@ -153,12 +156,12 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     finally:
         torch.set_num_threads(old_threads)
     t_train = time.perf_counter() - t0
-    rows = read_episodes(stage_dir / EPISODES)
-    plot_learning_curve(rows, stage_dir / CURVE, f"{run_dir.name}: {policy}, reward {reward}, epsilon {epsilon} "
+    rows = read_episodes(stage_dir / EPISODES_CSV)
+    plot_learning_curve(rows, stage_dir / AGENT_CURVE_PNG, f"{run_dir.name}: {policy}, reward {reward}, epsilon {epsilon} "
                                                  f"({out['steps']} steps, {out['episodes']} episodes)")
     last = rows[-100:]
     recent = (sum(str(r.get("success")) == "True" for r in last) / len(last)) if last else None
-    outputs = [*out.pop("outputs"), EPISODES, CURVE]
+    outputs = [*out.pop("outputs"), EPISODES_CSV, AGENT_CURVE_PNG]
     counts = {"steps": out["steps"], "episodes": out["episodes"], "train_sites": len(env.sites)}
     timings = {"train_s": t_train, "steps_per_s": out["steps"] / t_train if t_train > 0 else None}
     write_stage_manifest(stage_dir, STAGE, config, inputs, outputs, timings=timings, counts=counts,

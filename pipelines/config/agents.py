@@ -1,5 +1,4 @@
-"""The agents' configs, torch-free so that the stage config (:mod:`pipelines.config`) embeds
-them: :class:`EpsilonSchedule` (one exploration schedule type for the DQN, Q-learning and the
+"""The ``[agent]`` section and the agents' configs it embeds: :class:`EpsilonSchedule` (one exploration schedule type for the DQN, Q-learning and the
 stage), :class:`DQNConfig` and :class:`QLearningConfig`. Each validates its fields where they
 are declared (``__post_init__``); the algorithms live in :mod:`.dqn` and :mod:`.tabular`.
 
@@ -23,6 +22,8 @@ Configs written before the schedule was one type stored it as flat ``epsilon_*``
 """
 
 from __future__ import annotations
+
+
 
 import dataclasses
 from dataclasses import dataclass, field, fields, replace
@@ -280,3 +281,108 @@ class QLearningConfig:
     def from_dict(cls, d: dict[str, Any]) -> "QLearningConfig":
         """Inverse of :meth:`to_dict`, also for the flat ``epsilon_*`` fields of older Q-tables."""
         return _from_dict(cls, d, QLearningConfig().epsilon)
+
+
+#: the quick preset's exploration: epsilon 1 -> 0.05, multiplied by 0.9997 per env step
+QUICK_EPSILON = EpsilonSchedule(kind="decay", start=1.0, end=0.05, decay=0.9997, unit="step", fixed=0.001)
+#: the quick preset's DQN for the survey (a light CNN, Double DQN, squared loss, 4-step returns
+#: with gamma 0.9, repeated exploratory moves, counterfactual declarations); why these values:
+#: docs/experiments.md, "Agent defaults (2026-12-13)"
+QUICK_DQN = DQNConfig(network="auto", conv_channels=(16, 32, 32), learning_rate=5e-4, gamma=0.9, loss="mse",
+                      buffer_size=20_000, batch_size=32, learning_starts=1_000, train_frequency=4,
+                      target_update=1_000, double_dqn=True, dueling=False, epsilon=QUICK_EPSILON,
+                      explore_repeat=16, counterfactual_declare=True, n_step=4)
+#: the quick preset's tabular Q-learning (the paper's comparison), same gamma and exploration
+QUICK_QLEARNING = QLearningConfig(learning_rate=0.1, gamma=0.9, epsilon=QUICK_EPSILON)
+#: [agent] fields of configs before the algorithms' configs were embedded -> where they are now
+MOVED_AGENT_FIELDS = {
+    "q_learning_rate": "agent.qlearning.learning_rate",
+    **{f"epsilon_{k}": f"agent.dqn.epsilon.{k} and agent.qlearning.epsilon.{k}"
+       for k in ("start", "end", "decay", "fixed")},
+    "epsilon_decay_unit": "agent.dqn.epsilon.unit and agent.qlearning.epsilon.unit",
+}
+#: DQNConfig fields the stage sets from its own (agent.seed, agent.device, agent.total_steps,
+#: agent.total_episodes: one budget and seed for every policy)
+STAGE_OWNED_DQN_FIELDS = ("seed", "device", "total_steps", "total_episodes")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The train-agent stage (docs/design.md section 8; the paper's Algorithm 1 and Table III).
+
+    Budget: ``total_steps`` env steps per training run (every policy: DQN, Q-learning, SB3's
+    DQN and the random baseline get the same number); ``total_episodes`` (0 = no episode
+    limit; the paper preset: 15,000).
+    ``dqn``: the DQN's :class:`~pipelines.agents.settings.DQNConfig` (quick: :data:`QUICK_DQN`;
+    paper: ``DQNConfig.paper()``, Table II network and Table III values), set field by field
+    with ``--set agent.dqn.learning_rate=...``; its seed, device and budget come from this
+    section's (``STAGE_OWNED_DQN_FIELDS``). ``qlearning``: the tabular baseline's
+    :class:`~pipelines.agents.settings.QLearningConfig`, and its discretised state (``q_grid``
+    x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
+    ``q_roi_threshold``).
+    Exploration (``train-agent --epsilon``): each algorithm's ``epsilon`` schedule
+    (:class:`~pipelines.agents.settings.EpsilonSchedule`); "--epsilon decay" runs it as a
+    "decay" schedule, "fixed" at its ``fixed`` value (the paper's 0.001), "random" at 1.
+    SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
+    ``normalize_images=False``): the DQN's budget, replay size, batch, learning rate, gamma,
+    train frequency, target update and learning start; its learning rate
+    ``sb3_learning_rate`` (0 = the DQN's); linear exploration from the DQN's epsilon start to
+    end over ``sb3_exploration_fraction`` of the budget ("decay").
+    Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test site
+    i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
+    Baselines: ``raster_spacing`` (m between the conventional survey's parallel lines),
+    ``raster_window`` (traces per window its offline processing runs the detector on, at
+    half-window strides; 64 = the agent's window W, 0 = whole lines);
+    the heuristic's ``heuristic_slow_ri`` (slow down when r_i >= it), ``heuristic_pass_m``
+    (declare once the RoI's centre lies this far behind the newest trace),
+    ``heuristic_shift_m`` (shift between its sweep lines), ``heuristic_declare_ri`` (the
+    smallest r_i it declares on).
+    Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
+    ``device``.
+    """
+
+    total_steps: int = 60_000
+    total_episodes: int = 0
+    dqn: DQNConfig = QUICK_DQN
+    qlearning: QLearningConfig = QUICK_QLEARNING
+    q_grid: int = 4
+    q_battery_bins: int = 3
+    q_roi_threshold: float = 0.3
+    sb3_exploration_fraction: float = 0.75
+    sb3_learning_rate: float = 0.0
+    eval_episodes: int = 100
+    eval_seed: int = 10_000
+    raster_spacing: float = 0.5
+    raster_window: int = 64
+    heuristic_slow_ri: float = 0.3
+    heuristic_pass_m: float = 0.3
+    heuristic_shift_m: float = 0.5
+    heuristic_declare_ri: float = 0.3
+    checkpoint_every: int = 50
+    threads: int = 1
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self):
+        if self.total_steps < 0 or self.total_episodes < 0:
+            raise ValueError("total_steps and total_episodes must be >= 0")
+        if self.total_steps == 0 and self.total_episodes == 0:
+            raise ValueError("set total_steps or total_episodes (both are 0)")
+        if self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be at least 1 (got {self.eval_episodes})")
+        if self.checkpoint_every < 1:
+            raise ValueError(f"checkpoint_every must be at least 1 (got {self.checkpoint_every})")
+        if self.sb3_learning_rate < 0 or not 0 < self.sb3_exploration_fraction <= 1:
+            raise ValueError(f"sb3_learning_rate must be >= 0 and sb3_exploration_fraction in (0, 1] "
+                             f"(got {self.sb3_learning_rate}, {self.sb3_exploration_fraction})")
+        unset = DQNConfig()
+        for name in STAGE_OWNED_DQN_FIELDS:
+            if getattr(self.dqn, name) != getattr(unset, name):
+                raise ValueError(f"agent.dqn.{name} is set by the stage from agent.{name}: set that instead")
+        if self.qlearning.seed != 0:
+            raise ValueError("agent.qlearning.seed is set by the stage from agent.seed: set that instead")
+
+    def dqn_for_stage(self) -> DQNConfig:
+        """``dqn`` with the stage's seed, device and budget."""
+        return replace(self.dqn, seed=self.seed, device=self.device, total_steps=self.total_steps,
+                       total_episodes=self.total_episodes)

@@ -36,25 +36,21 @@ from typing import Callable
 
 import numpy as np
 
-from ..artefacts import (ArtefactError, read_stage_manifest, save_json, save_png, sha256_of, stage_is_current,
+from pipelines.layout import METRICS, ROI_BARS_PNG, ROI_DIR, ROI_FIG5, ROI_JSON
+from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, save_png, sha256_of, stage_is_current,
                          write_stage_manifest)
-from ..config import ConfigError, PipelineConfig, config_dict
-from ..dataset import MANIFEST as DATASET_MANIFEST
-from ..dataset import SCENES_DIR, Dataset, with_dataset_config
-from .calibrate import (Calibration, CalibrationSample, calibrate, detector_config_from_dict, detector_config_to_dict,
+from pipelines.config import ConfigError, PipelineConfig, config_dict
+from pipelines.generate.dataset import MANIFEST as DATASET_MANIFEST
+from pipelines.generate.dataset import SCENES_DIR, Dataset, with_dataset_config
+from pipelines.roi.calibrate import (Calibration, CalibrationSample, calibrate, detector_config_from_dict, detector_config_to_dict,
                         select_samples, truth_box)
-from .detector import RoiDetectorConfig, RoiResult, detect_roi, roi_reward
-from .metrics import apex_hit, box_iou, centred_box, mean_box_size, whole_image_box
+from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi, roi_reward
+from pipelines.roi.metrics import apex_hit, box_iou, centred_box, mean_box_size, whole_image_box
 
 __all__ = ["run_build_roi", "load_roi_detector", "format_summary", "BuildRoiSummary", "score_groups",
-           "ROI_DIR", "ROI_JSON", "METRICS_JSON", "FIG5", "FIG_BARS"]
+           "ROI_DIR", "ROI_JSON"]
 
-ROI_DIR = "roi"
-ROI_JSON = "roi.json"
-METRICS_JSON = "metrics.json"
-FIG5 = "fig5_examples.png"
-FIG_BARS = "hit_rate_by_medium_material.png"
-OUTPUTS = (ROI_JSON, METRICS_JSON, FIG5, FIG_BARS)
+OUTPUTS = (ROI_JSON, METRICS, ROI_FIG5, ROI_BARS_PNG)
 FORMAT = "acgpr-roi"
 FORMAT_VERSION = 1
 INPUT_KEY = f"{SCENES_DIR}/{DATASET_MANIFEST}"
@@ -304,7 +300,7 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
     inputs = {INPUT_KEY: ds.manifest_sha256}
     scfg = stage_config(cfg)
     if not force and stage_is_current(roi_dir, scfg, inputs):
-        metrics = json.loads((roi_dir / METRICS_JSON).read_text())
+        metrics = json.loads((roi_dir / METRICS).read_text())
         roi = json.loads((roi_dir / ROI_JSON).read_text())
         summary = _summary_from_metrics(roi_dir, metrics, roi)
         summary.messages = messages
@@ -369,7 +365,7 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
             else:
                 outside.append(score)
             bar.update(1)
-    from .detector import _prepare
+    from pipelines.roi.detector import _prepare
 
     examples_list = [(s, _prepare(s.bscan, s.dt, det)[0], res, score) for _, s, res, score in examples.values()]
     metrics = {"split": split, "split_note": split_note, "n_bscans": len(rows) + len(outside),
@@ -412,9 +408,9 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
            "calibration": {**cal.as_dict(), "point": cal.point, "n_train_eligible": n_train["eligible"],
                            "split": "train", "seed": rcfg.seed}}
     save_json(roi_dir / ROI_JSON, roi)
-    save_json(roi_dir / METRICS_JSON, metrics)
-    _plot_fig5(examples_list, roi_dir / FIG5)
-    _plot_bars(metrics, roi_dir / FIG_BARS)
+    save_json(roi_dir / METRICS, metrics)
+    _plot_fig5(examples_list, roi_dir / ROI_FIG5)
+    _plot_bars(metrics, roi_dir / ROI_BARS_PNG)
     t_end = time.perf_counter()
     timings = {"started": started, "load_seconds": round(t_cal - t_load, 3),
                "calibrate_seconds": round(t_eval - t_cal, 3), "score_seconds": round(t_write - t_eval, 3),

@@ -1,0 +1,1 @@
+"""The pipeline's stages, in one place (docs/design.md section 2)."""

@@ -1,0 +1,71 @@
+"""A run's upstream artefacts as the objects the libraries take: the perceptor (calibrated
+RoI detector + trained classifier) and survey environments over the run's sites.
+
+The libraries (survey, agents, classifier, detector) never open a run directory; the stages
+and the ``acgpr/Survey-v0`` Gymnasium id open it here and hand the loaded objects down
+(docs/design.md section 2). Each artefact's file names are in :mod:`pipelines.layout`; each
+stage's reader sits beside its writer (:func:`~pipelines.stages.build_roi.load_roi_detector`,
+:func:`~pipelines.stages.train_classifier.load_classifier`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipelines.config import SurveyConfig
+from pipelines.survey.env import SurveyEnv
+from pipelines.survey.perception import Perception
+from pipelines.survey.sites import Site, make_sites
+
+__all__ = ["load_perception", "make_survey_env", "survey_env"]
+
+
+def load_perception(run_dir: str | Path, device: str = "cpu", threads: int | None = 1,
+                    calibrated: bool = True) -> Perception:
+    """The calibrated detector (``roi/roi.json``) and the trained classifier (``classifier/``)
+    of ``run_dir``, with the classifier's temperature and the fusion's tempering from
+    ``classifier.json`` (``calibrated=False``: the raw softmax, T = 1, as the paper's
+    per-window test uses it); raises ArtefactError naming the missing stage."""
+    from pipelines.stages.build_roi import load_roi_detector
+    from pipelines.stages.train_classifier import load_classifier
+
+    detector, a, b = load_roi_detector(run_dir)
+    model, meta = load_classifier(run_dir)
+    return Perception(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
+                      device=device, threads=threads,
+                      temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
+                      tempering=float(meta.get("fusion_tempering", 1.0)))
+
+
+def make_survey_env(run_dir: str | Path, split: str = "train", config: SurveyConfig | dict | None = None,
+                    perception: Perception | str | None = None, n_sites: int | None = None, seed: int = 0,
+                    render_mode: str | None = None) -> SurveyEnv:
+    """A :class:`SurveyEnv` over sites of ``run_dir``'s dataset (``split`` "train" for training,
+    "test" for held-out sites: the test split, or val when there is none; ``n_sites`` sites
+    laid out with ``seed``), with the run's calibrated detector and trained classifier unless
+    ``perception`` is given."""
+    if config is None:
+        config = SurveyConfig()
+    elif isinstance(config, dict):
+        config = SurveyConfig.from_dict(config)
+    sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
+    if perception is None:
+        perception = load_perception(run_dir)
+    return SurveyEnv(sites=sites, config=config, perception=perception, render_mode=render_mode)
+
+
+def survey_env(sites: list[Site] | None = None, perception: Perception | str | None = None,
+               config: SurveyConfig | dict | None = None, run_dir: str | Path | None = None,
+               split: str = "train", n_sites: int | None = None, seed: int = 0,
+               render_mode: str | None = None) -> SurveyEnv:
+    """The ``acgpr/Survey-v0`` entry point: a :class:`SurveyEnv` of ``sites`` and
+    ``perception``, or of ``run_dir`` (:func:`make_survey_env`; given ``sites`` or
+    ``perception`` replace the run's)."""
+    if run_dir is None:
+        if sites is None or perception is None:
+            raise ValueError("acgpr/Survey-v0 needs sites and a perception, or a run_dir to load them from")
+        return SurveyEnv(sites=sites, perception=perception, config=config, render_mode=render_mode)
+    if sites is None:
+        return make_survey_env(run_dir, split, config, perception, n_sites, seed, render_mode)
+    return SurveyEnv(sites=sites, perception=perception if perception is not None else load_perception(run_dir),
+                     config=config, render_mode=render_mode)
