@@ -14,9 +14,9 @@ import json
 import time
 from pathlib import Path
 
-from pipelines.classifier.stage import load_classifier
+from pipelines.stages.train_classifier import load_classifier
 from pipelines.evaluate.pgpr_entropy import evaluate_pgpr, plot_pgpr_examples
-from pipelines.roi.stage import load_roi_detector
+from pipelines.stages.build_roi import load_roi_detector
 
 ROOT = Path(__file__).resolve().parents[1]
 
