@@ -8,6 +8,8 @@ from typing import List, Optional
 import typer
 
 from pipelines.config import resolve_config
+from pipelines.layout import RunLayout
+from pipelines.stages import StageContext, stage
 from pipelines.stages.pipeline import local_processes
 
 from . import options
@@ -28,10 +30,9 @@ def build_roi(
 ) -> None:
     """Calibrate the Renyi/Otsu RoI detector and reward weights on the training split; score it on the
     test split: roi.json, metrics.json, fig5_examples.png, hit_rate_by_medium_material.png."""
-    from pipelines.stages.build_roi import format_summary, run_build_roi
+    from pipelines.stages.build_roi import format_summary
 
     cfg = resolve_config(preset, config, set_)
-    n = local_processes(workers)
-    summary = run_build_roi(cfg, data_dir / (run or preset), force=force, workers=n, progress=progress,
-                            log=lambda msg: typer.echo(msg, err=True))
-    typer.echo(format_summary(summary))
+    ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force, processes=local_processes(workers),
+                       progress=progress, log=lambda msg: typer.echo(msg, err=True))
+    typer.echo(format_summary(stage("build-roi").run(cfg, ctx).result))

@@ -26,9 +26,12 @@ def evaluate(
 ) -> None:
     """Figs. 7-10, Table IV, the headline comparison and P-GPR results: report/index.html, report.md,
     metrics.json, figures/."""
-    from pipelines.stages.evaluate import run_evaluate
+    from pipelines.layout import RunLayout
+    from pipelines.stages import StageContext, stage
 
     cfg = resolve_config(preset, config, set_)
-    s = run_evaluate(cfg, data_dir / (run or preset), report_dir=report_dir, force=force, workers=workers,
-                     log=lambda msg: typer.echo(msg, err=True))
+    ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force,
+                       workers=workers if workers is not None else cfg.evaluate.workers,
+                       log=lambda msg: typer.echo(msg, err=True), report_dir=report_dir)
+    s = stage("evaluate").run(cfg, ctx).result
     typer.echo(f"evaluate: {'cached' if s['skipped'] else 'written'}: {s['index']}")

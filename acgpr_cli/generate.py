@@ -8,7 +8,9 @@ from typing import List, Optional
 import typer
 
 from pipelines.config import resolve_config
-from pipelines.stages.generate import format_summary, run_generate
+from pipelines.layout import RunLayout
+from pipelines.stages import StageContext, stage
+from pipelines.stages.generate import format_summary
 from pipelines.generate.shards import parse_shard
 
 from . import options
@@ -35,7 +37,8 @@ def generate(
     """Generate the B-scan dataset: npz shards, manifest.json, scenes.csv, card.md, examples.png."""
     cfg = resolve_config(preset, config, set_)
     limit = memory_option(max_memory)
-    summary = run_generate(cfg, data_dir / (run or preset), workers=workers, device=device,
-                           shard=parse_shard(shard), executor=executor, progress=progress, force=force,
-                           log=lambda msg: typer.echo(msg, err=True), max_memory=limit)
-    typer.echo(format_summary(summary))
+    ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force, progress=progress,
+                       log=lambda msg: typer.echo(msg, err=True))
+    s = stage("generate").run(cfg, ctx, workers=workers, device=device, shard=parse_shard(shard), executor=executor,
+                              max_memory=limit)
+    typer.echo(format_summary(s.result))

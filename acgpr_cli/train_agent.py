@@ -1,4 +1,5 @@
-"""``acgpr train-agent``: train a survey policy on the train sites -> data/<run>/agent/<policy>-<reward>-<epsilon>;
+"""``acgpr train-agent``: the train-agent stage, every training run the report needs (as in ``acgpr run``);
+``--policy``: one run on the train sites -> data/<run>/agent/<policy>-<reward>-<epsilon>;
 ``--compare``: the headline comparison on the test sites -> data/<run>/agent/comparison.{json,md}."""
 
 from __future__ import annotations
@@ -9,8 +10,9 @@ from typing import List, Optional
 import typer
 
 from pipelines.stages.comparison import run_comparison
-from pipelines.stages.train_agent import run_train_agent
-from pipelines.agents.stage_config import EPSILONS, POLICIES, REWARDS
+from pipelines.layout import RunLayout
+from pipelines.stages import StageContext, stage
+from pipelines.agents.run_config import EPSILONS, POLICIES, REWARDS
 from pipelines.config import ConfigError, resolve_config
 
 from . import options
@@ -33,10 +35,11 @@ def train_agent(
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/{scenes,roi,classifier}, writes "
                                                  "DATA_DIR/RUN/agent (default: the preset name)."),
     data_dir: Path = options.DATA_DIR,
-    policy: str = typer.Option("dqn", help=f"Policy to train: {', '.join(POLICIES)}."),
+    policy: Optional[str] = typer.Option(None, help=f"Train this one policy: {', '.join(POLICIES)} (default: every "
+                                                     "training run the report needs, as acgpr run does)."),
     reward: Optional[str] = typer.Option(None, help=f"Reward: {', '.join(REWARDS)} (default: the [survey] "
                                                     "section's reward, gain in every preset)."),
-    epsilon: str = typer.Option("decay", help=f"Exploration: {', '.join(EPSILONS)}."),
+    epsilon: str = typer.Option("decay", help=f"Exploration of the --policy run: {', '.join(EPSILONS)}."),
     config: List[Path] = options.CONFIG,
     set_: List[str] = options.SET,
     force: bool = typer.Option(False, "--force", help="Retrain from scratch even when the stage is current."),
@@ -45,17 +48,22 @@ def train_agent(
                                                           "the raster survey on the test sites."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print progress."),
 ) -> None:
-    """Train a survey agent (DQN of the paper's Algorithm 1, tabular Q-learning, SB3's DQN, random)."""
-    _choice("policy", policy, POLICIES)
-    _choice("epsilon policy", epsilon, EPSILONS)
+    """Train the survey agents (DQN of the paper's Algorithm 1, tabular Q-learning, SB3's DQN, random)."""
+    if policy is not None:
+        _choice("policy", policy, POLICIES)
+        _choice("epsilon policy", epsilon, EPSILONS)
     cfg = resolve_config(preset, config, set_)
-    reward = reward or cfg.survey.reward
-    _choice("reward", reward, REWARDS)
+    if reward is not None:
+        _choice("reward", reward, REWARDS)
     run_dir = data_dir / (run or preset)
-    log = (lambda msg: typer.echo(msg, err=True)) if progress else None
-    s = run_train_agent(cfg, run_dir, policy, reward, epsilon, force=force, resume=resume, log=log)
-    state = "skipped (current)" if s["skipped"] else f"trained in {s['timings'].get('train_s', 0):.1f} s"
-    typer.echo(f"train-agent: {s['stage_dir']} {state}: {s.get('steps')} steps, {s.get('episodes')} episodes")
+    log = (lambda msg: typer.echo(msg, err=True)) if progress else (lambda msg: None)
+    ctx = StageContext(RunLayout(run_dir), force=force, workers=cfg.evaluate.workers, log=log)
+    summary = stage("train-agent").run(cfg, ctx, policy=policy, reward=reward, epsilon=epsilon, resume=resume)
+    for s in summary.result if policy is None else [summary.result]:  # one dict per training run
+        seconds = s["timings"].get("train_s", 0) if "timings" in s else s.get("train_s") or 0
+        state = "skipped (current)" if s["skipped"] else f"trained in {seconds:.1f} s"
+        typer.echo(f"train-agent: {s['stage_dir']} {state}: {s.get('steps')} steps, {s.get('episodes')} episodes")
+    reward = reward or cfg.survey.reward
     if compare:
         r = run_comparison(cfg, run_dir, reward, epsilon, log=log)
         typer.echo(f"comparison on {r['test_sites']} {r['test_split']} sites, {r['eval_episodes']} episodes each:")

@@ -7,7 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from pipelines.stages.train_classifier import run_train_classifier
+from pipelines.layout import RunLayout
+from pipelines.stages import StageContext, stage
 from pipelines.config import resolve_config
 from pipelines.stages.pipeline import local_processes
 
@@ -35,8 +36,9 @@ def train_classifier(
     """Train the material classifier: model.pt, classifier.json, history.csv, metrics.json, figures."""
     cfg = resolve_config(preset, config, set_)
     log = (lambda msg: typer.echo(msg, err=True)) if progress else None
-    n = local_processes(workers)
-    summary = run_train_classifier(cfg, data_dir / (run or preset), force=force, log=log, workers=n)
+    ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force, processes=local_processes(workers),
+                       log=log or (lambda msg: None))
+    summary = stage("train-classifier").run(cfg, ctx).result
     m = summary["metrics"]
     state = "skipped (current)" if summary["skipped"] else f"trained in {summary['timings'].get('total_s', 0):.1f} s"
     typer.echo(f"train-classifier: {summary['stage_dir']} {state}")

@@ -32,12 +32,14 @@ def train_detector(
 ) -> None:
     """Pretrain on simulated walls, fine-tune on P-GPR train, score every experiment on P-GPR val."""
     from pipelines.config import resolve_config
-    from pipelines.stages.train_detector import run_train_detector, ship_model
+    from pipelines.layout import RunLayout
+    from pipelines.stages import StageContext, stage
+    from pipelines.stages.train_detector import ship_model
 
     cfg = resolve_config(preset, config, set_)
-    log = (lambda msg: typer.echo(msg, err=True)) if progress else None
-    summary = run_train_detector(cfg, data_dir / (run or preset), force=force, log=log,
-                                 command="acgpr " + " ".join(sys.argv[1:]))
+    ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force,
+                       log=(lambda msg: typer.echo(msg, err=True)) if progress else (lambda msg: None))
+    summary = stage("train-detector").run(cfg, ctx, command="acgpr " + " ".join(sys.argv[1:])).result
     ex = summary["metrics"]["experiments"]
     typer.echo(f"train-detector: {summary['stage_dir']} {'skipped (current)' if summary['skipped'] else 'trained'}")
     for name, e in ex.items():

@@ -8,7 +8,6 @@ import json
 import math
 import os
 import re
-import time
 
 import numpy as np
 import pytest
@@ -100,40 +99,37 @@ def test_sweep_config_widens_the_domain_for_a_large_pipe():
         sweep_generate_config(base, SweepPoint("clay", 1.2, "heterogeneous"), EvaluateConfig())
 
 
-def test_background_sweeps_make_each_point_once_and_report_a_missing_dataset(tmp_path):
-    """Points made in the background process are the generate stage's datasets (the same files
-    the in-process path writes); the ones it left after stop() are disjoint from those it made;
-    a point that cannot be written stops it with an error naming the point and the path."""
-    from pipelines.stages.background_sweeps import BackgroundSweeps
-    from pipelines.stages.sweep_datasets import generate_sweep_point, point_dir
+def test_sweep_tasks_on_the_scheduler_make_each_point_once_and_report_a_missing_dataset(tmp_path):
+    """Points made by the scheduler's workers are the generate stage's datasets (the same files
+    the in-process path writes); a made point is not queued again; a point that cannot be
+    written is reported by collect() (naming the task and the path), not raised."""
+    from pipelines.layout import RunLayout
+    from pipelines.stages.scheduler import Scheduler
+    from pipelines.stages.sweep_datasets import generate_sweep_point, point_dir, sweep_keys, sweep_tasks
 
     cfg = preset("smoke")
     pts = sweep_points(cfg.evaluate)
-    data = copy_smoke_run(tmp_path / "a", "smoke")
-    run = data / "smoke"
-    made = BackgroundSweeps(cfg, run, [1]).start().join()  # no stop: it makes every point
-    assert [o["name"] for o in made] == [pts[1].name] and not made[0]["skipped"]
+    run = copy_smoke_run(tmp_path / "a", "smoke") / "smoke"
+    tasks = sweep_tasks(cfg, RunLayout(run))
+    assert [t.key for t in tasks] == sweep_keys(cfg) and len(tasks) == len(pts)
+    with Scheduler(2) as sched:
+        sched.submit([tasks[1]])
+        made, errors = sched.collect([tasks[1].key])
+    assert not errors and [o["name"] for o in made.values()] == [pts[1].name]
+    assert [t.key for t in sweep_tasks(cfg, RunLayout(run))] == [k for i, k in enumerate(sweep_keys(cfg)) if i != 1]
     twin = copy_smoke_run(tmp_path / "b", "smoke") / "smoke"
     again = generate_sweep_point(cfg, twin, 1)  # the same point in this process, elsewhere
-    assert not again["skipped"] and again["scenes"] == made[0]["scenes"]
+    assert not again["skipped"] and again["scenes"] == made["sweep:1"]["scenes"]
     shards = sorted(point_dir(run, pts[1]).rglob("shard-*.npz"))
     assert shards
     for shard in shards:
         assert shard.read_bytes() == (point_dir(twin, pts[1]) / shard.relative_to(point_dir(run, pts[1]))).read_bytes()
-    bs = BackgroundSweeps(cfg, run, [2, 3, 4, 5]).start()
-    deadline = time.monotonic() + 120
-    while bs.claimed < 1 and time.monotonic() < deadline:  # stop once it is making a point
-        time.sleep(0.05)
-    left = bs.stop()
-    done = [o["name"] for o in bs.join()]
-    claimed = [k for k in [2, 3, 4, 5] if k not in left]
-    assert claimed and left == [2, 3, 4, 5][len(claimed):]  # stopped early: a split of the points
-    assert [pts[k].name for k in claimed] == done and not bs.errors  # the claimed ones made, in order
     not_a_dir = tmp_path / "c"
     not_a_dir.write_text("a file where the run directory should be")
-    failing = BackgroundSweeps(cfg, not_a_dir, [0, 1]).start()
-    assert failing.join() == []  # not raised: the evaluate stage makes what is missing
-    assert len(failing.errors) == 1 and re.search(f"sweep point 0: .*{not_a_dir.name}", failing.errors[0])
+    with Scheduler(1) as sched:
+        sched.submit(sweep_tasks(cfg, RunLayout(not_a_dir))[:1])
+        made, errors = sched.collect(["sweep:0"])
+    assert made == {} and re.search(not_a_dir.name, errors["sweep:0"])
 
 
 def test_training_plan():
@@ -259,15 +255,12 @@ def test_run_smoke_end_to_end(smoke_pipeline):
         assert (data / "smoke" / sub / "manifest.json").exists(), sub
     assert m["perception"]["roi_baselines"]["whole_image"]["hit_rate"] == 1.0
     assert set(m["fig9"]["baselines"]) == {"majority", "physical_logistic"}
-    # the sweep datasets were made beside the classifier and on train-agent's processes, each
-    # point once, and evaluate found all 8 current
+    # the sweep datasets were made on the scheduler's workers beside the classifier and the
+    # trainings, each point once, and evaluate found all 8 current
     n_points = len(m["sweep_datasets"])
-    beside = re.search(r"beside the classifier: (\d+) sweep datasets \((\d+) generated\)", r.stderr)
-    queued = re.search(r"train-agent: \d+ runs and (\d+) sweep datasets on 2 processes", r.stderr)
-    assert beside or os.cpu_count() == 1, r.stderr[-3000:]  # one core: no background process
-    assert beside is None or beside.group(1) == beside.group(2), r.stderr[-3000:]
-    made = sum(int(m.group(1)) for m in (beside, queued) if m)
-    assert n_points == 8 and made == n_points, r.stderr[-3000:]
+    early = re.search(r"sweep datasets made beside the earlier stages: (\d+) \((\d+) generated\)", r.stderr)
+    assert early or os.cpu_count() == 1, r.stderr[-3000:]  # one core: no worker beside the stages
+    assert early is None or int(early.group(1)) == int(early.group(2)) == n_points == 8, r.stderr[-3000:]
     names = re.findall(r"^  sweep (\S+): \d+ scenes in", r.stderr, flags=re.M)  # each made once
     assert sorted(names) == sorted(p["name"] for p in m["sweep_datasets"]), r.stderr[-3000:]
     assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
@@ -289,6 +282,14 @@ def test_run_again_is_a_noop_and_force_redoes_a_stage(smoke_pipeline):
     assert r.returncode == 0, r.stderr[-2000:]
     assert set(_status(r.stdout).values()) == {"cached"}, r.stdout
     assert (data / "smoke" / "report" / "metrics.json").stat().st_mtime_ns == before
+    # each stage's command is the stage acgpr run ran: every training run of the run is current
+    from pipelines.stages.agent_trainings import training_jobs
+
+    r = run_cli("train-agent", "--preset", "smoke", "--data-dir", str(data), "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("skipped (current)") == len(training_jobs(preset("smoke"))), r.stdout
+    r = run_cli("train-agent", "--preset", "smoke", "--data-dir", str(data), "--no-progress", "--epsilon", "fixed")
+    assert r.returncode == 2 and "give --policy too" in r.stderr
     r = run_cli("run", "--preset", "smoke", "--data-dir", str(data), "--no-progress", "--force", "build-roi")
     assert r.returncode == 0, r.stderr[-2000:]
     st = _status(r.stdout)

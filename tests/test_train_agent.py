@@ -25,7 +25,7 @@ from pipelines.agents.baselines import RandomPolicy, RasterSurvey, SweepHeuristi
 from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
 from pipelines.stages.comparison import run_comparison
 from pipelines.stages.train_agent import run_train_agent
-from pipelines.agents.stage_config import agent_dir, sb3_available
+from pipelines.agents.run_config import agent_dir, sb3_available
 from pipelines.artefacts import ArtefactError
 from pipelines.config import ConfigError, apply_overrides, preset
 from pipelines.survey import ENV_ID, Perception, SurveyConfig, SurveyEnv, synthetic_site
@@ -166,7 +166,7 @@ def one_thread():
 
 def test_cli_trains_dqn_and_writes_its_artefacts(smoke_run):
     args = ("train-agent", "--preset", "smoke", "--run", "s", "--data-dir", str(smoke_run), "--no-progress",
-            "--set", "agent.total_steps=200")
+            "--policy", "dqn", "--set", "agent.total_steps=200")
     r = run_cli(*args)
     assert r.returncode == 0, r.stderr
     out = smoke_run / "s" / "agent" / "dqn-gain-decay"
@@ -384,7 +384,7 @@ def test_sb3_stage_trains_checkpoints_and_resumes(smoke_run, tmp_path, monkeypat
 
 
 def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_on(tmp_path):
-    from pipelines.agents.stage_config import resume_key, stage_config
+    from pipelines.agents.run_config import resume_key, stage_config
     from pipelines.layout import CHECKPOINT_STAGE
     from pipelines.agents.trainers import check_checkpoint_stage
 
@@ -401,7 +401,7 @@ def test_a_checkpoint_of_the_former_flat_agent_layout_is_refused_with_how_to_go_
 
 
 def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
-    from pipelines.agents.stage_config import sb3_kwargs
+    from pipelines.agents.run_config import sb3_kwargs
 
     base = preset("quick")
     assert sb3_kwargs(base)["learning_rate"] == base.agent.dqn.learning_rate  # 0: the DQN's
@@ -545,7 +545,7 @@ def test_survey_classifier_saves_a_run_with_its_weights_beside_the_original(tmp_
 
 
 def test_the_belief_settings_identify_a_run_only_when_the_belief_is_kept():
-    from pipelines.agents.stage_config import stage_config
+    from pipelines.agents.run_config import stage_config
 
     base = preset("quick")
     gated = apply_overrides(base, {"survey.belief_gate": 0.8})

@@ -10,7 +10,7 @@ from pipelines.artefacts import (ArtefactError)
 from pipelines.config import PipelineConfig
 
 from .evaluate import AgentPolicy, SB3Policy
-from .stage_config import agent_dir
+from .run_config import agent_dir
 from pipelines.layout import AGENT_MODEL, Q_TABLE, SB3_META
 
 #: the methods :func:`method_policy` builds: the trained ones, then the hand-written ones

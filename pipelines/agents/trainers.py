@@ -18,7 +18,7 @@ from pipelines.artefacts import (ArtefactError, save_json)
 from pipelines.config import ConfigError
 
 from .baselines import battery_used
-from .stage_config import SB3_MISSING, discretiser_args, dqn_config, qlearning_config, sb3_available, sb3_kwargs
+from .run_config import SB3_MISSING, discretiser_args, dqn_config, qlearning_config, sb3_available, sb3_kwargs
 from pipelines.layout import AGENT_MODEL, CHECKPOINTS_DIR, CHECKPOINT_STAGE, DQN_CHECKPOINT, EPISODES_CSV, Q_CHECKPOINT, Q_TABLE, SB3_CHECKPOINT, SB3_META
 
 # --- logging helpers ------------------------------------------------------------------------

@@ -9,31 +9,31 @@
   ``evaluate.convergence_rewards``, ``evaluate.convergence_steps`` env steps each, in
   ``agent/convergence/<policy>-<reward>-<epsilon>/``.
 
-Runs are independent given the upstream artefacts, so they go to ``workers`` processes (each
-torch run keeps ``agent.threads`` threads). Each is the ordinary train-agent stage: cached by
-its manifest, resumable from its checkpoint. ``acgpr run`` also queues the evaluate stage's
-sweep datasets (:func:`.sweep_datasets.sweep_point_task`, one point a task, one thread each;
-those a :class:`.background_sweeps.BackgroundSweeps` beside the classifier did not claim)
-behind the trainings on the same processes: they need no trained agent, and they fill the
-core the shorter trainings leave idle while the longest one runs (docs/design.md section 2).
+Runs are independent given the upstream artefacts, so they are tasks of the run's
+:class:`~pipelines.stages.scheduler.Scheduler` (each torch run keeps ``agent.threads``
+threads). Each is the ordinary train-agent run: cached by its manifest, resumable from its
+checkpoint. In ``acgpr run`` the evaluate stage's sweep datasets wait behind them in the same
+queue: they need no trained agent, and they fill the core the shorter trainings leave idle
+while the longest one runs (docs/design.md section 2).
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
 from pipelines.layout import CONVERGENCE_DIR
-from pipelines.agents.stage_config import extra_seeds, seed_config, seed_stage_dir
+from pipelines.agents.run_config import extra_seeds, seed_config, seed_stage_dir
 from pipelines.config import ConfigError, PipelineConfig
 
-from pipelines.evaluate.sweeps import sweep_points
+from pipelines.stages.scheduler import Scheduler, Task, run_tasks
 
-__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "CONVERGENCE_DIR", "HEADLINE_EPSILON"]
+__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "HEADLINE_EPSILON", "TRAINING_PRIORITY"]
+
+#: The trainings go ahead of the sweep datasets in a shared scheduler (their results are needed first).
+TRAINING_PRIORITY = 0
 
 HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
 
@@ -59,7 +59,7 @@ class TrainJob:
 
 def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJob]:
     """The headline runs, then the convergence grid (module doc), longest first within each."""
-    from pipelines.agents.stage_config import EPSILONS, REWARDS
+    from pipelines.agents.run_config import EPSILONS, REWARDS
 
     e = cfg.evaluate
     for r in e.convergence_rewards:
@@ -117,7 +117,7 @@ def _stage_state(cfg: PipelineConfig, run_dir: Path, job: TrainJob, inputs: dict
     another (its checkpoint is the end of a finished run, so the pipeline retrains instead of
     refusing it), "none" otherwise (an interrupted run, without a manifest, still resumes or is
     refused by train-agent)."""
-    from pipelines.agents.stage_config import stage_config
+    from pipelines.agents.run_config import stage_config
     from pipelines.artefacts import stage_is_current
 
     stage_dir = run_dir / job.stage_dir
@@ -142,18 +142,13 @@ def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> di
 
 
 def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, workers: int | None = None,
-                 log: Callable[[str], None] | None = None, sweeps: bool = False,
-                 sweep_indices: list[int] | None = None) -> list[dict]:
+                 log: Callable[[str], None] | None = None, scheduler: Scheduler | None = None) -> list[dict]:
     """Run every job of :func:`training_jobs` (cached ones are skipped by their manifests);
-    one summary dict per job, in job order. ``sweeps``: also make the sweep points' datasets
-    on the same processes, queued behind the trainings (module doc; only when the trainings
-    go to several processes: otherwise the evaluate stage makes them); ``sweep_indices``: only
-    those points (None: every point), e.g. the ones a :class:`.background_sweeps.BackgroundSweeps`
-    left."""
+    one summary dict per job, in job order. The jobs left go to ``scheduler`` ahead of its other
+    tasks (module doc), or to a scheduler of ``workers`` processes of their own (1: in this
+    process)."""
     from pipelines.stages.train_agent import upstream_inputs
-    from pipelines.agents.stage_config import sb3_available
-
-    from pipelines.stages.sweep_datasets import sweep_point_task
+    from pipelines.agents.run_config import sb3_available
 
     run_dir = Path(run_dir)
     say = log or (lambda msg: None)
@@ -168,27 +163,14 @@ def run_training(cfg: PipelineConfig, run_dir: str | Path, force: bool = False, 
             results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, False)
             say(_line(r))
     jobs_left = [j for j in jobs if j.stage_dir not in results]
-    every_point = range(len(sweep_points(cfg.evaluate)))
-    points = list(every_point if sweep_indices is None else sweep_indices) if sweeps and n > 1 and jobs_left else []
-    if n == 1 or len(jobs_left) + len(points) == 1:
-        for job in jobs_left:
-            say(f"train-agent {job.label} ({job.group}) ...")
-            results[job.stage_dir] = r = run_job(cfg, str(run_dir), job, force)
-            say(_line(r))
-    elif jobs_left:
-        ctx = mp.get_context("spawn")  # torch and OpenMP do not survive fork reliably
-        procs = min(n, len(jobs_left) + len(points))
-        with ProcessPoolExecutor(max_workers=procs, mp_context=ctx) as pool:
-            futures = {pool.submit(run_job, cfg, str(run_dir), job, force): job for job in jobs_left}
-            sweep_futures = [pool.submit(sweep_point_task, cfg, str(run_dir), i) for i in points]
-            extra = f" and {len(points)} sweep datasets" if points else ""
-            say(f"train-agent: {len(jobs_left)} runs{extra} on {procs} processes")
-            for fut in as_completed([*futures, *sweep_futures]):
-                if fut in futures:
-                    results[futures[fut].stage_dir] = r = fut.result()
-                    say(_line(r))
-                elif not (o := fut.result())["skipped"]:
-                    say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
+    tasks = [Task(f"train:{j.stage_dir}", run_job, (cfg, str(run_dir), j, force), priority=TRAINING_PRIORITY)
+             for j in jobs_left]
+    if tasks:
+        procs = scheduler.processes if scheduler is not None else min(n, len(tasks))
+        say(f"train-agent: {len(tasks)} runs on {procs} process{'es' if procs > 1 else ''}")
+    for job, r in zip(jobs_left, run_tasks(tasks, n, scheduler)):
+        results[job.stage_dir] = r
+        say(_line(r))
     return [results[j.stage_dir] for j in jobs]
 
 

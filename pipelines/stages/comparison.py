@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from contextlib import nullcontext
 import json
 import os
 from dataclasses import replace
@@ -16,7 +17,8 @@ from pipelines.config import PipelineConfig, config_dict
 from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
 from pipelines.agents.policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
 from pipelines.stages.train_agent import make_env, run_train_agent, test_split_name, upstream_inputs
-from pipelines.agents.stage_config import SB3_MISSING, extra_seeds, sb3_available, seed_config, seed_stage_dir
+from pipelines.agents.run_config import SB3_MISSING, extra_seeds, sb3_available, seed_config, seed_stage_dir
+from pipelines.stages.scheduler import Scheduler, Task
 from pipelines.evaluate.spread import format_spread, seed_row, seed_spread
 from pipelines.layout import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD
 
@@ -137,12 +139,14 @@ def _evaluate_method(cfg: PipelineConfig, run_dir: str, method: str, reward: str
 
 
 def evaluate_methods(cfg: PipelineConfig, run_dir: str | Path, methods: list[str], env, reward: str, epsilon: str,
-                     workers: int = 1, log: Callable[[str], None] | None = None) -> dict[str, dict]:
+                     workers: int = 1, log: Callable[[str], None] | None = None,
+                     scheduler: Scheduler | None = None) -> dict[str, dict]:
     """:func:`evaluate_policy` of every method (same episodes, same reset seeds) on the test sites.
     ``workers`` = 1: on ``env``, one method after the other. ``workers`` > 1: in that many spawned
     processes, each building the env :func:`run_comparison` builds (``make_env(cfg, run_dir,
     "test", reward)`` with the run's perception), so ``env`` must be that env; the episodes are the
-    same as on one process, since every episode resets with its own seed. Returns {method:
+    same as on one process, since every episode resets with its own seed. The processes are
+    ``scheduler``'s when given (the run's), else a scheduler's of this call. Returns {method:
     result}, in the order of ``methods``."""
     say = log or (lambda msg: None)
     a = cfg.agent
@@ -154,14 +158,14 @@ def evaluate_methods(cfg: PipelineConfig, run_dir: str | Path, methods: list[str
             results[key] = evaluate_policy(env, method_policy(key, cfg, run_dir, env, reward, epsilon),
                                            a.eval_episodes, seed=a.eval_seed, name=key, log=say)
         return results
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
     order = sorted(methods, key=lambda k: EVALUATION_ORDER.index(k) if k in EVALUATION_ORDER else len(EVALUATION_ORDER))
     say(f"evaluating {len(methods)} methods on {len(env.sites)} sites, {a.eval_episodes} episodes each, "
         f"on {n} processes")
-    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(_evaluate_method, cfg, str(run_dir), key, reward, epsilon): key for key in order}
+    tasks = [Task(f"compare:{key}", _evaluate_method, (cfg, str(run_dir), key, reward, epsilon)) for key in order]
+    with (nullcontext(scheduler) if scheduler is not None else Scheduler(n)) as pool:
+        futures = dict(zip(pool.submit(tasks), order))
         for fut in as_completed(futures):
             key = futures[fut]
             results[key] = res = fut.result()
@@ -173,7 +177,7 @@ def evaluate_methods(cfg: PipelineConfig, run_dir: str | Path, methods: list[str
 def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain", epsilon: str = "decay",
                    force: bool = False, log: Callable[[str], None] | None = None,
                    methods: tuple[str, ...] = ("dqn", "sb3", "qlearning", "random", "heuristic", "raster"),
-                   workers: int | None = None) -> dict:
+                   workers: int | None = None, scheduler: Scheduler | None = None) -> dict:
     """Train what is missing and compare the methods on the held-out test sites (module doc),
     evaluating them on ``workers`` processes (default ``evaluate.workers``). Returns the
     comparison dict that is written to ``agent/comparison.json``."""
@@ -207,7 +211,8 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     a = cfg.agent
     keys = [p for p in LEARNED_METHODS if p in trained] + [m for m in BASELINE_METHODS if m in methods]
     results = evaluate_methods(cfg, run_dir, keys, env, reward, epsilon,
-                               workers=cfg.evaluate.workers if workers is None else workers, log=say)
+                               workers=cfg.evaluate.workers if workers is None else workers, log=say,
+                               scheduler=scheduler)
     seeds = {p: [{"seed": a.seed, **seed_row(results[p]["summary"])}] for p in trained}
     for seed in extra_seeds(cfg):
         for p in trained:

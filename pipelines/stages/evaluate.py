@@ -32,7 +32,8 @@ from pipelines.generate.dataset import with_dataset_config
 
 from pipelines.evaluate import figures
 from pipelines.stages.experiments import convergence_curves, evaluate_sweeps, pgpr_root, run_pgpr
-from pipelines.stages.sweep_datasets import generate_sweeps
+from pipelines.stages.scheduler import Scheduler
+from pipelines.stages.sweep_datasets import generate_sweeps, sweep_keys
 from pipelines.evaluate.paper import PAPER, TABLE_IV, compare_trend
 from pipelines.stages.agent_trainings import HEADLINE_EPSILON, run_training
 
@@ -211,6 +212,19 @@ def _convergence_metrics(curves: list[dict], cfg: PipelineConfig) -> dict:
                                           "final_moving_average")} for c in curves]}
 
 
+def _collect_early_sweeps(scheduler: Scheduler, cfg: PipelineConfig, say: Callable[[str], None]) -> None:
+    """Wait for the sweep datasets ``acgpr run`` gave the scheduler early; a failed one is left
+    to :func:`generate_sweeps` below, with a message."""
+    made, errors = scheduler.collect(sweep_keys(cfg))
+    new = [o for o in made.values() if not o["skipped"]]
+    for o in new:
+        say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
+    if made:
+        say(f"sweep datasets made beside the earlier stages: {len(made)} ({len(new)} generated)")
+    for key, err in errors.items():
+        say(f"{key}: {err}; made again here")
+
+
 def _copy_figure(src: Path, dst: Path) -> None:
     if src.exists():
         shutil.copyfile(src, dst)
@@ -218,9 +232,10 @@ def _copy_figure(src: Path, dst: Path) -> None:
 
 def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Path | None = None,
                  force: bool = False, workers: int | None = None,
-                 log: Callable[[str], None] | None = None) -> dict:
+                 log: Callable[[str], None] | None = None, scheduler: Scheduler | None = None) -> dict:
     """Run the stage (module doc); returns ``{"skipped", "report_dir", "index", "metrics",
-    "timings"}``."""
+    "timings"}``. ``scheduler``: the run's worker pool (its sweep-dataset tasks are waited for
+    here; the trainings, the comparison and the sweep evaluations run on it)."""
     from pipelines.stages.comparison import run_comparison
     from pipelines.classifier.figures import plot_fig9
 
@@ -234,9 +249,11 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     timings: dict[str, float] = {}
 
     t = time.perf_counter()
-    jobs = run_training(cfg, run_dir, workers=workers, log=say)
+    jobs = run_training(cfg, run_dir, workers=workers, log=say, scheduler=scheduler)
     timings["training_s"] = time.perf_counter() - t
     t = time.perf_counter()
+    if scheduler is not None:
+        _collect_early_sweeps(scheduler, cfg, say)
     sweeps = generate_sweeps(cfg, run_dir, log=say)
     timings["sweep_generate_s"] = time.perf_counter() - t
 
@@ -258,11 +275,11 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     fig_dir.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
     say("headline comparison on the test sites ...")
-    comparison = run_comparison(cfg, run_dir, cfg.survey.reward, HEADLINE_EPSILON, log=say)
+    comparison = run_comparison(cfg, run_dir, cfg.survey.reward, HEADLINE_EPSILON, log=say, scheduler=scheduler)
     timings["comparison_s"] = time.perf_counter() - t
     t = time.perf_counter()
     say("controlled sweeps (Figs. 7 and 8) ...")
-    points = evaluate_sweeps(cfg, run_dir, workers=workers, log=say)
+    points = evaluate_sweeps(cfg, run_dir, workers=workers, log=say, scheduler=scheduler)
     timings["sweep_evaluate_s"] = time.perf_counter() - t
     curves = convergence_curves(cfg, run_dir)
     t = time.perf_counter()

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -23,6 +21,7 @@ from pipelines.detector.pgpr import default_pgpr_root
 from pipelines.evaluate.convergence import moving_average, steps_to_convergence
 from pipelines.evaluate.sweeps import sweep_points
 from pipelines.stages.agent_trainings import HEADLINE_EPSILON, training_jobs
+from pipelines.stages.scheduler import Scheduler, Task, run_tasks
 from pipelines.stages.sweep_datasets import point_dir
 
 __all__ = ["evaluate_sweeps", "convergence_curves", "run_pgpr",
@@ -39,7 +38,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
 
     from pipelines.agents.evaluate import evaluate_policy
     from pipelines.agents.policies import method_policy
-    from pipelines.agents.stage_config import survey_config
+    from pipelines.agents.run_config import survey_config
     from pipelines.stages.upstream import load_perception
     from pipelines.survey import SurveyEnv, make_sites
 
@@ -69,7 +68,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
 
 
 def evaluate_sweeps(cfg: PipelineConfig, run_dir: str | Path, workers: int | None = None,
-                    log: Callable[[str], None] | None = None) -> list[dict]:
+                    log: Callable[[str], None] | None = None, scheduler: Scheduler | None = None) -> list[dict]:
     """Every method of ``evaluate.sweep_methods`` on every sweep point's test sites; one dict
     per point with each method's summary (success rate w / (w + l), material accuracy, mean
     steps, ...). Sites whose pipe leaves no hyperbola inside the time window are kept: they
@@ -84,11 +83,8 @@ def evaluate_sweeps(cfg: PipelineConfig, run_dir: str | Path, workers: int | Non
     n = max(1, min(int(workers if workers is not None else cfg.evaluate.workers), n_points))
     t0 = time.perf_counter()
     groups = [list(range(k, n_points, n)) for k in range(n)]
-    if n == 1:
-        rows = _evaluate_points(cfg, str(run_dir), groups[0])
-    else:
-        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as pool:
-            rows = [r for part in pool.map(_evaluate_points, [cfg] * n, [str(run_dir)] * n, groups) for r in part]
+    tasks = [Task(f"sweep-eval:{k}", _evaluate_points, (cfg, str(run_dir), g)) for k, g in enumerate(groups)]
+    rows = [r for part in run_tasks(tasks, n, scheduler) for r in part]
     rows.sort(key=lambda r: r["index"])
     say(f"sweeps evaluated: {n_points} points x {len(cfg.evaluate.sweep_methods)} methods x "
         f"{cfg.evaluate.sweep_episodes} episodes in {time.perf_counter() - t0:.1f} s")

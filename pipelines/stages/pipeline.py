@@ -1,24 +1,35 @@
-"""``acgpr run``: every stage in order, each skipped when its cached artefacts are current.
+"""``acgpr run``: every stage of :data:`~pipelines.stages.catalogue.RUN_STAGES` in order, each
+skipped when its cached artefacts are current.
 
 generate -> build-roi -> train-classifier -> train-agent (every run the report needs) ->
 evaluate. ``force`` names stages to redo (``"all"`` for every one); a redone stage changes the
-hashes its successors read, so they redo themselves where their inputs really changed.
+hashes its successors read, so they redo themselves where their inputs really changed. One
+:class:`~pipelines.stages.scheduler.Scheduler` of ``evaluate.workers`` processes serves the
+whole run: a stage's early tasks (the evaluate stage's sweep datasets) are queued as soon as
+their inputs exist and run on the cores the stage in the main process leaves idle
+(docs/design.md section 2).
 """
 
 from __future__ import annotations
 
 import os
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 from pipelines.config import ConfigError, PipelineConfig
+from pipelines.layout import RunLayout
 
-__all__ = ["STAGES", "StageRun", "run_pipeline", "format_pipeline_summary"]
+from .base import StageContext, StageSummary
+from .catalogue import RUN_STAGES
+from .scheduler import Scheduler
 
-STAGES: tuple[str, ...] = ("generate", "build-roi", "train-classifier", "train-agent", "evaluate")
+__all__ = ["STAGE_NAMES", "StageRun", "PipelineResult", "run_pipeline", "format_pipeline_summary", "local_processes"]
 
+#: The names of the stages ``acgpr run`` runs, in order (``--force`` takes these).
+STAGE_NAMES: tuple[str, ...] = tuple(s.name for s in RUN_STAGES)
 
 
 def local_processes(requested: int = 0) -> int:
@@ -26,14 +37,25 @@ def local_processes(requested: int = 0) -> int:
     per CPU core, at most 8."""
     return int(requested) if requested > 0 else max(1, min(8, os.cpu_count() or 1))
 
+
 @dataclass
 class StageRun:
-    """What one stage did: its name, whether it was skipped (current), wall seconds, a detail."""
+    """What one stage did in a run: its summary and wall seconds."""
 
-    stage: str
-    skipped: bool
+    summary: StageSummary
     seconds: float
-    detail: str = ""
+
+    @property
+    def stage(self) -> str:
+        return self.summary.stage
+
+    @property
+    def skipped(self) -> bool:
+        return self.summary.skipped
+
+    @property
+    def detail(self) -> str:
+        return self.summary.detail
 
 
 @dataclass
@@ -51,9 +73,9 @@ def _forced(force: tuple[str, ...] | list[str]) -> set[str]:
     out = set()
     for f in force:
         if f == "all":
-            return set(STAGES)
-        if f not in STAGES:
-            raise ConfigError(f"--force: unknown stage '{f}' (known: {', '.join(STAGES)}, all)")
+            return set(STAGE_NAMES)
+        if f not in STAGE_NAMES:
+            raise ConfigError(f"--force: unknown stage '{f}' (known: {', '.join(STAGE_NAMES)}, all)")
         out.add(f)
     return out
 
@@ -61,83 +83,36 @@ def _forced(force: tuple[str, ...] | list[str]) -> set[str]:
 def run_pipeline(cfg: PipelineConfig, run_dir: str | Path, force: tuple[str, ...] | list[str] = (),
                  report_dir: str | Path | None = None, workers: int | None = None, progress: bool = True,
                  log: Callable[[str], None] | None = None) -> PipelineResult:
-    """Run every stage of :data:`STAGES` for ``run_dir`` (module doc)."""
-    from pipelines.stages.train_classifier import run_train_classifier
-    from pipelines.evaluate import sweep_points
-    from pipelines.stages.agent_trainings import run_training
-    from pipelines.stages.evaluate import run_evaluate
-    from pipelines.stages.background_sweeps import BackgroundSweeps
-    from pipelines.stages.sweep_datasets import point_dir
-    from pipelines.stages.generate import run_generate
-    from pipelines.stages.build_roi import run_build_roi
-
+    """Run every stage of :data:`STAGE_NAMES` for ``run_dir`` (module doc)."""
     forced = _forced(force)
-    run_dir = Path(run_dir)
+    layout = RunLayout(run_dir)
     say = log or (lambda msg: None)
-    result = PipelineResult(run_dir)
-    n_workers = workers if workers is not None else cfg.evaluate.workers
+    result = PipelineResult(layout.run_dir)
+    n_workers = max(1, int(workers if workers is not None else cfg.evaluate.workers))
     cores = local_processes()
-
-    def stage(name: str, fn) -> None:
-        say(f"== {name}")
-        t = time.perf_counter()
-        skipped, detail = fn(name in forced)
-        result.stages.append(StageRun(name, skipped, time.perf_counter() - t, detail))
-
-    def generate(force: bool):
-        s = run_generate(cfg, run_dir, progress=progress, force=force, log=say)
-        if not s.complete:
-            raise RuntimeError(f"{s.scenes_dir}: dataset incomplete after generate; rerun to resume")
-        return s.skipped, f"{s.n_scenes} scenes, {s.n_bscans} B-scans"
-
-    def build_roi(force: bool):
-        s = run_build_roi(cfg, run_dir, force=force, workers=cores, progress=progress, log=say)
-        hit = (s.overall or {}).get("hit_rate")
-        return s.skipped, f"{s.eval_split} hit rate {hit:.1%}" if hit is not None else ""
-
-    # evaluate's sweep datasets fill the cores the one-thread classifier and the trainings leave idle
-    side: dict = {"left": None, "proc": None}
-
-    def classifier(force: bool):
-        points = sweep_points(cfg.evaluate)  # every point: a made one is checked current and skipped
-        if cores > 1 and n_workers > 1 and any(not (point_dir(run_dir, p) / "manifest.json").exists() for p in points):
-            side["proc"] = BackgroundSweeps(cfg, run_dir, list(range(len(points)))).start()
-        try:
-            s = run_train_classifier(cfg, run_dir, force=force, log=say, workers=cores)
-        except BaseException:
-            if side["proc"] is not None:
-                side["proc"].stop()
-                side["proc"].join()
-            raise
-        if side["proc"] is not None:
-            side["left"] = side["proc"].stop()
-        return s["skipped"], f"accuracy {s['metrics'].get('accuracy', float('nan')):.1%}"
-
-    def agents(force: bool):
-        try:
-            jobs = run_training(cfg, run_dir, force=force, workers=n_workers, log=say, sweeps=True,
-                                sweep_indices=side["left"])
-        except BaseException:
-            if side["proc"] is not None:
-                side["proc"].join()
-            raise
-        if side["proc"] is not None:
-            made = side["proc"].join()
-            for o in made:
-                if not o["skipped"]:
-                    say(f"  sweep {o['name']}: {o['scenes']} scenes in {o['seconds']:.1f} s")
-            say(f"beside the classifier: {len(made)} sweep datasets ({sum(not o['skipped'] for o in made)} generated)")
-            for e in side["proc"].errors:
-                say(f"beside the classifier: {e}; the evaluate stage makes what is missing")
-        return all(j["skipped"] for j in jobs), f"{len(jobs)} training runs"
-
-    def evaluate(force: bool):
-        s = run_evaluate(cfg, run_dir, report_dir=report_dir, force=force, workers=n_workers, log=say)
-        result.report = Path(s["index"])
-        return s["skipped"], s["index"]
-
-    for name, fn in zip(STAGES, (generate, build_roi, classifier, agents, evaluate)):
-        stage(name, fn)
+    # one worker process = everything in this process, as every stage does alone
+    sharing = n_workers > 1 and cores > 1
+    done: set[str] = set()
+    queued: set[str] = set()
+    with (Scheduler(n_workers) if sharing else nullcontext()) as scheduler:
+        for st in RUN_STAGES:
+            if scheduler is not None:
+                for later in RUN_STAGES:
+                    if later.early_tasks and later.name not in queued and set(later.early_inputs) <= done:
+                        scheduler.submit(later.early_tasks(cfg, layout))
+                        queued.add(later.name)
+                scheduler.set_limit(n_workers if st.main_cores == 0 else
+                                    0 if st.main_cores is None else cores - st.main_cores)
+            say(f"== {st.name}")
+            ctx = StageContext(layout, force=st.name in forced, processes=cores, workers=n_workers,
+                               progress=progress, log=say, scheduler=scheduler,
+                               report_dir=Path(report_dir) if report_dir is not None else None)
+            t = time.perf_counter()
+            summary = st.run(cfg, ctx)
+            result.stages.append(StageRun(summary, time.perf_counter() - t))
+            done.add(st.name)
+    evaluate = result.stages[-1].summary
+    result.report = Path(evaluate.result["index"]) if evaluate.stage == "evaluate" else None
     return result
 
 

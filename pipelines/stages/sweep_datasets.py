@@ -12,9 +12,27 @@ from typing import Callable
 
 from pipelines.config import PipelineConfig
 from pipelines.evaluate.sweeps import SweepPoint, sweep_generate_config, sweep_points
-from pipelines.layout import SWEEPS_DIR
+from pipelines.layout import SWEEPS_DIR, RunLayout
+from pipelines.stages.scheduler import Task
 
-__all__ = ["point_dir", "generate_sweep_point", "sweep_point_task", "generate_sweeps"]
+__all__ = ["point_dir", "generate_sweep_point", "sweep_point_task", "generate_sweeps", "sweep_tasks", "sweep_keys",
+           "SWEEP_PRIORITY"]
+
+#: Behind the training runs in a shared scheduler.
+SWEEP_PRIORITY = 1
+
+
+def sweep_keys(cfg: PipelineConfig) -> list[str]:
+    """The scheduler keys of the sweep points' dataset tasks, in point order."""
+    return [f"sweep:{i}" for i in range(len(sweep_points(cfg.evaluate)))]
+
+
+def sweep_tasks(cfg: PipelineConfig, layout: RunLayout) -> list[Task]:
+    """One task per sweep point whose dataset is not made yet (:func:`sweep_point_task`): the
+    evaluate stage's early work, which needs only the generate stage's dataset."""
+    points = sweep_points(cfg.evaluate)
+    return [Task(key, sweep_point_task, (cfg, str(layout.run_dir), i), priority=SWEEP_PRIORITY)
+            for i, key in enumerate(sweep_keys(cfg)) if not RunLayout(point_dir(layout.run_dir, points[i])).dataset_manifest.exists()]
 
 
 def point_dir(run_dir: Path, point: SweepPoint) -> Path:
@@ -41,7 +59,7 @@ def generate_sweep_point(cfg: PipelineConfig, run_dir: str | Path, index: int, f
 def sweep_point_task(cfg: PipelineConfig, run_dir: str, index: int) -> dict:
     """Sweep point ``index``'s dataset made in a worker process with one compute thread, from
     the config the evaluate stage reads (the run's own dataset's generate section): what
-    train-agent's pool and :class:`.background_sweeps.BackgroundSweeps` run for each point."""
+    run's scheduler runs for each point (:func:`sweep_tasks`)."""
     from pipelines.generate.dataset import with_dataset_config
     from pipelines.generate.executors import set_threads
 

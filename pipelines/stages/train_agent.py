@@ -47,7 +47,7 @@ from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, 
 from pipelines.config import PipelineConfig
 from pipelines.generate.dataset import with_dataset_config
 
-from pipelines.agents.stage_config import EPSILONS, POLICIES, REWARDS, SB3_MISSING, STAGE, agent_dir, check_choice, resume_key, sb3_available, stage_config, survey_config
+from pipelines.agents.run_config import EPSILONS, POLICIES, REWARDS, SB3_MISSING, STAGE, agent_dir, check_choice, resume_key, sb3_available, stage_config, survey_config
 
 from pipelines.layout import AGENT_CURVE_PNG, CHECKPOINTS_DIR, CHECKPOINT_STAGE, EPISODES_CSV
 from pipelines.agents.trainers import TRAINERS, check_checkpoint_stage, plot_learning_curve, read_episodes

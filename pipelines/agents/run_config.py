@@ -1,6 +1,6 @@
-"""What the train-agent stage is configured with: its file names, choices, the translation
-of the ``[agent]`` and ``[survey]`` sections into the algorithms' configs, and the stage
-config a checkpoint belongs to (docs/design.md section 8)."""
+"""One training run's settings: the choices (policy, reward, epsilon), the translation of the
+``[agent]`` and ``[survey]`` sections into the algorithms' configs, and the run config a
+checkpoint belongs to (docs/design.md section 8). File names are :mod:`pipelines.layout`'s."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from pipelines.layout import AGENT_CURVE_PNG, AGENT_DIR, AGENT_MODEL, CHECKPOINTS_DIR, CHECKPOINT_STAGE, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, DQN_CHECKPOINT, EPISODES_CSV, Q_CHECKPOINT, Q_TABLE, SB3_CHECKPOINT, SB3_META, SEEDS_DIR
+from pipelines.layout import AGENT_DIR, SEEDS_DIR
 from pipelines.config import REWARD_KINDS, ConfigError, PipelineConfig, config_dict
 
 
