@@ -139,12 +139,60 @@ def read_dzt(path: str | Path, channel: int = 0) -> FieldBScan:
 
 
 def _read(path: Path, channel: int) -> FieldBScan:
+    """Parse a DZT file (:func:`read_dzt`'s work, inside its parse guard)."""
     size = file_size(path)
     head = read_head(path, HEADER_BLOCK)
     if size < HEADER_BLOCK:
         raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, fewer than the "
                                f"{nbytes(HEADER_BLOCK)}-byte DZT header: it is truncated")
     h0 = parse_dzt_header(head)
+    nsamp, bits, nchan = h0["rh_nsamp"], h0["rh_bits"], h0["rh_nchan"]
+    offset = _data_offset(path, h0, channel, size)
+    h = _channel_header(path, h0, channel)
+    rng = float(h["rhf_range"])
+    if not (np.isfinite(rng) and rng > 0):
+        raise FieldFormatError(f"{path}: header field rhf_range = {rng} ns is not a time window: the sample interval "
+                               f"is unknown")
+    sel = _channel_samples(path, h0, channel, offset, size)
+    n_scans = sel.shape[0]
+    traces = np.empty((n_scans, nsamp), dtype=np.float32)
+    if _ZERO[bits]:
+        np.subtract(sel, np.float32(_ZERO[bits]), out=traces)
+    else:
+        np.copyto(traces, sel, casting="unsafe")
+
+    counter = sel[:, 0].astype(np.int64)
+    scan_header = 2 if n_scans >= 3 and nsamp > 2 and bool(np.all(np.diff(counter) % (1 << bits) == 1)) else 0
+
+    spm = float(h["rhf_spm"])
+    spacing = 1.0 / spm if np.isfinite(spm) and spm > 0 else None
+    freq, freq_source = _frequency(h["rh_antname"])
+
+    meta = dict(h)
+    meta.update({
+        "rh_system_name": _SYSTEMS.get(h["rh_system"]),
+        "data_offset": offset,
+        "extended_header_bytes": offset - HEADER_BLOCK * nchan,
+        "n_channels": nchan,
+        "antenna_names": _antenna_names(path, h0),
+        "n_scans": n_scans,
+        "sample_bits": bits,
+        "binary_offset_removed": _ZERO[bits],
+        "scan_header_samples": scan_header,
+        "frequency_source": freq_source,
+        "spacing_source": "1 / rhf_spm" if spacing else "rhf_spm = 0: no distance per scan (time-triggered survey)",
+        "time_zero_source": "none in the DZT header (rhf_position is kept as recorded)",
+        "text": _area(head, h0["rh_text"], h0["rh_ntext"]).decode("latin-1").strip("\0 ").strip(),
+        "processing_history_hex": _area(head, h0["rh_proc"], h0["rh_nproc"]).hex(),
+    })
+    return FieldBScan(traces=traces, dt=(rng / nsamp) * 1e-9, trace_spacing=spacing,
+                      spacing_unit="m" if spacing else None, frequency=freq, time_zero=0.0, format="dzt",
+                      path=str(path), channel=channel, metadata=jsonable(meta))
+
+
+def _data_offset(path: Path, h0: dict, channel: int, size: int) -> int:
+    """The byte offset of the scans, after checking the first header's sample format, sizes,
+    channel count (``channel`` must be one of them) and rh_data against the file's ``size``."""
     nsamp, bits, nchan, rh_data = h0["rh_nsamp"], h0["rh_bits"], h0["rh_nchan"], h0["rh_data"]
     if bits not in _DTYPES:
         raise FieldFormatError(f"{path}: header field rh_bits = {bits} is not a DZT sample format "
@@ -166,23 +214,29 @@ def _read(path: Path, channel: int) -> FieldBScan:
     if offset > size:
         raise FieldFormatError(f"{path}: header field rh_data = {rh_data} puts the data at byte {nbytes(offset)}, "
                                f"but the file holds only {nbytes(size)} bytes: it is truncated")
+    return offset
 
-    # the channel's own header (one block per channel); falls back to the first
-    h = h0
-    if channel > 0:
-        block = read_head(path, HEADER_BLOCK * (channel + 1))[HEADER_BLOCK * channel:]
-        hc = parse_dzt_header(block)
-        if hc["rh_nsamp"] or hc["rh_bits"]:
-            if (hc["rh_nsamp"], hc["rh_bits"]) != (nsamp, bits):
-                raise FieldFormatError(f"{path}: channel {channel}'s header says rh_nsamp = {hc['rh_nsamp']}, "
-                                       f"rh_bits = {hc['rh_bits']}, channel 0's rh_nsamp = {nsamp}, rh_bits = {bits}: "
-                                       f"interleaved scans of different sizes are not a DZT layout")
-            h = hc
-    rng = float(h["rhf_range"])
-    if not (np.isfinite(rng) and rng > 0):
-        raise FieldFormatError(f"{path}: header field rhf_range = {rng} ns is not a time window: the sample interval "
-                               f"is unknown")
 
+def _channel_header(path: Path, h0: dict, channel: int) -> dict:
+    """The channel's own header (one block per channel), or the first where that block is empty."""
+    if channel == 0:
+        return h0
+    nsamp, bits = h0["rh_nsamp"], h0["rh_bits"]
+    block = read_head(path, HEADER_BLOCK * (channel + 1))[HEADER_BLOCK * channel:]
+    hc = parse_dzt_header(block)
+    if not (hc["rh_nsamp"] or hc["rh_bits"]):
+        return h0
+    if (hc["rh_nsamp"], hc["rh_bits"]) != (nsamp, bits):
+        raise FieldFormatError(f"{path}: channel {channel}'s header says rh_nsamp = {hc['rh_nsamp']}, "
+                               f"rh_bits = {hc['rh_bits']}, channel 0's rh_nsamp = {nsamp}, rh_bits = {bits}: "
+                               f"interleaved scans of different sizes are not a DZT layout")
+    return hc
+
+
+def _channel_samples(path: Path, h0: dict, channel: int, offset: int, size: int) -> np.ndarray:
+    """The raw samples of ``channel``, (n_scans, rh_nsamp) in the file's dtype, de-interleaved
+    from the scans that start at byte ``offset`` (a whole number of them, or a FieldFormatError)."""
+    nsamp, bits, nchan, rh_data = h0["rh_nsamp"], h0["rh_bits"], h0["rh_nchan"], h0["rh_data"]
     dtype = _DTYPES[bits]
     scan_bytes = nsamp * dtype.itemsize * nchan
     data_bytes = size - offset
@@ -193,46 +247,17 @@ def _read(path: Path, channel: int) -> FieldBScan:
             f"{nbytes(scan_bytes)} bytes, but the data part (from byte {nbytes(offset)}, rh_data = {rh_data}) holds "
             f"{nbytes(data_bytes)} bytes, not a whole number of scans ({n_scans} whole, {nbytes(rest)} bytes over): "
             f"the file is truncated or its header is wrong")
-
     raw = np.fromfile(path, dtype=dtype, count=n_scans * nchan * nsamp, offset=offset)
     if raw.size != n_scans * nchan * nsamp:
         raise FieldFormatError(f"{path}: the data part ended early ({nbytes(raw.size * dtype.itemsize)} of "
                                f"{nbytes(data_bytes)} bytes read)")
-    sel = raw.reshape(n_scans, nchan, nsamp)[:, channel, :]
-    traces = np.empty((n_scans, nsamp), dtype=np.float32)
-    if _ZERO[bits]:
-        np.subtract(sel, np.float32(_ZERO[bits]), out=traces)
-    else:
-        np.copyto(traces, sel, casting="unsafe")
+    return raw.reshape(n_scans, nchan, nsamp)[:, channel, :]
 
-    counter = sel[:, 0].astype(np.int64)
-    scan_header = 2 if n_scans >= 3 and nsamp > 2 and bool(np.all(np.diff(counter) % (1 << bits) == 1)) else 0
 
-    spm = float(h["rhf_spm"])
-    spacing = 1.0 / spm if np.isfinite(spm) and spm > 0 else None
-    freq, freq_source = _frequency(h["rh_antname"])
-
-    meta = dict(h)
-    meta.update({
-        "rh_system_name": _SYSTEMS.get(h["rh_system"]),
-        "data_offset": offset,
-        "extended_header_bytes": offset - HEADER_BLOCK * nchan,
-        "n_channels": nchan,
-        "antenna_names": [parse_dzt_header(read_head(path, HEADER_BLOCK * (k + 1))[HEADER_BLOCK * k:])["rh_antname"]
-                          if k else h0["rh_antname"] for k in range(nchan)],
-        "n_scans": n_scans,
-        "sample_bits": bits,
-        "binary_offset_removed": _ZERO[bits],
-        "scan_header_samples": scan_header,
-        "frequency_source": freq_source,
-        "spacing_source": "1 / rhf_spm" if spacing else "rhf_spm = 0: no distance per scan (time-triggered survey)",
-        "time_zero_source": "none in the DZT header (rhf_position is kept as recorded)",
-        "text": _area(head, h0["rh_text"], h0["rh_ntext"]).decode("latin-1").strip("\0 ").strip(),
-        "processing_history_hex": _area(head, h0["rh_proc"], h0["rh_nproc"]).hex(),
-    })
-    return FieldBScan(traces=traces, dt=(rng / nsamp) * 1e-9, trace_spacing=spacing,
-                      spacing_unit="m" if spacing else None, frequency=freq, time_zero=0.0, format="dzt",
-                      path=str(path), channel=channel, metadata=jsonable(meta))
+def _antenna_names(path: Path, h0: dict) -> list[str]:
+    """rh_antname of every channel's header (the first from ``h0``, the others read from ``path``)."""
+    return [parse_dzt_header(read_head(path, HEADER_BLOCK * (k + 1))[HEADER_BLOCK * k:])["rh_antname"]
+            if k else h0["rh_antname"] for k in range(h0["rh_nchan"])]
 
 
 def _area(head: bytes, offset: int, n: int) -> bytes:

@@ -104,8 +104,60 @@ def read_dt1(path: str | Path, channel: int = 0) -> FieldBScan:
 
 
 def _read(path: Path, channel: int) -> FieldBScan:
+    """Parse a .DT1 and its .HD (:func:`read_dt1`'s work, inside its parse guard)."""
     if channel != 0:
         raise FieldFormatError(f"{path}: channel {channel} was asked for, but a pulseEKKO .DT1 holds one channel (0)")
+    hd, pairs, other, n_traces, npts, window = _read_hd(path)
+    size = file_size(path)
+    bpp = _bytes_per_point(path, hd, size, n_traces)
+    dtype = _POINT_TYPES[int(bpp)]
+    trace_bytes = TRACE_HEADER_BYTES + npts * dtype.itemsize
+    _check_file_size(path, hd, size, n_traces, npts, bpp, trace_bytes)
+
+    raw = np.fromfile(path, dtype=np.uint8).reshape(n_traces, trace_bytes)
+    words = raw[:, :100].view("<f4")          # (n_traces, 25) strided view of the trace headers
+    _check_trace_headers(path, hd, words, npts, bpp)
+    traces = raw[:, TRACE_HEADER_BYTES:].view(dtype).astype(np.float32)
+    if dtype.kind == "f" and not np.all(np.isfinite(traces)):
+        raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) = 4 says 32-bit floats, but the points "
+                               f"hold NaN or infinite values: not that sample format")
+
+    step = _number(hd, pairs, "STEP SIZE USED", required=False)
+    unit_text = pairs.get("POSITION UNITS", "m").strip() or "m"
+    unit = length_to_m(unit_text)
+    if step is not None and step != 0 and unit is None:
+        raise FieldFormatError(f"{hd}: header field 'POSITION UNITS' = '{unit_text}' is not a length unit "
+                               f"(m, ft, in, cm)")
+    spacing = abs(step) * unit[0] if step and unit else None
+    freq_mhz = _number(hd, pairs, "NOMINAL FREQUENCY", required=False)
+    tz = _number(hd, pairs, "TIMEZERO AT POINT", required=False)
+
+    meta = {
+        "hd_file": hd.name,
+        "hd": pairs,
+        "hd_lines": other,
+        "file_tag": other[0] if other else None,
+        "date": next((ln for ln in other if re.fullmatch(r"\d{4}-\d{2}-\d{2}|\d{1,2}/\d{1,2}/\d{4}", ln)), None),
+        "n_traces": n_traces,
+        "n_points": npts,
+        "bytes_per_point": int(bpp),
+        "sample_type": "int16" if bpp == 2 else "float32",
+        "time_window_ns": window,
+        "step_size": step,
+        "position_units": unit_text,
+        **_trace_header_summary(raw, words),
+        "time_zero_source": "TIMEZERO AT POINT" if tz is not None else "none in the .HD",
+    }
+    return FieldBScan(traces=traces, dt=(window / npts) * 1e-9, trace_spacing=spacing,
+                      spacing_unit=unit[1] if spacing and unit else None,
+                      frequency=freq_mhz * 1e6 if freq_mhz and freq_mhz > 0 else None,
+                      time_zero=float(tz) if tz is not None else 0.0, format="dt1", path=str(path), channel=0,
+                      metadata=jsonable(meta))
+
+
+def _read_hd(path: Path) -> tuple[Path, dict[str, str], list[str], int, int, float]:
+    """(the .HD beside ``path``, its key = value pairs, its other lines, NUMBER OF TRACES,
+    NUMBER OF PTS/TRC, TOTAL TIME WINDOW in ns), each checked; a FieldFormatError otherwise."""
     hd = find_hd(path)
     if hd is None:
         raise FieldFormatError(f"{path}: its header file {path.stem}.HD is missing: pulseEKKO keeps NUMBER OF TRACES, "
@@ -121,9 +173,11 @@ def _read(path: Path, channel: int) -> FieldBScan:
     if not window > 0:
         raise FieldFormatError(f"{hd}: header field 'TOTAL TIME WINDOW' = {pairs['TOTAL TIME WINDOW']} ns is not a "
                                f"time window")
-    n_traces, npts = int(n_traces), int(npts)
+    return hd, pairs, other, int(n_traces), int(npts), window
 
-    size = file_size(path)
+
+def _bytes_per_point(path: Path, hd: Path, size: int, n_traces: int) -> float:
+    """Word 6 of the first trace header (2.0 or 4.0, else a FieldFormatError)."""
     if size < TRACE_HEADER_BYTES:
         raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, fewer than one {TRACE_HEADER_BYTES}-byte "
                                f"trace header, but {hd.name}'s NUMBER OF TRACES promises {n_traces} traces: it is "
@@ -133,24 +187,31 @@ def _read(path: Path, channel: int) -> FieldBScan:
     if bpp not in (2.0, 4.0):
         raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) = {bpp:g} is not a pulseEKKO sample "
                                f"format (2: 16-bit integers, 4: 32-bit floats)")
-    dtype = _POINT_TYPES[int(bpp)]
-    trace_bytes = TRACE_HEADER_BYTES + npts * dtype.itemsize
-    expected = n_traces * trace_bytes
-    if size != expected:
-        whole, rest = divmod(size, trace_bytes)
-        promise = (f"{hd.name}'s NUMBER OF TRACES = {n_traces} and NUMBER OF PTS/TRC = {npts} ({int(bpp)}-byte points) "
-                   f"promise {nbytes(expected)} bytes ({n_traces} traces of {nbytes(trace_bytes)})")
-        if size < expected:
-            raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, but {promise}: it is truncated "
-                                   f"({whole} whole traces)")
-        if rest:
-            raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, but {promise}; it is not a whole "
-                                   f"number of such traces either")
-        raise FieldFormatError(f"{path}: the file holds {whole} traces ({nbytes(size)} bytes), but {promise}: the "
-                               f"header contradicts the data")
+    return bpp
 
-    raw = np.fromfile(path, dtype=np.uint8).reshape(n_traces, trace_bytes)
-    words = raw[:, :100].view("<f4")          # (n_traces, 25) strided view of the trace headers
+
+def _check_file_size(path: Path, hd: Path, size: int, n_traces: int, npts: int, bpp: float,
+                     trace_bytes: int) -> None:
+    """A FieldFormatError unless the .DT1's ``size`` (bytes) is the .HD's n_traces x trace_bytes."""
+    expected = n_traces * trace_bytes
+    if size == expected:
+        return
+    whole, rest = divmod(size, trace_bytes)
+    promise = (f"{hd.name}'s NUMBER OF TRACES = {n_traces} and NUMBER OF PTS/TRC = {npts} ({int(bpp)}-byte points) "
+               f"promise {nbytes(expected)} bytes ({n_traces} traces of {nbytes(trace_bytes)})")
+    if size < expected:
+        raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, but {promise}: it is truncated "
+                               f"({whole} whole traces)")
+    if rest:
+        raise FieldFormatError(f"{path}: the file holds {nbytes(size)} bytes, but {promise}; it is not a whole "
+                               f"number of such traces either")
+    raise FieldFormatError(f"{path}: the file holds {whole} traces ({nbytes(size)} bytes), but {promise}: the "
+                           f"header contradicts the data")
+
+
+def _check_trace_headers(path: Path, hd: Path, words: np.ndarray, npts: int, bpp: float) -> None:
+    """A FieldFormatError naming the first trace whose header (``words``: (n_traces, 25)
+    float32) disagrees with the .HD's point count or trace 1's bytes per point."""
     pts_field = words[:, 2]
     bad = np.flatnonzero(pts_field != npts)
     if bad.size:
@@ -162,35 +223,14 @@ def _read(path: Path, channel: int) -> FieldBScan:
         k = int(bad[0])
         raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) of trace {k + 1} says "
                                f"{float(words[k, 5]):g}, trace 1's says {bpp:g}: traces of different sizes")
-    traces = raw[:, TRACE_HEADER_BYTES:].view(dtype).astype(np.float32)
-    if dtype.kind == "f" and not np.all(np.isfinite(traces)):
-        raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) = 4 says 32-bit floats, but the points "
-                               f"hold NaN or infinite values: not that sample format")
 
-    step = _number(hd, pairs, "STEP SIZE USED", required=False)
-    unit_text = pairs.get("POSITION UNITS", "m").strip() or "m"
-    unit = length_to_m(unit_text)
-    if step is not None and step != 0 and unit is None:
-        raise FieldFormatError(f"{hd}: header field 'POSITION UNITS' = '{unit_text}' is not a length unit "
-                               f"(m, ft, in, cm)")
-    spacing = abs(step) * unit[0] if step and unit else None
-    freq_mhz = _number(hd, pairs, "NOMINAL FREQUENCY", required=False)
-    tz = _number(hd, pairs, "TIMEZERO AT POINT", required=False)
+
+def _trace_header_summary(raw: np.ndarray, words: np.ndarray) -> dict:
+    """Metadata from the trace headers (``raw``: uint8 (n_traces, trace bytes); ``words``:
+    their first 25 float32 words): first/last trace numbers, positions, times of day, stacks,
+    zero flags, the first time-zero adjustment and the distinct comments (of up to 1,000 traces)."""
     positions = words[:, 1].astype(np.float64)
-
-    meta = {
-        "hd_file": hd.name,
-        "hd": pairs,
-        "hd_lines": other,
-        "file_tag": other[0] if other else None,
-        "date": next((ln for ln in other if re.fullmatch(r"\d{4}-\d{2}-\d{2}|\d{1,2}/\d{1,2}/\d{4}", ln)), None),
-        "n_traces": n_traces,
-        "n_points": npts,
-        "bytes_per_point": int(bpp),
-        "sample_type": "int16" if bpp == 2 else "float32",
-        "time_window_ns": window,
-        "step_size": step,
-        "position_units": unit_text,
+    return {
         "trace_numbers_first_last": [float(words[0, 0]), float(words[-1, 0])],
         "positions_first_last": [float(positions[0]), float(positions[-1])],
         "stacks": float(words[0, 7]),
@@ -199,10 +239,4 @@ def _read(path: Path, channel: int) -> FieldBScan:
         "time_zero_adjustment_first": float(words[0, 20]),
         "comments": sorted({bytes(raw[k, 100:128]).split(b"\0", 1)[0].decode("latin-1").strip()
                             for k in np.flatnonzero(words[:, 24])[:1000]} - {""}),
-        "time_zero_source": "TIMEZERO AT POINT" if tz is not None else "none in the .HD",
     }
-    return FieldBScan(traces=traces, dt=(window / npts) * 1e-9, trace_spacing=spacing,
-                      spacing_unit=unit[1] if spacing and unit else None,
-                      frequency=freq_mhz * 1e6 if freq_mhz and freq_mhz > 0 else None,
-                      time_zero=float(tz) if tz is not None else 0.0, format="dt1", path=str(path), channel=0,
-                      metadata=jsonable(meta))

@@ -200,6 +200,7 @@ def read_segy(path: str | Path, channel: int = 0) -> FieldBScan:
 
 
 def _read(path: Path, channel: int) -> FieldBScan:
+    """Parse a SEG-Y file (:func:`read_segy`'s work, inside its parse guard)."""
     if channel != 0:
         raise FieldFormatError(f"{path}: channel {channel} was asked for, but a SEG-Y file is read as one channel (0)")
     size = file_size(path)
@@ -213,117 +214,29 @@ def _read(path: Path, channel: int) -> FieldBScan:
     e = _endian(binary)
     h = _binary_header(binary, e)
     rev = h["revision_major"]
-    code = h["format_code"]
-    if code not in SAMPLE_FORMATS:
-        known = ", ".join(f"{k} {v[0]}" for k, v in SAMPLE_FORMATS.items())
-        what = "fixed point with gain, an obsolete format this reader does not read" if code == 4 else \
-            "not a SEG-Y sample format"
-        raise FieldFormatError(f"{path}: binary header field 'data sample format code' (bytes 3225-3226) = {code}: "
-                               f"{what} (known: {known})")
+    code = _sample_format_code(path, h)
     name, _, bps = SAMPLE_FORMATS[code]
 
-    first = FILE_HEADER_BYTES
-    ext_text: list[str] = []
-    n_ext = h["n_extended_text_headers"] if rev >= 1 else 0
-    if n_ext > 0:
-        first += TEXT_BYTES * n_ext
-        ext_raw = read_head(path, first)[FILE_HEADER_BYTES:]
-        ext_text = [_decode_text(ext_raw[k:k + TEXT_BYTES])[1] for k in range(0, len(ext_raw), TEXT_BYTES)]
-    elif n_ext == -1:  # a variable number, ended by an ((SEG: EndText)) stanza
-        while True:
-            block = read_head(path, first + TEXT_BYTES)[first:]
-            if len(block) < TEXT_BYTES:
-                raise FieldFormatError(f"{path}: binary header field 'number of extended textual headers' "
-                                       f"(bytes 3505-3506) = -1, but no ((SEG: EndText)) stanza ends them")
-            first += TEXT_BYTES
-            ext_text.append(_decode_text(block)[1])
-            if "((SEG: ENDTEXT))" in ext_text[-1].upper():
-                break
-    if rev >= 2 and h.get("first_trace_offset"):
-        first = int(h["first_trace_offset"])
-        if not FILE_HEADER_BYTES <= first <= size:
-            raise FieldFormatError(f"{path}: binary header field 'byte offset of first trace' (bytes 3521-3528) = "
-                                   f"{nbytes(first)} lies outside the file ({nbytes(size)} bytes)")
-    end = size - (TEXT_BYTES * h["n_trailer_records"] if rev >= 2 and h.get("n_trailer_records", 0) > 0 else 0)
-
-    ns = h["samples_per_trace"]
-    ns_source = "binary header bytes 3221-3222"
-    if rev >= 2 and h.get("ext_samples_per_trace", 0) > 0:
-        ns, ns_source = h["ext_samples_per_trace"], "binary header bytes 3269-3272 (extended)"
-    first_th = read_head(path, first + TRACE_HEADER_BYTES)[first:]
-    ns_trace = struct.unpack_from(e + "H", first_th, 114)[0] if len(first_th) >= 116 else 0
-    if ns == 0:
-        ns, ns_source = ns_trace, "first trace header bytes 115-116"
-    if ns == 0:
-        raise FieldFormatError(f"{path}: binary header field 'samples per data trace' (bytes 3221-3222) and the first "
-                               f"trace header's 'number of samples' (bytes 115-116) are both 0")
-    trace_bytes = TRACE_HEADER_BYTES + ns * bps
-    data_bytes = end - first
-    n_traces, rest = divmod(data_bytes, trace_bytes)
-    promise = (f"binary header field 'samples per data trace' = {ns} ({ns_source}) and sample format code {code} "
-               f"({name}, {bps} bytes) give traces of {nbytes(trace_bytes)} bytes")
-    if rest or n_traces == 0:
-        if ns_trace and ns_trace != ns:
-            raise FieldFormatError(f"{path}: trace header field 'number of samples in this trace' (bytes 115-116) of "
-                                   f"trace 1 = {ns_trace} contradicts {promise.split(' and ')[0]}; traces of different "
-                                   f"lengths are not read")
-        raise FieldFormatError(f"{path}: {promise}, but the trace part (from byte {nbytes(first)}) holds "
-                               f"{nbytes(data_bytes)} bytes, not a whole number of traces ({n_traces} whole, "
-                               f"{nbytes(rest)} bytes over): the file is truncated or its header is wrong")
-    if rev >= 2 and h.get("n_traces_in_file") and h["n_traces_in_file"] != n_traces:
-        raise FieldFormatError(f"{path}: binary header field 'number of traces in this file' (bytes 3513-3520) = "
-                               f"{h['n_traces_in_file']}, but the file holds {n_traces} traces of "
-                               f"{nbytes(trace_bytes)} bytes")
+    first, ext_text = _extended_text_headers(path, h, rev)
+    first, end = _trace_part(path, h, rev, first, size)
+    ns, ns_source, ns_trace = _samples_per_trace(path, h, rev, first, e)
+    n_traces, trace_bytes = _trace_count(path, h, rev, ns, ns_source, ns_trace, code, first, end)
 
     raw = np.fromfile(path, dtype=np.uint8, count=n_traces * trace_bytes, offset=first).reshape(n_traces, trace_bytes)
-    ns_col = _column(raw, 114, "u2", e)
-    bad = np.flatnonzero((ns_col != 0) & (ns_col != ns))
-    if bad.size:
-        k = int(bad[0])
-        raise FieldFormatError(f"{path}: trace header field 'number of samples in this trace' (bytes 115-116) of trace "
-                               f"{k + 1} = {int(ns_col[k])}, but {ns_source} says {ns}; traces of different lengths "
-                               f"are not read")
+    _check_trace_lengths(path, raw, e, ns, ns_source)
     traces = _samples(raw[:, TRACE_HEADER_BYTES:], code, e, ns)
     if code in (1, 5, 6) and not np.all(np.isfinite(traces)):
         raise FieldFormatError(f"{path}: binary header field 'data sample format code' (bytes 3225-3226) = {code} "
                                f"({name}), but the samples decode to NaN or infinite values: not that format")
 
     keys = dict(_ACGPR_RE.findall(text.upper()))
-
-    # sample interval
-    dt_us, dt_source = 0.0, ""
-    if rev >= 2 and h.get("ext_sample_interval_us", 0) > 0 and np.isfinite(h["ext_sample_interval_us"]):
-        dt_us, dt_source = float(h["ext_sample_interval_us"]), "binary header bytes 3273-3280 (extended, us)"
-    elif h["sample_interval_us"] > 0:
-        dt_us, dt_source = float(h["sample_interval_us"]), "binary header bytes 3217-3218 (us)"
-    else:
-        dt_tr = int(_column(raw[:1], 116, "u2", e)[0])
-        if dt_tr > 0:
-            dt_us, dt_source = float(dt_tr), "first trace header bytes 117-118 (us)"
-    if dt_us <= 0:
-        raise FieldFormatError(f"{path}: binary header field 'sample interval' (bytes 3217-3218) and the first trace "
-                               f"header's (bytes 117-118) are both 0: the sample interval is unknown")
+    dt_us, dt_source = _sample_interval_us(path, raw, e, h, rev)
     dt = dt_us * 1e-6
     if "DT_S" in keys and abs(float(keys["DT_S"]) - dt) <= 1e-6 * dt:  # our own file: the exact value
         dt = float(keys["DT_S"])
-
     spacing, spacing_unit, spacing_source = _spacing(raw, e, h, keys)
-    freq, freq_source = None, "none in the SEG-Y headers"
-    if "FREQUENCY_HZ" in keys:
-        freq, freq_source = float(keys["FREQUENCY_HZ"]), "textual header ACGPR FREQUENCY_HZ"
-    else:
-        for line in _lines(text):
-            if "ANTENNA" in line.upper() and frequency_from_text(line):
-                freq, freq_source = frequency_from_text(line), f"textual header line '{line.strip()}'"
-                break
-    if "TIME_ZERO_SAMPLES" in keys:
-        time_zero, tz_source = float(keys["TIME_ZERO_SAMPLES"]), "textual header ACGPR TIME_ZERO_SAMPLES"
-    else:
-        delay = int(_column(raw[:1], 108, "i2", e)[0])
-        scalar = int(_column(raw[:1], 214, "i2", e)[0]) if rev >= 1 else 0
-        scale = 1.0 if scalar == 0 else (float(scalar) if scalar > 0 else 1.0 / -scalar)
-        time_zero = -delay * scale * 1e-3 / dt if delay else 0.0
-        tz_source = "trace header delay recording time (bytes 109-110)" if delay else "none (delay recording time 0)"
+    freq, freq_source = _frequency(text, keys)
+    time_zero, tz_source = _time_zero(raw, e, rev, keys, dt)
 
     meta = {
         "text_encoding": encoding,
@@ -347,6 +260,147 @@ def _read(path: Path, channel: int) -> FieldBScan:
     }
     return FieldBScan(traces=traces, dt=dt, trace_spacing=spacing, spacing_unit=spacing_unit, frequency=freq,
                       time_zero=time_zero, format="segy", path=str(path), channel=0, metadata=jsonable(meta))
+
+
+def _sample_format_code(path: Path, h: dict) -> int:
+    """The binary header's data sample format code; a FieldFormatError unless this reader reads it."""
+    code = h["format_code"]
+    if code not in SAMPLE_FORMATS:
+        known = ", ".join(f"{k} {v[0]}" for k, v in SAMPLE_FORMATS.items())
+        what = "fixed point with gain, an obsolete format this reader does not read" if code == 4 else \
+            "not a SEG-Y sample format"
+        raise FieldFormatError(f"{path}: binary header field 'data sample format code' (bytes 3225-3226) = {code}: "
+                               f"{what} (known: {known})")
+    return code
+
+
+def _extended_text_headers(path: Path, h: dict, rev: int) -> tuple[int, list[str]]:
+    """(byte offset just past the extended textual headers, their decoded texts): a fixed
+    number of them, or (count -1) as many as end with an ((SEG: EndText)) stanza."""
+    first = FILE_HEADER_BYTES
+    ext_text: list[str] = []
+    n_ext = h["n_extended_text_headers"] if rev >= 1 else 0
+    if n_ext > 0:
+        first += TEXT_BYTES * n_ext
+        ext_raw = read_head(path, first)[FILE_HEADER_BYTES:]
+        ext_text = [_decode_text(ext_raw[k:k + TEXT_BYTES])[1] for k in range(0, len(ext_raw), TEXT_BYTES)]
+    elif n_ext == -1:  # a variable number, ended by an ((SEG: EndText)) stanza
+        while True:
+            block = read_head(path, first + TEXT_BYTES)[first:]
+            if len(block) < TEXT_BYTES:
+                raise FieldFormatError(f"{path}: binary header field 'number of extended textual headers' "
+                                       f"(bytes 3505-3506) = -1, but no ((SEG: EndText)) stanza ends them")
+            first += TEXT_BYTES
+            ext_text.append(_decode_text(block)[1])
+            if "((SEG: ENDTEXT))" in ext_text[-1].upper():
+                break
+    return first, ext_text
+
+
+def _trace_part(path: Path, h: dict, rev: int, first: int, size: int) -> tuple[int, int]:
+    """(first, end) byte offsets of the traces: rev 2's first-trace offset where set, and the
+    file's end less rev 2's trailer records."""
+    if rev >= 2 and h.get("first_trace_offset"):
+        first = int(h["first_trace_offset"])
+        if not FILE_HEADER_BYTES <= first <= size:
+            raise FieldFormatError(f"{path}: binary header field 'byte offset of first trace' (bytes 3521-3528) = "
+                                   f"{nbytes(first)} lies outside the file ({nbytes(size)} bytes)")
+    end = size - (TEXT_BYTES * h["n_trailer_records"] if rev >= 2 and h.get("n_trailer_records", 0) > 0 else 0)
+    return first, end
+
+
+def _samples_per_trace(path: Path, h: dict, rev: int, first: int, e: str) -> tuple[int, str, int]:
+    """(samples per trace, the field it came from, the first trace header's own count or 0)."""
+    ns = h["samples_per_trace"]
+    ns_source = "binary header bytes 3221-3222"
+    if rev >= 2 and h.get("ext_samples_per_trace", 0) > 0:
+        ns, ns_source = h["ext_samples_per_trace"], "binary header bytes 3269-3272 (extended)"
+    first_th = read_head(path, first + TRACE_HEADER_BYTES)[first:]
+    ns_trace = struct.unpack_from(e + "H", first_th, 114)[0] if len(first_th) >= 116 else 0
+    if ns == 0:
+        ns, ns_source = ns_trace, "first trace header bytes 115-116"
+    if ns == 0:
+        raise FieldFormatError(f"{path}: binary header field 'samples per data trace' (bytes 3221-3222) and the first "
+                               f"trace header's 'number of samples' (bytes 115-116) are both 0")
+    return ns, ns_source, ns_trace
+
+
+def _trace_count(path: Path, h: dict, rev: int, ns: int, ns_source: str, ns_trace: int, code: int, first: int,
+                 end: int) -> tuple[int, int]:
+    """(number of traces, bytes per trace incl. its header) of the bytes first..end; a
+    FieldFormatError where they are not a whole number of traces or contradict rev 2's count."""
+    name, _, bps = SAMPLE_FORMATS[code]
+    trace_bytes = TRACE_HEADER_BYTES + ns * bps
+    data_bytes = end - first
+    n_traces, rest = divmod(data_bytes, trace_bytes)
+    promise = (f"binary header field 'samples per data trace' = {ns} ({ns_source}) and sample format code {code} "
+               f"({name}, {bps} bytes) give traces of {nbytes(trace_bytes)} bytes")
+    if rest or n_traces == 0:
+        if ns_trace and ns_trace != ns:
+            raise FieldFormatError(f"{path}: trace header field 'number of samples in this trace' (bytes 115-116) of "
+                                   f"trace 1 = {ns_trace} contradicts {promise.split(' and ')[0]}; traces of different "
+                                   f"lengths are not read")
+        raise FieldFormatError(f"{path}: {promise}, but the trace part (from byte {nbytes(first)}) holds "
+                               f"{nbytes(data_bytes)} bytes, not a whole number of traces ({n_traces} whole, "
+                               f"{nbytes(rest)} bytes over): the file is truncated or its header is wrong")
+    if rev >= 2 and h.get("n_traces_in_file") and h["n_traces_in_file"] != n_traces:
+        raise FieldFormatError(f"{path}: binary header field 'number of traces in this file' (bytes 3513-3520) = "
+                               f"{h['n_traces_in_file']}, but the file holds {n_traces} traces of "
+                               f"{nbytes(trace_bytes)} bytes")
+    return n_traces, trace_bytes
+
+
+def _check_trace_lengths(path: Path, raw: np.ndarray, e: str, ns: int, ns_source: str) -> None:
+    """A FieldFormatError naming the first trace whose own sample count (non-zero) is not ``ns``."""
+    ns_col = _column(raw, 114, "u2", e)
+    bad = np.flatnonzero((ns_col != 0) & (ns_col != ns))
+    if bad.size:
+        k = int(bad[0])
+        raise FieldFormatError(f"{path}: trace header field 'number of samples in this trace' (bytes 115-116) of trace "
+                               f"{k + 1} = {int(ns_col[k])}, but {ns_source} says {ns}; traces of different lengths "
+                               f"are not read")
+
+
+def _sample_interval_us(path: Path, raw: np.ndarray, e: str, h: dict, rev: int) -> tuple[float, str]:
+    """(sample interval in us, the field it came from): rev 2's extended interval, else the
+    binary header's, else the first trace header's."""
+    dt_us, dt_source = 0.0, ""
+    if rev >= 2 and h.get("ext_sample_interval_us", 0) > 0 and np.isfinite(h["ext_sample_interval_us"]):
+        dt_us, dt_source = float(h["ext_sample_interval_us"]), "binary header bytes 3273-3280 (extended, us)"
+    elif h["sample_interval_us"] > 0:
+        dt_us, dt_source = float(h["sample_interval_us"]), "binary header bytes 3217-3218 (us)"
+    else:
+        dt_tr = int(_column(raw[:1], 116, "u2", e)[0])
+        if dt_tr > 0:
+            dt_us, dt_source = float(dt_tr), "first trace header bytes 117-118 (us)"
+    if dt_us <= 0:
+        raise FieldFormatError(f"{path}: binary header field 'sample interval' (bytes 3217-3218) and the first trace "
+                               f"header's (bytes 117-118) are both 0: the sample interval is unknown")
+    return dt_us, dt_source
+
+
+def _frequency(text: str, keys: dict) -> tuple[float | None, str]:
+    """(antenna frequency in Hz or None, where it came from): ACGPR FREQUENCY_HZ, else the
+    first textual-header line naming an ANTENNA with a frequency."""
+    if "FREQUENCY_HZ" in keys:
+        return float(keys["FREQUENCY_HZ"]), "textual header ACGPR FREQUENCY_HZ"
+    for line in _lines(text):
+        if "ANTENNA" in line.upper() and frequency_from_text(line):
+            return frequency_from_text(line), f"textual header line '{line.strip()}'"
+    return None, "none in the SEG-Y headers"
+
+
+def _time_zero(raw: np.ndarray, e: str, rev: int, keys: dict, dt: float) -> tuple[float, str]:
+    """(time zero in samples, where it came from): ACGPR TIME_ZERO_SAMPLES, else minus the
+    first trace's delay recording time (ms, times its time scalar from rev 1) over ``dt`` (s)."""
+    if "TIME_ZERO_SAMPLES" in keys:
+        return float(keys["TIME_ZERO_SAMPLES"]), "textual header ACGPR TIME_ZERO_SAMPLES"
+    delay = int(_column(raw[:1], 108, "i2", e)[0])
+    scalar = int(_column(raw[:1], 214, "i2", e)[0]) if rev >= 1 else 0
+    scale = 1.0 if scalar == 0 else (float(scalar) if scalar > 0 else 1.0 / -scalar)
+    time_zero = -delay * scale * 1e-3 / dt if delay else 0.0
+    tz_source = "trace header delay recording time (bytes 109-110)" if delay else "none (delay recording time 0)"
+    return time_zero, tz_source
 
 
 def _lines(text: str) -> list[str]:
@@ -406,24 +460,41 @@ def write_segy(path: str | Path, traces: np.ndarray, dt: float, *, trace_spacing
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive sample interval in s, got {dt}")
     n, ns = t.shape
-    kinds = {1: "ibm", 2: ">i4", 3: ">i2", 5: ">f4", 8: "i1"}
+    data = _encode_samples(t, sample_format)
+    dt_us = float(dt) * 1e6
+    dt_field = int(round(dt_us)) if 1 <= round(dt_us) <= 65535 else 0
+    lines = _writer_text_lines(n, ns, dt, time_zero, frequency, trace_spacing, text_lines)
+    binary = _writer_binary_header(n, ns, dt_us, dt_field, sample_format)
+    rows = _writer_traces(data, dt_field, trace_spacing)
+    return atomic_write_bytes(path, _text_header(lines) + binary + rows.tobytes())
+
+
+#: the writer's sample format code -> numpy type ("ibm": IBM float words)
+_WRITER_KINDS = {1: "ibm", 2: ">i4", 3: ">i2", 5: ">f4", 8: "i1"}
+
+
+def _encode_samples(t: np.ndarray, sample_format: int) -> np.ndarray:
+    """``t`` (n_traces, n_samples) as big-endian samples of ``sample_format`` (integers
+    rounded; a ValueError for an unwritable format or values out of the integer range)."""
+    kinds = _WRITER_KINDS
     if sample_format not in kinds:
         raise ValueError(f"sample_format must be one of {sorted(kinds)} (1 IBM, 2 int32, 3 int16, 5 IEEE, 8 int8)")
     if sample_format == 1:
-        data = float_to_ibm(t).astype(">u4")
-    elif sample_format == 5:
-        data = t.astype(">f4")
-    else:
-        info = np.iinfo(np.dtype(kinds[sample_format]))
-        r = np.rint(t.astype(np.float64))
-        if r.min() < info.min or r.max() > info.max:
-            raise ValueError(f"values {r.min():g}..{r.max():g} do not fit sample format {sample_format} "
-                             f"({info.min}..{info.max})")
-        data = r.astype(kinds[sample_format])
-    bps = data.dtype.itemsize
+        return float_to_ibm(t).astype(">u4")
+    if sample_format == 5:
+        return t.astype(">f4")
+    info = np.iinfo(np.dtype(kinds[sample_format]))
+    r = np.rint(t.astype(np.float64))
+    if r.min() < info.min or r.max() > info.max:
+        raise ValueError(f"values {r.min():g}..{r.max():g} do not fit sample format {sample_format} "
+                         f"({info.min}..{info.max})")
+    return r.astype(kinds[sample_format])
 
-    dt_us = float(dt) * 1e6
-    dt_field = int(round(dt_us)) if 1 <= round(dt_us) <= 65535 else 0
+
+def _writer_text_lines(n: int, ns: int, dt: float, time_zero: float, frequency: float | None,
+                       trace_spacing: float | None, text_lines) -> list[str]:
+    """The 40 lines of the textual header: a description, the ACGPR KEY=VALUE lines, the
+    caller's ``text_lines`` (ASCII), padding, and rev 2's two closing lines."""
     lines = ["SEG-Y REV 2.0 WRITTEN BY ACGPR (GROUND-PENETRATING RADAR B-SCAN)",
              f"{n} TRACES OF {ns} SAMPLES, SAMPLE INTERVAL {float(dt):.9g} S",
              f"ACGPR DT_S={float(dt)!r}", f"ACGPR TIME_ZERO_SAMPLES={float(time_zero)!r}"]
@@ -432,8 +503,11 @@ def write_segy(path: str | Path, traces: np.ndarray, dt: float, *, trace_spacing
     if trace_spacing is not None:
         lines.append(f"ACGPR TRACE_SPACING_M={float(trace_spacing)!r}")
     lines += [str(s).encode("ascii", "replace").decode("ascii") for s in text_lines]
-    lines = lines[:38] + [""] * (38 - len(lines[:38])) + ["SEG-Y_REV2.0", "END TEXTUAL HEADER"]
+    return lines[:38] + [""] * (38 - len(lines[:38])) + ["SEG-Y_REV2.0", "END TEXTUAL HEADER"]
 
+
+def _writer_binary_header(n: int, ns: int, dt_us: float, dt_field: int, sample_format: int) -> bytes:
+    """The 400-byte big-endian rev 2.0 binary file header of ``n`` traces of ``ns`` samples."""
     b = bytearray(BINARY_BYTES)
     struct.pack_into(">iii", b, 0, 1, 1, 1)
     struct.pack_into(">hhHHHHhhh", b, 12, 1, 0, dt_field, dt_field, ns if ns <= 65535 else 0,
@@ -446,7 +520,14 @@ def write_segy(path: str | Path, traces: np.ndarray, dt: float, *, trace_spacing
     struct.pack_into(">I", b, 96, _BYTE_ORDER_CONSTANT)
     struct.pack_into(">BBhh", b, 300, 2, 0, 1, 0)
     struct.pack_into(">QQ", b, 312, n, FILE_HEADER_BYTES)
+    return bytes(b)
 
+
+def _writer_traces(data: np.ndarray, dt_field: int, trace_spacing: float | None) -> np.ndarray:
+    """uint8 (n_traces, 240 + bytes of a trace's samples): each trace header and its samples
+    (``data``: the encoded samples, (n_traces, n_samples)); positions in mm where spaced."""
+    n, ns = data.shape
+    bps = data.dtype.itemsize
     rows = np.zeros((n, TRACE_HEADER_BYTES + ns * bps), dtype=np.uint8)
     idx = np.arange(1, n + 1, dtype=np.int64)
 
@@ -472,7 +553,7 @@ def write_segy(path: str | Path, traces: np.ndarray, dt: float, *, trace_spacing
     put(114, ">u2", ns if ns <= 65535 else 0)
     put(116, ">u2", dt_field)
     rows[:, TRACE_HEADER_BYTES:] = data.reshape(n, ns).view(np.uint8).reshape(n, ns * bps)
-    return atomic_write_bytes(path, _text_header(lines) + bytes(b) + rows.tobytes())
+    return rows
 
 
 def write_field_segy(path: str | Path, bscan: FieldBScan, sample_format: int = 5) -> Path:
