@@ -418,19 +418,10 @@ def _add_n_step(memory: ReplayMemory, pending, next_obs: Any, terminated: bool, 
     memory.add(obs0, a0, ret, next_obs, terminated, discount=gamma ** len(pending))
 
 
-def train_dqn(
-    env,
-    config: DQNConfig = DQNConfig(),
-    total_steps: int | None = None,
-    episodes: int | None = None,
-    callback: EpisodeCallback | None = None,
-    checkpoint_dir: str | Path | None = None,
-    checkpoint_every: int = 100,
-    resume: bool = True,
-    log_path: str | Path | None = None,
-    info_keys: tuple[str, ...] = (),
-    print_every: int = 0,
-) -> TrainResult:
+def train_dqn(env, config: DQNConfig = DQNConfig(), total_steps: int | None = None, episodes: int | None = None,
+              callback: EpisodeCallback | None = None, checkpoint_dir: str | Path | None = None,
+              checkpoint_every: int = 100, resume: bool = True, log_path: str | Path | None = None,
+              info_keys: tuple[str, ...] = (), print_every: int = 0) -> TrainResult:
     """Train a :class:`DQNAgent` on a Gymnasium ``env`` (single, not vectorised).
 
     Budget: ``total_steps`` env steps and/or ``episodes`` finished episodes (None: from the
@@ -450,68 +441,71 @@ def train_dqn(
     config must match). Episode e (0-based, over all runs) starts with ``env.reset(seed=seed + e)``
     for the first episode of each run and an unseeded reset afterwards.
     """
-    total_steps = total_steps if total_steps is not None else (config.total_steps or None)
-    episodes = episodes if episodes is not None else (config.total_episodes or None)
-    if total_steps is None and episodes is None:
-        raise ValueError("give total_steps or episodes (or set DQNConfig.total_steps / total_episodes)")
-    ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
-    ckpt_path = ckpt_dir / CHECKPOINT_NAME if ckpt_dir else None
-    if log_path is None and ckpt_dir is not None:
-        log_path = ckpt_dir / LOG_NAME
-    log = EpisodeLog(Path(log_path) if log_path is not None else None)
-
+    total_steps, episodes = _training_budget(config, total_steps, episodes)
+    ckpt_dir, log = _run_files(checkpoint_dir, log_path)
+    # Algorithm 1 lines 1-3: the networks (seeding torch's and Python's RNGs), then D
     agent = DQNAgent(env.observation_space, env.action_space, config)
     cont = getattr(getattr(env, "unwrapped", env), "continue_action", None)
     if callable(cont):
         agent.continue_action = lambda a: int(cont(int(a)))
     memory = ReplayMemory(env.observation_space, config.buffer_size, seed=config.seed,
                           image_storage=config.image_storage)
-    history: list[dict] = []
-    resumed_from = None
-    if ckpt_path is not None and resume and ckpt_path.exists():
-        extra = agent.load(ckpt_path)
-        resumed_from = agent.episode
-        if config.checkpoint_replay:
-            _load_replay(memory, ckpt_dir / REPLAY_NAME, agent.global_step)
-        elif "replay_rng" in extra:
-            memory.rng.bit_generator.state = extra["replay_rng"]
-        history = log.restore(agent.episode)
-    elif log.path is not None and log.path.exists():
-        log.path.unlink()  # a fresh run starts a fresh log
+    history, resumed_from = _resume_or_start_fresh(agent, memory, log, ckpt_dir, resume, config.checkpoint_replay)
+    run = _Run(agent, memory, log, history, ckpt_dir, total_steps, episodes)
+    _train_loop(env, run, config, callback, checkpoint_every, info_keys, print_every)
+    return TrainResult(agent=agent, memory=memory, history=history, resumed_from_episode=resumed_from,
+                       checkpoint_path=run.checkpoint_path, log_path=log.path)
 
+
+@dataclass
+class _Run:
+    """What one run of :func:`train_dqn` trains and keeps: the agent, its replay memory, the
+    episode log and records, the checkpoint directory (or None) and the budget."""
+
+    agent: DQNAgent
+    memory: ReplayMemory
+    log: EpisodeLog
+    history: list[dict]
+    ckpt_dir: Path | None
+    total_steps: int | None
+    episodes: int | None
+
+    @property
+    def checkpoint_path(self) -> Path | None:
+        return self.ckpt_dir / CHECKPOINT_NAME if self.ckpt_dir else None
+
+    def budget_spent(self) -> bool:
+        return ((self.total_steps is not None and self.agent.global_step >= self.total_steps)
+                or (self.episodes is not None and self.agent.episode >= self.episodes))
+
+    def save_checkpoint(self) -> None:
+        """The agent to ``last.pt`` (with the replay generator's state) and, with
+        ``checkpoint_replay``, the replay memory to ``replay.npz``; nothing without a directory."""
+        if self.ckpt_dir is None:
+            return
+        if self.agent.config.checkpoint_replay:
+            _save_replay(self.memory, self.ckpt_dir / REPLAY_NAME, self.agent.global_step)
+        self.agent.save(self.checkpoint_path, extra={"replay_rng": self.memory.rng.bit_generator.state})
+
+
+def _train_loop(env, run: _Run, config: DQNConfig, callback: EpisodeCallback | None, checkpoint_every: int,
+                info_keys: tuple[str, ...], print_every: int) -> None:
+    """:func:`train_dqn`'s loop (Algorithm 1 from line 4) until ``run``'s budget is spent, a
+    callback stops it or a KeyboardInterrupt (re-raised) ends it; checkpoints on each way out."""
+    agent, memory = run.agent, run.memory
     # Updates wait until D holds min(learning_starts, L) transitions (and B at least): on a fresh
     # run that is the same as waiting learning_starts steps; after a resume without the replay
     # memory it refills D before learning again.
     warmup = max(config.batch_size, min(config.learning_starts, config.buffer_size))
+    stop_action = _counterfactual_declare_action(env, config)
+    pending: deque = deque()  # the episode's steps not yet stored as n-step transitions
 
-    def checkpoint() -> None:
-        if ckpt_path is None:
-            return
-        if config.checkpoint_replay:
-            _save_replay(memory, ckpt_dir / REPLAY_NAME, agent.global_step)
-        agent.save(ckpt_path, extra={"replay_rng": memory.rng.bit_generator.state})
-
-    def done() -> bool:
-        return ((total_steps is not None and agent.global_step >= total_steps)
-                or (episodes is not None and agent.episode >= episodes))
-
-    stop_action = None
-    if config.counterfactual_declare:
-        stop_action = getattr(getattr(env, "unwrapped", env), "declare_action", None)
-        if stop_action is None:
-            raise ValueError("counterfactual_declare needs an env with a declare_action (and info['declare_reward'])")
-        stop_action = int(stop_action)
-
-    n_step = int(config.n_step)
-    pending: deque = deque()
-
-    t0 = time.perf_counter()
-    time_before = agent.train_time
+    t0, time_before = time.perf_counter(), agent.train_time
     obs, info = env.reset(seed=config.seed + agent.episode)
     ep_return, ep_len, ep_losses = 0.0, 0, []
     logged_episode = agent.episode  # the last episode in the log (what a checkpoint may claim)
     try:
-        while not done():
+        while not run.budget_spent():
             # ALGO LOGIC: epsilon-greedy action (lines 7-8)
             epsilon = agent.epsilon()
             action = agent.act(obs, epsilon)
@@ -523,28 +517,15 @@ def train_dqn(
             ep_return += float(reward)
             ep_len += 1
             agent.global_step += 1
-
-            # store (s, a, r, s', terminated) (line 12): next_obs is the real final observation
-            # on truncation too, and only `terminated` stops the bootstrap
-            if n_step == 1:
-                memory.add(obs, action - agent.action_start, reward, next_obs, bool(terminated))
-            else:  # n-step returns (module doc)
-                pending.append((obs, action - agent.action_start, float(reward)))
-                if terminated or truncated:
-                    while pending:
-                        _add_n_step(memory, pending, next_obs, bool(terminated), config.gamma)
-                        pending.popleft()
-                elif len(pending) == n_step:
-                    _add_n_step(memory, pending, next_obs, False, config.gamma)
-                    pending.popleft()
+            # store (s, a, r, s', terminated) (line 12)
+            _store_transition(memory, pending, int(config.n_step), config.gamma, obs, action - agent.action_start,
+                              reward, next_obs, terminated, truncated)
             obs = next_obs
 
             # ALGO LOGIC: training (lines 13-17)
             if (agent.global_step >= config.learning_starts and len(memory) >= warmup
                     and agent.global_step % config.train_frequency == 0):
-                for _ in range(config.gradient_steps):
-                    ep_losses.append(agent.update(memory.sample(config.batch_size)))
-
+                ep_losses += _gradient_steps(agent, memory, config.gradient_steps, config.batch_size)
             # target network update every H steps (line 18)
             if config.target_update_unit == "step" and agent.global_step % config.target_update == 0:
                 agent.sync_target()
@@ -555,22 +536,14 @@ def train_dqn(
                 if config.target_update_unit == "episode" and agent.episode % config.target_update == 0:
                     agent.sync_target()
                 agent.train_time = time_before + time.perf_counter() - t0
-                record = {
-                    "episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
-                    "epsilon": epsilon, "loss": float(np.mean(ep_losses)) if ep_losses else math.nan,
-                    "updates": agent.updates, "terminated": bool(terminated), "truncated": bool(truncated),
-                    "time_s": round(agent.train_time, 3),
-                }
-                stop = finish_episode(record, info, info_keys, agent, callback, history, log)
+                record = _episode_record(agent, ep_return, ep_len, epsilon, ep_losses, terminated, truncated)
+                stop = finish_episode(record, info, info_keys, agent, callback, run.history, run.log)
                 logged_episode = agent.episode
-                if print_every and agent.episode % print_every == 0:
-                    recent = [h["return"] for h in history[-print_every:]]
-                    print(f"episode {agent.episode} step {agent.global_step} mean return {np.mean(recent):.2f} "
-                          f"epsilon {epsilon:.3f} loss {record['loss']:.4g}", flush=True)
+                _print_progress(agent, run.history, epsilon, record["loss"], print_every)
                 if stop:
                     break
-                if ckpt_path is not None and agent.episode % checkpoint_every == 0:
-                    checkpoint()
+                if run.ckpt_dir is not None and agent.episode % checkpoint_every == 0:
+                    run.save_checkpoint()
                 obs, info = env.reset()
                 ep_return, ep_len, ep_losses = 0.0, 0, []
     except KeyboardInterrupt:
@@ -578,12 +551,99 @@ def train_dqn(
         # stay counted, but the checkpoint claims only the logged episodes, so the log has no gap
         agent.episode = logged_episode
         agent.train_time = time_before + time.perf_counter() - t0
-        checkpoint()
+        run.save_checkpoint()
         raise
     agent.train_time = time_before + time.perf_counter() - t0
-    checkpoint()
-    return TrainResult(agent=agent, memory=memory, history=history, resumed_from_episode=resumed_from,
-                       checkpoint_path=ckpt_path, log_path=log.path)
+    run.save_checkpoint()
+
+
+def _training_budget(config: DQNConfig, total_steps: int | None,
+                     episodes: int | None) -> tuple[int | None, int | None]:
+    """(env steps, finished episodes) to train for: the arguments, else the config's (0 = none)."""
+    total_steps = total_steps if total_steps is not None else (config.total_steps or None)
+    episodes = episodes if episodes is not None else (config.total_episodes or None)
+    if total_steps is None and episodes is None:
+        raise ValueError("give total_steps or episodes (or set DQNConfig.total_steps / total_episodes)")
+    return total_steps, episodes
+
+
+def _run_files(checkpoint_dir: str | Path | None, log_path: str | Path | None) -> tuple[Path | None, EpisodeLog]:
+    """(the checkpoint directory or None, the episode log: ``log_path``, else the directory's)."""
+    ckpt_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    if log_path is None and ckpt_dir is not None:
+        log_path = ckpt_dir / LOG_NAME
+    return ckpt_dir, EpisodeLog(Path(log_path) if log_path is not None else None)
+
+
+def _resume_or_start_fresh(agent: DQNAgent, memory: ReplayMemory, log: EpisodeLog, ckpt_dir: Path | None,
+                           resume: bool, checkpoint_replay: bool) -> tuple[list[dict], int | None]:
+    """Load ``ckpt_dir``'s checkpoint (and replay memory or its generator) when resuming from
+    one; else delete an old log. Returns (the logged episodes kept, the episode resumed from or None)."""
+    ckpt_path = ckpt_dir / CHECKPOINT_NAME if ckpt_dir else None
+    if ckpt_path is not None and resume and ckpt_path.exists():
+        extra = agent.load(ckpt_path)
+        resumed_from = agent.episode
+        if checkpoint_replay:
+            _load_replay(memory, ckpt_dir / REPLAY_NAME, agent.global_step)
+        elif "replay_rng" in extra:
+            memory.rng.bit_generator.state = extra["replay_rng"]
+        return log.restore(agent.episode), resumed_from
+    if log.path is not None and log.path.exists():
+        log.path.unlink()  # a fresh run starts a fresh log
+    return [], None
+
+
+def _counterfactual_declare_action(env, config: DQNConfig) -> int | None:
+    """The env's declare action when ``config.counterfactual_declare`` is on (module doc), else None."""
+    if not config.counterfactual_declare:
+        return None
+    stop_action = getattr(getattr(env, "unwrapped", env), "declare_action", None)
+    if stop_action is None:
+        raise ValueError("counterfactual_declare needs an env with a declare_action (and info['declare_reward'])")
+    return int(stop_action)
+
+
+def _store_transition(memory: ReplayMemory, pending: deque, n_step: int, gamma: float, obs: Any, action: int,
+                      reward: float, next_obs: Any, terminated: bool, truncated: bool) -> None:
+    """Store step (obs, action (0-based), reward, next_obs) in ``memory``: as it is for
+    ``n_step`` 1, else through ``pending`` as n-step transitions (module doc). ``next_obs`` is
+    the real final observation on a truncation too, and only ``terminated`` stops the bootstrap."""
+    if n_step == 1:
+        memory.add(obs, action, reward, next_obs, bool(terminated))
+        return
+    pending.append((obs, action, float(reward)))
+    if terminated or truncated:
+        while pending:
+            _add_n_step(memory, pending, next_obs, bool(terminated), gamma)
+            pending.popleft()
+    elif len(pending) == n_step:
+        _add_n_step(memory, pending, next_obs, False, gamma)
+        pending.popleft()
+
+
+def _gradient_steps(agent: DQNAgent, memory: ReplayMemory, gradient_steps: int, batch_size: int) -> list[float]:
+    """The losses of ``gradient_steps`` Adam steps, each on a fresh batch of ``batch_size`` (lines 13-17)."""
+    return [agent.update(memory.sample(batch_size)) for _ in range(gradient_steps)]
+
+
+def _episode_record(agent: DQNAgent, ep_return: float, ep_len: int, epsilon: float, ep_losses: list[float],
+                    terminated: bool, truncated: bool) -> dict:
+    """The log record of the episode that just ended (:func:`train_dqn`'s doc)."""
+    return {
+        "episode": agent.episode, "step": agent.global_step, "return": ep_return, "length": ep_len,
+        "epsilon": epsilon, "loss": float(np.mean(ep_losses)) if ep_losses else math.nan,
+        "updates": agent.updates, "terminated": bool(terminated), "truncated": bool(truncated),
+        "time_s": round(agent.train_time, 3),
+    }
+
+
+def _print_progress(agent: DQNAgent, history: list[dict], epsilon: float, loss: float, print_every: int) -> None:
+    """Every ``print_every`` episodes (0: never), one line: the mean return of the last
+    ``print_every`` episodes, epsilon and the episode's mean loss."""
+    if print_every and agent.episode % print_every == 0:
+        recent = [h["return"] for h in history[-print_every:]]
+        print(f"episode {agent.episode} step {agent.global_step} mean return {np.mean(recent):.2f} "
+              f"epsilon {epsilon:.3f} loss {loss:.4g}", flush=True)
 
 
 def evaluate_agent(env, agent: Any, episodes: int = 20, seed: int = 10_000, epsilon: float = 0.0,
