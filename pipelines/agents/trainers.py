@@ -226,58 +226,114 @@ def _restore_sb3_counters(model, num_timesteps: int, n_calls: int) -> None:
 def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
     if not sb3_available():
         raise ArtefactError(f"policy 'sb3': {SB3_MISSING}")
+    import stable_baselines3
+
+    from .episodes import EpisodeLog
+
+    kwargs = sb3_kwargs(cfg, epsilon)
+    budget = cfg.agent.total_steps
+    if not budget:
+        raise ConfigError("policy 'sb3' needs agent.total_steps > 0 (SB3 counts env steps)")
+    model = _sb3_model(cfg, env, kwargs)
+    run = _SB3Run(model, stage_dir / CKPT_DIR / SB3_CKPT, EpisodeLog(stage_dir / EPISODES), kwargs)
+    resumed = run.resume_or_start_fresh(resume)
+    remaining = budget - int(model.num_timesteps)
+    try:
+        if remaining > 0:
+            logger = _sb3_episode_logger(run, env.config, cfg.agent.checkpoint_every, cfg.agent.total_episodes or None,
+                                         callback)
+            model.learn(total_timesteps=remaining, reset_num_timesteps=resumed is None, callback=logger)
+    except KeyboardInterrupt:
+        run.save()
+        raise
+    run.save()
+    _save_sb3_model(stage_dir, model, kwargs)
+    if resumed is not None:
+        say(f"resumed from episode {resumed}")
+    return {"steps": int(model.num_timesteps), "episodes": run.episode, "resumed_from_episode": resumed,
+            "outputs": [MODEL, SB3_META], "sb3_version": stable_baselines3.__version__}
+
+
+def _sb3_model(cfg, env, kwargs: dict):
+    """stable-baselines3's DQN ("MultiInputPolicy", ``kwargs``) on the registered survey env
+    with ``env``'s sites, config and perception, its logger keeping values in memory only."""
     import gymnasium as gym
-    import torch
     from stable_baselines3 import DQN
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
 
     from pipelines.survey import ENV_ID
 
-    from .episodes import EpisodeLog, finish_episode
-
-    kwargs = sb3_kwargs(cfg, epsilon)
-    budget = cfg.agent.total_steps
-    budget_eps = cfg.agent.total_episodes or None
-    if not budget:
-        raise ConfigError("policy 'sb3' needs agent.total_steps > 0 (SB3 counts env steps)")
     # the registered id, unchanged: gym.make passes the sites, config and perception through
     genv = gym.make(ENV_ID, sites=env.sites, config=env.config, perception=env.perception)
     model = DQN("MultiInputPolicy", genv, device=cfg.agent.device if cfg.agent.device != "auto" else "auto",
                 verbose=0, **kwargs)
     # SB3's default logger makes an empty tempdir/SB3-<time> folder per learn() call: keep its
-    # values in memory only (the callback below reads train/loss from them)
+    # values in memory only (the episode logger reads train/loss from them)
     model.set_logger(Logger(folder=None, output_formats=[]))
-    ckpt = stage_dir / CKPT_DIR / SB3_CKPT
-    log = EpisodeLog(stage_dir / EPISODES)
-    state = {"episode": 0, "train_time": 0.0}
-    resumed = None
-    if resume and ckpt.exists():
-        try:
-            saved = torch.load(ckpt, map_location="cpu", weights_only=True)
-            model.policy.load_state_dict(saved["policy"])
-            model.policy.optimizer.load_state_dict(saved["optimizer"])
-        except Exception as exc:
-            raise ArtefactError(f"{ckpt}: unreadable or incompatible SB3 checkpoint ({type(exc).__name__}); "
-                                "rerun with --force") from exc
-        _restore_sb3_counters(model, int(saved["num_timesteps"]), int(saved["n_calls"]))
-        state.update(episode=int(saved["episode"]), train_time=float(saved["train_time"]))
-        resumed = state["episode"]
-        log.restore(state["episode"])
-    elif log.path.exists():
-        log.path.unlink()
-    t0 = time.perf_counter()
+    return model
 
-    def save() -> None:
-        ckpt.parent.mkdir(parents=True, exist_ok=True)
-        tmp = ckpt.with_name(ckpt.name + ".tmp")
+
+class _SB3Run:
+    """One run of an SB3 DQN's training: its checkpoint file and episode log, the finished
+    episodes and training seconds (over all runs, resumed ones included) and this run's clock."""
+
+    def __init__(self, model, ckpt: Path, log, kwargs: dict):
+        self.model, self.ckpt, self.log, self.kwargs = model, ckpt, log, kwargs
+        self.episode, self.train_time = 0, 0.0
+        self.t0 = time.perf_counter()
+
+    def resume_or_start_fresh(self, resume: bool) -> int | None:
+        """Restore the policy, optimiser, SB3's counters and ours from the checkpoint (with
+        ``resume`` and a checkpoint) and keep its logged episodes; else delete an old log.
+        Returns the episode resumed from, or None."""
+        import torch
+
+        resumed = None
+        if resume and self.ckpt.exists():
+            try:
+                saved = torch.load(self.ckpt, map_location="cpu", weights_only=True)
+                self.model.policy.load_state_dict(saved["policy"])
+                self.model.policy.optimizer.load_state_dict(saved["optimizer"])
+            except Exception as exc:
+                raise ArtefactError(f"{self.ckpt}: unreadable or incompatible SB3 checkpoint "
+                                    f"({type(exc).__name__}); rerun with --force") from exc
+            _restore_sb3_counters(self.model, int(saved["num_timesteps"]), int(saved["n_calls"]))
+            self.episode, self.train_time = int(saved["episode"]), float(saved["train_time"])
+            resumed = self.episode
+            self.log.restore(self.episode)
+        elif self.log.path.exists():
+            self.log.path.unlink()
+        self.t0 = time.perf_counter()
+        return resumed
+
+    def seconds(self) -> float:
+        """Training seconds so far, earlier runs included."""
+        return self.train_time + time.perf_counter() - self.t0
+
+    def save(self) -> None:
+        """The checkpoint (policy, optimiser, SB3's step and call counters, ours), atomically."""
+        import torch
+
+        model = self.model
+        self.ckpt.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.ckpt.with_name(self.ckpt.name + ".tmp")
         torch.save({"policy": model.policy.state_dict(), "optimizer": model.policy.optimizer.state_dict(),
                     "num_timesteps": int(model.num_timesteps), "n_calls": _sb3_calls(model),
-                    "episode": state["episode"], "train_time": state["train_time"] + time.perf_counter() - t0,
-                    "kwargs": json.dumps(kwargs)}, tmp)
-        os.replace(tmp, ckpt)
+                    "episode": self.episode, "train_time": self.seconds(),
+                    "kwargs": json.dumps(self.kwargs)}, tmp)
+        os.replace(tmp, self.ckpt)
 
-    class Logger(BaseCallback):
+
+def _sb3_episode_logger(run: _SB3Run, env_config, checkpoint_every: int, budget_episodes: int | None, callback):
+    """An SB3 callback that logs every finished episode as :func:`~pipelines.agents.dqn.train_dqn`
+    does (loss: the mean of SB3's train/loss values; plus :func:`episode_extra`), checkpoints
+    every ``checkpoint_every`` episodes and stops training after ``budget_episodes`` (None: no
+    limit) or when ``callback`` raises StopTraining."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .episodes import finish_episode
+
+    class EpisodeLogger(BaseCallback):
         def __init__(self):
             super().__init__()
             self.ret, self.len, self.losses = 0.0, 0, []
@@ -291,41 +347,34 @@ def _train_sb3(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callb
             if not self.locals["dones"][0]:
                 return True
             info = self.locals["infos"][0]
-            episode = state["episode"] + 1  # claimed by a checkpoint only once it is logged
+            episode = run.episode + 1  # claimed by a checkpoint only once it is logged
             record = {"episode": episode, "step": int(self.model.num_timesteps), "return": self.ret,
                       "length": self.len, "epsilon": float(self.model.exploration_rate),
                       "loss": float(np.mean(self.losses)) if self.losses else math.nan,
-                      **episode_extra(info, env.config),
-                      "time_s": round(state["train_time"] + time.perf_counter() - t0, 3)}
+                      **episode_extra(info, env_config), "time_s": round(run.seconds(), 3)}
             self.ret, self.len, self.losses = 0.0, 0, []
-            go = not finish_episode(record, info, (), self.model, callback, [], log)  # SB3 keeps no history here
-            state["episode"] = episode
-            if state["episode"] % cfg.agent.checkpoint_every == 0:
-                save()
-            if budget_eps is not None and state["episode"] >= budget_eps:
+            go = not finish_episode(record, info, (), self.model, callback, [], run.log)  # SB3 keeps no history here
+            run.episode = episode
+            if run.episode % checkpoint_every == 0:
+                run.save()
+            if budget_episodes is not None and run.episode >= budget_episodes:
                 go = False
             return go
 
-    remaining = budget - int(model.num_timesteps)
-    try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, reset_num_timesteps=resumed is None, callback=Logger())
-    except KeyboardInterrupt:
-        save()
-        raise
-    save()
+    return EpisodeLogger()
+
+
+def _save_sb3_model(stage_dir: Path, model, kwargs: dict) -> None:
+    """The trained policy's weights (MODEL) and what made them (SB3_META), atomically."""
+    import stable_baselines3
+    import torch
+
     tmp = stage_dir / f".{MODEL}.part"
     torch.save(model.policy.state_dict(), tmp)
     os.replace(tmp, stage_dir / MODEL)
-    import stable_baselines3
-
     save_json(stage_dir / SB3_META, {"algorithm": "stable_baselines3.DQN", "policy": "MultiInputPolicy",
                                      "kwargs": kwargs, "version": stable_baselines3.__version__,
                                      "num_timesteps": int(model.num_timesteps)})
-    if resumed is not None:
-        say(f"resumed from episode {resumed}")
-    return {"steps": int(model.num_timesteps), "episodes": state["episode"], "resumed_from_episode": resumed,
-            "outputs": [MODEL, SB3_META], "sb3_version": stable_baselines3.__version__}
 
 
 def _train_random(cfg, env, stage_dir: Path, epsilon: str, resume: bool, say, callback) -> dict:
