@@ -125,8 +125,51 @@ class RasterSurvey:
         c = env.config
         renv = self.survey_env(env, site)
         s = renv.sites[0]
-        A = s.area
         freq = env.n_frequencies // 2 if self.freq is None else int(self.freq)
+        lines, total_return, info = self._drive_lines(renv, c, freq, seed)
+
+        # offline processing: detector + classifier on every line (whole, or in windows of
+        # `window` traces at half-window strides); declare the best (r_i x confidence)
+        per = renv.perception
+        pieces = self._pieces(lines)
+        percepts = [per.perceive(b, s.dt) for _, b, _ in pieces]
+        if c.evidence:
+            best, best_points, success, success_metal, pred, confidence, views = _declare_fused(
+                s, per, c, pieces, percepts, freq)
+        else:
+            best, best_points, success, success_metal, pred, confidence, views = _declare_best_piece(
+                s, per, c, pieces, percepts, freq)
+        hits = [False] * len(lines)
+        for (k, _, pts), p in zip(pieces, percepts):
+            crossed, at, asmp = window_apex(s, pts, freq)
+            hits[k] = hits[k] or bool(crossed and p.box is not None and apex_hit(p.box, at, asmp))
+        crossed_any = [window_apex(s, ln["points"], freq)[0] for ln in lines]
+        steps, dist, traces = int(info["steps"]), float(info["distance_m"]), int(info["traces"])
+        return {
+            "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
+            "declared": True, "success": bool(success), "success_metal": bool(success_metal), "truncated": False, "truncation_reason": None,
+            "predicted_material": pred, "material_correct": None if pred is None else pred == s.material,
+            "confidence": float(confidence), "views": int(views), "steps": steps, "distance_m": dist, "traces": traces,
+            "battery_used": battery_used(c, dist, traces), "return": float(total_return),
+            "frequency_index": freq,
+            # raster diagnostics
+            "lines": len(lines), "line_lengths": [ln["length"] for ln in lines],
+            "line_offsets": [ln["offset"] for ln in lines],
+            "line_traces": [int(len(ln["bscan"])) for ln in lines],
+            "turn_distance_m": dist - sum(ln["length"] for ln in lines),
+            "declared_line": best, "lines_crossing": int(sum(crossed_any)),
+            "lines_apex_hit": int(sum(hits)),
+            "declared_line_crosses": bool(window_apex(s, best_points, freq)[0]),
+            "pieces": len(pieces),
+        }
+
+    def _drive_lines(self, renv: SurveyEnv, c: SurveyConfig, freq: int,
+                     seed: int | None) -> tuple[list[dict], float, dict]:
+        """Drive the boustrophedon in ``renv`` (its one site; ``c``: the surveyed env's config)
+        at frequency index ``freq``.
+        Returns (per line: its B-scan copy, trace points (n, 2) m, length m and lateral offset m;
+        the summed reward; the last step's info)."""
+        A = renv.sites[0].area
         q = c.n_directions // 4  # direction index of +90 degrees
         along, back, across = (0, 2 * q, q) if self.axis == "x" else (q, 3 * q, 0)
         start = (0.0, self.spacing / 2.0) if self.axis == "x" else (self.spacing / 2.0, 0.0)
@@ -154,11 +197,12 @@ class RasterSurvey:
                 obs, r, _, _, info = renv.step(renv.encode_action(across, sp, freq))
                 total_return += r
             direction = back if direction == along else along
+        return lines, total_return, info
 
-        # offline processing: detector + classifier on every line (whole, or in windows of
-        # `window` traces at half-window strides); declare the best (r_i x confidence)
-        per = renv.perception
-        pieces = []  # (line index, bscan, points)
+    def _pieces(self, lines: list[dict]) -> list[tuple[int, np.ndarray, np.ndarray]]:
+        """(line index, B-scan, trace points) of every line whole, or (``window`` > 0) of its
+        windows of ``window`` traces at half-window strides, the last one ending at the line's end."""
+        pieces = []
         for k, ln in enumerate(lines):
             n = len(ln["bscan"])
             if self.window <= 0 or n <= self.window:
@@ -167,54 +211,40 @@ class RasterSurvey:
             stride = max(1, self.window // 2)
             starts = sorted(set(list(range(0, n - self.window + 1, stride)) + [n - self.window]))
             pieces += [(k, ln["bscan"][i:i + self.window], ln["points"][i:i + self.window]) for i in starts]
-        percepts = [per.perceive(b, s.dt) for _, b, _ in pieces]
-        if c.evidence:
-            belief = Belief(per.n_classes, per.tempering, gate=c.belief_gate)
-            for (k, _, pts), p in zip(pieces, percepts):
-                if p.classified and p.box is not None:
-                    belief = belief.with_view(View(k, freq, p.box, pts, np.log(np.clip(p.probabilities, 1e-12, None)),
-                                                   float(p.r_i)))
-            view = belief.declared_view
-            best_piece = next(i for i, (k, _, pts) in enumerate(pieces)
-                              if view is not None and k == view.line and pts is view.points) if view else 0
-            best, best_points = pieces[best_piece][0], pieces[best_piece][2]
-            success = judge_belief(s, belief, per.classes, c.detect_threshold)
-            success_metal = judge_belief(s, belief, per.classes, c.detect_threshold, metal_only=True)
-            pred = None if belief.material_index is None else per.classes[belief.material_index]
-            confidence, views = belief.confidence, belief.n_fused
-        else:
-            scores = [p.r_i * p.confidence if p.classified else -math.inf for p in percepts]
-            best_piece = int(np.argmax(scores))
-            chosen = percepts[best_piece]
-            best, _, best_points = pieces[best_piece]
-            pred = None if chosen.predicted_index is None else per.classes[chosen.predicted_index]
-            success = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence, c.detect_threshold)
-            success_metal = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence,
-                                         c.detect_threshold, metal_only=True)
-            confidence, views = chosen.confidence, int(chosen.classified)
-        hits = [False] * len(lines)
-        for (k, _, pts), p in zip(pieces, percepts):
-            crossed, at, asmp = window_apex(s, pts, freq)
-            hits[k] = hits[k] or bool(crossed and p.box is not None and apex_hit(p.box, at, asmp))
-        crossed_any = [window_apex(s, ln["points"], freq)[0] for ln in lines]
-        steps, dist, traces = int(info["steps"]), float(info["distance_m"]), int(info["traces"])
-        return {
-            "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
-            "declared": True, "success": bool(success), "success_metal": bool(success_metal), "truncated": False, "truncation_reason": None,
-            "predicted_material": pred, "material_correct": None if pred is None else pred == s.material,
-            "confidence": float(confidence), "views": int(views), "steps": steps, "distance_m": dist, "traces": traces,
-            "battery_used": battery_used(c, dist, traces), "return": float(total_return),
-            "frequency_index": freq,
-            # raster diagnostics
-            "lines": len(lines), "line_lengths": [ln["length"] for ln in lines],
-            "line_offsets": [ln["offset"] for ln in lines],
-            "line_traces": [int(len(ln["bscan"])) for ln in lines],
-            "turn_distance_m": dist - sum(ln["length"] for ln in lines),
-            "declared_line": best, "lines_crossing": int(sum(crossed_any)),
-            "lines_apex_hit": int(sum(hits)),
-            "declared_line_crosses": bool(window_apex(s, best_points, freq)[0]),
-            "pieces": len(pieces),
-        }
+        return pieces
+
+
+def _declare_fused(s: Site, per, c: SurveyConfig, pieces: list, percepts: list, freq: int) -> tuple:
+    """The raster's declaration with the env's evidence: every classified piece with a box is a
+    view of its line, fused into one belief, which is declared. Returns (declared line, its
+    piece's trace points, success, success_metal, predicted material or None, confidence, views)."""
+    belief = Belief(per.n_classes, per.tempering, gate=c.belief_gate)
+    for (k, _, pts), p in zip(pieces, percepts):
+        if p.classified and p.box is not None:
+            belief = belief.with_view(View(k, freq, p.box, pts, np.log(np.clip(p.probabilities, 1e-12, None)),
+                                           float(p.r_i)))
+    view = belief.declared_view
+    best_piece = next(i for i, (k, _, pts) in enumerate(pieces)
+                      if view is not None and k == view.line and pts is view.points) if view else 0
+    best, best_points = pieces[best_piece][0], pieces[best_piece][2]
+    success = judge_belief(s, belief, per.classes, c.detect_threshold)
+    success_metal = judge_belief(s, belief, per.classes, c.detect_threshold, metal_only=True)
+    pred = None if belief.material_index is None else per.classes[belief.material_index]
+    return best, best_points, success, success_metal, pred, belief.confidence, belief.n_fused
+
+
+def _declare_best_piece(s: Site, per, c: SurveyConfig, pieces: list, percepts: list, freq: int) -> tuple:
+    """The raster's declaration without evidence: the classified piece of the highest
+    r_i x confidence (the first piece where none is classified). Returns as :func:`_declare_fused`."""
+    scores = [p.r_i * p.confidence if p.classified else -math.inf for p in percepts]
+    best_piece = int(np.argmax(scores))
+    chosen = percepts[best_piece]
+    best, _, best_points = pieces[best_piece]
+    pred = None if chosen.predicted_index is None else per.classes[chosen.predicted_index]
+    success = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence, c.detect_threshold)
+    success_metal = judge_window(s, best_points, freq, chosen.box, pred, chosen.confidence,
+                                 c.detect_threshold, metal_only=True)
+    return best, best_points, success, success_metal, pred, chosen.confidence, int(chosen.classified)
 
 
 class SweepHeuristic:

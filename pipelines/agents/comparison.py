@@ -211,21 +211,7 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     say = log or (lambda msg: None)
     inputs = upstream_inputs(run_dir)
     notes: list[str] = []
-    trained: dict[str, dict] = {}
-    peer_cfgs: dict[str, PipelineConfig] = {}
-    cfg_peers = cfg
-    for p in ("dqn", "qlearning", "sb3"):
-        if p not in methods:
-            continue
-        if p == "sb3" and not sb3_available():
-            notes.append(f"SB3 DQN skipped: {SB3_MISSING}")
-            continue
-        peer_cfgs[p] = cfg_peers
-        trained[p] = run_train_agent(cfg_peers, run_dir, p, reward, epsilon, force=force, log=say)
-        if p == "dqn" and cfg.agent.total_episodes:
-            # an episode budget: the peers get exactly the env steps our DQN took
-            cfg_peers = replace(cfg, agent=replace(cfg.agent, total_steps=int(trained["dqn"]["steps"]),
-                                                   total_episodes=0))
+    trained, peer_cfgs = _train_learned(cfg, run_dir, methods, reward, epsilon, force, say, notes)
 
     from pipelines.survey import Perception
 
@@ -255,6 +241,41 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
                  + "); its battery may exceed the agent's capacity")
     notes.append("the learned policies act greedily (epsilon 0); training used the same env-step budget "
                  f"({a.total_steps} steps) for every learned method")
+    result = {"run": run_dir.name, "test_split": split, "test_sites": len(env.sites),
+              "eval_episodes": a.eval_episodes, "eval_seed": a.eval_seed, "reward": reward, "epsilon": epsilon,
+              "inputs": inputs, "config": {"survey": config_dict(cfg.survey), "agent": config_dict(cfg.agent)},
+              "methods": _method_entries(results, trained, seeds), "notes": notes,
+              "diagnostics": _diagnostics(results, run_dir), "episodes": {k: r["episodes"] for k, r in results.items()}}
+    _write_comparison(run_dir / AGENT_DIR, result, results, say)
+    return result
+
+
+def _train_learned(cfg: PipelineConfig, run_dir: Path, methods: tuple[str, ...], reward: str, epsilon: str,
+                   force: bool, say, notes: list[str]) -> tuple[dict[str, dict], dict[str, PipelineConfig]]:
+    """Train (or find current) each learned method of ``methods``, DQN first; with an episode
+    budget the others get the env steps DQN took. Returns (method -> the train-agent stage's
+    summary, method -> the config it was trained with); a missing SB3 is noted in ``notes``."""
+    trained: dict[str, dict] = {}
+    peer_cfgs: dict[str, PipelineConfig] = {}
+    cfg_peers = cfg
+    for p in ("dqn", "qlearning", "sb3"):
+        if p not in methods:
+            continue
+        if p == "sb3" and not sb3_available():
+            notes.append(f"SB3 DQN skipped: {SB3_MISSING}")
+            continue
+        peer_cfgs[p] = cfg_peers
+        trained[p] = run_train_agent(cfg_peers, run_dir, p, reward, epsilon, force=force, log=say)
+        if p == "dqn" and cfg.agent.total_episodes:
+            # an episode budget: the peers get exactly the env steps our DQN took
+            cfg_peers = replace(cfg, agent=replace(cfg.agent, total_steps=int(trained["dqn"]["steps"]),
+                                                   total_episodes=0))
+    return trained, peer_cfgs
+
+
+def _method_entries(results: dict, trained: dict[str, dict], seeds: dict[str, list[dict]]) -> list[dict]:
+    """The comparison's "methods" list: per evaluated method its summary and evaluation time,
+    and for a learned one its training budget, time and per-seed rows."""
     methods_out = []
     for key, res in results.items():
         entry = {"key": key, "label": METHOD_LABELS[key], "summary": res["summary"],
@@ -266,12 +287,11 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
             entry["seeds"] = seeds[key]
             entry["across_seeds"] = seed_spread(seeds[key])
         methods_out.append(entry)
-    result = {"run": run_dir.name, "test_split": split, "test_sites": len(env.sites),
-              "eval_episodes": a.eval_episodes, "eval_seed": a.eval_seed, "reward": reward, "epsilon": epsilon,
-              "inputs": inputs, "config": {"survey": config_dict(cfg.survey), "agent": config_dict(cfg.agent)},
-              "methods": methods_out, "notes": notes, "diagnostics": _diagnostics(results, run_dir),
-              "episodes": {k: r["episodes"] for k, r in results.items()}}
-    out_dir = run_dir / AGENT_DIR
+    return methods_out
+
+
+def _write_comparison(out_dir: Path, result: dict, results: dict, say) -> None:
+    """comparison.json, comparison.md and the per-episode CSV into ``out_dir``, atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     save_json(out_dir / COMPARISON_JSON, result)
     md = comparison_markdown(result)
@@ -280,7 +300,6 @@ def run_comparison(cfg: PipelineConfig, run_dir: str | Path, reward: str = "gain
     os.replace(tmp, out_dir / COMPARISON_MD)
     _write_rows(out_dir / COMPARISON_CSV, results)
     say(f"wrote {out_dir / COMPARISON_JSON} and {COMPARISON_MD}")
-    return result
 
 
 def _write_rows(path: Path, results: dict) -> None:
