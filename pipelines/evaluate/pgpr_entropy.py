@@ -167,21 +167,10 @@ def _detection_summary(records: list[dict], iou_threshold: float) -> dict:
     return out
 
 
-def evaluate_pgpr(
-    root: str | Path,
-    detector_config: RoiDetectorConfig,
-    classifier,
-    meta: dict | None,
-    split: str = "val",
-    max_rois: int = 5,
-    a: float = 1.0,
-    b: float = 1.0,
-    iou_threshold: float = IOU_MATCH,
-    limit: int | None = None,
-    chance_draws: int = 20,
-    seed: int = 0,
-    keep_images: bool = True,
-) -> dict:
+def evaluate_pgpr(root: str | Path, detector_config: RoiDetectorConfig, classifier, meta: dict | None,
+                  split: str = "val", max_rois: int = 5, a: float = 1.0, b: float = 1.0,
+                  iou_threshold: float = IOU_MATCH, limit: int | None = None, chance_draws: int = 20, seed: int = 0,
+                  keep_images: bool = True) -> dict:
     """Score the detector and the classifier on a P-GPR split (module doc); nothing is tuned.
 
     root: the P-GPR directory (``train/``, ``val/`` with ``images/`` and ``labels/``);
@@ -218,6 +207,38 @@ def evaluate_pgpr(
         raise ArtefactError(f"the classifier's classes ({', '.join(classes) or 'none'}) have no '{METAL}': "
                             f"pipe-vs-steel needs it")
     rng = np.random.default_rng(seed)
+    records, chance_records, crops, crop_true, crop_rec = _scan_images(
+        pairs, detector_config, classifier, meta, max_rois, a, b, iou_threshold, chance_draws, rng)
+
+    detection = _detection_summary(records, iou_threshold)
+    if chance_draws:
+        detection["chance"] = _chance_summary(chance_records, iou_threshold, chance_draws)
+    out: dict[str, Any] = {
+        "dataset": "P-GPR", "root": str(root), "split": split, "n_images": len(records),
+        "n_labels": _label_counts(records), "max_rois": max_rois, "time_window_s": PGPR_TIME_WINDOW,
+        "detection": detection,
+    }
+    true = np.asarray(crop_true, dtype=np.int64)
+    classification, pred_pipe = _classify_crops(classifier, crops, classes, true, records, crop_rec)
+    out["classification"] = classification
+    out["per_source"] = _per_source(records, iou_threshold, classification, pred_pipe, true, crop_rec)
+    if keep_images:
+        out["images"] = [{"file": r["file"], "width": r["width"], "height": r["height"],
+                          "labels": [{"class": PGPR_CLASSES[c], "box": list(bx)} for c, bx, _ in r["labels"]],
+                          "detections": [{"box": list(bx), "r_i": ri} for bx, ri in zip(r["boxes"], r["r_i"])],
+                          "predicted": r["predicted"]} for r in records]
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def _scan_images(pairs: list[tuple[Path, Path]], detector_config: RoiDetectorConfig, classifier, meta: dict | None,
+                 max_rois: int, a: float, b: float, iou_threshold: float, chance_draws: int,
+                 rng: np.random.Generator) -> tuple[list[dict], list[list[dict]], list[np.ndarray], list[int], list[int]]:
+    """Detect RoIs in every (image, label file) of ``pairs`` and cut the labelled boxes' crops.
+    Returns (per image a record: file, source, size, labels, detected boxes, their r_i, match
+    stats, an empty "predicted" list; per chance draw the same records with the boxes at random
+    positions (``rng``, image by image and draw by draw); the crop batches (with a classifier);
+    each crop's true class id; each crop's record index)."""
     records: list[dict] = []
     chance_records: list[list[dict]] = [[] for _ in range(chance_draws)]
     crops, crop_true, crop_rec = [], [], []
@@ -240,37 +261,48 @@ def evaluate_pgpr(
             crops.append(crops_from(x, [lb for _, lb, _ in labels]))
             crop_true += [c for c, _, _ in labels]
             crop_rec += [len(records) - 1] * len(labels)
+    return records, chance_records, crops, crop_true, crop_rec
 
-    detection = _detection_summary(records, iou_threshold)
-    if chance_draws:
-        draws = [_detection_summary(cr, iou_threshold) for cr in chance_records]
-        detection["chance"] = {k: {kk: (float(np.mean([d[k][kk] for d in draws])) if draws[0][k][kk] is not None
-                                        else None) for kk in draws[0][k]}
-                               for k in ("hit_rate_centre", "hit_rate_iou", "precision_centre", "precision_iou")}
-        detection["chance"]["draws"] = chance_draws
+
+def _chance_summary(chance_records: list[list[dict]], iou_threshold: float, chance_draws: int) -> dict:
+    """The mean over the chance draws of each hit rate and precision (None where undefined)."""
+    draws = [_detection_summary(cr, iou_threshold) for cr in chance_records]
+    chance = {k: {kk: (float(np.mean([d[k][kk] for d in draws])) if draws[0][k][kk] is not None
+                       else None) for kk in draws[0][k]}
+              for k in ("hit_rate_centre", "hit_rate_iou", "precision_centre", "precision_iou")}
+    chance["draws"] = chance_draws
+    return chance
+
+
+def _label_counts(records: list[dict]) -> dict[str, int]:
+    """Labelled boxes per class name, and "all"."""
     n_lab = {PGPR_CLASSES[c]: sum(1 for r in records for (cc, _, _) in r["labels"] if cc == c) for c in (0, 1)}
     n_lab["all"] = n_lab["steel"] + n_lab["pipe"]
-    out: dict[str, Any] = {
-        "dataset": "P-GPR", "root": str(root), "split": split, "n_images": len(records), "n_labels": n_lab,
-        "max_rois": max_rois, "time_window_s": PGPR_TIME_WINDOW, "detection": detection,
-    }
+    return n_lab
 
-    classification = None
-    pred_pipe = np.zeros(0, dtype=bool)
-    true = np.asarray(crop_true, dtype=np.int64)
-    if classifier is not None and crops:
-        probs = class_probabilities(classifier, np.concatenate(crops))
-        if probs.shape[1] != len(classes):
-            raise ArtefactError(f"the classifier gives {probs.shape[1]} classes but its metadata names "
-                                f"{len(classes)} ({', '.join(classes)})")
-        metal = classes.index(METAL)
-        arg = probs.argmax(axis=1)
-        pred_pipe = arg != metal
-        for i, r in enumerate(crop_rec):
-            records[r]["predicted"].append({"material": classes[int(arg[i])], "p_metal": float(probs[i, metal])})
-        classification = _classification_summary(true, pred_pipe, probs, arg, classes, metal)
-    out["classification"] = classification
 
+def _classify_crops(classifier, crops: list[np.ndarray], classes: tuple[str, ...], true: np.ndarray,
+                    records: list[dict], crop_rec: list[int]) -> tuple[dict | None, np.ndarray]:
+    """Classify the crops (appending each prediction to its image record's "predicted").
+    Returns (the classification summary, or None without a classifier or crops; per crop
+    whether it was predicted a pipe, i.e. not metal: bool (n_crops,))."""
+    if classifier is None or not crops:
+        return None, np.zeros(0, dtype=bool)
+    probs = class_probabilities(classifier, np.concatenate(crops))
+    if probs.shape[1] != len(classes):
+        raise ArtefactError(f"the classifier gives {probs.shape[1]} classes but its metadata names "
+                            f"{len(classes)} ({', '.join(classes)})")
+    metal = classes.index(METAL)
+    arg = probs.argmax(axis=1)
+    pred_pipe = arg != metal
+    for i, r in enumerate(crop_rec):
+        records[r]["predicted"].append({"material": classes[int(arg[i])], "p_metal": float(probs[i, metal])})
+    return _classification_summary(true, pred_pipe, probs, arg, classes, metal), pred_pipe
+
+
+def _per_source(records: list[dict], iou_threshold: float, classification: dict | None, pred_pipe: np.ndarray,
+                true: np.ndarray, crop_rec: list[int]) -> dict[str, Any]:
+    """The headline detection numbers (and pipe-vs-steel accuracy) per file-name prefix."""
     per_source: dict[str, Any] = {}
     for src in sorted({r["source"] for r in records}):
         sub = [r for r in records if r["source"] == src]
@@ -284,14 +316,7 @@ def evaluate_pgpr(
                 entry["pipe_vs_steel_accuracy"] = float(correct.mean())
                 entry["n_crops"] = int(idx.sum())
         per_source[src] = entry
-    out["per_source"] = per_source
-    if keep_images:
-        out["images"] = [{"file": r["file"], "width": r["width"], "height": r["height"],
-                          "labels": [{"class": PGPR_CLASSES[c], "box": list(bx)} for c, bx, _ in r["labels"]],
-                          "detections": [{"box": list(bx), "r_i": ri} for bx, ri in zip(r["boxes"], r["r_i"])],
-                          "predicted": r["predicted"]} for r in records]
-    out["seconds"] = time.perf_counter() - start
-    return out
+    return per_source
 
 
 def _classification_summary(true: np.ndarray, pred_pipe: np.ndarray, probs: np.ndarray, arg: np.ndarray,
