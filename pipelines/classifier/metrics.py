@@ -6,6 +6,8 @@ echo-contrast physics. Pure functions of arrays (docs/design.md section 6)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .contrast import SOIL_BANDS, amplitude_overlap, contrast_table, soil_bands
@@ -70,6 +72,43 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
     k = len(CLASSES)
     cm = np.zeros((k, k), dtype=np.int64)
     np.add.at(cm, (labels, pred), 1)
+    metal_ok = metal_vs_nonmetal(pred, labels)
+    medium, material = meta["medium"], meta["material"]
+    edges, fig9 = _fig9_accuracy_vs_roi(correct, medium, material, meta["box_area"], media, n_area_bins)
+
+    # PVC vs concrete: among PVC and concrete crops, the more probable of the two classes.
+    ip, ic = CLASSES.index("pvc"), CLASSES.index("concrete")
+    nm = (labels == ip) | (labels == ic)
+    binary_pred = np.where(probs[:, ip] >= probs[:, ic], ip, ic)
+    pc_ok = binary_pred == labels
+    depth_tables = _pvc_concrete_depth_tables(nm, pc_ok, correct, medium, meta, depth_range, n_depth_bins)
+    blur_tables = _physics_blur_tables(nm, pc_ok, metal_ok, meta, n, diameter_range)
+
+    freq_labels = np.array([_freq_label(f) for f in meta["frequency"]]) if n else np.array([], dtype=str)
+    detected = meta["box_source"] == "detected"
+    return {
+        "n": n,
+        "accuracy": _acc(correct),
+        "metal_vs_nonmetal_accuracy": _acc(metal_ok),
+        "pvc_vs_concrete_accuracy": _acc(pc_ok[nm]),
+        "per_class": _per_class(cm),
+        "confusion_matrix": {"classes": list(CLASSES), "rows": "true class", "columns": "predicted class",
+                             "counts": cm.tolist()},
+        **_group_breakdowns(correct, metal_ok, medium, material, freq_labels, detected, meta),
+        "fig9_accuracy_vs_roi": {"dimension": "RoI box area in stored cells (traces x samples)",
+                                 "bin_edges": edges.tolist(), "bin_labels": _bin_labels(edges, "{:g}"),
+                                 "per_medium": fig9},
+        **depth_tables,
+        **blur_tables,
+        "detector": {"found_rate": _acc(meta["detector_found"]), "apex_hit_rate": _acc(meta["apex_hit"]),
+                     "fallback_rate": _acc(meta["fallback"]),
+                     "mean_iou": float(meta["iou"].mean()) if n else None},
+    }
+
+
+def _per_class(cm: np.ndarray) -> dict[str, dict]:
+    """Precision, recall, F1 (None where undefined) and support per class of the confusion
+    matrix ``cm`` (rows true, columns predicted)."""
     per_class = {}
     for i, name in enumerate(CLASSES):
         tp, support, predicted = int(cm[i, i]), int(cm[i].sum()), int(cm[:, i].sum())
@@ -78,10 +117,14 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         f1 = (2 * precision * recall / (precision + recall)
               if precision is not None and recall is not None and precision + recall > 0 else None)
         per_class[name] = {"precision": precision, "recall": recall, "f1": f1, "support": support}
-    metal_ok = metal_vs_nonmetal(pred, labels)
+    return per_class
 
-    medium, material = meta["medium"], meta["material"]
-    areas = meta["box_area"].astype(np.float64)
+
+def _fig9_accuracy_vs_roi(correct: np.ndarray, medium: np.ndarray, material: np.ndarray, box_area: np.ndarray,
+                          media: tuple[str, ...] | None, n_area_bins: int) -> tuple[np.ndarray, dict[str, dict]]:
+    """Fig. 9: (the RoI-area bin edges (stored cells), per medium and material the accuracy
+    and count per area bin)."""
+    areas = box_area.astype(np.float64)
     edges = area_edges(areas, n_area_bins)
     area_bin = _digitize(areas, edges)
     fig9: dict[str, dict] = {}
@@ -91,15 +134,19 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
             m = (medium == med) & (material == mat)
             fig9[med][mat] = [{"bin": j, "accuracy": _acc(correct[m & (area_bin == j)]),
                                "n": int((m & (area_bin == j)).sum())} for j in range(len(edges) - 1)]
+    return edges, fig9
 
-    # PVC vs concrete: among PVC and concrete crops, the more probable of the two classes.
-    ip, ic = CLASSES.index("pvc"), CLASSES.index("concrete")
-    nm = (labels == ip) | (labels == ic)
-    binary_pred = np.where(probs[:, ip] >= probs[:, ic], ip, ic)
-    pc_ok = binary_pred == labels
+
+def _pvc_concrete_depth_tables(nm: np.ndarray, pc_ok: np.ndarray, correct: np.ndarray, medium: np.ndarray,
+                               meta: dict[str, np.ndarray], depth_range: tuple[float, float],
+                               n_depth_bins: int) -> dict[str, Any]:
+    """PVC vs concrete accuracy (``pc_ok`` over the PVC and concrete crops ``nm``) per depth
+    bin (m; ``n_depth_bins`` equal bins over ``depth_range``): overall (with the three-class
+    accuracy), per frequency and per medium."""
     d_edges = np.linspace(float(depth_range[0]), float(depth_range[1]), n_depth_bins + 1)
     depth = meta["depth"].astype(np.float64)
     d_bin = _digitize(depth, d_edges)
+
     def per_depth(mask: np.ndarray, three_class: bool = False) -> list[dict]:
         rows = []
         for j in range(n_depth_bins):
@@ -114,9 +161,17 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
     pvc_concrete_medium_depth = {str(med): per_depth(nm & (medium == med)) for med in sorted(set(medium.tolist()))}
     pvc_concrete_depth_freq = {_freq_label(f): per_depth(nm & (meta["frequency"] == f))
                                for f in sorted(set(meta["frequency"].tolist()))}
+    return {"pvc_vs_concrete_per_depth": pvc_concrete_depth,
+            "pvc_vs_concrete_per_depth_frequency": pvc_concrete_depth_freq,
+            "pvc_vs_concrete_per_medium_depth": pvc_concrete_medium_depth}
 
-    # Where physics blurs the classes (pipelines.classifier.contrast): PVC vs concrete by fill and, for solid
-    # pipes, by the soil's permittivity band; metal vs non-metal by fill and diameter.
+
+def _physics_blur_tables(nm: np.ndarray, pc_ok: np.ndarray, metal_ok: np.ndarray, meta: dict[str, np.ndarray],
+                         n: int, diameter_range: tuple[float, float] | None) -> dict[str, Any]:
+    """Where physics blurs the classes (pipelines.classifier.contrast): PVC vs concrete by fill
+    and, for solid pipes, by the soil's permittivity band (None without ``soil_eps``); metal vs
+    non-metal by fill and diameter bin (m; equal bins over ``diameter_range``, default the
+    crops' own range)."""
     fill = meta["fill"].astype(str)
     pvc_concrete_fill = _group_accuracy(pc_ok[nm], fill[nm])
     solid_nm = nm & (fill == "solid")
@@ -135,47 +190,36 @@ def classification_metrics(probs: np.ndarray, labels: np.ndarray, meta: dict[str
         metal_fill_diameter[f] = [{"diameter_m": [float(dia_edges[j]), float(dia_edges[j + 1])],
                                    "accuracy": _acc(metal_ok[(fill == f) & (dia_bin == j)]),
                                    "n": int(((fill == f) & (dia_bin == j)).sum())} for j in range(DIAMETER_BINS)]
+    return {"pvc_vs_concrete_per_fill": pvc_concrete_fill,
+            "pvc_vs_concrete_solid_per_soil_band": pvc_concrete_band,
+            "metal_vs_nonmetal_per_fill_diameter": metal_fill_diameter}
 
-    freq_labels = np.array([_freq_label(f) for f in meta["frequency"]]) if n else np.array([], dtype=str)
-    detected = meta["box_source"] == "detected"
+
+def _group_breakdowns(correct: np.ndarray, metal_ok: np.ndarray, medium: np.ndarray, material: np.ndarray,
+                      freq_labels: np.ndarray, detected: np.ndarray, meta: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Three-class and metal-vs-non-metal accuracy per scene factor and pair of factors, per
+    apex position (in / after the window) and per crop source (detected box, apex in or out;
+    truth box)."""
+    media = sorted(set(medium.tolist()))
     return {
-        "n": n,
-        "accuracy": _acc(correct),
-        "metal_vs_nonmetal_accuracy": _acc(metal_ok),
-        "pvc_vs_concrete_accuracy": _acc(pc_ok[nm]),
-        "per_class": per_class,
-        "confusion_matrix": {"classes": list(CLASSES), "rows": "true class", "columns": "predicted class",
-                             "counts": cm.tolist()},
         "per_medium": _group_accuracy(correct, medium),
         "per_material": _group_accuracy(correct, material),
         "per_frequency": _group_accuracy(correct, freq_labels),
         "per_fill": _group_accuracy(correct, meta["fill"]),
         "per_surface": _group_accuracy(correct, meta["surface"]),
         "per_medium_material": {med: _group_accuracy(correct[medium == med], material[medium == med])
-                                for med in sorted(set(medium.tolist()))},
+                                for med in media},
         "per_medium_frequency": {med: _group_accuracy(correct[medium == med], freq_labels[medium == med])
-                                 for med in sorted(set(medium.tolist()))},
+                                 for med in media},
         "metal_vs_nonmetal_per_medium": _group_accuracy(metal_ok, medium),
         "metal_vs_nonmetal_per_fill": _group_accuracy(metal_ok, meta["fill"]),
         "metal_vs_nonmetal_per_medium_fill": {med: _group_accuracy(metal_ok[medium == med], meta["fill"][medium == med])
-                                              for med in sorted(set(medium.tolist()))},
+                                              for med in media},
         "in_window": _group_accuracy(correct, np.where(meta["in_window"], "apex in window",
                                                        "apex after the window")),
         "by_crop": _group_accuracy(correct, np.where(detected & meta["apex_hit"], "detected, apex inside",
                                                      np.where(detected, "detected, apex outside",
                                                               "truth box (fallback or crop_source=truth)"))),
-        "fig9_accuracy_vs_roi": {"dimension": "RoI box area in stored cells (traces x samples)",
-                                 "bin_edges": edges.tolist(), "bin_labels": _bin_labels(edges, "{:g}"),
-                                 "per_medium": fig9},
-        "pvc_vs_concrete_per_depth": pvc_concrete_depth,
-        "pvc_vs_concrete_per_depth_frequency": pvc_concrete_depth_freq,
-        "pvc_vs_concrete_per_medium_depth": pvc_concrete_medium_depth,
-        "pvc_vs_concrete_per_fill": pvc_concrete_fill,
-        "pvc_vs_concrete_solid_per_soil_band": pvc_concrete_band,
-        "metal_vs_nonmetal_per_fill_diameter": metal_fill_diameter,
-        "detector": {"found_rate": _acc(meta["detector_found"]), "apex_hit_rate": _acc(meta["apex_hit"]),
-                     "fallback_rate": _acc(meta["fallback"]),
-                     "mean_iou": float(meta["iou"].mean()) if n else None},
     }
 
 
