@@ -7,6 +7,8 @@ record receivers, update H, H-PML, update E (Debye part A), E-PML, source, Debye
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 
@@ -53,33 +55,8 @@ def _run_torch(models: list[CompiledModel], traces: TraceSet, dev) -> dict[str, 
     cby = _stack([m.coeffs.cby for m in models], idx, dev)[inner]
     cb_full = _stack([m.coeffs.cb for m in models], idx, dev)
     dbx, dby, db = cm0.coeffs.dbx, cm0.coeffs.dby, cm0.coeffs.db
-
-    dispersive = any(m.coeffs.dispersive for m in models)
-    if dispersive:
-        if len({tuple(m.coeffs.eqt.tolist()) for m in models}) != 1:
-            raise ValueError("models batched together must share their Debye relaxation times")
-        eqt = [float(v) for v in cm0.coeffs.eqt]
-        e0eqt2 = [float(v) for v in cm0.coeffs.e0eqt2]
-        zt = _stack([m.coeffs.zt for m in models], idx, dev)[(slice(None), slice(None)) + inner[1:]]
-        tz = torch.zeros((len(eqt),) + ez[inner].shape, dtype=f32, device=dev)
-        cb_in = cb_full[inner]
-        zt = zt.transpose(0, 1)  # (P, B or 1, nx-1, ny-1)
-
-    slabs = []
-    for k, slab in enumerate(cm0.slabs):
-        e_sl, h_sl, t_sl, _, reverse = slab_regions(slab.side, slab.thickness, nx, ny)
-        along_x = slab.side[0] == "x"
-        shape = (-1, slab.thickness, 1) if along_x else (-1, 1, slab.thickness)
-        parts = []
-        for part in ("e", "h"):
-            per_model = [np.stack(oriented(getattr(m.slabs[k], part), reverse)) for m in models]
-            stacked = _stack(per_model, idx, dev)  # (B or 1, 4, T)
-            parts.append([stacked[:, c].reshape(shape) for c in range(4)])
-        e_region = (slice(None), e_sl, t_sl) if along_x else (slice(None), t_sl, e_sl)
-        h_region = (slice(None), h_sl, t_sl) if along_x else (slice(None), t_sl, h_sl)
-        phi_e = torch.zeros_like(ez[e_region])
-        phi_h = torch.zeros_like(ez[h_region])
-        slabs.append((along_x, e_region, h_region, parts[0], parts[1], cb_full[e_region], phi_e, phi_h))
+    debye = _debye_state(models, idx, dev, ez[inner].shape, cb_full[inner])
+    slabs = _pml_slabs(models, idx, dev, ez, cb_full)
 
     b_ar = torch.arange(B, device=dev)
     sx = torch.as_tensor(traces.src[:, 0], device=dev)
@@ -95,45 +72,115 @@ def _run_torch(models: list[CompiledModel], traces: TraceSet, dev) -> dict[str, 
         out[0, n] = ez[b_ar, rx, ry]
         out[1, n] = hx[b_ar, rx, ry]
         out[2, n] = hy[b_ar, rx, ry]
-
         hx[:, :, :-1] -= dby * (ez[:, :, 1:] - ez[:, :, :-1])
         hy[:, :-1, :] += dbx * (ez[:, 1:, :] - ez[:, :-1, :])
-        for along_x, e_reg, h_reg, ce, chh, cb_slab, phi_e, phi_h in slabs:
-            ra1, rb, re, rf = chh
-            if along_x:
-                i = h_reg[1]
-                de = (ez[:, i.start + 1:i.stop + 1, h_reg[2]] - ez[:, i, h_reg[2]]) * inv_dx
-                hy[h_reg] += db * (ra1 * de + rb * phi_h)
-            else:
-                j = h_reg[2]
-                de = (ez[:, h_reg[1], j.start + 1:j.stop + 1] - ez[:, h_reg[1], j]) * inv_dy
-                hx[h_reg] -= db * (ra1 * de + rb * phi_h)
-            phi_h.mul_(re).sub_(rf * de)
-
+        _update_h_pml(ez, hx, hy, db, slabs, inv_dx, inv_dy)
         ez_in = ez[inner]
-        if dispersive:
-            phi = sum(e0eqt2[p] * tz[p] for p in range(len(eqt)))
-            for p in range(len(eqt)):
-                tz[p].mul_(eqt[p]).add_(zt[p] * ez_in)
-        curl = cbx * (hy[:, 1:nx, 1:ny] - hy[:, 0:nx - 1, 1:ny]) - cby * (hx[:, 1:nx, 1:ny] - hx[:, 1:nx, 0:ny - 1])
-        ez_in.mul_(ca).add_(curl)
-        if dispersive:
-            ez_in.sub_(cb_in * phi)
-        for along_x, e_reg, h_reg, ce, chh, cb_slab, phi_e, phi_h in slabs:
-            ra1, rb, re, rf = ce
-            if along_x:
-                i = e_reg[1]
-                dh = (hy[:, i, e_reg[2]] - hy[:, i.start - 1:i.stop - 1, e_reg[2]]) * inv_dx
-                ez[e_reg] += cb_slab * (ra1 * dh + rb * phi_e)
-            else:
-                j = e_reg[2]
-                dh = (hx[:, e_reg[1], j] - hx[:, e_reg[1], j.start - 1:j.stop - 1]) * inv_dy
-                ez[e_reg] -= cb_slab * (ra1 * dh + rb * phi_e)
-            phi_e.mul_(re).sub_(rf * dh)
+        _update_e(ez_in, hx, hy, ca, cbx, cby, nx, ny, debye)
+        _update_e_pml(ez, hx, hy, slabs, inv_dx, inv_dy)
         ez[b_ar, sx, sy] -= src_vals[n]
-        if dispersive:
-            for p in range(len(eqt)):
-                tz[p].sub_(zt[p] * ez_in)
+        if debye is not None:  # Debye part B
+            for p in range(len(debye.eqt)):
+                debye.tz[p].sub_(debye.zt[p] * ez_in)
 
     res = out.cpu().numpy()
     return {"Ez": res[0].T.copy(), "Hx": res[1].T.copy(), "Hy": res[2].T.copy()}
+
+
+class _Debye(NamedTuple):
+    """The Debye poles' state of a dispersive batch: per pole p the relaxation factors
+    ``eqt[p]`` and ``e0eqt2[p]`` (shared by the batch), ``zt`` (P, B or 1, nx-1, ny-1), the
+    auxiliary field ``tz`` (P, B, nx-1, ny-1) and the inner cells' E coefficient ``cb_in``."""
+
+    eqt: list[float]
+    e0eqt2: list[float]
+    zt: torch.Tensor
+    tz: torch.Tensor
+    cb_in: torch.Tensor
+
+
+def _debye_state(models: list[CompiledModel], idx: np.ndarray, dev, inner_shape: torch.Size,
+                 cb_in: torch.Tensor) -> _Debye | None:
+    """The batch's Debye state (zero auxiliary field), or None when no model is dispersive;
+    a ValueError when the models' relaxation times differ."""
+    if not any(m.coeffs.dispersive for m in models):
+        return None
+    cm0 = models[0]
+    if len({tuple(m.coeffs.eqt.tolist()) for m in models}) != 1:
+        raise ValueError("models batched together must share their Debye relaxation times")
+    eqt = [float(v) for v in cm0.coeffs.eqt]
+    e0eqt2 = [float(v) for v in cm0.coeffs.e0eqt2]
+    zt = _stack([m.coeffs.zt for m in models], idx, dev)[(slice(None), slice(None), slice(1, cm0.nx), slice(1, cm0.ny))]
+    tz = torch.zeros((len(eqt),) + inner_shape, dtype=torch.float32, device=dev)
+    zt = zt.transpose(0, 1)  # (P, B or 1, nx-1, ny-1)
+    return _Debye(eqt, e0eqt2, zt, tz, cb_in)
+
+
+def _pml_slabs(models: list[CompiledModel], idx: np.ndarray, dev, ez: torch.Tensor,
+               cb_full: torch.Tensor) -> list[tuple]:
+    """Per PML slab: (along x, E region, H region, the E and H recursion coefficients
+    (ra1, rb, re, rf, each broadcastable over the region), cb over the E region, the zero
+    auxiliary fields phi_e and phi_h)."""
+    cm0 = models[0]
+    nx, ny = cm0.nx, cm0.ny
+    slabs = []
+    for k, slab in enumerate(cm0.slabs):
+        e_sl, h_sl, t_sl, _, reverse = slab_regions(slab.side, slab.thickness, nx, ny)
+        along_x = slab.side[0] == "x"
+        shape = (-1, slab.thickness, 1) if along_x else (-1, 1, slab.thickness)
+        parts = []
+        for part in ("e", "h"):
+            per_model = [np.stack(oriented(getattr(m.slabs[k], part), reverse)) for m in models]
+            stacked = _stack(per_model, idx, dev)  # (B or 1, 4, T)
+            parts.append([stacked[:, c].reshape(shape) for c in range(4)])
+        e_region = (slice(None), e_sl, t_sl) if along_x else (slice(None), t_sl, e_sl)
+        h_region = (slice(None), h_sl, t_sl) if along_x else (slice(None), t_sl, h_sl)
+        phi_e = torch.zeros_like(ez[e_region])
+        phi_h = torch.zeros_like(ez[h_region])
+        slabs.append((along_x, e_region, h_region, parts[0], parts[1], cb_full[e_region], phi_e, phi_h))
+    return slabs
+
+
+def _update_h_pml(ez: torch.Tensor, hx: torch.Tensor, hy: torch.Tensor, db: float, slabs: list[tuple],
+                  inv_dx: float, inv_dy: float) -> None:
+    """The H-PML correction of every slab, in place (after the plain H update)."""
+    for along_x, e_reg, h_reg, ce, chh, cb_slab, phi_e, phi_h in slabs:
+        ra1, rb, re, rf = chh
+        if along_x:
+            i = h_reg[1]
+            de = (ez[:, i.start + 1:i.stop + 1, h_reg[2]] - ez[:, i, h_reg[2]]) * inv_dx
+            hy[h_reg] += db * (ra1 * de + rb * phi_h)
+        else:
+            j = h_reg[2]
+            de = (ez[:, h_reg[1], j.start + 1:j.stop + 1] - ez[:, h_reg[1], j]) * inv_dy
+            hx[h_reg] -= db * (ra1 * de + rb * phi_h)
+        phi_h.mul_(re).sub_(rf * de)
+
+
+def _update_e(ez_in: torch.Tensor, hx: torch.Tensor, hy: torch.Tensor, ca: torch.Tensor, cbx: torch.Tensor,
+              cby: torch.Tensor, nx: int, ny: int, debye: _Debye | None) -> None:
+    """The E update of the inner cells ``ez_in`` (a view of Ez), in place, with Debye part A."""
+    if debye is not None:
+        phi = sum(debye.e0eqt2[p] * debye.tz[p] for p in range(len(debye.eqt)))
+        for p in range(len(debye.eqt)):
+            debye.tz[p].mul_(debye.eqt[p]).add_(debye.zt[p] * ez_in)
+    curl = cbx * (hy[:, 1:nx, 1:ny] - hy[:, 0:nx - 1, 1:ny]) - cby * (hx[:, 1:nx, 1:ny] - hx[:, 1:nx, 0:ny - 1])
+    ez_in.mul_(ca).add_(curl)
+    if debye is not None:
+        ez_in.sub_(debye.cb_in * phi)
+
+
+def _update_e_pml(ez: torch.Tensor, hx: torch.Tensor, hy: torch.Tensor, slabs: list[tuple], inv_dx: float,
+                  inv_dy: float) -> None:
+    """The E-PML correction of every slab, in place (after the E update)."""
+    for along_x, e_reg, h_reg, ce, chh, cb_slab, phi_e, phi_h in slabs:
+        ra1, rb, re, rf = ce
+        if along_x:
+            i = e_reg[1]
+            dh = (hy[:, i, e_reg[2]] - hy[:, i.start - 1:i.stop - 1, e_reg[2]]) * inv_dx
+            ez[e_reg] += cb_slab * (ra1 * dh + rb * phi_e)
+        else:
+            j = e_reg[2]
+            dh = (hx[:, e_reg[1], j] - hx[:, e_reg[1], j.start - 1:j.stop - 1]) * inv_dy
+            ez[e_reg] -= cb_slab * (ra1 * dh + rb * phi_e)
+        phi_e.mul_(re).sub_(rf * dh)
