@@ -1,5 +1,6 @@
 """Deep Q-network (the paper's Algorithm 1) with Double-DQN and dueling options, CleanRL style:
-every hyperparameter is a field of :class:`DQNConfig`, and :func:`train_dqn` reads top to bottom.
+every hyperparameter is a field of :class:`DQNConfig`, and the training loop (:func:`train_dqn`'s
+``_train_loop``) reads top to bottom.
 
 Algorithm 1, as implemented:
 
