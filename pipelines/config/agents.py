@@ -313,15 +313,15 @@ class AgentConfig:
     Budget: ``total_steps`` env steps per training run (every policy: DQN, Q-learning, SB3's
     DQN and the random baseline get the same number); ``total_episodes`` (0 = no episode
     limit; the paper preset: 15,000).
-    ``dqn``: the DQN's :class:`~pipelines.agents.settings.DQNConfig` (quick: :data:`QUICK_DQN`;
+    ``dqn``: the DQN's :class:`~pipelines.config.DQNConfig` (quick: :data:`QUICK_DQN`;
     paper: ``DQNConfig.paper()``, Table II network and Table III values), set field by field
     with ``--set agent.dqn.learning_rate=...``; its seed, device and budget come from this
     section's (``STAGE_OWNED_DQN_FIELDS``). ``qlearning``: the tabular baseline's
-    :class:`~pipelines.agents.settings.QLearningConfig`, and its discretised state (``q_grid``
+    :class:`~pipelines.config.QLearningConfig`, and its discretised state (``q_grid``
     x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
     ``q_roi_threshold``).
     Exploration (``train-agent --epsilon``): each algorithm's ``epsilon`` schedule
-    (:class:`~pipelines.agents.settings.EpsilonSchedule`); "--epsilon decay" runs it as a
+    (:class:`~pipelines.config.EpsilonSchedule`); "--epsilon decay" runs it as a
     "decay" schedule, "fixed" at its ``fixed`` value (the paper's 0.001), "random" at 1.
     SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
     ``normalize_images=False``): the DQN's budget, replay size, batch, learning rate, gamma,
