@@ -156,11 +156,13 @@ def test_tiny_training_run_learns_and_exports(tmp_path):
     from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import load_detector, save_detector
     from pipelines.detector.numpy_net import export_weights
-    from pipelines.detector.train import DetectorTrainConfig, SimSource, train_detector
+    from pipelines.config import DetectorConfig
+    from pipelines.detector.train import DetectorRun, SimSource, train_detector
 
     rng = np.random.default_rng(0)
     source = SimSource([_synthetic_record(rng) for _ in range(4)])
-    cfg = DetectorTrainConfig(steps=30, batch_size=4, crop_width=128, eval_every=30, learning_rate=3e-3, threads=1)
+    cfg = DetectorRun(DetectorConfig(batch_size=4, crop_width=128, eval_every=30, threads=1), steps=30,
+                      learning_rate=3e-3, seed=0)
     model, history = train_detector(source, cfg)
     assert len(history) == 1 and history[0]["step"] == 30 and np.isfinite(history[0]["heatmap"])
     path = save_detector(tmp_path / "m.npz", export_weights(model.state_dict()),

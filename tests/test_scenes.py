@@ -126,11 +126,15 @@ def test_splits_are_disjoint_and_in_proportion(scenes):
     ({"materials": ("metal", "wood")}, "materials"),
     ({"fills": ("solid", "oil")}, "fills"),
     ({"split": (0.5, 0.2, 0.2)}, "split"),
-    ({"scenes_per_material": 0}, "scenes_per_material"),
 ])
 def test_every_validation_error_names_its_field(override, field):
     with pytest.raises(ConfigError, match=rf"generate\.{field}\b"):
         sample_scenes(replace(CFG, **override))
+
+
+def test_counts_are_checked_where_declared():
+    with pytest.raises(ValueError, match=r"generate\.scenes_per_material must be at least 1 \(got 0\)"):
+        replace(CFG, scenes_per_material=0)
 
 
 def test_presets_are_valid():

@@ -125,7 +125,8 @@ def apply_overrides(cfg: PipelineConfig, overrides: dict[str, Any]) -> PipelineC
             new_sections[section] = _replace_path(new_sections[section], path, coerced)
         except (ValueError, TypeError, ArithmeticError) as exc:  # a section's own validation
             msg = str(exc)
-            raise ConfigError(msg if msg.startswith(f"{key}:") else f"{key}: {msg}") from None
+            named = msg.startswith((f"{key}:", f"{key} ", f"{section}.{'.'.join(path)}"))
+            raise ConfigError(msg if named else f"{key}: {msg}") from None
     return replace(cfg, **new_sections)
 
 

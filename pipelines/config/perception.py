@@ -5,110 +5,184 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+#: Box refinements of the RoI detector (``roi.refine``; :mod:`pipelines.roi.detector`).
+REFINE_KINDS: tuple[str, ...] = ("none", "energy")
+#: The refinement grid's fields of ``[roi]`` (each a list of values tried).
+ROI_REFINE_FIELDS: tuple[str, ...] = ("refine_mute", "refine_onset", "refine_before", "refine_after", "refine_lateral")
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
     """The train-detector stage (pipelines.detector.stage): a CenterNet pretrained on the wall
     family's simulations with randomised rendering, fine-tuned on P-GPR's train split, every
-    choice (checkpoint, score threshold) made on P-GPR val; P-GPR test is never read.
-
-    pretrain_steps / finetune_steps: optimiser steps of each phase; the real-only baseline
-    trains for both together. batch_size, crop_width (columns, a multiple of 32),
-    pretrain_lr / finetune_lr (Adam, cosine), eval_every (steps between validation scores),
-    size_weight (of the L1 loss on log box size beside the centre heatmap's focal loss).
-    real_fractions: also fine-tune on these fractions of the P-GPR train images (seeded
-    subsets), to see how many real labels the pretraining saves. experiments: run the real-only
-    and fewer-labels experiments too (False: pretrain and fine-tune only, the shipped model).
-    pgpr_root: P-GPR ("" = $ACGPR_PGPR_ROOT or shared/datasets/p-gpr beside the checkout).
-    threads: torch CPU threads (0 = torch's default). seed.
-    """
+    choice (checkpoint, score threshold) made on P-GPR val; P-GPR test is never read. Every
+    hyperparameter of the training loop (:func:`pipelines.detector.train.train_detector`) is a
+    field here; the loop's steps, learning rate and seed come per phase from the fields below."""
 
     pretrain_steps: int = 1200
+    """optimiser steps of the pretraining on simulated walls; the real-only baseline trains for
+    both phases' steps together"""
     finetune_steps: int = 1200
+    """optimiser steps of the fine-tuning on P-GPR train"""
     batch_size: int = 12
+    """training examples per optimiser step"""
     crop_width: int = 320
+    """training window (columns, a multiple of 32, at least 64)"""
     pretrain_lr: float = 2e-3
+    """pretraining learning rate (Adam, cosine to 2 % of it)"""
     finetune_lr: float = 1e-3
+    """fine-tuning learning rate (Adam, cosine to 2 % of it)"""
+    weight_decay: float = 1e-4
+    """Adam's weight decay"""
+    width_scale: tuple[float, float] = (0.8, 1.25)
+    """(min, max) range of the random column rescaling of a training example"""
     eval_every: int = 200
+    """optimiser steps between validation scores"""
     size_weight: float = 1.0
+    """weight of the L1 loss on log box size beside the centre heatmap's focal loss"""
+    offset_weight: float = 1.0
+    """weight of the L1 loss on the centre offset"""
+    max_seconds: float = 0.0
+    """wall-clock cap of each training run (s; 0 = none)"""
     real_fractions: tuple[float, ...] = (0.25, 0.5)
+    """also fine-tune on these fractions (each in (0, 1)) of the P-GPR train images (seeded
+    subsets), to see how many real labels the pretraining saves"""
     experiments: bool = True
+    """run the real-only and fewer-labels experiments too (False: pretrain and fine-tune only,
+    the shipped model)"""
     pgpr_root: str = ""
+    """P-GPR ("" = $ACGPR_PGPR_ROOT or shared/datasets/p-gpr beside the checkout)"""
     threads: int = 0
+    """torch CPU threads (0 = torch's default)"""
     seed: int = 0
+    """seed of the pretraining; the fine-tuning uses seed + 1"""
+
+    def __post_init__(self):
+        for f in self.real_fractions:
+            if not 0 < f < 1:
+                raise ValueError(f"detector.real_fractions must lie in (0, 1) (got {f})")
+        if self.crop_width % 32 or self.crop_width < 64:
+            raise ValueError(f"detector.crop_width must be a multiple of 32, at least 64 (got {self.crop_width})")
 
 
 @dataclass(frozen=True)
 class RoiConfig:
     """The build-roi stage: the grid searched to calibrate the detector on the training split.
-
-    alphas: Renyi entropy orders tried; smooth_samples / smooth_traces: entropy-curve smoothing
-    windows tried (samples / traces); gains: time-varying gains tried ("none", "power" = t/T,
-    "power:P" = (t/T)^P, "exp" = +40 dB over the record, "exp:DB"); thresholds: which Otsu
-    threshold bounds the run ("upper", the paper's, and/or "lower"); max_train_bscans: cap on
-    training B-scans used for calibration (0 = all); seed: of that sample.
-    refine, refine_mute, refine_onset, refine_before, refine_after, refine_lateral: the box
-    refinement grid (``RoiDetectorConfig.refine``, ours), searched after the entropy grid with
-    its best point on the same B-scans; "none" (the paper's box) competes.
-
-    Why the default grid brackets these values: docs/experiments.md, "RoI calibration grid (2026-12-13)".
-    """
+    Why the default grid brackets these values: docs/experiments.md, "RoI calibration grid
+    (2026-12-13)"."""
 
     alphas: tuple[float, ...] = (0.5, 1.0)
+    """Renyi entropy orders tried (each > 0)"""
     smooth_samples: tuple[int, ...] = (31, 61)
+    """entropy-curve smoothing windows tried along time (samples)"""
     smooth_traces: tuple[int, ...] = (9, 13)
+    """entropy-curve smoothing windows tried along the line (traces)"""
     gains: tuple[str, ...] = ("power:2", "power:3")
+    """time-varying gains tried ("none", "power" = t/T, "power:P" = (t/T)^P, "exp" = +40 dB over
+    the record, "exp:DB")"""
     thresholds: tuple[str, ...] = ("upper",)
+    """which Otsu threshold bounds the run ("upper", the paper's, and/or "lower")"""
     max_train_bscans: int = 300
+    """cap on training B-scans used for calibration (0 = all)"""
     seed: int = 0
+    """seed of that sample of training B-scans"""
     refine: tuple[str, ...] = ("none", "energy")
+    """box refinements tried (``RoiDetectorConfig.refine``, ours), searched after the entropy grid
+    with its best point on the same B-scans; "none" (the paper's box) competes"""
     refine_mute: tuple[float, ...] = (1.25, 1.5, 1.75)
+    """"energy" refinement grid: ``RoiDetectorConfig.refine_mute`` values tried"""
     refine_onset: tuple[float, ...] = (0.1, 0.2, 0.3)
+    """"energy" refinement grid: ``refine_onset`` values tried (each in (0, 1])"""
     refine_before: tuple[float, ...] = (1.0, 1.5)
+    """"energy" refinement grid: ``refine_before`` values tried (each >= 0)"""
     refine_after: tuple[float, ...] = (3.0, 4.0, 5.0)
+    """"energy" refinement grid: ``refine_after`` values tried (each > 0)"""
     refine_lateral: tuple[float, ...] = (0.01, 0.02, 0.05)
+    """"energy" refinement grid: ``refine_lateral`` values tried (each in [0, 1])"""
+
+    def __post_init__(self):
+        """The grid's own checks (:func:`pipelines.roi.calibrate.detector_grid` and
+        :func:`~pipelines.roi.calibrate.refine_grid` repeat them for their callers); a gain
+        spec is parsed against the dataset's record length by the stage."""
+        for th in self.thresholds:
+            if th not in ("upper", "lower"):
+                raise ValueError(f"roi.thresholds: 'upper' or 'lower' (got {th!r})")
+        for name in ("alphas", "smooth_samples", "smooth_traces", "gains", "thresholds"):
+            if not getattr(self, name):
+                raise ValueError(f"roi.{name} is empty: the calibration grid needs at least one value")
+        for a in self.alphas:
+            if not float(a) > 0:
+                raise ValueError(f"roi.alphas: entropy orders must be > 0 (got {a})")
+        for name in ("smooth_samples", "smooth_traces"):
+            for w in getattr(self, name):
+                if int(w) < 1:
+                    raise ValueError(f"roi.{name}: windows must be >= 1 (got {w})")
+        for k in self.refine:
+            if k not in REFINE_KINDS:
+                raise ValueError(f"roi.refine: one of {', '.join(REFINE_KINDS)} (got {k!r})")
+        if not self.refine:
+            raise ValueError("roi.refine is empty: list 'none' and/or 'energy'")
+        if "energy" in self.refine:
+            for name in ROI_REFINE_FIELDS:
+                if not getattr(self, name):
+                    raise ValueError(f"roi.{name} is empty")
+            ok = {"refine_onset": lambda v: 0 < v <= 1, "refine_before": lambda v: v >= 0,
+                  "refine_after": lambda v: v > 0, "refine_lateral": lambda v: 0 <= v <= 1}
+            for name, good in ok.items():
+                for v in getattr(self, name):
+                    if not good(v):
+                        raise ValueError(f"roi.{name} = {v!r}: an energy refinement needs 0 < onset <= 1, "
+                                         "before >= 0, after > 0, 0 <= lateral <= 1")
 
 
 @dataclass(frozen=True)
 class ClassifierConfig:
-    """The train-classifier stage (paper Table II; Adam lr 1e-3, batch 64).
+    """The train-classifier stage (paper Table II; Adam lr 1e-3, batch 64). Crop representations
+    tried: docs/experiments.md, "Classifier crops (2026-12-13)"."""
 
-    epochs: maximum epochs; patience: early-stopping epochs without validation improvement;
-    crop_source: "detected" (the calibrated RoI detector's box, as the agent sees it) or
-    "truth" (the ground-truth box); augment: random flips/shifts of training crops;
-    shift_pixels: largest random shift (crop pixels, each axis) of the augmentation;
-    dropout, hidden: the Table II network's dropout rate and dense width;
-    threads: CPU threads torch uses while training (0 = torch's default; 1 is fastest for
-    this small network on a shared 2-core machine: 0.6 s/epoch vs 4 s with 2 contended threads); seed;
-    learning_curve: fractions (each in (0, 1)) of the training scenes on which the stage also
-    trains and scores the same network, to show how accuracy grows with data (metrics.json
-    ``learning_curve``; each costs about one more training of the B-scan crops alone; () skips it).
-    survey_sites: survey sites laid out over the training scenes whose survey windows'
-    RoI crops join the training crops (0: B-scan crops only; full W-trace windows of lines
-    through the area's central square); then the val and test sites' windows (lines from a
-    random start, as an agent's) select the epoch, fit the temperature and are scored
-    (:mod:`pipelines.classifier.survey_windows`); survey_lines: lines per site;
-    survey_stride: traces between the ends of successive val and test windows on a line.
-
-    Crop representations tried: docs/experiments.md, "Classifier crops (2026-12-13)".
-    """
-
-    # epochs / patience chosen on the quick preset's val split: with 30 / 6 training stopped
-    # near epoch 10 at chance level (val accuracy 0.33-0.38); the best val epochs were 35-85.
     epochs: int = 100
+    """maximum epochs; with patience, chosen on the quick preset's val split: with 30 / 6
+    training stopped near epoch 10 at chance level (val accuracy 0.33-0.38); the best val epochs
+    were 35-85"""
     batch_size: int = 64
+    """training crops per optimiser step"""
     learning_rate: float = 1e-3
+    """Adam's learning rate"""
     patience: int = 25
+    """early-stopping epochs without validation improvement (chosen with ``epochs``)"""
     crop_source: str = "detected"
+    """"detected" (the calibrated RoI detector's box, as the agent sees it) or "truth" (the
+    ground-truth box)"""
     augment: bool = True
+    """random flips/shifts of training crops"""
     shift_pixels: int = 4
+    """largest random shift (crop pixels, each axis) of the augmentation; below 32, half the
+    64-pixel crop"""
     dropout: float = 0.3
+    """the Table II network's dropout rate"""
     hidden: int = 256
+    """the Table II network's dense width"""
     threads: int = 1
+    """CPU threads torch uses while training (0 = torch's default; 1 is fastest for this small
+    network on a shared 2-core machine: docs/experiments.md, "2026-12-22: timings moved out of
+    code comments")"""
     seed: int = 0
+    """seed of the training"""
     learning_curve: tuple[float, ...] = (0.25, 0.5)
+    """fractions (each in (0, 1)) of the training scenes on which the stage also trains and
+    scores the same network, to show how accuracy grows with data (metrics.json
+    ``learning_curve``; each costs about one more training of the B-scan crops alone; () skips
+    it)"""
     survey_sites: int = 0
+    """survey sites laid out over the training scenes whose survey windows' RoI crops join the
+    training crops (0: B-scan crops only; full W-trace windows of lines through the area's
+    central square); then the val and test sites' windows (lines from a random start, as an
+    agent's) select the epoch, fit the temperature and are scored
+    (:mod:`pipelines.classifier.survey_windows`)"""
     survey_lines: int = 8
+    """survey lines per site"""
     survey_stride: int = 16
+    """traces between the ends of successive val and test windows on a line"""
 
     def __post_init__(self):
         if self.crop_source not in ("detected", "truth"):

@@ -1,6 +1,7 @@
 """Training the CenterNet detector on 8-bit B-scan images: one loop for simulation pretraining
-and real fine-tuning (CleanRL-style: every hyperparameter in :class:`DetectorTrainConfig`,
-the loop readable top to bottom).
+and real fine-tuning (CleanRL-style: every hyperparameter in one config, the ``[detector]``
+section :class:`pipelines.config.DetectorConfig`, with a run's steps, learning rate and seed in
+:class:`DetectorRun`; the loop readable top to bottom).
 
 A *source* yields training examples (uint8 image (256, W), boxes (N, 4) pixels, classes
 (N,)) from an ``rng``: :class:`SimSource` renders a simulated wall line anew every time
@@ -25,6 +26,8 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from pipelines.config import DetectorConfig
+
 from .augment import photometric, random_crop, rescale_width
 from .metrics import average_precision
 from .layout import STRIDE, STRIDE_MAX, normalise_image
@@ -32,30 +35,21 @@ from .network import CenterNet
 from .render import RenderRanges, render_record
 from .targets import decode, encode_targets
 
-__all__ = ["DetectorTrainConfig", "SimSource", "ImageSource", "MixedSource", "train_detector", "predict",
+__all__ = ["DetectorRun", "SimSource", "ImageSource", "MixedSource", "train_detector", "predict",
            "pad_to_stride"]
 
 
 @dataclass(frozen=True)
-class DetectorTrainConfig:
-    """steps: optimiser steps; batch_size; learning_rate (Adam, cosine to 2 % of it);
-    weight_decay; crop_width: training window (columns, a multiple of 32); width_scale: range
-    of the column rescaling; size_weight, offset_weight: of the L1 terms; eval_every: steps
-    between validation scores; max_seconds: wall-clock cap (0 = none); threads: torch CPU
-    threads (0 = default); seed."""
+class DetectorRun:
+    """One run of the training loop: the ``[detector]`` section's hyperparameters and this run's
+    optimiser ``steps``, ``learning_rate`` (Adam, cosine to 2 % of it) and ``seed`` (the stage
+    takes them from the section's pretrain / finetune fields). No defaults: every value comes
+    from the section."""
 
-    steps: int = 1500
-    batch_size: int = 16
-    learning_rate: float = 2e-3
-    weight_decay: float = 1e-4
-    crop_width: int = 320
-    width_scale: tuple[float, float] = (0.8, 1.25)
-    size_weight: float = 0.1
-    offset_weight: float = 1.0
-    eval_every: int = 150
-    max_seconds: float = 0.0
-    threads: int = 0
-    seed: int = 0
+    detector: DetectorConfig
+    steps: int
+    learning_rate: float
+    seed: int
 
 
 class ImageSource:
@@ -110,7 +104,7 @@ def pad_to_stride(image: np.ndarray, fill: int | None = None) -> np.ndarray:
     return out
 
 
-def _example(source, cfg: DetectorTrainConfig, rng: np.random.Generator, n_classes: int):
+def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: int):
     img, boxes, classes = source.draw(rng)
     img, boxes = rescale_width(img, boxes, rng.uniform(*cfg.width_scale))
     img, boxes, classes = random_crop(img, boxes, classes, cfg.crop_width, rng)
@@ -137,7 +131,7 @@ def _focal(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return -(pos_loss.sum() + neg_loss.sum()) / n
 
 
-def _loss(out: dict, t: dict, cfg: DetectorTrainConfig) -> tuple[torch.Tensor, dict]:
+def _loss(out: dict, t: dict, cfg: DetectorConfig) -> tuple[torch.Tensor, dict]:
     heat = _focal(out["heatmap"], t["heatmap"])
     m = t["mask"].unsqueeze(1).float()
     n = m.sum().clamp(min=1.0)
@@ -164,23 +158,24 @@ def evaluate_map(model: CenterNet, images: Sequence, n_classes: int = 2) -> floa
     return average_precision(preds, truths, n_classes, 0.5)["mean"]
 
 
-def train_detector(source, cfg: DetectorTrainConfig, val_images: Sequence = (), model: CenterNet | None = None,
+def train_detector(source, run: DetectorRun, val_images: Sequence = (), model: CenterNet | None = None,
                    n_classes: int = 2, log: Callable[[str], None] | None = None) -> tuple[CenterNet, list[dict]]:
     """Train ``model`` (a new CenterNet when None) on ``source`` (module doc). Returns the
     state with the best validation mAP@0.5 (the last one without validation images) and the
     history (one dict per evaluation: step, seconds, losses, val_map50)."""
+    cfg = run.detector
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(run.seed)
+    rng = np.random.default_rng(run.seed)
     model = model if model is not None else CenterNet(n_classes)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay)
+    opt = torch.optim.Adam(model.parameters(), lr=run.learning_rate, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda s: 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / max(cfg.steps, 1))))
+        opt, lambda s: 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(s, run.steps) / max(run.steps, 1))))
     history, best, best_map = [], copy.deepcopy(model.state_dict()), -1.0
     t0 = time.perf_counter()
     running: dict[str, float] = {}
-    for step in range(1, cfg.steps + 1):
+    for step in range(1, run.steps + 1):
         model.train()
         x, t = _batch(source, cfg, rng, n_classes)
         loss, parts = _loss(model(x), t, cfg)
@@ -191,7 +186,7 @@ def train_detector(source, cfg: DetectorTrainConfig, val_images: Sequence = (), 
         for k, v in parts.items():
             running[k] = 0.9 * running.get(k, v) + 0.1 * v
         out_of_time = cfg.max_seconds and time.perf_counter() - t0 > cfg.max_seconds
-        if step % cfg.eval_every == 0 or step == cfg.steps or out_of_time:
+        if step % cfg.eval_every == 0 or step == run.steps or out_of_time:
             val = evaluate_map(model, val_images, n_classes) if val_images else None
             rec = {"step": step, "seconds": round(time.perf_counter() - t0, 1), **{k: round(v, 4) for k, v in running.items()},
                    "val_map50": val}

@@ -25,6 +25,7 @@ from typing import Literal
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
+from ..config import REFINE_KINDS
 from .entropy import column_entropy, row_entropy
 from .otsu import multi_otsu_thresholds
 from .preprocess import PreprocessConfig, preprocess
@@ -101,7 +102,6 @@ class RoiDetectorConfig:
     refine_lateral: float = 0.0
 
 
-REFINE_KINDS: tuple[str, ...] = ("none", "energy")
 REFINE_SMOOTH = 9  # samples: moving average of the envelope energy in :func:`refine_box`
 
 

@@ -35,7 +35,6 @@ from pipelines.physics.grid import cfl_time_step, iteration_count
 from pipelines.physics.model import Box, Cylinder, Material, Model, Receiver, Source, Waveform
 from pipelines.scenes.grid import BANDWIDTH_FACTOR, PML_CELLS, tidy_cell
 
-WALL_TYPES: tuple[str, ...] = ("concrete", "brick")
 PIPE_KINDS: tuple[str, ...] = ("ppr", "pvc")
 #: Label classes, as P-GPR's data.yaml numbers them.
 WATER = Material("water", 80.0, 0.05)
@@ -104,54 +103,6 @@ class WallSpec:
 
 #: The per-scene scalar fields of a :class:`WallSpec` (every field but its objects), as a shard stores them.
 SCALAR_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(WallSpec) if f.name != "objects")
-
-
-def check_wall_config(cfg) -> None:
-    """ConfigError naming the first field of a :class:`pipelines.config.WallConfig` that makes
-    sampling or simulation impossible (ranges, probabilities, categories, counts)."""
-    from pipelines.config import ConfigError
-
-    def bad(name: str, msg: str) -> ConfigError:
-        return ConfigError(f"walls.{name}: {msg}")
-
-    for f in ("n_scenes", "shard_size", "n_samples", "chunk_traces"):
-        v = getattr(cfg, f)
-        if int(v) != v or v < (2 if f in ("n_samples", "chunk_traces") else 1):
-            raise bad(f, f"must be an integer of at least {2 if f in ('n_samples', 'chunk_traces') else 1} (got {v})")
-    for f in ("frequency", "time_window", "cells_per_wavelength"):
-        v = getattr(cfg, f)
-        if not (math.isfinite(v) and v > 0):
-            raise bad(f, f"must be a positive number (got {v})")
-    if not (math.isfinite(cfg.trace_spacing) and cfg.trace_spacing >= 0):
-        raise bad("trace_spacing", f"must be >= 0 m (0 = a quarter wavelength) (got {cfg.trace_spacing})")
-    ranges = ("line_length", "thickness", "concrete_eps", "concrete_sigma", "brick_eps", "brick_sigma",
-              "plaster_thickness", "plaster_eps", "tile_thickness", "tile_eps", "mortar_spacing", "mortar_eps",
-              "rebar_spacing", "rebar_diameter", "rebar_cover", "layer_gap", "ppr_diameter", "ppr_eps",
-              "pvc_diameter", "pvc_eps", "pipe_depth", "antenna_gap")
-    for f in ranges:
-        r = getattr(cfg, f)
-        if len(r) != 2 or not all(math.isfinite(v) and v >= 0 for v in r) or r[0] > r[1]:
-            raise bad(f, f"must be (min, max) with 0 <= min <= max (got {r!r})")
-    for f in ("concrete_eps", "brick_eps", "plaster_eps", "tile_eps", "mortar_eps", "ppr_eps", "pvc_eps"):
-        if getattr(cfg, f)[0] < 1:
-            raise bad(f, f"relative permittivities must be >= 1 (got {getattr(cfg, f)!r})")
-    for f in ("line_length", "thickness", "rebar_spacing", "rebar_diameter", "ppr_diameter", "pvc_diameter"):
-        if getattr(cfg, f)[0] <= 0:
-            raise bad(f, f"must be > 0 m (got {getattr(cfg, f)!r})")
-    for f in ("tile_probability", "second_layer_probability"):
-        if not 0 <= getattr(cfg, f) <= 1:
-            raise bad(f, f"must be a probability in [0, 1] (got {getattr(cfg, f)})")
-    w = cfg.pipe_count_weights
-    if not w or any(not (math.isfinite(v) and v >= 0) for v in w) or sum(w) <= 0:
-        raise bad("pipe_count_weights", f"must be weights >= 0 with a positive sum (got {w!r})")
-    unknown = [t for t in cfg.wall_types if t not in WALL_TYPES]
-    if not cfg.wall_types or unknown:
-        raise bad("wall_types", f"must name some of {', '.join(WALL_TYPES)} (got {cfg.wall_types!r})")
-    if len(cfg.split) != 3 or any(v < 0 for v in cfg.split) or abs(sum(cfg.split) - 1) > 1e-6:
-        raise bad("split", f"must be three fractions >= 0 that sum to 1 (got {cfg.split!r})")
-    for f in ("box_delay_periods", "box_above_periods", "box_below_periods", "margin"):
-        if not (math.isfinite(getattr(cfg, f)) and getattr(cfg, f) >= 0):
-            raise bad(f, f"must be >= 0 (got {getattr(cfg, f)})")
 
 
 def _u(rng: np.random.Generator, r) -> float:
@@ -425,5 +376,5 @@ def wall_truth(spec: WallSpec, cfg) -> list[WallTruth]:
     return out
 
 
-__all__ = ["SCALAR_FIELDS", "WallObject", "check_wall_config", "WallPlan", "WallSpec", "WallTruth", "sample_walls", "trace_chunks",
+__all__ = ["SCALAR_FIELDS", "WallObject", "WallPlan", "WallSpec", "WallTruth", "sample_walls", "trace_chunks",
            "wall_models", "wall_plan", "wall_truth"]

@@ -47,8 +47,6 @@ from pipelines.generate.resample import resample_traces, stored_dt
 
 #: Assumed sustained throughput of one modern GPU for the paper-preset estimate (cell updates/s).
 ASSUMED_GPU_CELLS_PER_SECOND = 20e9
-STORE_DTYPES = ("float16", "float32")
-FAMILIES = ("soil", "wall")
 
 
 def _scenes():
@@ -67,23 +65,6 @@ def config_hash(gcfg: GenerateConfig | WallConfig) -> str:
 def family_config(cfg: PipelineConfig) -> GenerateConfig | WallConfig:
     """The section the dataset is made from: ``generate`` (soil family) or ``walls``."""
     return cfg.walls if cfg.generate.family == "wall" else cfg.generate
-
-
-def check_generate_config(gcfg: GenerateConfig) -> None:
-    """The checks of the stage itself (the sampler checks the scene ranges)."""
-    if gcfg.family not in FAMILIES:
-        raise ConfigError(f"generate.family must be one of {', '.join(FAMILIES)} (got '{gcfg.family}')")
-    if gcfg.store_dtype not in STORE_DTYPES:
-        raise ConfigError(f"generate.store_dtype must be one of {', '.join(STORE_DTYPES)} "
-                          f"(got '{gcfg.store_dtype}')")
-    for name in ("n_samples", "n_traces", "shard_size", "scenes_per_material"):
-        if getattr(gcfg, name) < (2 if name == "n_samples" else 1):
-            raise ConfigError(f"generate.{name} must be at least {2 if name == 'n_samples' else 1} "
-                              f"(got {getattr(gcfg, name)})")
-    if not gcfg.time_window > 0:
-        raise ConfigError(f"generate.time_window must be positive (got {gcfg.time_window})")
-    if not gcfg.frequencies or any(not f > 0 for f in gcfg.frequencies):
-        raise ConfigError(f"generate.frequencies must be positive (got {gcfg.frequencies})")
 
 
 # --- computing one shard (runs in a worker) -------------------------------------------------
@@ -319,7 +300,6 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     t_start = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     gcfg = cfg.generate
-    check_generate_config(gcfg)
     if executor not in EXECUTORS:
         raise ConfigError(f"unknown executor '{executor}' (known: {', '.join(EXECUTORS)})")
     if workers < 1:
@@ -340,9 +320,8 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     wall = gcfg.family == "wall"
     fcfg = family_config(cfg)
     if wall:
-        from pipelines.scenes.walls import check_wall_config, sample_walls
+        from pipelines.scenes.walls import sample_walls
 
-        check_wall_config(fcfg)
         specs = sample_walls(fcfg)
     else:
         specs = list(_scenes().sample_scenes(gcfg))

@@ -214,7 +214,7 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
 
     from pipelines.detector.network import CenterNet
     from pipelines.detector.numpy_net import export_weights
-    from pipelines.detector.train import DetectorTrainConfig, ImageSource, SimSource, train_detector
+    from pipelines.detector.train import DetectorRun, ImageSource, SimSource, train_detector
 
     say = log or (lambda _m: None)
     dcfg = cfg.detector
@@ -228,11 +228,6 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     root = Path(dcfg.pgpr_root) if dcfg.pgpr_root else default_pgpr_root()
     if not root.is_dir():
         raise ArtefactError(f"{root}: P-GPR not found (set detector.pgpr_root or $ACGPR_PGPR_ROOT)")
-    for f in dcfg.real_fractions:
-        if not 0 < f < 1:
-            raise ConfigError(f"detector.real_fractions must lie in (0, 1) (got {f})")
-    if dcfg.crop_width % 32 or dcfg.crop_width < 64:
-        raise ConfigError(f"detector.crop_width must be a multiple of 32, at least 64 (got {dcfg.crop_width})")
     stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
     inputs = {"scenes/manifest.json": sha256_of(scenes / "manifest.json"),
@@ -249,10 +244,8 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     real_train, real_val = load_split(root, "train"), load_split(root, "val")
     say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
         f"{len(real_val)} val images")
-    base = DetectorTrainConfig(batch_size=dcfg.batch_size, crop_width=dcfg.crop_width, eval_every=dcfg.eval_every,
-                               size_weight=dcfg.size_weight, threads=dcfg.threads, seed=dcfg.seed)
-    pre_cfg = replace(base, steps=dcfg.pretrain_steps, learning_rate=dcfg.pretrain_lr)
-    fine_cfg = replace(base, steps=dcfg.finetune_steps, learning_rate=dcfg.finetune_lr, seed=dcfg.seed + 1)
+    pre_cfg = DetectorRun(dcfg, steps=dcfg.pretrain_steps, learning_rate=dcfg.pretrain_lr, seed=dcfg.seed)
+    fine_cfg = DetectorRun(dcfg, steps=dcfg.finetune_steps, learning_rate=dcfg.finetune_lr, seed=dcfg.seed + 1)
     experiments: dict[str, dict] = {}
 
     def record(name: str, model, history, seconds: float, what: str) -> tuple[float, bool]:
