@@ -10,7 +10,7 @@ The settings layer sits at the ground of acgpr: it imports nothing of acgpr and 
 (:mod:`.presets`).
 """
 
-from .agents import (EPSILON_SCHEDULES, IMAGE_STORAGE, LOSSES, MOVED_AGENT_FIELDS, NETWORK_KINDS, PAPER_EPISODES,
+from .agents import (EPSILON_SCHEDULES, IMAGE_STORAGE, LOSSES, MOVED_AGENT_FIELDS, NETWORK_KINDS, PAPER_DQN, PAPER_EPISODES,
                      QUICK_DQN, QUICK_EPSILON, QUICK_QLEARNING, RESUMABLE_FIELDS, STAGE_OWNED_DQN_FIELDS, UNITS,
                      AgentConfig, DQNConfig, EpsilonSchedule, QLearningConfig)
 from .errors import ConfigError

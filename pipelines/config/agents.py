@@ -6,7 +6,7 @@ are declared (``__post_init__``); the algorithms live in :mod:`.dqn` and :mod:`.
 
 - ``"decay"``: epsilon = max(end, start * decay ** n), i.e. multiplied by ``decay`` (0.99975)
   once per unit, n counted in ``unit`` ("step" or "episode"). The paper does not say which
-  unit; :meth:`DQNConfig.paper` decays per **episode**: the paper's training is counted in
+  unit; :data:`PAPER_DQN` decays per **episode**: the paper's training is counted in
   episodes (M = 15,000) and 0.99975 ** 15,000 = 0.024, so the decay spans the whole run,
   whereas per step it would reach 0.01 after 18,400 steps. Table III's values (L = 5e4, decay
   0.99975, target update 5, Conv2D 256 k3 + pool + dropout) are those of a widely copied
@@ -23,14 +23,13 @@ Configs written before the schedule was one type stored it as flat ``epsilon_*``
 
 from __future__ import annotations
 
-
-
 import dataclasses
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
 
-__all__ = ["EpsilonSchedule", "DQNConfig", "QLearningConfig", "EPSILON_SCHEDULES", "UNITS", "LOSSES",
-           "NETWORK_KINDS", "IMAGE_STORAGE", "PAPER_EPISODES", "RESUMABLE_FIELDS"]
+__all__ = ["EpsilonSchedule", "DQNConfig", "QLearningConfig", "AgentConfig", "EPSILON_SCHEDULES", "UNITS", "LOSSES",
+           "NETWORK_KINDS", "IMAGE_STORAGE", "PAPER_EPISODES", "PAPER_DQN", "QUICK_DQN", "QUICK_EPSILON",
+           "QUICK_QLEARNING", "RESUMABLE_FIELDS", "MOVED_AGENT_FIELDS", "STAGE_OWNED_DQN_FIELDS"]
 
 EPSILON_SCHEDULES = ("linear", "decay", "fixed", "random")
 UNITS = ("step", "episode")
@@ -49,17 +48,22 @@ _LEGACY_EPSILON = {"epsilon_schedule": "kind", "epsilon_start": "start", "epsilo
 
 @dataclass(frozen=True)
 class EpsilonSchedule:
-    """The exploration probability over training (module doc): ``kind`` ("linear", "decay",
-    "fixed", "random"), ``start``, ``end`` (end of "linear", floor of "decay"),
-    ``decay_steps`` ("linear"), ``decay`` and ``unit`` ("decay"), ``fixed`` ("fixed")."""
+    """The exploration probability over training (the kinds: module doc)."""
 
     kind: Literal["linear", "decay", "fixed", "random"] = "linear"
+    """"linear", "decay", "fixed" or "random" (module doc)"""
     start: float = 1.0
+    """epsilon at the start ("linear", "decay")"""
     end: float = 0.05
+    """the end of "linear", the floor of "decay" (epsilon)"""
     decay_steps: int = 50_000
+    """steps from ``start`` to ``end`` ("linear")"""
     decay: float = 0.99975
+    """factor per ``unit`` ("decay")"""
     unit: Literal["step", "episode"] = "step"
+    """what ``decay`` counts: "step" or "episode" ("decay")"""
     fixed: float = 0.001
+    """epsilon of "fixed" (the paper's 0.001)"""
 
     def __post_init__(self):
         def bad(name: str, why: str):
@@ -123,78 +127,79 @@ def _from_dict(cls, d: dict[str, Any], epsilon_default: EpsilonSchedule):
 class DQNConfig:
     """Every hyperparameter of the DQN agent and its training loop (:mod:`.dqn`).
 
-    Network: ``network`` ("auto", "mlp", "light", "paper"; see :mod:`.networks`), ``mlp_hidden``
-    (widths of the MLP encoder), ``head_hidden`` (hidden widths of the light network's head),
-    ``conv_channels`` (the light network's three convolutions' channels),
-    ``dueling`` (V + A - mean A head), ``double_dqn`` (online argmax, target value).
+    The defaults are generic values in the CleanRL / stable-baselines3 style (double DQN, Huber
+    loss, gradient clip 10, linear exploration over 50k steps, an update every 4 steps). On
+    CartPole-v1 they learn without solving it; ``benchmarks/dqn_cartpole.py`` holds the
+    settings that solve CartPole. :data:`PAPER_DQN` is Table III; the ``[agent]`` section's
+    default for the survey is :data:`QUICK_DQN`.
+    """
 
-    Optimisation: Adam(``learning_rate``), discount ``gamma``, ``loss`` ("huber" = smooth L1
-    with beta 1, "mse" = the paper's squared TD error (15)), ``max_grad_norm`` (global gradient
-    norm clip; 0 = none), replay capacity ``buffer_size`` (L), minibatch ``batch_size`` (B),
-    ``learning_starts`` (env steps before the first update), ``train_frequency`` (env steps per
-    update round), ``gradient_steps`` (Adam steps per round), ``target_update`` (H) in
-    ``target_update_unit`` ("step" or "episode"), ``tau`` (1 = hard copy; < 1 = Polyak
-    theta^ <- tau theta + (1 - tau) theta^ at each target update).
-
-    Exploration: ``epsilon`` (an :class:`EpsilonSchedule`). ``explore_repeat`` (temporally
-    extended epsilon-greedy, "ez-greedy" of Dabney et al. 2021, beyond the paper): an
-    exploratory action is repeated for n steps, n uniform in 1..explore_repeat, during which
+    network: Literal["auto", "mlp", "light", "paper"] = "auto"
+    """the Q-network: "auto", "mlp", "light" or "paper" (see :mod:`.networks`)"""
+    mlp_hidden: tuple[int, ...] = (120, 84)
+    """widths of the MLP encoder"""
+    head_hidden: tuple[int, ...] = (128,)
+    """hidden widths of the light network's head"""
+    conv_channels: tuple[int, ...] = (32, 64, 64)
+    """the light network's three convolutions' channels"""
+    dueling: bool = False
+    """V + A - mean A head"""
+    double_dqn: bool = True
+    """online argmax, target value"""
+    learning_rate: float = 2.5e-4
+    """Adam's learning rate"""
+    gamma: float = 0.99
+    """discount"""
+    loss: Literal["huber", "mse"] = "huber"
+    """"huber" = smooth L1 with beta 1, "mse" = the paper's squared TD error (15)"""
+    max_grad_norm: float = 10.0
+    """global gradient norm clip; 0 = none"""
+    buffer_size: int = 50_000
+    """replay capacity (L)"""
+    batch_size: int = 64
+    """minibatch (B)"""
+    learning_starts: int = 1_000
+    """env steps before the first update"""
+    train_frequency: int = 4
+    """env steps per update round"""
+    gradient_steps: int = 1
+    """Adam steps per round"""
+    target_update: int = 1_000
+    """target network update period (H), in ``target_update_unit``"""
+    target_update_unit: Literal["step", "episode"] = "step"
+    """the unit of ``target_update``: "step" or "episode" """
+    tau: float = 1.0
+    """1 = hard copy; < 1 = Polyak theta^ <- tau theta + (1 - tau) theta^ at each target update"""
+    epsilon: EpsilonSchedule = field(default_factory=EpsilonSchedule)
+    """the exploration schedule"""
+    explore_repeat: int = 1
+    """temporally extended epsilon-greedy ("ez-greedy" of Dabney et al. 2021, beyond the paper):
+    an exploratory action is repeated for n steps, n uniform in 1..explore_repeat, during which
     the greedy policy is not consulted; 1 = plain epsilon-greedy. What is repeated is the env's
     ``continue_action(a)`` when the env has one (the survey env with relative actions:
     "straight on" after a sampled turn), else ``a``. Random single actions over the survey's
     48 moves rarely drive a straight survey line long enough to show a hyperbola; repeated
-    ones do.
-
-    ``n_step``: n-step returns (:mod:`.dqn` module doc; 1 = Algorithm 1's one-step target).
-
-    Counterfactual declarations (``counterfactual_declare``, beyond the paper; :mod:`.dqn`
-    module doc): for an env with a terminal ``declare_action`` that reports
-    ``info["declare_reward"]``, also store (s, declare, info["declare_reward"], s, terminated)
-    for every state s in which the agent moved instead.
-
-    Budget: ``total_steps`` / ``total_episodes`` (0 = unset; the arguments of
-    :func:`~pipelines.agents.dqn.train_dqn` override them; training stops at the first one
-    reached, counted over all resumed runs).
-
-    Other: ``image_storage`` of the replay memory ("float16", "uint8", "float32"),
-    ``checkpoint_replay`` (also checkpoint the replay memory), ``seed``, ``device`` ("cpu",
-    "cuda", "auto").
-
-    The defaults are generic values in the CleanRL / stable-baselines3 style (double DQN, Huber
-    loss, gradient clip 10, linear exploration over 50k steps, an update every 4 steps). On
-    CartPole-v1 they learn without solving it; ``benchmarks/dqn_cartpole.py`` holds the
-    settings that solve CartPole. :meth:`paper` gives Table III; the quick preset's survey
-    values are :data:`pipelines.config.QUICK_DQN`.
-    """
-
-    network: Literal["auto", "mlp", "light", "paper"] = "auto"
-    mlp_hidden: tuple[int, ...] = (120, 84)
-    head_hidden: tuple[int, ...] = (128,)
-    conv_channels: tuple[int, ...] = (32, 64, 64)
-    dueling: bool = False
-    double_dqn: bool = True
-    learning_rate: float = 2.5e-4
-    gamma: float = 0.99
-    loss: Literal["huber", "mse"] = "huber"
-    max_grad_norm: float = 10.0
-    buffer_size: int = 50_000
-    batch_size: int = 64
-    learning_starts: int = 1_000
-    train_frequency: int = 4
-    gradient_steps: int = 1
-    target_update: int = 1_000
-    target_update_unit: Literal["step", "episode"] = "step"
-    tau: float = 1.0
-    epsilon: EpsilonSchedule = field(default_factory=EpsilonSchedule)
-    explore_repeat: int = 1
+    ones do."""
     counterfactual_declare: bool = False
+    """counterfactual declarations (beyond the paper; :mod:`.dqn` module doc): for an env with a
+    terminal ``declare_action`` that reports ``info["declare_reward"]``, also store
+    (s, declare, info["declare_reward"], s, terminated) for every state s in which the agent
+    moved instead"""
     n_step: int = 1
+    """n-step returns (:mod:`.dqn` module doc; 1 = Algorithm 1's one-step target)"""
     total_steps: int = 0
+    """budget in env steps (0 = unset; the arguments of :func:`~pipelines.agents.dqn.train_dqn`
+    override it; training stops at the first budget reached, counted over all resumed runs)"""
     total_episodes: int = 0
+    """budget in episodes (as ``total_steps``)"""
     image_storage: Literal["float16", "uint8", "float32"] = "float16"
+    """array type of the replay memory's images ("float16", "uint8", "float32")"""
     checkpoint_replay: bool = False
+    """also checkpoint the replay memory"""
     seed: int = 0
+    """seed of the training"""
     device: str = "cpu"
+    """torch device ("cpu", "cuda", "auto")"""
 
     def __post_init__(self):
         def bad(name: str, why: str):
@@ -228,19 +233,11 @@ class DQNConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> "DQNConfig":
-        """The paper's Table III (and Table II's network): Adam lr 0.01, gamma 0.99, L = 5e4,
-        B = 32, epsilon 1 decayed by 0.99975 per episode to 0.001, target update every H = 5
-        steps, M = 15,000 episodes, squared TD loss, no gradient clipping, plain (not double)
-        DQN, one update per step from the first full minibatch on (Algorithm 1 samples from D at
-        every step). ``overrides`` replace fields (e.g. ``epsilon=EpsilonSchedule("fixed")``)."""
-        base = cls(
-            network="paper", dueling=False, double_dqn=False, learning_rate=0.01, gamma=0.99, loss="mse",
-            max_grad_norm=0.0, buffer_size=50_000, batch_size=32, learning_starts=32, train_frequency=1,
-            gradient_steps=1, target_update=5, target_update_unit="step", tau=1.0,
-            epsilon=EpsilonSchedule(kind="decay", start=1.0, end=0.001, decay=0.99975, unit="episode", fixed=0.001),
-            total_episodes=PAPER_EPISODES,
-        )
-        return replace(base, **overrides)
+        """:data:`PAPER_DQN` with the paper's own budget, M = :data:`PAPER_EPISODES` episodes (for
+        :func:`~pipelines.agents.dqn.train_dqn` outside the stage, whose budget is the
+        ``[agent]`` section's); ``overrides`` replace fields (e.g.
+        ``epsilon=EpsilonSchedule("fixed")``)."""
+        return replace(PAPER_DQN, **{"total_episodes": PAPER_EPISODES, **overrides})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (tuples kept; ``epsilon`` a dict), as stored in checkpoints."""
@@ -255,16 +252,19 @@ class DQNConfig:
 
 @dataclass(frozen=True)
 class QLearningConfig:
-    """Tabular Q-learning (:mod:`.tabular`): ``learning_rate`` (alpha), ``gamma``, ``epsilon``
-    (an :class:`EpsilonSchedule`, the same type as the DQN's), ``initial_q`` (value of
-    unvisited entries; > 0 = optimistic exploration) and ``seed``."""
+    """Tabular Q-learning (:mod:`.tabular`)."""
 
     learning_rate: float = 0.1
+    """alpha"""
     gamma: float = 0.99
+    """discount"""
     epsilon: EpsilonSchedule = field(
         default_factory=lambda: EpsilonSchedule(kind="decay", end=0.01, decay_steps=10_000, unit="episode"))
+    """the exploration schedule, the same type as the DQN's"""
     initial_q: float = 0.0
+    """value of unvisited entries; > 0 = optimistic exploration"""
     seed: int = 0
+    """seed of the training"""
 
     def __post_init__(self):
         if not 0.0 < self.learning_rate <= 1.0:
@@ -283,16 +283,28 @@ class QLearningConfig:
         return _from_dict(cls, d, QLearningConfig().epsilon)
 
 
-#: the quick preset's exploration: epsilon 1 -> 0.05, multiplied by 0.9997 per env step
+#: The paper's Table III (and Table II's network): Adam lr 0.01, gamma 0.99, L = 5e4, B = 32,
+#: epsilon 1 decayed by 0.99975 per episode to 0.001, target update every H = 5 steps, squared TD
+#: loss, no gradient clipping, plain (not double) DQN, one update per step from the first full
+#: minibatch on (Algorithm 1 samples from D at every step). Its M = 15,000 episodes
+#: (:data:`PAPER_EPISODES`) is the paper preset's ``agent.total_episodes``: the stage owns the budget.
+PAPER_DQN = DQNConfig(
+    network="paper", dueling=False, double_dqn=False, learning_rate=0.01, gamma=0.99, loss="mse",
+    max_grad_norm=0.0, buffer_size=50_000, batch_size=32, learning_starts=32, train_frequency=1,
+    gradient_steps=1, target_update=5, target_update_unit="step", tau=1.0,
+    epsilon=EpsilonSchedule(kind="decay", start=1.0, end=0.001, decay=0.99975, unit="episode", fixed=0.001))
+#: the ``[agent]`` section's default exploration (the quick preset's): epsilon 1 -> 0.05,
+#: multiplied by 0.9997 per env step
 QUICK_EPSILON = EpsilonSchedule(kind="decay", start=1.0, end=0.05, decay=0.9997, unit="step", fixed=0.001)
-#: the quick preset's DQN for the survey (a light CNN, Double DQN, squared loss, 4-step returns
-#: with gamma 0.9, repeated exploratory moves, counterfactual declarations); why these values:
-#: docs/experiments.md, "Agent defaults (2026-12-13)"
+#: the ``[agent]`` section's default DQN for the survey (the quick preset's: a light CNN, Double
+#: DQN, squared loss, 4-step returns with gamma 0.9, repeated exploratory moves, counterfactual
+#: declarations); why these values: docs/experiments.md, "Agent defaults (2026-12-13)"
 QUICK_DQN = DQNConfig(network="auto", conv_channels=(16, 32, 32), learning_rate=5e-4, gamma=0.9, loss="mse",
                       buffer_size=20_000, batch_size=32, learning_starts=1_000, train_frequency=4,
                       target_update=1_000, double_dqn=True, dueling=False, epsilon=QUICK_EPSILON,
                       explore_repeat=16, counterfactual_declare=True, n_step=4)
-#: the quick preset's tabular Q-learning (the paper's comparison), same gamma and exploration
+#: the ``[agent]`` section's default tabular Q-learning (the paper's comparison), same gamma and
+#: exploration as :data:`QUICK_DQN`
 QUICK_QLEARNING = QLearningConfig(learning_rate=0.1, gamma=0.9, epsilon=QUICK_EPSILON)
 #: [agent] fields of configs before the algorithms' configs were embedded -> where they are now
 MOVED_AGENT_FIELDS = {
@@ -310,58 +322,63 @@ STAGE_OWNED_DQN_FIELDS = ("seed", "device", "total_steps", "total_episodes")
 class AgentConfig:
     """The train-agent stage (docs/design.md section 8; the paper's Algorithm 1 and Table III).
 
-    Budget: ``total_steps`` env steps per training run (every policy: DQN, Q-learning, SB3's
-    DQN and the random baseline get the same number); ``total_episodes`` (0 = no episode
-    limit; the paper preset: 15,000).
-    ``dqn``: the DQN's :class:`~pipelines.agents.settings.DQNConfig` (quick: :data:`QUICK_DQN`;
-    paper: ``DQNConfig.paper()``, Table II network and Table III values), set field by field
-    with ``--set agent.dqn.learning_rate=...``; its seed, device and budget come from this
-    section's (``STAGE_OWNED_DQN_FIELDS``). ``qlearning``: the tabular baseline's
-    :class:`~pipelines.agents.settings.QLearningConfig`, and its discretised state (``q_grid``
-    x ``q_grid`` positions x ``q_battery_bins`` x configuration x whether r_i >
-    ``q_roi_threshold``).
     Exploration (``train-agent --epsilon``): each algorithm's ``epsilon`` schedule
-    (:class:`~pipelines.agents.settings.EpsilonSchedule`); "--epsilon decay" runs it as a
-    "decay" schedule, "fixed" at its ``fixed`` value (the paper's 0.001), "random" at 1.
-    SB3 (stable-baselines3's DQN, MultiInputPolicy, its NatureCNN on the B-scan with
-    ``normalize_images=False``): the DQN's budget, replay size, batch, learning rate, gamma,
-    train frequency, target update and learning start; its learning rate
-    ``sb3_learning_rate`` (0 = the DQN's); linear exploration from the DQN's epsilon start to
-    end over ``sb3_exploration_fraction`` of the budget ("decay").
-    Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test site
-    i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
-    Baselines: ``raster_spacing`` (m between the conventional survey's parallel lines),
-    ``raster_window`` (traces per window its offline processing runs the detector on, at
-    half-window strides; 64 = the agent's window W, 0 = whole lines);
-    the heuristic's ``heuristic_slow_ri`` (slow down when r_i >= it), ``heuristic_pass_m``
-    (declare once the RoI's centre lies this far behind the newest trace),
-    ``heuristic_shift_m`` (shift between its sweep lines), ``heuristic_declare_ri`` (the
-    smallest r_i it declares on).
-    Other: ``checkpoint_every`` (episodes), ``threads`` (torch intra-op threads), ``seed``,
-    ``device``.
+    (:class:`EpsilonSchedule`); "--epsilon decay" runs it as a "decay" schedule, "fixed" at its
+    ``fixed`` value (the paper's 0.001), "random" at 1. SB3 (stable-baselines3's DQN,
+    MultiInputPolicy, its NatureCNN on the B-scan with ``normalize_images=False``) gets the DQN's
+    budget, replay size, batch, learning rate, gamma, train frequency, target update and
+    learning start. Evaluation: ``eval_episodes`` on the held-out test sites, episode i on test
+    site i mod n_sites, reset seed ``eval_seed + i``; greedy policies (epsilon 0).
     """
 
     total_steps: int = 60_000
+    """env steps per training run (every policy: DQN, Q-learning, SB3's DQN and the random
+    baseline get the same number)"""
     total_episodes: int = 0
+    """episodes per training run (0 = no episode limit; the paper preset: 15,000)"""
     dqn: DQNConfig = QUICK_DQN
+    """the DQN's :class:`DQNConfig` (default :data:`QUICK_DQN`; paper: :data:`PAPER_DQN`, Table II
+    network and Table III values), set field by field with ``--set agent.dqn.learning_rate=...``;
+    its seed, device and budget come from this section's (:data:`STAGE_OWNED_DQN_FIELDS`)"""
     qlearning: QLearningConfig = QUICK_QLEARNING
+    """the tabular baseline's :class:`QLearningConfig`"""
     q_grid: int = 4
+    """Q-learning's discretised state: ``q_grid`` x ``q_grid`` positions (x ``q_battery_bins`` x
+    configuration x whether r_i > ``q_roi_threshold``)"""
     q_battery_bins: int = 3
+    """Q-learning's discretised state: battery bins"""
     q_roi_threshold: float = 0.3
+    """Q-learning's discretised state: the r_i threshold"""
     sb3_exploration_fraction: float = 0.75
+    """SB3: linear exploration from the DQN's epsilon start to end over this fraction of the
+    budget ("decay")"""
     sb3_learning_rate: float = 0.0
+    """SB3's learning rate (0 = the DQN's)"""
     eval_episodes: int = 100
+    """evaluation episodes on the held-out test sites"""
     eval_seed: int = 10_000
+    """reset seed of evaluation episode 0 (episode i: ``eval_seed + i``)"""
     raster_spacing: float = 0.5
+    """m between the conventional survey's parallel lines"""
     raster_window: int = 64
+    """traces per window the conventional survey's offline processing runs the detector on, at
+    half-window strides (64 = the agent's window W, 0 = whole lines)"""
     heuristic_slow_ri: float = 0.3
+    """the heuristic slows down when r_i >= it"""
     heuristic_pass_m: float = 0.3
+    """the heuristic declares once the RoI's centre lies this far behind the newest trace (m)"""
     heuristic_shift_m: float = 0.5
+    """shift between the heuristic's sweep lines (m)"""
     heuristic_declare_ri: float = 0.3
+    """the smallest r_i the heuristic declares on"""
     checkpoint_every: int = 50
+    """episodes between checkpoints"""
     threads: int = 1
+    """torch intra-op threads"""
     seed: int = 0
+    """seed of the training runs (also the DQN's and Q-learning's)"""
     device: str = "cpu"
+    """torch device of the training runs (also the DQN's)"""
 
     def __post_init__(self):
         if self.total_steps < 0 or self.total_episodes < 0:

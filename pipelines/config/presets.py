@@ -1,62 +1,77 @@
-"""The named presets (smoke, quick, pgpr, paper): each a whole :class:`PipelineConfig`."""
+"""The named presets (smoke, quick, pgpr, paper) as data: what each changes from the dataclass
+defaults, in the tables of a TOML file (``section -> field -> value``; an embedded config's
+changes as a nested table, or a whole config value). ``quick`` is the defaults themselves (the
+``[agent]`` section's DQN, Q-learning and exploration defaults are :data:`.agents.QUICK_DQN`,
+:data:`.agents.QUICK_QLEARNING` and :data:`.agents.QUICK_EPSILON`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
+from typing import Any
 
-from .agents import QUICK_DQN, QUICK_EPSILON, QUICK_QLEARNING, AgentConfig, DQNConfig
+from .agents import PAPER_DQN, PAPER_EPISODES
 from .errors import ConfigError
-from .evaluate import EvaluateConfig
-from .generate import GenerateConfig, WallConfig
-from .perception import ClassifierConfig
 from .pipeline import PipelineConfig
-from .survey import SurveyStageConfig
 
-
-PRESETS: dict[str, PipelineConfig] = {
-    "smoke": PipelineConfig("smoke", GenerateConfig(scenes_per_material=4, n_traces=12, n_samples=128,
-                                                    frequencies=(200e6, 300e6, 400e6), depth=(0.1, 0.3),
-                                                    diameter=(0.05, 0.2), time_window=10e-9,
-                                                    line_length=0.6, trace_spacing=0.6 / 11, shard_size=4),
-                            survey=SurveyStageConfig(n_train_sites=0),
-                            evaluate=EvaluateConfig(clay_values=(0.1, 0.9), sand_values=(0.1, 0.9),
-                                                    diameter_values=(0.05, 0.2), depth_values=(0.15, 0.3),
-                                                    sweep_media=("dry_sand",), sweep_diameter=0.1,
-                                                    sweep_depth=0.2, sweep_sites=2, sweep_episodes=2,
-                                                    convergence_steps=150, convergence_window=5, pgpr_splits=("val",),
-                                                    pgpr_images=8, headline_seeds=2),
-                            agent=AgentConfig(total_steps=300, eval_episodes=6, checkpoint_every=5,
-                                              dqn=replace(QUICK_DQN, buffer_size=2_000, batch_size=32,
-                                                          learning_starts=100, target_update=100,
-                                                          epsilon=replace(QUICK_EPSILON, decay=0.99)),
-                                              qlearning=replace(QUICK_QLEARNING,
-                                                                epsilon=replace(QUICK_EPSILON, decay=0.99)))),
+CHANGES: dict[str, dict[str, dict[str, Any]]] = {
+    "smoke": {
+        "generate": {"scenes_per_material": 4, "n_traces": 12, "n_samples": 128,
+                     "frequencies": (200e6, 300e6, 400e6), "depth": (0.1, 0.3), "diameter": (0.05, 0.2),
+                     "time_window": 10e-9, "line_length": 0.6, "trace_spacing": 0.6 / 11, "shard_size": 4},
+        "survey": {"n_train_sites": 0},
+        "evaluate": {"clay_values": (0.1, 0.9), "sand_values": (0.1, 0.9), "diameter_values": (0.05, 0.2),
+                     "depth_values": (0.15, 0.3), "sweep_media": ("dry_sand",), "sweep_diameter": 0.1,
+                     "sweep_depth": 0.2, "sweep_sites": 2, "sweep_episodes": 2, "convergence_steps": 150,
+                     "convergence_window": 5, "pgpr_splits": ("val",), "pgpr_images": 8, "headline_seeds": 2},
+        "agent": {"total_steps": 300, "eval_episodes": 6, "checkpoint_every": 5,
+                  "dqn": {"buffer_size": 2_000, "batch_size": 32, "learning_starts": 100, "target_update": 100,
+                          "epsilon": {"decay": 0.99}},
+                  "qlearning": {"epsilon": {"decay": 0.99}}},
+    },
     # quick: the classifier also trains on 400 survey sites' windows (docs/experiments.md, "2026-12-21"); with
     # ~8x the crops per epoch its best val epochs came at 8-10, so patience 10; the learning curve's two extra
-    # trainings are left to the paper preset to keep `acgpr run` within 30 minutes
-    "quick": PipelineConfig("quick", GenerateConfig(),
-                            classifier=ClassifierConfig(survey_sites=400, patience=10, learning_curve=()),
-                            survey=SurveyStageConfig(), agent=AgentConfig()),
-    "pgpr": PipelineConfig("pgpr", GenerateConfig(family="wall"), walls=WallConfig()),
-    "paper": PipelineConfig("paper", GenerateConfig(scenes_per_material=4480, n_traces=64, n_samples=512,
-                                                    frequencies=(400e6, 900e6, 1600e6),
-                                                    depth=(0.1, 0.8), diameter=(0.02, 0.3),
-                                                    line_length=1.2, trace_spacing=1.2 / 63, time_window=25e-9,
-                                                    shard_size=64),
-                            classifier=ClassifierConfig(survey_sites=2000),
-                            survey=SurveyStageConfig(n_train_sites=0),
-                            evaluate=EvaluateConfig(diameter_values=(0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3),
-                                                    depth_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
-                                                    clay_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
-                                                    sand_values=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
-                                                    sweep_diameter=0.05, sweep_scenes_per_material=10,
-                                                    sweep_sites=60, sweep_episodes=100, convergence_steps=20_000,
-                                                    convergence_window=100, workers=4),
-                            agent=AgentConfig(total_steps=0, total_episodes=15_000, eval_episodes=500, device="auto",
-                                              dqn=DQNConfig.paper(total_episodes=0),
-                                              qlearning=replace(QUICK_QLEARNING, gamma=0.99,
-                                                                epsilon=DQNConfig.paper().epsilon))),
+    # trainings are left to the paper preset (why: docs/experiments.md, "2026-12-22: timings moved out of code
+    # comments")
+    "quick": {
+        "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": ()},
+    },
+    "pgpr": {
+        "generate": {"family": "wall"},
+    },
+    "paper": {
+        "generate": {"scenes_per_material": 4480, "n_traces": 64, "n_samples": 512,
+                     "frequencies": (400e6, 900e6, 1600e6), "depth": (0.1, 0.8), "diameter": (0.02, 0.3),
+                     "line_length": 1.2, "trace_spacing": 1.2 / 63, "time_window": 25e-9, "shard_size": 64},
+        "classifier": {"survey_sites": 2000},
+        "survey": {"n_train_sites": 0},
+        "evaluate": {"diameter_values": (0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3),
+                     "depth_values": (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
+                     "clay_values": (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
+                     "sand_values": (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
+                     "sweep_diameter": 0.05, "sweep_scenes_per_material": 10, "sweep_sites": 60,
+                     "sweep_episodes": 100, "convergence_steps": 20_000, "convergence_window": 100, "workers": 4},
+        "agent": {"total_steps": 0, "total_episodes": PAPER_EPISODES, "eval_episodes": 500, "device": "auto",
+                  "dqn": PAPER_DQN,
+                  "qlearning": {"gamma": 0.99, "epsilon": PAPER_DQN.epsilon}},
+    },
 }
+
+
+def _changed(obj: Any, changes: dict[str, Any]) -> Any:
+    """``obj`` (a frozen dataclass) with ``changes``: a nested dict changes an embedded config
+    field by field, any other value replaces the field; one ``replace`` per level, so each
+    level is validated once, with all its changes."""
+    values = {name: _changed(getattr(obj, name), v) if isinstance(v, dict) and dataclasses.is_dataclass(getattr(obj, name))
+              else v for name, v in changes.items()}
+    return replace(obj, **values)
+
+
+def _build(name: str) -> PipelineConfig:
+    return _changed(PipelineConfig(preset=name), CHANGES[name])
+
+
+PRESETS: dict[str, PipelineConfig] = {name: _build(name) for name in CHANGES}
 
 
 def preset(name: str) -> PipelineConfig:

@@ -1,7 +1,8 @@
 """The evaluate stage's sweep datasets made in one background process while a one-core stage runs.
 
 ``acgpr run`` trains the classifier on one thread (its fastest setting), which leaves the other
-core of a 2-core machine idle for about two minutes. :class:`BackgroundSweeps` fills it: one
+core of a 2-core machine idle (docs/experiments.md, "2026-12-22: timings moved out of code
+comments"). :class:`BackgroundSweeps` fills it: one
 spawned process makes the sweep points' datasets (:func:`.sweep_datasets.sweep_point_task`,
 one compute thread) in index order until :meth:`BackgroundSweeps.stop` is called. A point is
 claimed under a shared lock before it is started, so after ``stop`` the points it did not claim
