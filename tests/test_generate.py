@@ -222,7 +222,13 @@ def test_one_shard_job_alone_leaves_the_dataset_incomplete(reference, tmp_path):
     (["--set", "generate.no_such_field=1"], "unknown field 'no_such_field'"),
     (["--set", "generate.depth=0.1,50"], "depth"),
     (["--set", "generate.diameter=-0.1,0.2"], "diameter"),
-    (["--set", "generate.store_dtype=int8"], "store_dtype"),
+    (["--set", "generate.store_dtype=int8"], "generate.store_dtype must be one of float16, float32 (got 'int8')"),
+    (["--set", "generate.n_traces=0"], "generate.n_traces must be at least 1 (got 0)"),
+    # the other sections' checks run where they are declared, at --set time, for every command
+    (["--set", "walls.split=0.5,0.2,0.2"], "walls.split: must be three fractions >= 0 that sum to 1"),
+    (["--set", "detector.crop_width=100"], "detector.crop_width must be a multiple of 32, at least 64 (got 100)"),
+    (["--set", "detector.real_fractions=0.5,1"], "detector.real_fractions must lie in (0, 1) (got 1.0)"),
+    (["--set", "roi.alphas=0"], "roi.alphas: entropy orders must be > 0 (got 0.0)"),
     (["--shard", "3/2"], "--shard"),
     (["--executor", "slurm"], "unknown executor"),
 ])

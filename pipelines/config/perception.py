@@ -13,7 +13,7 @@ ROI_REFINE_FIELDS: tuple[str, ...] = ("refine_mute", "refine_onset", "refine_bef
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """The train-detector stage (pipelines.detector.stage): a CenterNet pretrained on the wall
+    """The train-detector stage (pipelines.stages.train_detector): a CenterNet pretrained on the wall
     family's simulations with randomised rendering, fine-tuned on P-GPR's train split, every
     choice (checkpoint, score threshold) made on P-GPR val; P-GPR test is never read. Every
     hyperparameter of the training loop (:func:`pipelines.detector.train.train_detector`) is a
