@@ -51,7 +51,9 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 from scipy.optimize import nnls
 
-from .detector import REFINE_KINDS, RoiDetectorConfig, _analyse, _envelope_energy, _prepare, _reject, direct_arrival, dominant_period, refine_box
+from pipelines.config import REFINE_KINDS
+
+from .detector import RoiDetectorConfig, _analyse, _envelope_energy, _prepare, _reject, direct_arrival, dominant_period, refine_box
 from .entropy import column_entropy, row_entropy
 from .metrics import apex_hit, box_iou
 from .preprocess import PreprocessConfig

@@ -101,7 +101,6 @@ class RoiDetectorConfig:
     refine_lateral: float = 0.0
 
 
-REFINE_KINDS: tuple[str, ...] = ("none", "energy")
 REFINE_SMOOTH = 9  # samples: moving average of the envelope energy in :func:`refine_box`
 
 
