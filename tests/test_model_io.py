@@ -241,8 +241,8 @@ def test_rounding_is_half_towards_zero():
         ("#pml_cells: 10 10", ["expected 1 or 6 values"]),
         ("#src_steps: 0.002 0 0.002", ["cannot step along z"]),
         ("#rx_steps: 0.002 0", ["expected 3 values"]),
-        ("#pml_cfs: constant forward 0 0 constant forward 1 1 constant forward 0 0",
-         ["unsupported command '#pml_cfs'", "supported: ", "#fractal_box"]),
+        ("#pml_cfx: constant forward 0 0 constant forward 1 1 constant forward 0 0",
+         ["unsupported command '#pml_cfx'", "supported: ", "#fractal_box"]),
         ("#domian: 1 1 1", ["unsupported command '#domian'"]),
         ("#box 0 0 0 0.1 0.05 0.002 other", ["expected '#command: values'"]),
         ("#box:0 0 0 0.1 0.05 0.002 other", ["must be a space"]),
@@ -812,21 +812,20 @@ def test_no_warning_without_ignored_commands():
         parse_gprmax(GPRMAX4_BSCAN)
 
 
-@pytest.mark.parametrize("cmd", [
-    "#pml_cfs: constant forward 0 0 constant forward 1 1 constant forward 0 0",
-    "#transmission_line: z 0.05 0.04 0 50 w",
-    "#edge: 0.01 0.01 0 0.05 0.01 0 pec",
-    "#plate: 0.01 0.01 0 0.05 0.05 0 pec",
-    "#sphere: 0.05 0.04 0 0.01 pec",
-    "#triangle: 0.01 0.01 0 0.05 0.01 0 0.03 0.05 0 0.002 pec",
-    "#magnetic_dipole: z 0.05 0.04 0 w",
-    "#voltage_source: z 0.05 0.04 0 50 w",
-    "#add_grass: 0.01 0.04 0 0.05 0.04 0.002 1.5 0.04 0.06 10 fb",
-    "#add_surface_water: 0.01 0.04 0 0.05 0.04 0.002 0.05 fb",
+@pytest.mark.parametrize("cmd, words", [
+    # issue #33 made #pml_cfs, #edge, #plate, #triangle, #magnetic_dipole, #voltage_source,
+    # #add_grass and #add_surface_water run (tests/test_gprmax_commands.py); what stays
+    # refused in a 2-D TMz model, as gprMax 4.0.1 refuses it or acgpr does not model it:
+    ("#transmission_line: z 0.05 0.04 0 50 w", ["'#transmission_line' is not supported",
+                                                "refuses it in 2-D"]),
+    ("#edge: 0.01 0.01 0 0.05 0.01 0 pec", ["edge must run along z"]),
+    ("#plate: 0.01 0.01 0 0.05 0.05 0 pec", ["plate normal to z"]),
+    ("#sphere: 0.05 0.04 0 0.01 pec", ["'#sphere' is not supported", "3-D solid"]),
+    ("#magnetic_dipole: z 0.05 0.04 0 w", ["must be x- or y-polarised"]),
+    ("#voltage_source: x 0.05 0.04 0 50 w", ["must be z-polarised"]),
 ])
-def test_physics_commands_stay_unsupported(tmp_path, cmd):
-    expect_error(tmp_path, HEAD + "#waveform: ricker 1 1e9 w\n" + cmd + "\n", 5,
-                 f"unsupported command '{cmd.split(':')[0]}'")
+def test_physics_commands_refused_in_2d(tmp_path, cmd, words):
+    expect_error(tmp_path, HEAD + "#waveform: ricker 1 1e9 w\n" + cmd + "\n", 5, *words)
 
 
 def test_python_block_is_still_refused_next_to_ignored_commands(tmp_path):

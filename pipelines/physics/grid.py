@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constants import C0, EPS0, MU0
-from .model import Box, Cylinder, Mask, MaterialMap, Material, Model, ModelError, FREE_SPACE
+from .model import (Box, Cylinder, DebyePole, Mask, MaterialMap, Material, Model, ModelError,
+                    NodeLine, Sector, Triangle, FREE_SPACE)
 
 
 #: round_half_down saturates at +-INDEX_LIMIT: a value beyond it (or infinite, or NaN, taken
@@ -115,27 +116,40 @@ def rasterise(model: Model) -> CellMap:
             full_sel[region] = sel & sub_rigid
             write_corners(full_sel, material)
             continue
-        if isinstance(obj, Box):
-            i0, i1 = round_half_down(obj.x0 / dx), round_half_down(obj.x1 / dx)
-            j0, j1 = round_half_down(obj.y0 / dy), round_half_down(obj.y1 / dy)
-            sel = np.zeros((nx, ny), dtype=bool)
-            sel[max(i0, 0):max(i1, 0), max(j0, 0):max(j1, 0)] = True
-        elif isinstance(obj, Cylinder):
-            cx = round_half_down(obj.cx / dx) * dx  # gprMax snaps the axis to a node
-            cy = round_half_down(obj.cy / dy) * dy
-            sel = ((xc[:, None] - cx) ** 2 + (yc[None, :] - cy) ** 2) <= obj.radius**2
-        elif isinstance(obj, Mask):
-            if obj.cells.shape != (nx, ny):
-                raise ModelError(f"mask of shape {obj.cells.shape} does not match the grid {(nx, ny)}")
-            sel = obj.cells.astype(bool)
-        else:
-            raise ModelError(f"unsupported geometry object {type(obj).__name__}")
+        if isinstance(obj, NodeLine):
+            continue  # Ez nodes, forced after smoothing (solver_extended)
+        sel = _cells_of(obj, nx, ny, dx, dy, xc, yc)
         k = mat_index(obj.material)
         material[sel] = k
         rigid[sel] = _is_rigid(materials[k], obj.smoothing)
         if rigid[sel].any():
             write_corners(sel, material)
     return CellMap(materials, material, rigid, rigid_node)
+
+
+def _cells_of(obj, nx: int, ny: int, dx: float, dy: float, xc: np.ndarray,
+              yc: np.ndarray) -> np.ndarray:
+    """Boolean (nx, ny): the cells a Box, Cylinder, Mask, Triangle or Sector covers
+    (cell centres xc, yc in metres)."""
+    if isinstance(obj, Box):
+        i0, i1 = round_half_down(obj.x0 / dx), round_half_down(obj.x1 / dx)
+        j0, j1 = round_half_down(obj.y0 / dy), round_half_down(obj.y1 / dy)
+        sel = np.zeros((nx, ny), dtype=bool)
+        sel[max(i0, 0):max(i1, 0), max(j0, 0):max(j1, 0)] = True
+    elif isinstance(obj, Cylinder):
+        cx = round_half_down(obj.cx / dx) * dx  # gprMax snaps the axis to a node
+        cy = round_half_down(obj.cy / dy) * dy
+        sel = ((xc[:, None] - cx) ** 2 + (yc[None, :] - cy) ** 2) <= obj.radius**2
+    elif isinstance(obj, Mask):
+        if obj.cells.shape != (nx, ny):
+            raise ModelError(f"mask of shape {obj.cells.shape} does not match the grid {(nx, ny)}")
+        sel = obj.cells.astype(bool)
+    elif isinstance(obj, (Triangle, Sector)):
+        from .shapes import shape_cells
+        sel = shape_cells(obj, xc, yc, dx, dy)
+    else:
+        raise ModelError(f"unsupported geometry object {type(obj).__name__}")
+    return sel
 
 
 def _is_rigid(m: Material, smoothing: bool) -> bool:
@@ -164,10 +178,12 @@ def node_materials(cells: CellMap) -> NodeMaterials:
     m_eps = np.array([m.eps_r for m in mats])
     m_sig = np.array([m.sigma for m in mats])
     m_pec = np.array([m.pec for m in mats])
-    taus = sorted({p.tau for m in mats for p in m.poles})
+    taus = sorted({p.tau for m in mats for p in m.poles if isinstance(p, DebyePole)})
     m_delta = np.zeros((len(taus), len(mats)))
     for k, m in enumerate(mats):
         for p in m.poles:
+            if not isinstance(p, DebyePole):
+                continue  # Lorentz / Drude: solver_extended
             m_delta[taus.index(p.tau), k] += p.delta_eps
 
     # The four cells around interior node (i, j), i in 1..nx-1, j in 1..ny-1.

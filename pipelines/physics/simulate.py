@@ -35,6 +35,9 @@ class SimulationResult:
 
     traces: float32 (n_traces, iterations), Ez at the receiver (V/m); hx, hy likewise (A/m).
     dt: time step (s); src_positions, rx_positions: (n_traces, 2) metres.
+    n_receivers: receivers per trace (``#rx_array``, several ``#rx``): then each row is one
+    receiver of one trace, trace-major (row = trace * n_receivers + receiver), and
+    src_positions holds the first source's position of that trace.
     """
 
     title: str
@@ -46,6 +49,7 @@ class SimulationResult:
     rx_positions: np.ndarray
     cells: int
     seconds: float
+    n_receivers: int = 1
 
     @property
     def iterations(self) -> int:
@@ -152,6 +156,10 @@ def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
     (the same samples, bit for bit; docs/design.md section 3, "Light cone"); False updates the whole grid
     at every step, as gprMax and the torch backend do."""
     n_traces = _trace_count(n_traces)
+    if any(not m.classic for m in models):
+        return [simulate_many([m], n_traces, device, backend, memory_budget, check_resolution,
+                              max_memory, light_cone)[0] if m.classic else
+                _simulate_extended(m, n_traces, device, backend, max_memory) for m in models]
     which = resolve_backend(device, backend)
     if not models:
         return []
@@ -196,3 +204,34 @@ def simulate(model: Model, n_traces: int = 1, device: str = "cpu", backend: Back
     max_memory, light_cone: as :func:`simulate_many`."""
     return simulate_many([model], n_traces, device, backend, memory_budget, check_resolution,
                          max_memory, light_cone)[0]
+
+
+def _simulate_extended(m: Model, n_traces: int, device: str, backend: str,
+                       max_memory: int | None) -> SimulationResult:
+    """A model beyond the batched engines (:attr:`Model.classic` is False): whole-grid,
+    one trace at a time, on the CPU (:mod:`.solver_extended`)."""
+    from .solver_extended import compile_extended, run_trace, trace_positions
+
+    if device != "cpu" or backend == "native":
+        raise ModelError(f"model '{m.title}' uses commands that only acgpr's extended CPU solver "
+                         "runs (several sources or receivers, magnetic or voltage sources, Lorentz "
+                         "or Drude media, a reduced time step, a CFS PML, a study, 2-D shapes, "
+                         "an excitation file): use --device cpu with --backend auto or torch")
+    if m.trace_positions is not None:
+        if n_traces not in (1, len(m.trace_positions)):
+            raise ModelError(f"model '{m.title}': its #study defines {len(m.trace_positions)} "
+                             f"traces; -n must be 1 or {len(m.trace_positions)}, got {n_traces}")
+        n_traces = len(m.trace_positions)
+    est = resources.estimate_resources([m], n_traces, "torch", 2 << 30, device="cpu")
+    resources.check_resources(est, max_memory, f"model '{m.title}'" if m.title else "the model")
+    start = time.perf_counter()
+    ec = compile_extended(m)
+    out = np.stack([run_trace(ec, k) for k in range(n_traces)])  # (traces, rx, 3, iterations)
+    seconds = time.perf_counter() - start
+    n_rx = out.shape[1]
+    flat = out.reshape(n_traces * n_rx, 3, ec.iterations)
+    pos = [trace_positions(m, k) for k in range(n_traces)]
+    src = np.array([p[0][0] for p in pos for _ in range(n_rx)], dtype=np.float64)
+    rx = np.array([r for p in pos for r in p[1]], dtype=np.float64)
+    return SimulationResult(m.title, flat[:, 0].copy(), flat[:, 1].copy(), flat[:, 2].copy(), ec.dt,
+                            src, rx, ec.nx * ec.ny, seconds, n_rx)

@@ -54,3 +54,29 @@ def highest_significant_frequency(wave: Waveform) -> float:
     freqs = np.fft.rfftfreq(t.size, dt)
     above = np.nonzero(spec >= spec.max() * 1e-2)[0]
     return float(freqs[above[-1]])
+
+
+def source_waveform(wave, t: np.ndarray, dt: float) -> np.ndarray:
+    """A source's time function at times ``t`` (s): a built-in :class:`Waveform`, or the
+    samples of an ``#excitation_file`` column interpolated as gprMax does (sample k at
+    k dt unless the file gives a time column)."""
+    from .model import ExcitationWaveform
+
+    if not isinstance(wave, ExcitationWaveform):
+        return waveform_values(wave, t)
+    from scipy.interpolate import interp1d
+
+    from .model import ModelError
+
+    values, times = wave.values, wave.times
+    if times is None:  # samples at 0, dt, 2 dt, ...; zeros after the last one (gprMax)
+        need = int(math.ceil(float(np.max(t)) / dt)) + 2
+        values = np.concatenate([values, np.zeros(max(0, need - len(values)))])
+        times = np.arange(len(values)) * dt
+    kw = {} if wave.fill_value is None else {"fill_value": wave.fill_value, "bounds_error": False}
+    try:
+        f = interp1d(times, values, kind=wave.interpolation, **kw)
+        return np.asarray(f(t), dtype=np.float64)
+    except ValueError as e:
+        raise ModelError(f"excitation waveform '{wave.name}': {e} (the file's times must cover "
+                         f"the time window, or give a fill value)") from None

@@ -154,6 +154,8 @@ class ModelBuilder:
         self.fractal_boxes: dict[str, _FractalBox] = {}
         self.surfaces: list[_Surface] = []
         self.dz = 0.0  # the z cell of a .in file (the TOML form is purely 2-D)
+        self.material_sets: dict[str, tuple[str, ...]] = {}  # #material_list id -> names
+        self.material_ranges: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
 
     # ---- grid and settings
 
@@ -187,7 +189,9 @@ class ModelBuilder:
 
     @property
     def dt(self) -> float:
-        return cfl_time_step(*self.model.cell)
+        """The time step (s): the CFL limit times the model's stability factor."""
+        dt = cfl_time_step(*self.model.cell)
+        return dt if self.model.dt_factor == 1.0 else dt * self.model.dt_factor
 
     def set_time_window(self, where: Where, seconds: Optional[float] = None,
                         iterations: Optional[int] = None) -> None:
@@ -305,6 +309,65 @@ class ModelBuilder:
                 raise where.error(f"cannot add dispersion to the PEC material '{name}'")
             self.model.materials[name] = Material(m.name, m.eps_r, m.sigma, tuple(poles))
 
+    def add_poles(self, poles: Sequence, names: Sequence[str], where: Where, kind: str) -> None:
+        """Lorentz or Drude poles: they replace the material's poles of the same kind."""
+        for name in names:
+            if name in BUILTIN_MATERIALS:
+                raise where.error(f"cannot add dispersion to the built-in material '{name}'")
+            if name not in self.model.materials:
+                raise where.error(f"unknown material '{name}' (known: {self._known_materials()})")
+            m = self.model.materials[name]
+            if m.pec:
+                raise where.error(f"cannot add dispersion to the PEC material '{name}'")
+            kept = tuple(p for p in m.poles if type(p) is not type(poles[0]))
+            self.model.materials[name] = Material(m.name, m.eps_r, m.sigma, kept + tuple(poles))
+
+    def add_material_list(self, list_id: str, names: Sequence[str], where: Where) -> None:
+        """A #material_list: materials a fractal box distributes, by its bins in order."""
+        if list_id in self.material_sets or list_id in self.material_ranges or list_id in self.soils:
+            raise where.error(f"'{list_id}' is defined more than once")
+        for name in names:
+            self.require_material(name, where)
+        self.material_sets[list_id] = tuple(names)
+
+    def add_material_range(self, range_id: str, eps: tuple[float, float],
+                           sigma: tuple[float, float], where: Where) -> None:
+        """A #material_range: eps_r and sigma (S/m) from lower to upper over a fractal's bins."""
+        if range_id in self.material_sets or range_id in self.material_ranges or range_id in self.soils:
+            raise where.error(f"'{range_id}' is defined more than once")
+        for v in eps:
+            _in_range(v, 1, MAX_PERMITTIVITY, "relative permittivity", where)
+        for v in sigma:
+            if not v >= 0:
+                raise where.error(f"conductivity must be zero or positive, got {v:g}")
+        self.material_ranges[range_id] = (tuple(eps), tuple(sigma))
+
+    def _set_materials(self, mix: str, n: int, where: Where) -> tuple[str, ...]:
+        """The n materials of a #material_list or #material_range used by a fractal box
+        (a range's material k has eps_r and sigma at the fraction (k + 1/2) / n of the way
+        from the lower to the upper value)."""
+        if mix in self.material_sets:
+            names = self.material_sets[mix]
+            if n != len(names):
+                raise where.error(f"material list '{mix}' has {len(names)} materials; the "
+                                  f"number of materials must be {len(names)}, got {n}")
+            return names
+        (e0, e1), (s0, s1) = self.material_ranges[mix]
+        out = []
+        for k in range(n):
+            f = (k + 0.5) / n  # gprMax: bin k takes the value at the centre of its share
+            m = Material(f"{mix}_{k}", e0 + f * (e1 - e0), s0 + f * (s1 - s0))
+            if m.name in self.model.materials and self.model.materials[m.name] != m:
+                raise where.error(f"material '{m.name}' of range '{mix}' is already defined")
+            self.model.materials[m.name] = m
+            out.append(m.name)
+        return tuple(out)
+
+    def require_waveform(self, name: str, where: Where) -> None:
+        if name not in self.model.waveforms:
+            known = ", ".join(sorted(self.model.waveforms)) or "none"
+            raise where.error(f"waveform '{name}' is not defined (defined: {known})")
+
     def _known_materials(self) -> str:
         return ", ".join(sorted(set(self.model.materials) | set(BUILTIN_MATERIALS)))
 
@@ -418,6 +481,9 @@ class ModelBuilder:
             if n == 1:
                 raise where.error(f"a fractal box of soil '{mix}' needs more than one material")
             materials = self._soil_materials(self.soils[mix], n, where)
+            use_material = False
+        elif mix in self.material_sets or mix in self.material_ranges:
+            materials = self._set_materials(mix, n, where)
             use_material = False
         elif mix in self.model.materials or mix in BUILTIN_MATERIALS:
             if n != 1:

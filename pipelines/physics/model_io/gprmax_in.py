@@ -59,10 +59,14 @@ from pipelines.physics.model import DebyePole, Material, Model, ModelError
 from .builder import ModelBuilder, Where, finite_value
 
 SINGLE_COMMANDS = ("#title", "#domain", "#domain_mode", "#dx_dy_dz", "#time_window",
-                   "#pml_cells", "#src_steps", "#rx_steps")
+                   "#pml_cells", "#src_steps", "#rx_steps", "#time_step_stability_factor",
+                   "#pml_formulation", "#study")
 MULTI_COMMANDS = ("#material", "#add_dispersion_debye", "#soil_peplinski", "#waveform",
-                  "#hertzian_dipole", "#rx")
-GEOMETRY_COMMANDS = ("#box", "#cylinder", "#fractal_box", "#add_surface_roughness")
+                  "#hertzian_dipole", "#rx", "#add_dispersion_lorentz", "#add_dispersion_drude",
+                  "#material_range", "#material_list", "#excitation_file", "#magnetic_dipole",
+                  "#voltage_source", "#rx_array", "#pml_cfs")
+GEOMETRY_COMMANDS = ("#box", "#cylinder", "#fractal_box", "#add_surface_roughness", "#triangle",
+                     "#cylindrical_sector", "#edge", "#plate", "#add_surface_water", "#add_grass")
 SUPPORTED_COMMANDS = SINGLE_COMMANDS + MULTI_COMMANDS + GEOMETRY_COMMANDS
 REQUIRED_COMMANDS = ("#domain", "#dx_dy_dz", "#time_window")
 
@@ -163,6 +167,9 @@ def _scan(text: str, source: str) -> tuple[list[_Cmd], dict[str, list[int]]]:
         if ":" not in line:
             raise where_line.error(f"expected '#command: values' (no ':' after '{head}')")
         name, params = line.split(":", 1)
+        why = _refusal(name)
+        if why is not None:
+            raise where_line.error(f"'{name}' is not supported: {why}")
         if name not in SUPPORTED_COMMANDS and name not in IGNORED_COMMANDS:
             raise where_line.error(f"unsupported command '{name}' "
                                    f"(supported: {', '.join(SUPPORTED_COMMANDS)})")
@@ -175,6 +182,12 @@ def _scan(text: str, source: str) -> tuple[list[_Cmd], dict[str, list[int]]]:
         cmds.append(_Cmd(lineno, line, name, params.strip(),
                          Where(f"{source}:{lineno}: {name}", f": '{line}'")))
     return cmds, ignored
+
+
+def _refusal(name: str) -> Optional[str]:
+    from .gprmax_extra import refusal
+
+    return refusal(name)
 
 
 def _warn_ignored(ignored: dict[str, list[int]], source: str) -> None:
@@ -208,8 +221,13 @@ def parse_gprmax(text: str, source: str = "<string>", max_memory: Optional[int] 
         raise ModelError(f"{source}: missing required command(s) {', '.join(missing)} "
                          f"(a model needs {', '.join(REQUIRED_COMMANDS)})")
 
+    from . import gprmax_extra as gx
+
     b = ModelBuilder(source, max_memory)
     _grid(b, single["#domain"], single["#dx_dy_dz"], single.get("#domain_mode"))
+    for name, handler in gx.SINGLE_HANDLERS.items():  # before the time window (dt)
+        if name in single:
+            handler(b, single[name])
     _time_window(b, single["#time_window"])
     if "#title" in single:
         b.set_title(single["#title"].params)
@@ -218,11 +236,16 @@ def parse_gprmax(text: str, source: str = "<string>", max_memory: Optional[int] 
     for name, which in (("#src_steps", "src"), ("#rx_steps", "rx")):
         if name in single:
             _step(b, single[name], which)
+    handlers = {**MULTI_HANDLERS, **gx.MULTI_HANDLERS}
     for name in MULTI_ORDER:  # materials before the poles and soils that use them, sources last
         for c in multi[name]:
-            MULTI_HANDLERS[name](b, c)
+            handlers[name](b, c)
+    gx.finish_pml(b, Where(source, ""))
+    if "#study" in single:
+        gx.study(b, single["#study"])
+    shapes = {**GEOMETRY_HANDLERS, **gx.GEOMETRY_HANDLERS}
     for c in geometry:  # in file order: a later object overrides an earlier one
-        GEOMETRY_HANDLERS[c.name](b, c)
+        shapes[c.name](b, c)
     return b.finish()
 
 
@@ -419,11 +442,16 @@ def _hertzian_dipole(b: ModelBuilder, c: _Cmd) -> None:
     x, y, z = _resolve(b, _coords(c, v[1:4], "xyz"), None)
     _check_z_node(b, c, z, "source")
     if len(v) == 7:
-        start, stop = c.finite(v[5], "start"), c.finite(v[6], "stop")
-        if start != 0 or stop < b.model.time_window:
-            raise c.error("source start/stop times are not supported (only start 0 and "
-                          "a stop at or after the end of the time window)")
+        _start_stop(b, c, v[5:7])
     b.add_source(x, y, v[4], c.where)
+
+
+def _start_stop(b: ModelBuilder, c: _Cmd, v: Sequence[str]) -> None:
+    """A source's optional start / stop times: accepted only when they change nothing."""
+    start, stop = c.finite(v[0], "start"), c.finite(v[1], "stop")
+    if start != 0 or stop < b.model.time_window:
+        raise c.error("source start/stop times are not supported (only start 0 and "
+                      "a stop at or after the end of the time window)")
 
 
 def _rx(b: ModelBuilder, c: _Cmd) -> None:
@@ -478,6 +506,9 @@ def _surface_roughness(b: ModelBuilder, c: _Cmd) -> None:
 MULTI_HANDLERS = {"#material": _material, "#soil_peplinski": _soil_peplinski, "#add_dispersion_debye": _debye,
                   "#waveform": _waveform, "#hertzian_dipole": _hertzian_dipole, "#rx": _rx}
 #: The order the multi-use commands are applied in, whatever their order in the file.
-MULTI_ORDER = ("#material", "#soil_peplinski", "#add_dispersion_debye", "#waveform", "#hertzian_dipole", "#rx")
+MULTI_ORDER = ("#material", "#soil_peplinski", "#add_dispersion_debye", "#add_dispersion_lorentz",
+               "#add_dispersion_drude", "#material_range", "#material_list", "#waveform",
+               "#excitation_file", "#hertzian_dipole", "#magnetic_dipole", "#voltage_source",
+               "#rx", "#rx_array", "#pml_cfs")
 GEOMETRY_HANDLERS = {"#box": _box, "#cylinder": _cylinder, "#fractal_box": _fractal_box,
                      "#add_surface_roughness": _surface_roughness}
