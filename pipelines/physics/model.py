@@ -289,8 +289,9 @@ class Model:
     ``#time_step_stability_factor``, in (0, 1]).
     pml_formulation: ``HORIPML`` (gprMax's default) or ``MRIPML``; pml_cfs: the CFS terms
     (empty: gprMax's default first-order term, :data:`DEFAULT_CFS`).
-    trace_positions: per trace, the (x, y) metres of every source and every receiver
-    (gprMax ``#study``); None: the first trace's positions moved by src_step / rx_step.
+    trace_positions: per trace, the (x, y) metres of every source (None: off in that
+    trace) and every receiver (gprMax ``#study``); None: the first trace's positions moved
+    by src_step / rx_step.
     """
 
     domain: tuple[float, float]
@@ -308,7 +309,7 @@ class Model:
     dt_factor: float = 1.0
     pml_formulation: str = "HORIPML"
     pml_cfs: tuple[PmlCfs, ...] = ()
-    trace_positions: Optional[list[tuple[tuple[tuple[float, float], ...],
+    trace_positions: Optional[list[tuple[tuple[Optional[tuple[float, float]], ...],
                                          tuple[tuple[float, float], ...]]]] = None
 
     @property

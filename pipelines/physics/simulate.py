@@ -231,7 +231,8 @@ def _simulate_extended(m: Model, n_traces: int, device: str, backend: str,
     n_rx = out.shape[1]
     flat = out.reshape(n_traces * n_rx, 3, ec.iterations)
     pos = [trace_positions(m, k) for k in range(n_traces)]
-    src = np.array([p[0][0] for p in pos for _ in range(n_rx)], dtype=np.float64)
+    src = np.array([next((q for q in p[0] if q is not None), (np.nan, np.nan))
+                    for p in pos for _ in range(n_rx)], dtype=np.float64)
     rx = np.array([r for p in pos for r in p[1]], dtype=np.float64)
     return SimulationResult(m.title, flat[:, 0].copy(), flat[:, 1].copy(), flat[:, 2].copy(), ec.dt,
                             src, rx, ec.nx * ec.ny, seconds, n_rx)

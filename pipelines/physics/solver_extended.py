@@ -223,8 +223,10 @@ def place_sources(ec: ExtendedCompiled, sigma: np.ndarray, positions, trace: int
     n = np.arange(ec.iterations)
     area = ec.dx * ec.dy
     placed = []
-    for s, (x, y) in zip(m.sources, positions):
-        node = _node(ec, x, y, "source", trace)
+    for s, at in zip(m.sources, positions):
+        if at is None:  # a #study case that does not list this source: off
+            continue
+        node = _node(ec, at[0], at[1], "source", trace)
         wave = m.waveforms[s.waveform]
         if s.kind == "magnetic":
             t = n * ec.dt

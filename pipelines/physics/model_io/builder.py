@@ -97,7 +97,36 @@ class _FractalBox:
     smoothing: bool
     where: Where
     surfaces: list[_Surface] = field(default_factory=list)
+    water: list["_Water"] = field(default_factory=list)
     slot: int = -1  # index in model.geometry
+
+
+@dataclass
+class _Water:
+    """A pending #add_surface_water: the cells of a rough face below ``level`` (metres
+    along the face's normal) that the surface left empty fill with water."""
+
+    p0: tuple[int, int]  # cells (x, y)
+    p1: tuple[int, int]
+    level: float
+    box_id: str
+    where: Where
+
+
+def _water_at(celsius: float) -> Material:
+    """Pure water as a single-pole Debye material at ``celsius`` degrees: eps_inf 4.9, the
+    static permittivity of Klein and Swift (1977) and the relaxation time (s) of Stogryn
+    (1971), both cubic fits in the temperature."""
+    t = celsius
+    eps_s = 88.045 - 0.4147 * t + 6.295e-4 * t**2 + 1.075e-5 * t**3
+    tau = (1.1109e-10 - 3.824e-12 * t + 6.938e-14 * t**2 - 5.096e-16 * t**3) / (2 * math.pi)
+    return Material("water", 4.9, 0.0, (DebyePole(eps_s - 4.9, tau),))
+
+
+#: The water #add_surface_water uses unless the model defines a material named ``water``:
+#: gprMax 4.0.1's built-in water is this model at 25 C (eps_s = 78.24, tau = 8.10 ps; its
+#: documentation's 80.1 and 9.231 ps do not reproduce its fields, these do within 6e-6).
+WATER = _water_at(25.0)
 
 
 def finite_value(value: float, what: str, where: Where) -> float:
@@ -153,6 +182,7 @@ class ModelBuilder:
         self.soils: dict[str, _Soil] = {}
         self.fractal_boxes: dict[str, _FractalBox] = {}
         self.surfaces: list[_Surface] = []
+        self.waters: list[_Water] = []
         self.dz = 0.0  # the z cell of a .in file (the TOML form is purely 2-D)
         self.material_sets: dict[str, tuple[str, ...]] = {}  # #material_list id -> names
         self.material_ranges: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
@@ -550,18 +580,71 @@ class ModelBuilder:
         self.surfaces.append(_Surface(c0, c1, float(dimension), tuple(weights), tuple(limits),
                                       box_id, seed, where))
 
+    def add_surface_water(self, x0: float, y0: float, x1: float, y1: float, level: float,
+                          box_id: str, where: Where) -> None:
+        c0 = self.check_point(x0, y0, "surface water start", where)
+        c1 = self.check_point(x1, y1, "surface water end", where)
+        finite_value(level, "water depth", where)
+        flat = [a == b for a, b in zip(c0, c1)]
+        if flat.count(True) != 1 or any(b < a for a, b in zip(c0, c1)):
+            raise where.error("surface water must lie on a face of its fractal box: a line "
+                              "along x or y (exactly one of x0 == x1 or y0 == y1, start <= end)")
+        self.waters.append(_Water(c0, c1, float(level), box_id, where))
+
     # ---- finish
 
+    def _attach_water(self) -> None:
+        for w in self.waters:
+            if w.box_id not in self.fractal_boxes:
+                known = ", ".join(sorted(self.fractal_boxes)) or "none"
+                raise w.where.error(f"no fractal box with id '{w.box_id}' (fractal boxes: {known})")
+            self.fractal_boxes[w.box_id].water.append(w)
+        if self.waters and "water" not in self.model.materials:
+            self.model.materials["water"] = WATER
+
+    def _flood(self, fb: _FractalBox, plans: list, start: list[int],
+               index: np.ndarray) -> np.ndarray:
+        """Index map (0: water, -1: unchanged) of the empty cells below each water level."""
+        out = np.full(index.shape, -1, dtype=np.int64)
+        for w in fb.water:
+            axis = 0 if w.p0[0] == w.p1[0] else 1
+            along = 1 - axis
+            plan = next((p for p in plans if p[0] == axis and w.p0[axis] == p[5].p0[axis]), None)
+            if plan is None:
+                raise w.where.error(f"surface water needs a rough surface on that face of fractal "
+                                    f"box '{fb.box_id}' (#add_surface_roughness)")
+            face, lo, hi = plan[2], plan[3], plan[4]
+            level = self.cell_of(w.level, axis)
+            if not lo <= level <= hi:
+                raise w.where.error(f"the water depth {w.level:g} m must lie within the rough "
+                                    f"surface's limits ({lo * self.model.cell[axis]:g} .. "
+                                    f"{hi * self.model.cell[axis]:g} m)")
+            sel = np.zeros(index.shape, dtype=bool)
+            n_idx = np.arange(index.shape[axis]) + start[axis]
+            below = (n_idx < level) if face.endswith("plus") else (n_idx >= level)
+            a_idx = np.arange(index.shape[along]) + start[along]
+            span = (a_idx >= w.p0[along]) & (a_idx < w.p1[along])
+            sel |= (below[:, None] & span[None, :]) if axis == 0 else (span[:, None] & below[None, :])
+            out[sel & (index < 0)] = 0
+        return out
+
     def finish(self) -> Model:
+        self._attach_water()
         for s in self.surfaces:
             if s.box_id not in self.fractal_boxes:
                 known = ", ".join(sorted(self.fractal_boxes)) or "none"
                 raise s.where.error(f"no fractal box with id '{s.box_id}' (fractal boxes: {known})")
             self.fractal_boxes[s.box_id].surfaces.append(s)
         kept = 0
+        realised = {}
         for fb in self.fractal_boxes.values():
-            self.model.geometry[fb.slot] = self._realise(fb, kept)
-            kept += self.model.geometry[fb.slot].index.nbytes
+            maps = self._realise(fb, kept)
+            realised[fb.slot] = maps if isinstance(maps, list) else [maps]
+            kept += sum(m.index.nbytes for m in realised[fb.slot])
+        geometry = []
+        for k, g in enumerate(self.model.geometry):
+            geometry.extend(realised.get(k, [g]))
+        self.model.geometry = geometry
         return self.model
 
     def _check_fractal_memory(self, fb: _FractalBox, shape: tuple[int, int], kept: int) -> None:
@@ -572,80 +655,83 @@ class ModelBuilder:
             raise fb.where.error(f"the fractal box of {shape[0]:,} x {shape[1]:,} cells needs "
                                  f"~{format_bytes(need)} to realise, may use {format_bytes(limit)} ({how})")
 
-    def _realise(self, fb: _FractalBox, kept: int = 0) -> MaterialMap:
-        """The cells of a fractal box and its rough surfaces, as gprMax builds them."""
-        start, stop = list(fb.start), list(fb.stop)
-        faces: dict[str, _Surface] = {}
-        plans = []
-        for s in fb.surfaces:
-            axis = 0 if s.p0[0] == s.p1[0] else 1  # the surface's normal
-            along = 1 - axis
-            k = "xy"[axis]
-            if s.p0[axis] == fb.start[axis]:
-                face = f"{k}minus"
-            elif s.p0[axis] == fb.stop[axis]:
-                face = f"{k}plus"
-            else:
-                raise s.where.error(f"a rough surface must lie on an outer face of fractal box "
-                                    f"'{fb.box_id}' ({k} = {fb.start[axis] * self.model.cell[axis]:g} "
-                                    f"or {fb.stop[axis] * self.model.cell[axis]:g} m)")
-            if face in faces:
-                raise s.where.error(f"fractal box '{fb.box_id}' already has a rough surface "
-                                    f"on its {face} face")
-            faces[face] = s
-            lo = self.cell_of(s.limits[0], axis)
-            hi = self.cell_of(s.limits[1], axis)
-            if s.p0[along] < fb.start[along] or s.p1[along] > fb.stop[along]:
-                raise s.where.error(f"the rough surface extends beyond fractal box '{fb.box_id}' "
-                                    f"in {'xy'[along]}")
-            if face.endswith("plus"):
-                if lo < fb.start[axis]:
-                    raise s.where.error(f"the lower limit {s.limits[0]:g} m lies below fractal box "
-                                        f"'{fb.box_id}' in {k}")
-                outer = hi
-            else:
-                if hi > fb.stop[axis]:
-                    raise s.where.error(f"the upper limit {s.limits[1]:g} m lies above fractal box "
-                                        f"'{fb.box_id}' in {k}")
-                outer = lo
-            if outer < 0 or outer > self.n[axis]:
-                raise s.where.error(f"the rough surface's limit reaches outside the domain in {k}")
-            if hi < lo:
-                raise s.where.error("the lower limit is above the upper limit")
-            length = s.p1[along] - s.p0[along]
-            if length < 2:
-                raise s.where.error("a rough surface must be at least 2 cells long")
-            self._check_fractal_memory(fb, (length, 1), kept)
-            from pipelines.physics.fractal import rough_surface_heights
-            try:
-                heights = rough_surface_heights(length, s.dimension, s.weights[0],
-                                                (float(lo), float(hi)), s.seed,
-                                                weight_out_of_plane=s.weights[1])
-            except ModelError as e:
-                raise s.where.error(str(e)) from None
-            if face.endswith("plus"):
-                stop[axis] = max(stop[axis], hi)
-            else:
-                start[axis] = min(start[axis], lo)
-            plans.append((axis, along, face, lo, hi, s, heights))
+    def _plan_surface(self, fb: _FractalBox, s: _Surface, faces: dict, kept: int,
+                      start: list[int], stop: list[int]) -> tuple:
+        """Check one rough surface against its box and draw its heights (cells); widens
+        ``start`` / ``stop`` to the cells it can reach."""
+        axis = 0 if s.p0[0] == s.p1[0] else 1  # the surface's normal
+        along = 1 - axis
+        k = "xy"[axis]
+        if s.p0[axis] == fb.start[axis]:
+            face = f"{k}minus"
+        elif s.p0[axis] == fb.stop[axis]:
+            face = f"{k}plus"
+        else:
+            raise s.where.error(f"a rough surface must lie on an outer face of fractal box "
+                                f"'{fb.box_id}' ({k} = {fb.start[axis] * self.model.cell[axis]:g} "
+                                f"or {fb.stop[axis] * self.model.cell[axis]:g} m)")
+        if face in faces:
+            raise s.where.error(f"fractal box '{fb.box_id}' already has a rough surface "
+                                f"on its {face} face")
+        faces[face] = s
+        lo = self.cell_of(s.limits[0], axis)
+        hi = self.cell_of(s.limits[1], axis)
+        if s.p0[along] < fb.start[along] or s.p1[along] > fb.stop[along]:
+            raise s.where.error(f"the rough surface extends beyond fractal box '{fb.box_id}' "
+                                f"in {'xy'[along]}")
+        self._check_surface_limits(fb, s, face, axis, lo, hi)
+        length = s.p1[along] - s.p0[along]
+        if length < 2:
+            raise s.where.error("a rough surface must be at least 2 cells long")
+        self._check_fractal_memory(fb, (length, 1), kept)
+        from pipelines.physics.fractal import rough_surface_heights
+        try:
+            heights = rough_surface_heights(length, s.dimension, s.weights[0],
+                                            (float(lo), float(hi)), s.seed,
+                                            weight_out_of_plane=s.weights[1])
+        except ModelError as e:
+            raise s.where.error(str(e)) from None
+        if face.endswith("plus"):
+            stop[axis] = max(stop[axis], hi)
+        else:
+            start[axis] = min(start[axis], lo)
+        return (axis, along, face, lo, hi, s, heights)
 
-        shape = (stop[0] - start[0], stop[1] - start[1])
-        self._check_fractal_memory(fb, shape, kept)
+    def _check_surface_limits(self, fb: _FractalBox, s: _Surface, face: str, axis: int,
+                              lo: int, hi: int) -> None:
+        k = "xy"[axis]
+        if face.endswith("plus"):
+            if lo < fb.start[axis]:
+                raise s.where.error(f"the lower limit {s.limits[0]:g} m lies below fractal box "
+                                    f"'{fb.box_id}' in {k}")
+            outer = hi
+        else:
+            if hi > fb.stop[axis]:
+                raise s.where.error(f"the upper limit {s.limits[1]:g} m lies above fractal box "
+                                    f"'{fb.box_id}' in {k}")
+            outer = lo
+        if outer < 0 or outer > self.n[axis]:
+            raise s.where.error(f"the rough surface's limit reaches outside the domain in {k}")
+        if hi < lo:
+            raise s.where.error("the lower limit is above the upper limit")
+
+    def _bins(self, fb: _FractalBox, shape: tuple[int, int]) -> np.ndarray:
+        """Material index of every cell of the (widened) box: the binned fractal field."""
         if fb.use_material:
             if not fb.surfaces:
                 raise fb.where.error("a fractal box of one plain material without a rough "
                                      "surface is just a box: use #box")
-            bins = np.zeros(shape, dtype=np.int64)
-        else:
-            from pipelines.physics.fractal import bin_field, fractal_field
-            try:
-                f = fractal_field(shape, fb.dimension, fb.weights[:2], fb.seed,
-                                  weight_z=fb.weights[2])
-                # gprMax bins its field after storing it in single precision.
-                bins = bin_field(f.astype(np.float32), fb.n)
-            except ModelError as e:
-                raise fb.where.error(str(e)) from None
+            return np.zeros(shape, dtype=np.int64)
+        from pipelines.physics.fractal import bin_field, fractal_field
+        try:
+            f = fractal_field(shape, fb.dimension, fb.weights[:2], fb.seed, weight_z=fb.weights[2])
+            # gprMax bins its field after storing it in single precision.
+            return bin_field(f.astype(np.float32), fb.n)
+        except ModelError as e:
+            raise fb.where.error(str(e)) from None
 
+    def _carve(self, fb: _FractalBox, plans: list, start: list[int], shape: tuple[int, int]) -> np.ndarray:
+        """Boolean: the cells of the widened box that the rough surfaces leave as soil."""
         inside = np.zeros(shape, dtype=bool)
         inside[fb.start[0] - start[0]:fb.stop[0] - start[0],
                fb.start[1] - start[1]:fb.stop[1] - start[1]] = True
@@ -659,7 +745,24 @@ class ModelBuilder:
                     inside[i - start[0], a0 - start[1]:a1 - start[1]] = keep
                 else:
                     inside[a0 - start[0]:a1 - start[0], i - start[1]] = keep
+        return inside
+
+    def _realise(self, fb: _FractalBox, kept: int = 0) -> MaterialMap:
+        """The cells of a fractal box, its rough surfaces and surface water, as gprMax builds them."""
+        start, stop = list(fb.start), list(fb.stop)
+        faces: dict[str, _Surface] = {}
+        plans = [self._plan_surface(fb, s, faces, kept, start, stop) for s in fb.surfaces]
+        shape = (stop[0] - start[0], stop[1] - start[1])
+        self._check_fractal_memory(fb, shape, kept)
+        bins = self._bins(fb, shape)
+        inside = self._carve(fb, plans, start, shape)
         index = np.where(inside, bins, -1).astype(np.int64)
         dx, dy = self.model.cell
-        return MaterialMap(start[0] * dx, start[1] * dy, stop[0] * dx, stop[1] * dy,
+        soil = MaterialMap(start[0] * dx, start[1] * dy, stop[0] * dx, stop[1] * dy,
                            index, fb.materials, fb.smoothing)
+        if not fb.water:
+            return soil
+        water = self._flood(fb, plans, start, index)
+        index = np.where(water >= 0, len(fb.materials), index)
+        return MaterialMap(soil.x0, soil.y0, soil.x1, soil.y1, index, fb.materials + ("water",),
+                           fb.smoothing)

@@ -34,6 +34,9 @@ from . import gprmax_in as gi
 #: Commands gprMax 4.0.1 has that acgpr refuses, and why (one line each).
 _OUT_OF_SCOPE = "out of acgpr's scope (a 2-D GPR trace simulator)"
 REFUSED_COMMANDS = {
+    "#add_grass": "gprMax places its blades and roots by its own random draws, which also "
+                  "change the soil around them; acgpr cannot reproduce them and refuses rather "
+                  "than build a different model",
     "#transmission_line": "gprMax 4.0.1 itself refuses it in 2-D models (its line model needs the "
                           "3-D Courant time step); use #voltage_source",
     "#geometry_objects_read": "reads geometry from HDF5 and text files, which acgpr does not read",
@@ -443,7 +446,8 @@ def _study_rows(path: Path, where: Where) -> list[dict[str, str]]:
 
 def study(b: ModelBuilder, c: gi._Cmd) -> None:
     """``#study: gpr file.csv``: one trace per case, giving absolute (x, y, z) metres of
-    the listed sources and receivers (the others keep their positions)."""
+    the listed sources and receivers. As in gprMax 4.0.1, a receiver a case does not list
+    keeps its position and a source it does not list is off in that case."""
     v = c.count((2,), "kind file")
     if v[0].lower() != "gpr":
         raise c.error(f"only GPR acquisition studies ('gpr') are supported; '{v[0]}' studies "
@@ -465,10 +469,19 @@ def study(b: ModelBuilder, c: gi._Cmd) -> None:
         gi._check_z_node(b, c, z, "study position")
         what, idx = ids[row["object_id"]]
         b.check_point(x, y, "study position", where)
-        pos = cases.setdefault(row["case_id"], ([(s.x, s.y) for s in b.model.sources],
+        pos = cases.setdefault(row["case_id"], ([None] * len(b.model.sources),
                                                 [(r.x, r.y) for r in b.model.receivers]))
         pos[0 if what == "src" else 1][idx] = (x, y)
     b.model.trace_positions = [(tuple(s), tuple(r)) for s, r in cases.values()]
+
+
+def surface_water(b: ModelBuilder, c: gi._Cmd) -> None:
+    """``#add_surface_water: x0 y0 z0 x1 y1 z1 depth fractal_box_id``: fill the valleys of
+    a rough face up to ``depth`` (a coordinate along the face's normal, m) with water."""
+    v = c.count((8,), "x0 y0 z0 x1 y1 z1 depth fractal_box_id")
+    x0, y0, z0, x1, y1, z1 = gi._surface_range(b, c, v[:6])
+    gi._check_z_span(b, c, z0, z1, "surface water")
+    b.add_surface_water(x0, y0, x1, y1, c.finite(v[6], "water depth"), v[7], c.where)
 
 
 SINGLE_HANDLERS = {"#time_step_stability_factor": stability_factor,
@@ -478,4 +491,4 @@ MULTI_HANDLERS = {"#add_dispersion_lorentz": lorentz, "#add_dispersion_drude": d
                   "#excitation_file": excitation_file, "#magnetic_dipole": magnetic_dipole,
                   "#voltage_source": voltage_source, "#rx_array": rx_array, "#pml_cfs": pml_cfs}
 GEOMETRY_HANDLERS = {"#triangle": triangle, "#cylindrical_sector": cylindrical_sector,
-                     "#edge": edge, "#plate": plate}
+                     "#edge": edge, "#plate": plate, "#add_surface_water": surface_water}
