@@ -259,8 +259,18 @@ def trace_positions(m: Model, trace: int):
     return src, rx
 
 
-def run_trace(ec: ExtendedCompiled, trace: int = 0) -> np.ndarray:
-    """One trace: Ez, Hx, Hy at every receiver, float32 (receivers, 3, iterations)."""
+@dataclass
+class PreparedTrace:
+    """One trace ready for the time loop: coefficients, placed sources, receiver nodes."""
+
+    coefficients: Coefficients
+    sources: list[Placed]
+    receivers: list[tuple[int, int]]
+
+
+def prepare_trace(ec: ExtendedCompiled, trace: int = 0) -> PreparedTrace:
+    """Everything of trace ``trace`` (0-based) but the time loop; raises ModelError for a
+    source or receiver outside the domain or a waveform that cannot be evaluated."""
     src_pos, rx_pos = trace_positions(ec.model, trace)
     sigma = ec.sigma.copy()
     placed = place_sources(ec, sigma, src_pos, trace)
@@ -271,7 +281,13 @@ def run_trace(ec: ExtendedCompiled, trace: int = 0) -> np.ndarray:
         else:
             p.values = p.values.astype(F32)
     rx = [_node(ec, x, y, "receiver", trace) for x, y in rx_pos]
-    return _loop(ec, co, placed, rx)
+    return PreparedTrace(co, placed, rx)
+
+
+def run_trace(ec: ExtendedCompiled, trace: int = 0) -> np.ndarray:
+    """One trace: Ez, Hx, Hy at every receiver, float32 (receivers, 3, iterations)."""
+    pt = prepare_trace(ec, trace)
+    return _loop(ec, pt.coefficients, pt.sources, pt.receivers)
 
 
 @dataclass

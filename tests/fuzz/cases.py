@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import random
 import sys
 import time
 import tomllib
@@ -87,10 +88,11 @@ def _tb(exc: BaseException) -> str:
 
 
 def in_seeds() -> list[tuple[str, str]]:
-    """(name, text) of the .in seeds: the example, the gprMax references, tests/fuzz/seeds."""
+    """(name, text) of the .in seeds: the example, the gprMax references, tests/fuzz/seeds.
+    The name is the seed's path, so that the files a seed names (:data:`SIDECARS`) resolve."""
     paths = [ROOT / "examples" / "cylinder_Bscan_2D.in", *sorted((ROOT / "tests" / "data").glob("*.in")),
              *sorted(SEEDS.glob("*.in"))]
-    return [(p.name, p.read_text()) for p in paths]
+    return [(str(p), p.read_text()) for p in paths]
 
 
 def toml_seeds() -> list[tuple[str, str]]:
@@ -114,6 +116,8 @@ def run_model_case(path: Path, n_traces: int = 1) -> tuple[str, str]:
             warnings.simplefilter("ignore")
             m = read_model(path, max_memory=FUZZ_MEMORY)
             stage = "preflight"
+            if not m.classic:  # the extended solver's model (issue #33): compile, place trace 1
+                return _extended_case(m)
             est = preflight([m], n_traces, "native", max_memory=FUZZ_MEMORY)
             if est.cells <= MAX_COMPILED_CELLS:
                 stage = "compile"
@@ -130,6 +134,33 @@ def run_model_case(path: Path, n_traces: int = 1) -> tuple[str, str]:
     return "ok", ""
 
 
+def _extended_case(m) -> tuple[str, str]:
+    """A model beyond the batched engines: the resource check, then (if small) its
+    compilation and its first trace's sources, receivers and waveforms (no time loop)."""
+    from pipelines.physics import resources
+    from pipelines.physics.solver_extended import compile_extended, prepare_trace
+
+    est = resources.estimate_resources([m], 1, "torch", 2 << 30, device="cpu")
+    resources.check_resources(est, FUZZ_MEMORY, "the model")
+    if est.cells <= MAX_COMPILED_CELLS:
+        prepare_trace(compile_extended(m), 0)
+    return "ok", ""
+
+
+#: Files the .in seeds name (#excitation_file, #study): copied beside every case, and
+#: mutated in some cases, so that their readers are fuzzed too.
+SIDECARS = ("fuzz_pulses.txt", "fuzz_study.csv")
+
+
+def _write_sidecars(workdir: Path, seed: int, i: int) -> None:
+    rng = random.Random(f"sidecars-{seed}-{i}")  # apart from the case's own stream
+    for name in SIDECARS:
+        text = (SEEDS / name).read_text(encoding="utf-8")
+        if rng.random() < 0.3:
+            text = mutate.mutate_text(text, rng)
+        (workdir / name).write_text(text, encoding="utf-8", errors="surrogatepass")
+
+
 def model_cases(kind: str, seed: int, n: int, workdir: Path) -> Tally:
     """``n`` mutated models of ``kind`` "in" (gprMax) or "toml", each written and read."""
     seeds = in_seeds() if kind == "in" else toml_seeds()
@@ -140,6 +171,8 @@ def model_cases(kind: str, seed: int, n: int, workdir: Path) -> Tally:
         rng = mutate.case_rng(seed, kind, i)
         _, text = rng.choice(seeds)
         path = workdir / f"{kind}-{i}{suffix}"
+        if kind == "in":
+            _write_sidecars(workdir, seed, i)
         if rng.random() < 0.05:
             path.write_bytes(mutate.mutate_bytes(text.encode(), rng))
         else:

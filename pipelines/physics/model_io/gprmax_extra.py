@@ -300,7 +300,6 @@ def excitation_file(b: ModelBuilder, c: gi._Cmd) -> None:
     v = c.count((1, 3), "file [interpolation_kind fill_value]")
     base = Path(b.source).parent if b.source and not b.source.startswith("<") else Path(".")
     path = Path(v[0]) if Path(v[0]).is_absolute() else base / v[0]
-    names, data = _read_columns(path, c.where)
     kind, fill = "linear", None
     if len(v) == 3:
         kind = v[1].lower()
@@ -308,6 +307,7 @@ def excitation_file(b: ModelBuilder, c: gi._Cmd) -> None:
                         "cubic", "previous", "next"):
             raise c.error(f"unknown interpolation kind '{v[1]}'")
         fill = "extrapolate" if v[2].lower() == "extrapolate" else c.finite(v[2], "fill value")
+    names, data = _read_columns(path, c.where)
     times = None
     if names[0].lower() == "time":
         times, names, data = data[:, 0], names[1:], data[:, 1:]
