@@ -84,7 +84,7 @@ MODELS: dict[str, tuple[str, dict[str, str], int]] = {
 #edge: 0.041 0.045 0 0.041 0.045 0.002 mat
 #edge: 0.030 0.040 0 0.030 0.040 inf pec
 #plate: 0.045 0.035 0 0.055 0.035 0.002 mat
-#plate: 0.015 0.020 0 0.015 0.050 0.002 pec
+#plate: 0.023 0.040 0 0.023 0.050 0.002 pec
 #rx_array: 0.040 0.050 0 0.056 0.060 0 0.008 0.010 0
 """, {}, 1),
     "add_dispersion_lorentz+add_dispersion_drude+material_list": (HEAD + SRC + RXS + """#material: 4 0.001 1 0 lor
