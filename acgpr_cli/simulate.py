@@ -51,6 +51,9 @@ def simulate(
         msg = str(exc)
         raise ModelError(msg if msg.startswith(str(model)) else f"{model}: {msg}") from None
     path = write_result(out or model.with_suffix(".npz"), result)
-    typer.echo(f"{result.traces.shape[0]} trace(s) x {result.iterations} iterations, "
+    per = result.n_receivers
+    rows = (f"{result.traces.shape[0] // per} trace(s) x {per} receivers" if per > 1
+            else f"{result.traces.shape[0]} trace(s)")
+    typer.echo(f"{rows} x {result.iterations} iterations, "
                f"dt = {result.dt:.6g} s, {result.seconds:.2f} s "
                f"({result.mcells_per_second:.0f} Mcells/s) -> {path}")

@@ -444,3 +444,34 @@ def test_shipped_study_example_full_against_gprmax(tmp_path):
     ours = simulate(read_model(path)).traces
     err = np.abs(ours - np.array(ref)).max() / np.abs(ref).max()
     assert err < BAR, err
+
+
+# --------------------------------------------------------------------------- the CLI
+
+ARRAY_MODEL = SMALL + "#hertzian_dipole: z 0.04 0.05 0 w\n#rx_array: 0.06 0.05 0 0.066 0.05 0 0.002 0 0\n"
+
+
+def test_cli_writes_every_receiver_of_an_array(tmp_path):
+    from cli import run_cli
+
+    p = tmp_path / "array.in"
+    p.write_text(ARRAY_MODEL.replace("#time_window: 3e-9", "#time_window: 1e-9"))
+    r = run_cli("simulate", str(p), "-n", "2")
+    assert r.returncode == 0, r.stderr
+    assert "2 trace(s) x 4 receivers x 213 iterations" in r.stdout
+    with np.load(p.with_suffix(".npz")) as f:
+        assert f["traces"].shape == (8, 213) and int(f["n_receivers"]) == 4
+        np.testing.assert_allclose(f["rx_positions"][:4, 0], [0.060, 0.062, 0.064, 0.066])
+        np.testing.assert_allclose(f["rx_positions"][4:, 0], [0.060, 0.062, 0.064, 0.066])
+        # the source moves by no step here, so both traces are the same
+        np.testing.assert_array_equal(f["traces"][:4], f["traces"][4:])
+
+
+def test_extended_model_refuses_the_native_backend(tmp_path):
+    from cli import run_cli
+
+    p = tmp_path / "array.in"
+    p.write_text(ARRAY_MODEL)
+    r = run_cli("simulate", str(p), "--backend", "native")
+    assert r.returncode != 0
+    assert "only acgpr's extended CPU solver" in r.stderr and str(p) in r.stderr

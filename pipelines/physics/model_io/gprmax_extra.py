@@ -47,7 +47,6 @@ REFUSED_COMMANDS = {
     "#plane_wave_angles": "plane-wave (TFSF) sources are " + _OUT_OF_SCOPE,
     "#plane_wave_vector": "plane-wave (TFSF) sources are " + _OUT_OF_SCOPE,
     "#plane_wave_axial": "plane-wave (TFSF) sources are " + _OUT_OF_SCOPE,
-    "#subgrid_hsg": "sub-gridding is " + _OUT_OF_SCOPE,
     "#rational_network": "network ports are antenna-port models, " + _OUT_OF_SCOPE,
     "#network_terminal": "network ports are antenna-port models, " + _OUT_OF_SCOPE,
     "#network_excitation": "network ports are antenna-port models, " + _OUT_OF_SCOPE,
@@ -64,7 +63,6 @@ REFUSED_COMMANDS = {
 #: Prefixes of whole command families that are refused.
 REFUSED_PREFIXES = {
     "#eigenmode_": "eigenmode (waveguide) ports are " + _OUT_OF_SCOPE,
-    "#impedance_": "surface-impedance models are " + _OUT_OF_SCOPE,
 }
 
 
