@@ -475,3 +475,14 @@ def test_extended_model_refuses_the_native_backend(tmp_path):
     r = run_cli("simulate", str(p), "--backend", "native")
     assert r.returncode != 0
     assert "only acgpr's extended CPU solver" in r.stderr and str(p) in r.stderr
+
+
+def test_second_pml_cfs_term_is_refused_on_its_line(tmp_path):
+    term = "#pml_cfs: constant forward 0 0 constant forward 1 1 quartic forward 0 None\n"
+    _expect(tmp_path, SMALL + term + term, 7, ["second-order PML", "the first is on line 6"])
+
+
+def test_mripml_with_a_custom_cfs_term_is_refused(tmp_path):
+    _expect(tmp_path, SMALL + "#pml_formulation: MRIPML\n"
+            "#pml_cfs: linear forward 0 0.05 constant forward 1 1 quartic forward 0 None\n", 7,
+            ["MRIPML with a non-default #pml_cfs term"])

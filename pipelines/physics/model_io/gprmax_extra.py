@@ -111,26 +111,20 @@ def _cfs_part(c: gi._Cmd, v: list[str], what: str, allow_none: bool = False) -> 
 
 
 def pml_cfs(b: ModelBuilder, c: gi._Cmd) -> None:
-    """``#pml_cfs``: alpha, kappa and sigma profiles of one CFS term (at most two terms)."""
+    """``#pml_cfs``: alpha, kappa and sigma profiles of one CFS term (one term only)."""
     v = c.count((12,), "alpha: scaling direction min max, kappa: ..., sigma: ...")
     cfs = PmlCfs(_cfs_part(c, v[0:4], "alpha"), _cfs_part(c, v[4:8], "kappa"),
                  _cfs_part(c, v[8:12], "sigma", allow_none=True))
     if cfs.kappa[2] < 1:
         raise c.error(f"the minimum of kappa must be 1 or more, got {cfs.kappa[2]:g}")
-    if len(b.model.pml_cfs) >= 2:
-        raise c.error("at most two #pml_cfs terms may be given")
-    b.model.pml_cfs = b.model.pml_cfs + (cfs,)
-
-
-def finish_pml(b: ModelBuilder, where: Where) -> None:
-    """Drop a CFS list that is gprMax's default; refuse what acgpr does not model."""
-    if b.model.pml_cfs == (DEFAULT_CFS,):
-        b.model.pml_cfs = ()
-    if len(b.model.pml_cfs) > 1:
-        raise where.error("a second-order PML (two #pml_cfs terms) is not supported")
-    if b.model.pml_cfs and b.model.pml_formulation == "MRIPML":
-        raise where.error("MRIPML with a non-default #pml_cfs term is not supported "
-                          "(acgpr's PML is HORIPML)")
+    if getattr(b, "pml_cfs_line", None):
+        raise c.error(f"a second-order PML (a second #pml_cfs term; the first is on line "
+                      f"{b.pml_cfs_line}) is not supported")
+    if cfs != DEFAULT_CFS and b.model.pml_formulation == "MRIPML":
+        raise c.error("MRIPML with a non-default #pml_cfs term is not supported (acgpr's "
+                      "PML is HORIPML; the two agree for the default term only)")
+    b.model.pml_cfs = () if cfs == DEFAULT_CFS else (cfs,)  # the default runs the classic PML
+    b.pml_cfs_line = c.lineno
 
 
 # --------------------------------------------------------------------------- materials

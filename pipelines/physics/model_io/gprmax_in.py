@@ -240,7 +240,6 @@ def parse_gprmax(text: str, source: str = "<string>", max_memory: Optional[int] 
     for name in MULTI_ORDER:  # materials before the poles and soils that use them, sources last
         for c in multi[name]:
             handlers[name](b, c)
-    gx.finish_pml(b, Where(source, ""))
     if "#study" in single:
         gx.study(b, single["#study"])
     shapes = {**GEOMETRY_HANDLERS, **gx.GEOMETRY_HANDLERS}
