@@ -428,7 +428,8 @@ def iteration_count(seconds: float) -> int:
 
 @pytest.mark.slow
 def test_shipped_study_example_full_against_gprmax(tmp_path):
-    """The whole study example (60 traces, 3 ns) by gprMax 4.0.1 and by acgpr."""
+    """The whole study example (60 traces, 3 ns) by gprMax 4.0.1 and by acgpr (and the
+    B-scan example, the same positions by steps, through the batched engine)."""
     pytest.importorskip("gprMax")
     h5py = pytest.importorskip("h5py")
     src = _examples() / "gpr/basic"
@@ -441,9 +442,17 @@ def test_shipped_study_example_full_against_gprmax(tmp_path):
     for k in range(1, 61):
         with h5py.File(tmp_path / f"cylinder_Bscan_2D_study{k}.h5") as f:
             ref.append(f["rxs/rx1/Ez"][:])
+    ref = np.array(ref)
     ours = simulate(read_model(path)).traces
-    err = np.abs(ours - np.array(ref)).max() / np.abs(ref).max()
-    assert err < BAR, err
+    err = np.abs(ours - ref).max() / np.abs(ref).max()
+    # the B-scan example puts the antennas at the same 60 positions by src/rx steps: the
+    # batched engine's B-scan against the same gprMax traces
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelFileWarning)
+        bscan = simulate(read_model(src / "cylinder_Bscan_2D.in"), n_traces=60).traces
+    err_bscan = np.abs(bscan - ref).max() / np.abs(ref).max()
+    print(f"study example: {err:.2e} of peak; B-scan example: {err_bscan:.2e} of peak")
+    assert err < BAR and err_bscan < BAR, (err, err_bscan)
 
 
 # --------------------------------------------------------------------------- the CLI

@@ -35,10 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constants import EPS0, MU0
-from .grid import (CellMap, cfl_time_step, iteration_count, node_materials, pml_average_eps,
-                   rasterise, round_half_down)
+from .grid import CellMap, cfl_time_step, iteration_count, node_materials, rasterise, round_half_down
 from .model import DebyePole, DrudePole, LorentzPole, Model, ModelError, NodeLine, Source
-from .pml import SIDES, SlabCoefficients, slab_regions
+from .pml import SlabCoefficients, slab_regions
 from .waveforms import source_waveform
 
 F32 = np.float32

@@ -25,8 +25,7 @@ from typing import Optional
 import numpy as np
 
 from pipelines.physics.model import (DEFAULT_CFS, DrudePole, ExcitationWaveform, LorentzPole,
-                                     Material, ModelError, NodeLine, PmlCfs, Receiver, Sector,
-                                     Source, Triangle)
+                                     NodeLine, PmlCfs, Receiver, Sector, Source, Triangle)
 
 from .builder import ModelBuilder, Where
 from . import gprmax_in as gi

@@ -15,8 +15,13 @@ refused. Commands are read the way gprMax reads them:
 * commands that only choose gprMax's extra outputs or its run settings (#geometry_view,
   #geometry_objects_write, #snapshot, #output_dir, #num_threads, #omp_threads and gprMax
   3's #messages) do not change the simulated fields: they are skipped with one
-  :class:`ModelFileWarning` per command name. Any other gprMax command acgpr does not
-  model is an "unsupported command" error.
+  :class:`ModelFileWarning` per command name. gprMax 4.0.1 commands acgpr refuses
+  (:data:`.gprmax_extra.REFUSED_COMMANDS`: ports, plane waves, 3-D solids, ...) are an
+  error giving the reason; any other unknown name is an "unsupported command" error.
+* the gprMax 4.0.1 commands beyond the classic GPR subset (shapes, Lorentz / Drude poles,
+  material lists and ranges, voltage and magnetic sources, excitation files, receiver
+  arrays, PML options, #study) are read by :mod:`.gprmax_extra`; docs/gprmax_commands.md
+  lists every command and what acgpr does with it.
 
 Two forms of a 2-D TMz model are read, and give the same :class:`Model`:
 
