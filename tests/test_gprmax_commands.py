@@ -5,7 +5,7 @@ a few hundred steps) through gprMax 4.0.1 (the optional oracle, run once for the
 module in two processes) and through acgpr; every receiver's Ez, Hx and Hy must agree
 within ``BAR`` of that component's peak.
 
-Why 1e-3: with the semantics right the two float32 engines agree to 1e-6 .. 5e-5 (round-off
+Why 1e-3: with the semantics right the two float32 engines agree to 2e-6 .. 2.2e-5 (round-off
 over the run; docs/gprmax_commands.md lists each measured value), while the nearest wrong
 readings measured while building this are 1e-2 or more: a source sampled half a step late
 (3e-2), a material range binned at the ends instead of the bin centres (2e-2), a Lorentz
@@ -72,7 +72,8 @@ far,rx_1,0.064,0.056,0
 far,rx_2,0.050,0.050,0
 """
 
-#: name (the commands it checks) -> (model text, files beside it, number of gprMax runs).
+#: name (the commands it checks) -> (model text, files beside it, number of gprMax runs:
+#: the cases of a study, else the B-scan traces by src/rx steps).
 #: Commands share models: gprMax 4.0.1 spends ~2.5 s of start-up per model run, which
 #: would dominate the module's time with one model per command.
 MODELS: dict[str, tuple[str, dict[str, str], int]] = {
@@ -113,7 +114,9 @@ MODELS: dict[str, tuple[str, dict[str, str], int]] = {
 #excitation_file: timed.txt linear 0
 #hertzian_dipole: z 0.020 0.040 0 shaped
 #hertzian_dipole: z 0.060 0.036 0 timed
-""", _excitation_files(), 1),
+#src_steps: 0.004 0 0
+#rx_steps: 0.002 0 0
+""", _excitation_files(), 2),
     "time_step_stability_factor+pml_cfs": (HEAD + SRC + RXS + """#time_step_stability_factor: 0.7
 #pml_cfs: linear forward 0 0.05 quadratic forward 1 5 quartic forward 0 None
 #material: 5 0 1 0 mat
@@ -128,8 +131,9 @@ MODELS: dict[str, tuple[str, dict[str, str], int]] = {
 }
 
 DRIVER = ("import sys, gprMax\n"
-          "for p in sys.argv[1:]:\n"
-          "    gprMax.run(inputfile=p, log_level=50, allow_underresolved=True)\n")
+          "for arg in sys.argv[1:]:\n"
+          "    p, n = arg.split('::')\n"
+          "    gprMax.run(inputfile=p, n=int(n), log_level=50, allow_underresolved=True)\n")
 
 
 @pytest.fixture(scope="module")
@@ -138,8 +142,8 @@ def oracle(tmp_path_factory):
     pytest.importorskip("gprMax")
     h5py = pytest.importorskip("h5py")
     root = tmp_path_factory.mktemp("gprmax401")
-    paths = []
-    for name, (text, files, _) in MODELS.items():
+    paths, args = [], []
+    for name, (text, files, runs) in MODELS.items():
         stem = name.split("+")[0]
         d = root / stem
         d.mkdir()
@@ -147,10 +151,11 @@ def oracle(tmp_path_factory):
         for fname, body in files.items():
             (d / fname).write_text(body)
         paths.append(d / f"{stem}.in")
+        args.append(f"{d / stem}.in::{1 if '#study' in text else runs}")  # a study sets its runs
     # one OpenMP thread per process: two processes share the 2 cores, and gprMax's spinning
     # threads would otherwise slow each run several-fold on a busy machine
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    procs = [subprocess.Popen([sys.executable, "-c", DRIVER, *map(str, paths[k::2])], env=env,
+    procs = [subprocess.Popen([sys.executable, "-c", DRIVER, *args[k::2]], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) for k in range(2)]
     for p in procs:
         _, err = p.communicate(timeout=600)
@@ -169,10 +174,11 @@ def oracle(tmp_path_factory):
     return out
 
 
-def _ours(path: Path) -> np.ndarray:
+def _ours(path: Path, runs: int = 1) -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = simulate(read_model(path))
+        m = read_model(path)
+        res = simulate(m, n_traces=1 if m.trace_positions else runs)
     n_rx = res.n_receivers
     stack = np.stack([res.traces, res.hx, res.hy], axis=1)  # (rows, 3, steps)
     return stack.reshape(-1, n_rx, 3, res.iterations)
@@ -181,7 +187,7 @@ def _ours(path: Path) -> np.ndarray:
 @pytest.mark.parametrize("name", list(MODELS))
 def test_same_fields_as_gprmax(oracle, name):
     ref, path = oracle[name]
-    ours = _ours(path)
+    ours = _ours(path, MODELS[name][2])
     assert ours.shape == ref.shape, (ours.shape, ref.shape)
     for c, comp in enumerate(("Ez", "Hx", "Hy")):
         for r in range(ref.shape[1]):
@@ -495,3 +501,15 @@ def test_mripml_with_a_custom_cfs_term_is_refused(tmp_path):
     _expect(tmp_path, SMALL + "#pml_formulation: MRIPML\n"
             "#pml_cfs: linear forward 0 0.05 constant forward 1 1 quartic forward 0 None\n", 7,
             ["MRIPML with a non-default #pml_cfs term"])
+
+
+def test_study_sets_the_trace_count(tmp_path):
+    (tmp_path / "t.csv").write_text(STUDY_CSV)
+    p = tmp_path / "m.in"
+    p.write_text(HEAD + SRC + RXS + "#study: gpr t.csv\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = read_model(p)
+        assert simulate(m).traces.shape == (2 * 2, 213)  # 2 cases x 2 receivers
+        with pytest.raises(ModelError, match="its #study defines 2 traces; -n must be 1 or 2, got 5"):
+            simulate(m, n_traces=5)
