@@ -32,7 +32,8 @@ from pipelines.physics.model_io import (
     read_model,
     write_toml,
 )
-from pipelines.physics.grid import cfl_time_step as cfl_dt, round_half_down
+from pipelines.physics.cells import round_half_down
+from pipelines.physics.grid import cfl_time_step as cfl_dt
 from pipelines.physics.model_io import toml_model
 
 HEAD = """\

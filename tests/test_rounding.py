@@ -1,4 +1,4 @@
-"""grid.round_half_down, the one coordinate-to-cell rounding (the .in reader and the engine use it),
+"""cells.round_half_down, the one coordinate-to-cell rounding (the .in reader and the engine use it),
 against decimal ROUND_HALF_DOWN, and its saturation on values no grid holds."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from decimal import ROUND_HALF_DOWN, Decimal
 
 import numpy as np
 
-from pipelines.physics import grid
+from pipelines.physics import cells
 
 
 def decimal_half_down(v: float) -> int:
@@ -32,7 +32,7 @@ def sample_values() -> np.ndarray:
 def test_known_cases():
     # quotients a hair below a whole number must round up to it
     assert 0.147 / 0.003 == 48.99999999999999 and 0.011 / 0.0001 == 109.99999999999999
-    for f in (grid.round_half_down,):
+    for f in (cells.round_half_down,):
         assert f(0.17 / 0.002) == 85
         assert f(0.147 / 0.003) == 49 and f(0.011 / 0.0001) == 110
         assert f(84.99999999999999) == 85
@@ -45,32 +45,32 @@ def test_known_cases():
 def test_matches_decimal_for_non_negative_values():
     vals = sample_values()
     assert (vals >= 0).all()
-    got = grid.round_half_down(vals)
+    got = cells.round_half_down(vals)
     assert isinstance(got, np.ndarray) and got.shape == vals.shape
     assert np.issubdtype(got.dtype, np.integer)
     want = np.array([decimal_half_down(float(v)) for v in vals])
     assert np.array_equal(got, want)
     # scalars come back as Python ints, equal to the array results
     for v in vals[::37]:
-        r = grid.round_half_down(float(v))
+        r = cells.round_half_down(float(v))
         assert type(r) is int and r == decimal_half_down(float(v))
 
 
 def test_negative_values_round_halves_towards_zero():
     vals = -sample_values()
     want = np.array([decimal_half_down(float(v)) for v in vals])
-    assert np.array_equal(grid.round_half_down(vals), want)
+    assert np.array_equal(cells.round_half_down(vals), want)
 
 
 def test_vectorised_shapes():
     a = np.array([[0.5, 1.5], [2.5, 84.99999999999999]])
-    assert grid.round_half_down(a).tolist() == [[0, 1], [2, 85]]
-    assert grid.round_half_down(np.float64(3.5)) == 3
-    assert grid.round_half_down(7) == 7
+    assert cells.round_half_down(a).tolist() == [[0, 1], [2, 85]]
+    assert cells.round_half_down(np.float64(3.5)) == 3
+    assert cells.round_half_down(7) == 7
 
 
 def test_saturates_instead_of_overflowing():
-    big = grid.INDEX_LIMIT
-    assert grid.round_half_down(float("inf")) == big and grid.round_half_down(-float("inf")) == -big
-    assert grid.round_half_down(float("nan")) == big and grid.round_half_down(1e308) == big
-    assert grid.round_half_down(np.array([1e300, -1e300, 2.5])).tolist() == [big, -big, 2]
+    big = cells.INDEX_LIMIT
+    assert cells.round_half_down(float("inf")) == big and cells.round_half_down(-float("inf")) == -big
+    assert cells.round_half_down(float("nan")) == big and cells.round_half_down(1e308) == big
+    assert cells.round_half_down(np.array([1e300, -1e300, 2.5])).tolist() == [big, -big, 2]

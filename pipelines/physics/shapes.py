@@ -14,7 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .grid import round_half_down
+from .cells import round_half_down
 from .model import Sector, Triangle
 
 

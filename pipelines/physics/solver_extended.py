@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constants import EPS0, MU0
-from .grid import CellMap, cfl_time_step, iteration_count, node_materials, rasterise, round_half_down
+from .cells import round_half_down
+from .grid import CellMap, cfl_time_step, iteration_count, node_materials, rasterise
 from .model import DebyePole, DrudePole, LorentzPole, Model, ModelError, NodeLine, Source
 from .pml import SlabCoefficients, slab_regions
 from .waveforms import source_waveform

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipelines.physics.grid import round_half_down
+from pipelines.physics.cells import round_half_down
 from pipelines.physics.model import Model, Receiver, Source, Waveform
 from pipelines.scenes.grid import ANTENNA_CELLS, TX_RX_OFFSET, ScenePlan, scene_grid
 from pipelines.scenes.media import medium_geometry, medium_parts

@@ -33,7 +33,8 @@ from pipelines.physics.model import (
     Source,
     Waveform,
 )
-from pipelines.physics.grid import cfl_time_step, round_half_down
+from pipelines.physics.cells import round_half_down
+from pipelines.physics.grid import cfl_time_step
 from pipelines.physics.peplinski import MAX_SOIL_MATERIALS
 from pipelines.physics.resources import (
     FRACTAL_BYTES_PER_CELL,

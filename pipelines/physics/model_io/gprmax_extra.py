@@ -27,8 +27,10 @@ import numpy as np
 from pipelines.physics.model import (DEFAULT_CFS, DrudePole, ExcitationWaveform, LorentzPole,
                                      NodeLine, PmlCfs, Receiver, Sector, Source, Triangle)
 
+from pipelines.physics.cells import round_half_down
+
 from .builder import ModelBuilder, Where
-from . import gprmax_in as gi
+from . import gprmax_values as gv
 
 #: Commands gprMax 4.0.1 has that acgpr refuses, and why (one line each).
 _OUT_OF_SCOPE = "out of acgpr's scope (a 2-D GPR trace simulator)"
@@ -75,7 +77,7 @@ def refusal(name: str) -> Optional[str]:
 # --------------------------------------------------------------------------- numerics
 
 
-def stability_factor(b: ModelBuilder, c: gi._Cmd) -> None:
+def stability_factor(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#time_step_stability_factor: f``: dt = f times the CFL limit, 0 < f <= 1."""
     v = c.count((1,), "a factor in (0, 1]")
     f = c.finite(v[0], "stability factor")
@@ -84,7 +86,7 @@ def stability_factor(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.dt_factor = float(f)
 
 
-def pml_formulation(b: ModelBuilder, c: gi._Cmd) -> None:
+def pml_formulation(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#pml_formulation: HORIPML|MRIPML``: with the default first-order CFS term the two
     give the same fields in gprMax 4.0.1 (within float32 round-off), which acgpr runs."""
     v = c.count((1,), "HORIPML or MRIPML")
@@ -96,7 +98,7 @@ def pml_formulation(b: ModelBuilder, c: gi._Cmd) -> None:
 _SCALINGS = ("constant", "linear", "quadratic", "cubic", "quartic", "quintic", "sextic")
 
 
-def _cfs_part(c: gi._Cmd, v: list[str], what: str, allow_none: bool = False) -> tuple:
+def _cfs_part(c: gv.Cmd, v: list[str], what: str, allow_none: bool = False) -> tuple:
     scaling, direction = v[0].lower(), v[1].lower()
     if scaling not in _SCALINGS:
         raise c.error(f"{what} scaling must be one of {', '.join(_SCALINGS)}, got '{v[0]}'")
@@ -109,7 +111,7 @@ def _cfs_part(c: gi._Cmd, v: list[str], what: str, allow_none: bool = False) -> 
     return (scaling, direction, lo, hi)
 
 
-def pml_cfs(b: ModelBuilder, c: gi._Cmd) -> None:
+def pml_cfs(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#pml_cfs``: alpha, kappa and sigma profiles of one CFS term (one term only)."""
     v = c.count((12,), "alpha: scaling direction min max, kappa: ..., sigma: ...")
     cfs = PmlCfs(_cfs_part(c, v[0:4], "alpha"), _cfs_part(c, v[4:8], "kappa"),
@@ -129,7 +131,7 @@ def pml_cfs(b: ModelBuilder, c: gi._Cmd) -> None:
 # --------------------------------------------------------------------------- materials
 
 
-def _poles_and_names(c: gi._Cmd, per_pole: int, meaning: str) -> tuple[list[list[float]], list[str]]:
+def _poles_and_names(c: gv.Cmd, per_pole: int, meaning: str) -> tuple[list[list[float]], list[str]]:
     """``i1`` then ``per_pole`` numbers per pole, then one or more material names."""
     v = c.values
     if not v:
@@ -144,7 +146,7 @@ def _poles_and_names(c: gi._Cmd, per_pole: int, meaning: str) -> tuple[list[list
     return nums, v[1 + per_pole * n:]
 
 
-def lorentz(b: ModelBuilder, c: gi._Cmd) -> None:
+def lorentz(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#add_dispersion_lorentz: i1 (delta_eps omega delta)... names``."""
     nums, names = _poles_and_names(c, 3, "delta_eps, omega and delta")
     poles = []
@@ -159,7 +161,7 @@ def lorentz(b: ModelBuilder, c: gi._Cmd) -> None:
     b.add_poles(poles, names, c.where, "Lorentz")
 
 
-def drude(b: ModelBuilder, c: gi._Cmd) -> None:
+def drude(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#add_dispersion_drude: i1 (omega_p gamma)... names``."""
     nums, names = _poles_and_names(c, 2, "omega_p and gamma")
     poles = []
@@ -170,7 +172,7 @@ def drude(b: ModelBuilder, c: gi._Cmd) -> None:
     b.add_poles(poles, names, c.where, "Drude")
 
 
-def material_range(b: ModelBuilder, c: gi._Cmd) -> None:
+def material_range(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#material_range: er_lo er_hi sig_lo sig_hi mu_lo mu_hi sm_lo sm_hi id``."""
     v = c.count((9,), "eps_r, sigma, mu_r and sigma* lower and upper values, then an id")
     nums = [c.finite(t, w) for t, w in zip(v[:8], ("lower eps_r", "upper eps_r", "lower sigma",
@@ -181,7 +183,7 @@ def material_range(b: ModelBuilder, c: gi._Cmd) -> None:
     b.add_material_range(v[8], (nums[0], nums[1]), (nums[2], nums[3]), c.where)
 
 
-def material_list(b: ModelBuilder, c: gi._Cmd) -> None:
+def material_list(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#material_list: mat1 mat2 ... id``."""
     v = c.values
     if len(v) < 2:
@@ -192,22 +194,22 @@ def material_list(b: ModelBuilder, c: gi._Cmd) -> None:
 # --------------------------------------------------------------------------- sources, receivers
 
 
-def _times(b: ModelBuilder, c: gi._Cmd, v: list[str]) -> tuple[None, None]:
+def _times(b: ModelBuilder, c: gv.Cmd, v: list[str]) -> tuple[None, None]:
     """Optional start and stop times (s) of a source: as for #hertzian_dipole, accepted
     only when they change nothing (start 0, stop at or after the end of the window)."""
     if v:
-        gi._start_stop(b, c, v)
+        gv.start_stop(b, c, v)
     return None, None
 
 
-def _point(b: ModelBuilder, c: gi._Cmd, tokens: list[str], what: str) -> tuple[float, float]:
-    x, y, z = gi._resolve(b, gi._coords(c, tokens, "xyz"), None)
-    gi._check_z_node(b, c, z, what)
+def _point(b: ModelBuilder, c: gv.Cmd, tokens: list[str], what: str) -> tuple[float, float]:
+    x, y, z = gv.resolve_point(b, gv.coords(c, tokens, "xyz"), None)
+    gv.check_z_node(b, c, z, what)
     b.check_point(x, y, what, c.where)
     return x, y
 
 
-def magnetic_dipole(b: ModelBuilder, c: gi._Cmd) -> None:
+def magnetic_dipole(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#magnetic_dipole: x|y x y z waveform [start stop]`` (Hx or Hy in TMz)."""
     v = c.count((5, 7), "polarisation x y z waveform [start stop]")
     pol = v[0].lower()
@@ -220,7 +222,7 @@ def magnetic_dipole(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.sources.append(Source(x, y, v[4], pol, "magnetic", 0.0, start, stop))
 
 
-def voltage_source(b: ModelBuilder, c: gi._Cmd) -> None:
+def voltage_source(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#voltage_source: z x y z resistance waveform [start stop]`` (Ez in TMz)."""
     v = c.count((6, 8), "polarisation x y z resistance waveform [start stop]")
     if v[0].lower() != "z":
@@ -235,13 +237,13 @@ def voltage_source(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.sources.append(Source(x, y, v[5], "z", "voltage", float(r), start, stop))
 
 
-def rx_array(b: ModelBuilder, c: gi._Cmd) -> None:
+def rx_array(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#rx_array: x0 y0 z0 x1 y1 z1 dx dy dz``: receivers from the lower to the upper
     corner (both included) every dx, dy metres (0: one row), x outer, y inner."""
     v = c.count((9,), "x0 y0 z0 x1 y1 z1 dx dy dz")
-    p = gi._range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
+    p = gv.box_range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
     steps = [c.finite(t, f"step in {k}") for t, k in zip(v[6:], "xyz")]
-    gi._check_z_node(b, c, p[2], "receiver array")
+    gv.check_z_node(b, c, p[2], "receiver array")
     axes = []
     for k in range(2):
         i0, i1 = b.check_point(p[0], p[1], "receiver array lower corner", c.where)[k], \
@@ -285,7 +287,7 @@ def _read_columns(path: Path, where: Where) -> tuple[list[str], np.ndarray]:
     return names, np.array(rows, dtype=np.float64)
 
 
-def excitation_file(b: ModelBuilder, c: gi._Cmd) -> None:
+def excitation_file(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#excitation_file: file [kind fill_value]``: one waveform per column (the header
     names them; an optional first column ``time`` gives the sample times in seconds)."""
     v = c.count((1, 3), "file [interpolation_kind fill_value]")
@@ -315,11 +317,11 @@ def excitation_file(b: ModelBuilder, c: gi._Cmd) -> None:
 # --------------------------------------------------------------------------- geometry
 
 
-def _span_z(b: ModelBuilder, c: gi._Cmd, z0: float, z1: float, what: str) -> None:
-    gi._check_z_span(b, c, min(z0, z1), max(z0, z1), what)
+def _span_z(b: ModelBuilder, c: gv.Cmd, z0: float, z1: float, what: str) -> None:
+    gv.check_z_span(b, c, min(z0, z1), max(z0, z1), what)
 
 
-def triangle(b: ModelBuilder, c: gi._Cmd) -> None:
+def triangle(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#triangle: x1 y1 z1 x2 y2 z2 x3 y3 z3 thickness material [y|n]``: a prism along z
     (thickness one cell), or a zero-thickness patch in the x-y plane (no TMz effect)."""
     v = c.count((11, 12), "x1 y1 z1 x2 y2 z2 x3 y3 z3 thickness material [y|n]")
@@ -341,19 +343,19 @@ def triangle(b: ModelBuilder, c: gi._Cmd) -> None:
     if thickness == 0:
         warnings.warn(f"{c.where.prefix}: a zero-thickness triangle in the x-y plane sets only "
                       "Ex / Ey, which a TMz model does not have: skipped (gprMax builds it "
-                      "with no effect on the fields)", gi.ModelFileWarning, stacklevel=4)
+                      "with no effect on the fields)", gv.ModelFileWarning, stacklevel=4)
         return
     _span_z(b, c, pts[0][2], pts[0][2] + thickness, "triangular prism")
     b.model.geometry.append(Triangle(tuple((p[0], p[1]) for p in pts), v[10], smoothing))
 
 
-def cylindrical_sector(b: ModelBuilder, c: gi._Cmd) -> None:
+def cylindrical_sector(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#cylindrical_sector: z cx cy z0 z1 radius start sweep material [y|n]``."""
     v = c.count((9, 10), "axis c1 c2 lower upper radius start_angle sweep material [y|n]")
     if v[0].lower() != "z":
         raise c.error(f"in a 2-D TMz model a cylindrical sector's axis must be z, got '{v[0]}'")
     cx, cy = (c.finite(t, w) for t, w in zip(v[1:3], ("centre x", "centre y")))
-    z0, z1 = gi._range(b, c, ["0", "0", v[3], "0", "0", v[4]], ("", "", "lower z", "", "", "upper z"))[2::3]
+    z0, z1 = gv.box_range(b, c, ["0", "0", v[3], "0", "0", v[4]], ("", "", "lower z", "", "", "upper z"))[2::3]
     _span_z(b, c, z0, z1, "cylindrical sector")
     r, start, sweep = (c.finite(t, w) for t, w in zip(v[5:8], ("radius", "start angle", "sweep")))
     if r <= 0:
@@ -367,10 +369,10 @@ def cylindrical_sector(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.geometry.append(Sector(cx, cy, r, start, sweep, v[8], smoothing))
 
 
-def edge(b: ModelBuilder, c: gi._Cmd) -> None:
+def edge(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#edge: x0 y0 z0 x1 y1 z1 material``: in TMz only a z-directed edge (one Ez node)."""
     v = c.count((7,), "x0 y0 z0 x1 y1 z1 material")
-    x0, y0, z0, x1, y1, z1 = gi._range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
+    x0, y0, z0, x1, y1, z1 = gv.box_range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
     i = [b.check_point(x, y, f"edge {e}", c.where) for x, y, e in ((x0, y0, "start"), (x1, y1, "end"))]
     if i[0] != i[1]:
         raise c.error("in a 2-D TMz model an edge must run along z (x0 == x1 and y0 == y1): "
@@ -381,14 +383,14 @@ def edge(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.geometry.append(NodeLine(x0, y0, x0, y0, v[6]))
 
 
-def plate(b: ModelBuilder, c: gi._Cmd) -> None:
+def plate(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#plate: x0 y0 z0 x1 y1 z1 material``: normal to x or y, a line of Ez nodes."""
     v = c.count((7,), "x0 y0 z0 x1 y1 z1 material")
-    x0, y0, z0, x1, y1, z1 = gi._range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
+    x0, y0, z0, x1, y1, z1 = gv.box_range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
     i0 = b.check_point(x0, y0, "plate lower corner", c.where)
     i1 = b.check_point(x1, y1, "plate upper corner", c.where)
     flat = [a == e for a, e in zip(i0, i1)]
-    if gi.round_half_down(z0 / b.dz) == gi.round_half_down(z1 / b.dz):
+    if round_half_down(z0 / b.dz) == round_half_down(z1 / b.dz):
         raise c.error("in a 2-D TMz model a plate normal to z lies on the model's z walls and "
                       "has no effect (gprMax 4.0.1 refuses it too): use a plate normal to x or y")
     if flat.count(True) != 1:
@@ -435,7 +437,7 @@ def _study_rows(path: Path, where: Where) -> list[dict[str, str]]:
     return rows
 
 
-def study(b: ModelBuilder, c: gi._Cmd) -> None:
+def study(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#study: gpr file.csv``: one trace per case, giving absolute (x, y, z) metres of
     the listed sources and receivers. As in gprMax 4.0.1, a receiver a case does not list
     keeps its position and a source it does not list is off in that case."""
@@ -457,7 +459,7 @@ def study(b: ModelBuilder, c: gi._Cmd) -> None:
             raise where.error("x_m, y_m and z_m must be numbers") from None
         if not all(math.isfinite(t) for t in (x, y, z)):
             raise where.error("positions must be finite (use z_m = 0 in a TM model)")
-        gi._check_z_node(b, c, z, "study position")
+        gv.check_z_node(b, c, z, "study position")
         what, idx = ids[row["object_id"]]
         b.check_point(x, y, "study position", where)
         pos = cases.setdefault(row["case_id"], ([None] * len(b.model.sources),
@@ -466,12 +468,12 @@ def study(b: ModelBuilder, c: gi._Cmd) -> None:
     b.model.trace_positions = [(tuple(s), tuple(r)) for s, r in cases.values()]
 
 
-def surface_water(b: ModelBuilder, c: gi._Cmd) -> None:
+def surface_water(b: ModelBuilder, c: gv.Cmd) -> None:
     """``#add_surface_water: x0 y0 z0 x1 y1 z1 depth fractal_box_id``: fill the valleys of
     a rough face up to ``depth`` (a coordinate along the face's normal, m) with water."""
     v = c.count((8,), "x0 y0 z0 x1 y1 z1 depth fractal_box_id")
-    x0, y0, z0, x1, y1, z1 = gi._surface_range(b, c, v[:6])
-    gi._check_z_span(b, c, z0, z1, "surface water")
+    x0, y0, z0, x1, y1, z1 = gv.surface_range(b, c, v[:6])
+    gv.check_z_span(b, c, z0, z1, "surface water")
     b.add_surface_water(x0, y0, x1, y1, c.finite(v[6], "water depth"), v[7], c.where)
 
 

@@ -54,14 +54,15 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional
 
 
-from pipelines.physics.grid import round_half_down
+from pipelines.physics.cells import round_half_down
 from pipelines.physics.model import DebyePole, Material, Model, ModelError
 
 from .builder import ModelBuilder, Where, finite_value
+from .gprmax_values import (Cmd, ModelFileWarning, box_range, check_z_node, check_z_range, check_z_span, coords,
+                            resolve_point, start_stop, surface_range)
 
 SINGLE_COMMANDS = ("#title", "#domain", "#domain_mode", "#dx_dy_dz", "#time_window",
                    "#pml_cells", "#src_steps", "#rx_steps", "#time_step_stability_factor",
@@ -92,68 +93,10 @@ DOMAIN_MODES = ("TM", "TE", "3D")
 _NEVER_EXECUTED = "acgpr parses model files and never executes them"
 
 
-class ModelFileWarning(UserWarning):
-    """A model file command that acgpr reads but skips (it does not change the fields)."""
-
-
-
 # --------------------------------------------------------------------------- .in reader
 
 
-@dataclass
-class _Cmd:
-    lineno: int
-    text: str
-    name: str
-    params: str
-    where: Where
-
-    @property
-    def values(self) -> list[str]:
-        return self.params.split()
-
-    def error(self, message: str) -> ModelError:
-        return self.where.error(message)
-
-    def count(self, allowed: Sequence[int], meaning: str) -> list[str]:
-        vals = self.values
-        if len(vals) not in allowed:
-            if len(allowed) == 1:
-                exp = str(allowed[0])
-            else:
-                exp = ", ".join(str(a) for a in allowed[:-1]) + f" or {allowed[-1]}"
-            raise self.error(f"expected {exp} values, got {len(vals)} ({meaning})")
-        return vals
-
-    def num(self, token: str, what: str) -> float:
-        try:
-            v = float(token)
-        except ValueError:
-            raise self.error(f"{what}: expected a number, got '{token}'") from None
-        if math.isnan(v):
-            raise self.error(f"{what}: expected a number, got '{token}'")
-        return v
-
-    def finite(self, token: str, what: str) -> float:
-        v = self.num(token, what)
-        if math.isinf(v):
-            raise self.error(f"{what}: must be finite, got '{token}'")
-        return v
-
-    def integer(self, token: str, what: str) -> int:
-        try:
-            return int(token)
-        except ValueError:
-            raise self.error(f"{what}: expected an integer, got '{token}'") from None
-
-    def flag(self, token: str, what: str = "dielectric smoothing") -> bool:
-        t = token.lower()
-        if t not in ("y", "n"):
-            raise self.error(f"{what}: expected 'y' or 'n', got '{token}'")
-        return t == "y"
-
-
-def _scan(text: str, source: str) -> tuple[list[_Cmd], dict[str, list[int]]]:
+def _scan(text: str, source: str) -> tuple[list[Cmd], dict[str, list[int]]]:
     """The commands of ``text``, and the line numbers of each ignored command name."""
     cmds = []
     ignored: dict[str, list[int]] = {}
@@ -184,7 +127,7 @@ def _scan(text: str, source: str) -> tuple[list[_Cmd], dict[str, list[int]]]:
         if name in IGNORED_COMMANDS:
             ignored.setdefault(name, []).append(lineno)
             continue
-        cmds.append(_Cmd(lineno, line, name, params.strip(),
+        cmds.append(Cmd(lineno, line, name, params.strip(),
                          Where(f"{source}:{lineno}: {name}", f": '{line}'")))
     return cmds, ignored
 
@@ -209,9 +152,9 @@ def parse_gprmax(text: str, source: str = "<string>", max_memory: Optional[int] 
     memory, :func:`pipelines.physics.resources.memory_limit`)."""
     cmds, ignored = _scan(text, source)
     _warn_ignored(ignored, source)
-    single: dict[str, _Cmd] = {}
-    multi: dict[str, list[_Cmd]] = {name: [] for name in MULTI_COMMANDS}
-    geometry: list[_Cmd] = []
+    single: dict[str, Cmd] = {}
+    multi: dict[str, list[Cmd]] = {name: [] for name in MULTI_COMMANDS}
+    geometry: list[Cmd] = []
     for c in cmds:
         if c.name in SINGLE_COMMANDS:
             if c.name in single:
@@ -253,7 +196,7 @@ def parse_gprmax(text: str, source: str = "<string>", max_memory: Optional[int] 
     return b.finish()
 
 
-def _domain_mode(cm: Optional[_Cmd]) -> Optional[str]:
+def _domain_mode(cm: Optional[Cmd]) -> Optional[str]:
     """The #domain_mode given (``TM`` or ``3D``), or None; TE and others are refused."""
     if cm is None:
         return None
@@ -267,7 +210,7 @@ def _domain_mode(cm: Optional[_Cmd]) -> Optional[str]:
     return mode
 
 
-def _grid(b: ModelBuilder, cd: _Cmd, cc: _Cmd, cm: Optional[_Cmd] = None) -> None:
+def _grid(b: ModelBuilder, cd: Cmd, cc: Cmd, cm: Optional[Cmd] = None) -> None:
     mode = _domain_mode(cm)
     dv = cd.count((3,), "x y z size in metres")
     cv = cc.count((3,), "dx dy dz in metres")
@@ -300,7 +243,7 @@ def _grid(b: ModelBuilder, cd: _Cmd, cc: _Cmd, cm: Optional[_Cmd] = None) -> Non
     b.dz = dz
 
 
-def _time_window(b: ModelBuilder, c: _Cmd) -> None:
+def _time_window(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((1,), "seconds, or a whole number of iterations")
     token = v[0].lower()
     try:
@@ -311,7 +254,7 @@ def _time_window(b: ModelBuilder, c: _Cmd) -> None:
         b.set_time_window(c.where, iterations=iterations)
 
 
-def _pml(b: ModelBuilder, c: _Cmd) -> None:
+def _pml(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((1, 6), "cells, or x0 y0 z0 xmax ymax zmax cells")
     cells = [c.integer(t, "PML cells") for t in v]
     if len(cells) == 6:
@@ -322,81 +265,11 @@ def _pml(b: ModelBuilder, c: _Cmd) -> None:
     b.set_pml(cells[0], c.where)
 
 
-def _coords(c: _Cmd, tokens: Sequence[str], names: Sequence[str]) -> list[float]:
-    """Numbers of a coordinate list; ``inf`` and ``-inf`` are kept, for :func:`_resolve`."""
-    return [c.num(t, w) for t, w in zip(tokens, names)]
-
-
-def _resolve(b: ModelBuilder, p: Sequence[float], role: Optional[str]) -> list[float]:
-    """gprMax's meaning of ``inf`` in an (x, y, z) point of a 2-D TMz model.
-
-    ``role`` is "lower" / "upper" for the corners of a range (``inf`` of either sign goes
-    to 0 / the axis extent), None for a single point (``-inf`` -> 0, ``inf`` -> the
-    extent, and z -> 0, the one layer of Ez nodes, whatever the sign)."""
-    extent = (b.model.domain[0], b.model.domain[1], b.dz)
-    out = []
-    for axis, v in enumerate(p):
-        if math.isinf(v):
-            if role is None:
-                v = 0.0 if axis == 2 or v < 0 else extent[axis]
-            else:
-                v = 0.0 if role == "lower" else extent[axis]
-        out.append(float(v))
-    return out
-
-
-def _range(b: ModelBuilder, c: _Cmd, tokens: Sequence[str],
-           names: Sequence[str]) -> list[float]:
-    """x0 y0 z0 x1 y1 z1 of a range, ``inf`` resolved (lower corner first)."""
-    p = _coords(c, tokens, names)
-    return _resolve(b, p[:3], "lower") + _resolve(b, p[3:], "upper")
-
-
-def _surface_range(b: ModelBuilder, c: _Cmd, tokens: Sequence[str]) -> list[float]:
-    """The corners of a rough surface: as :func:`_range`, except on its flat axis.
-
-    As gprMax does: the flat axis is the first whose two values are equal and not both
-    ``inf``, else the first where both are ``inf``; if a value on it is ``inf`` it is
-    resolved as in a single point, so the two ends stay level."""
-    p = _coords(c, tokens, ("x0", "y0", "z0", "x1", "y1", "z1"))
-    p0, p1 = p[:3], p[3:]
-    both_inf = [math.isinf(a) and math.isinf(q) for a, q in zip(p0, p1)]
-    flat = next((k for k in range(3) if p0[k] == p1[k] and not both_inf[k]), None)
-    if flat is None:
-        flat = next((k for k in range(3) if both_inf[k]), None)
-    r0, r1 = _resolve(b, p0, "lower"), _resolve(b, p1, "upper")
-    if flat is not None and (math.isinf(p0[flat]) or math.isinf(p1[flat])):
-        r0[flat] = _resolve(b, p0, None)[flat]
-        r1[flat] = _resolve(b, p1, None)[flat]
-    return r0 + r1
-
-
-def _check_z_range(b: ModelBuilder, c: _Cmd, z: float, what: str) -> int:
-    k = round_half_down(z / b.dz)
-    if k < 0 or k > 1:
-        raise c.error(f"{what} is outside the domain: z = {z:g} m is not within "
-                      f"0 .. {b.dz:g} m")
-    return k
-
-
-def _check_z_node(b: ModelBuilder, c: _Cmd, z: float, what: str) -> None:
-    if _check_z_range(b, c, z, what) != 0:
-        raise c.error(f"in a 2-D TMz model a {what} must lie at z = 0, got z = {z:g} m")
-
-
-def _check_z_span(b: ModelBuilder, c: _Cmd, z0: float, z1: float, what: str) -> None:
-    k0 = _check_z_range(b, c, z0, f"{what} (z0)")
-    k1 = _check_z_range(b, c, z1, f"{what} (z1)")
-    if k0 >= k1:
-        raise c.error(f"{what} must span the one cell in z (z0 = 0, z1 = {b.dz:g} m), "
-                      f"got z0 = {z0:g}, z1 = {z1:g}")
-
-
 # --------------------------------------------------------------------------- command handlers
 # Each takes the builder and one command, reads its values and calls the builder.
 
 
-def _step(b: ModelBuilder, c: _Cmd, which: str) -> None:
+def _step(b: ModelBuilder, c: Cmd, which: str) -> None:
     v = c.count((3,), "x y z step in metres")
     sx, sy, sz = (c.finite(t, k) for t, k in zip(v, "xyz"))
     if sz != 0:
@@ -404,7 +277,7 @@ def _step(b: ModelBuilder, c: _Cmd, which: str) -> None:
     b.set_step(which, (sx, sy), c.where)
 
 
-def _material(b: ModelBuilder, c: _Cmd) -> None:
+def _material(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((5,), "eps_r sigma mu_r sigma* name")
     eps_r, sigma, mu_r, sigma_m = (c.num(t, w) for t, w in zip(v[:4], ("eps_r", "sigma", "mu_r", "sigma*")))
     if mu_r != 1 or sigma_m != 0:
@@ -412,7 +285,7 @@ def _material(b: ModelBuilder, c: _Cmd) -> None:
     b.add_material(Material(v[4], eps_r, sigma), c.where)
 
 
-def _soil_peplinski(b: ModelBuilder, c: _Cmd) -> None:
+def _soil_peplinski(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((7,), "sand clay bulk_density sand_density mv_lo mv_hi name")
     nums = [c.finite(t, w) for t, w in zip(v[:6], ("sand fraction", "clay fraction", "bulk density",
                                                      "sand density", "lower water fraction",
@@ -420,7 +293,7 @@ def _soil_peplinski(b: ModelBuilder, c: _Cmd) -> None:
     b.add_soil(v[6], *nums, c.where)
 
 
-def _debye(b: ModelBuilder, c: _Cmd) -> None:
+def _debye(b: ModelBuilder, c: Cmd) -> None:
     v = c.values
     if not v:
         raise c.error("expected the number of poles, delta_eps tau per pole, then material names")
@@ -434,75 +307,67 @@ def _debye(b: ModelBuilder, c: _Cmd) -> None:
     b.add_debye(poles, v[1 + 2 * n:], c.where)
 
 
-def _waveform(b: ModelBuilder, c: _Cmd) -> None:
+def _waveform(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((4,), "kind amplitude frequency name")
     b.add_waveform(v[0], c.finite(v[1], "amplitude"), c.finite(v[2], "frequency"), v[3], c.where)
 
 
-def _hertzian_dipole(b: ModelBuilder, c: _Cmd) -> None:
+def _hertzian_dipole(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((5, 7), "polarisation x y z waveform [start stop]")
     if v[0].lower() != "z":
         raise c.error(f"only z-polarised sources are possible in a 2-D TMz model, got '{v[0]}'")
-    x, y, z = _resolve(b, _coords(c, v[1:4], "xyz"), None)
-    _check_z_node(b, c, z, "source")
+    x, y, z = resolve_point(b, coords(c, v[1:4], "xyz"), None)
+    check_z_node(b, c, z, "source")
     if len(v) == 7:
-        _start_stop(b, c, v[5:7])
+        start_stop(b, c, v[5:7])
     b.add_source(x, y, v[4], c.where)
 
 
-def _start_stop(b: ModelBuilder, c: _Cmd, v: Sequence[str]) -> None:
-    """A source's optional start / stop times: accepted only when they change nothing."""
-    start, stop = c.finite(v[0], "start"), c.finite(v[1], "stop")
-    if start != 0 or stop < b.model.time_window:
-        raise c.error("source start/stop times are not supported (only start 0 and "
-                      "a stop at or after the end of the time window)")
-
-
-def _rx(b: ModelBuilder, c: _Cmd) -> None:
+def _rx(b: ModelBuilder, c: Cmd) -> None:
     v = c.values
     if len(v) != 3 and len(v) < 5:
         raise c.error(f"expected 3 values (x y z) or at least 5 (x y z id outputs...), got {len(v)}")
-    x, y, z = _resolve(b, _coords(c, v[:3], "xyz"), None)
-    _check_z_range(b, c, z, "receiver")
+    x, y, z = resolve_point(b, coords(c, v[:3], "xyz"), None)
+    check_z_range(b, c, z, "receiver")
     b.add_receiver(x, y, c.where)
 
 
-def _box(b: ModelBuilder, c: _Cmd) -> None:
+def _box(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((7, 8), "x0 y0 z0 x1 y1 z1 material [y|n]")
-    x0, y0, z0, x1, y1, z1 = _range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
-    _check_z_span(b, c, z0, z1, "box")
+    x0, y0, z0, x1, y1, z1 = box_range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
+    check_z_span(b, c, z0, z1, "box")
     smoothing = c.flag(v[7]) if len(v) == 8 else True
     b.add_box(x0, y0, x1, y1, v[6], smoothing, c.where)
 
 
-def _cylinder(b: ModelBuilder, c: _Cmd) -> None:
+def _cylinder(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((8, 9), "x1 y1 z1 x2 y2 z2 radius material [y|n]")
-    x1, y1, z1, x2, y2, z2 = _range(b, c, v[:6], ("x1", "y1", "z1", "x2", "y2", "z2"))
+    x1, y1, z1, x2, y2, z2 = box_range(b, c, v[:6], ("x1", "y1", "z1", "x2", "y2", "z2"))
     r = c.finite(v[6], "radius")
     if b.cell_of(x1, 0) != b.cell_of(x2, 0) or b.cell_of(y1, 1) != b.cell_of(y2, 1):
         raise c.error("in a 2-D model a cylinder must run along z (x1 == x2 and y1 == y2)")
-    _check_z_span(b, c, min(z1, z2), max(z1, z2), "cylinder")
+    check_z_span(b, c, min(z1, z2), max(z1, z2), "cylinder")
     smoothing = c.flag(v[8]) if len(v) == 9 else True
     b.add_cylinder(x1, y1, r, v[7], smoothing, c.where)
 
 
-def _fractal_box(b: ModelBuilder, c: _Cmd) -> None:
+def _fractal_box(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((13, 14, 15), "x0 y0 z0 x1 y1 z1 D wx wy wz n_materials soil_or_material id [seed] [y|n]")
-    x0, y0, z0, x1, y1, z1 = _range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
+    x0, y0, z0, x1, y1, z1 = box_range(b, c, v[:6], ("x0", "y0", "z0", "x1", "y1", "z1"))
     dim, wx, wy, wz = (c.finite(t, w) for t, w in zip(v[6:10], ("fractal dimension", "wx", "wy", "wz")))
     n = round_half_down(c.finite(v[10], "number of materials"))
-    _check_z_span(b, c, z0, z1, "fractal box")
+    check_z_span(b, c, z0, z1, "fractal box")
     seed = c.integer(v[13], "seed") if len(v) >= 14 else None
     smoothing = c.flag(v[14]) if len(v) == 15 else False
     b.add_fractal_box(x0, y0, x1, y1, dim, (wx, wy, wz), n, v[11], v[12], seed, smoothing, c.where)
 
 
-def _surface_roughness(b: ModelBuilder, c: _Cmd) -> None:
+def _surface_roughness(b: ModelBuilder, c: Cmd) -> None:
     v = c.count((12, 13), "x0 y0 z0 x1 y1 z1 D w1 w2 lower upper fractal_box_id [seed]")
-    x0, y0, z0, x1, y1, z1 = _surface_range(b, c, v[:6])
+    x0, y0, z0, x1, y1, z1 = surface_range(b, c, v[:6])
     dim, w1, w2, lo, hi = (c.finite(t, w) for t, w in
                            zip(v[6:11], ("fractal dimension", "w1", "w2", "lower limit", "upper limit")))
-    _check_z_span(b, c, z0, z1, "rough surface")
+    check_z_span(b, c, z0, z1, "rough surface")
     seed = c.integer(v[12], "seed") if len(v) == 13 else None
     b.add_surface_roughness(x0, y0, x1, y1, dim, (w1, w2), (lo, hi), v[11], seed, c.where)
 
