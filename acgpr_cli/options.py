@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-PRESET = typer.Option("quick", help="Preset: smoke (about two minutes), quick (25-40 min on 2 cores, README) or paper "
+PRESET = typer.Option("quick", help="Preset: smoke (the whole pipeline in miniature, for tests), quick (the default; "
+                                    "its measured time is in docs/results.md), pgpr (the wall family) or paper "
                                     "(GPU / cluster scale).")
 RUN = typer.Option(None, "--run", help="Run name: the run directory is DATA_DIR/RUN (default: the preset name).")
 DATA_DIR = typer.Option(Path("data"), help="Artefact root.")
