@@ -42,7 +42,7 @@ def site_apex_probabilities(run_dir: str, cfg, split: str, n_lines: int,
     from pipelines.stages.train_classifier import load_classifier
     from pipelines.classifier.train import evaluate
     from pipelines.stages.build_roi import load_roi_detector
-    from pipelines.survey.sites import stage_sites
+    from pipelines.stages.upstream import run_sites
     from pipelines.survey.views import crossing_lines, site_windows
 
     detector, a, b = load_roi_detector(run_dir)
@@ -52,7 +52,7 @@ def site_apex_probabilities(run_dir: str, cfg, split: str, n_lines: int,
     s = cfg.survey
     w = s.max_line_traces
     out = []
-    for i, site in enumerate(stage_sites(s, run_dir, split)):
+    for i, site in enumerate(run_sites(s, run_dir, split)):
         rng = np.random.default_rng([seed, i])
         lines = crossing_lines(rng, site.area, n_lines, s.n_directions, site.n_frequencies, s.central)
         ws = site_windows(site, lines, detector, crop_detector, classes, window=w, stride=max(1, w // 2),

@@ -37,7 +37,7 @@ def untrained():
 
 @pytest.fixture(scope="module")
 def smoke_sites():
-    return make_sites(smoke(), "train", n_sites=4, area=3.0, seed=0)
+    return make_sites(Dataset(smoke()), "train", n_sites=4, area=3.0, seed=0)
 
 
 def stub(probs) -> Perception:

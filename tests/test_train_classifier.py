@@ -316,8 +316,8 @@ def test_survey_windows_do_not_depend_on_the_worker_count(calibrated):
 
     cfg = resolve_config("smoke", [], ["classifier.survey_sites=3", "classifier.survey_lines=2"])
     det, a, b = load_roi_detector(calibrated / "s")
-    one = build_window_sets(calibrated / "s", cfg, det, a, b, CLASSES, workers=1)
-    two = build_window_sets(calibrated / "s", cfg, det, a, b, CLASSES, workers=2)
+    one = build_window_sets(Dataset(calibrated / "s"), cfg, det, a, b, CLASSES, workers=1)
+    two = build_window_sets(Dataset(calibrated / "s"), cfg, det, a, b, CLASSES, workers=2)
     assert len(one["train"]) > 0 and len(one["val"]) > 0 and len(one["test"]) == 0
     for split in one:
         assert one[split].windows == two[split].windows

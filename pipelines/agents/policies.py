@@ -10,10 +10,9 @@ from pipelines.artefacts import (ArtefactError)
 from pipelines.config import PipelineConfig
 
 from .evaluate import AgentPolicy, SB3Policy
-from .run_config import agent_dir
 from pipelines.layout import AGENT_MODEL, Q_TABLE, SB3_META
 
-#: the methods :func:`method_policy` builds: the trained ones, then the hand-written ones
+#: the comparison's methods: the trained ones (:func:`load_policy`), then the hand-written ones (:func:`baseline_policy`)
 LEARNED_METHODS = ("dqn", "sb3", "qlearning")
 BASELINE_METHODS = ("random", "heuristic", "raster")
 
@@ -68,20 +67,16 @@ def load_policy(stage_dir: str | Path, env, cfg: PipelineConfig | None = None):
     raise ArtefactError(f"{stage_dir}: no loadable policy ({policy})")
 
 
-def method_policy(method: str, cfg: PipelineConfig, run_dir: str | Path, env, reward: str, epsilon: str):
-    """The evaluation policy of one comparison ``method``: a learned one ("dqn", "sb3",
-    "qlearning") loaded from ``agent/<method>-<reward>-<epsilon>/`` of ``run_dir`` (greedy), or
-    a baseline ("random", "heuristic", "raster") built from ``cfg.agent``'s settings."""
+def baseline_policy(method: str, agent):
+    """The hand-written evaluation policy ``method`` ("random", "heuristic", "raster") built
+    from the ``[agent]`` section ``agent`` (a :class:`pipelines.config.AgentConfig`)."""
     from .baselines import RandomPolicy, RasterSurvey, SweepHeuristic
 
-    a = cfg.agent
-    if method in LEARNED_METHODS:
-        return load_policy(agent_dir(Path(run_dir), method, reward, epsilon), env, cfg)
     if method == "random":
-        return RandomPolicy(seed=a.seed + 7)
+        return RandomPolicy(seed=agent.seed + 7)
     if method == "heuristic":
-        return SweepHeuristic(slow_ri=a.heuristic_slow_ri, pass_m=a.heuristic_pass_m,
-                              shift_m=a.heuristic_shift_m, declare_ri=a.heuristic_declare_ri)
+        return SweepHeuristic(slow_ri=agent.heuristic_slow_ri, pass_m=agent.heuristic_pass_m,
+                              shift_m=agent.heuristic_shift_m, declare_ri=agent.heuristic_declare_ri)
     if method == "raster":
-        return RasterSurvey(spacing=a.raster_spacing, window=a.raster_window)
+        return RasterSurvey(spacing=agent.raster_spacing, window=agent.raster_window)
     raise ValueError(f"unknown method '{method}' (known: {', '.join(LEARNED_METHODS + BASELINE_METHODS)})")

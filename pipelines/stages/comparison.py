@@ -15,7 +15,8 @@ from pipelines.artefacts import (save_json)
 from pipelines.config import PipelineConfig, config_dict
 
 from pipelines.agents.evaluate import ROW_FIELDS, evaluate_policy
-from pipelines.agents.policies import BASELINE_METHODS, LEARNED_METHODS, load_policy, method_policy
+from pipelines.agents.policies import BASELINE_METHODS, LEARNED_METHODS, load_policy
+from pipelines.stages.upstream import method_policy
 from pipelines.stages.train_agent import make_env, run_train_agent, test_split_name, upstream_inputs
 from pipelines.agents.run_config import SB3_MISSING, extra_seeds, sb3_available, seed_config, seed_stage_dir
 from pipelines.stages.scheduler import Scheduler, Task

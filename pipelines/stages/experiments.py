@@ -37,7 +37,8 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
     import torch
 
     from pipelines.agents.evaluate import evaluate_policy
-    from pipelines.agents.policies import method_policy
+    from pipelines.generate.dataset import Dataset
+    from pipelines.stages.upstream import method_policy
     from pipelines.agents.run_config import survey_config
     from pipelines.stages.upstream import load_perception
     from pipelines.survey import SurveyEnv, make_sites
@@ -53,7 +54,7 @@ def _evaluate_points(cfg: PipelineConfig, run_dir: str, indices: list[int]) -> l
         p = points[i]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            sites = make_sites(point_dir(run_dir_p, p), "test", e.sweep_sites, scfg.area, seed=e.seed + 31 * i,
+            sites = make_sites(Dataset(point_dir(run_dir_p, p)), "test", e.sweep_sites, scfg.area, seed=e.seed + 31 * i,
                                central=scfg.central, require_apex=False)
         env = SurveyEnv(sites=sites, config=scfg, perception=perception)
         visible = sum(any(s.in_window) for s in sites)

@@ -82,10 +82,10 @@ def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str =
     the run's perception (or ``perception``)."""
     from pipelines.stages.upstream import load_perception
     from pipelines.survey import SurveyEnv
-    from pipelines.survey.sites import stage_sites
+    from pipelines.stages.upstream import run_sites
 
     scfg = survey_config(cfg, reward)
-    sites = stage_sites(cfg.survey, run_dir, split)
+    sites = run_sites(cfg.survey, run_dir, split)
     if perception is None:
         perception = load_perception(run_dir, calibrated=scfg.calibrated_perception)
     return SurveyEnv(sites=sites, config=scfg, perception=perception)

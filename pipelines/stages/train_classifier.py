@@ -248,7 +248,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
     train_x, train_y, select_x, select_y = train.crops, train.labels, val.crops, val.labels
     if ccfg.survey_sites:
         t_w = time.perf_counter()
-        windows = build_window_sets(run_dir, cfg, detector, a, b, CLASSES, say, workers=workers)
+        windows = build_window_sets(Dataset(run_dir), cfg, detector, a, b, CLASSES, say, workers=workers)
         t_windows = time.perf_counter() - t_w
         train_x = np.concatenate([train.crops, windows["train"].crops])
         train_y = np.concatenate([train.labels, windows["train"].labels])

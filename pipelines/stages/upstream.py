@@ -12,12 +12,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipelines.config import SurveyConfig
+from pipelines.config import PipelineConfig, SurveyConfig
+from pipelines.generate.dataset import Dataset
+from pipelines.layout import RunLayout
 from pipelines.survey.env import SurveyEnv
 from pipelines.survey.perception import Perception
 from pipelines.survey.sites import Site, make_sites
 
-__all__ = ["load_perception", "make_survey_env", "survey_env"]
+__all__ = ["load_perception", "make_survey_env", "survey_env", "method_policy", "run_sites"]
 
 
 def load_perception(run_dir: str | Path, device: str = "cpu", threads: int | None = 1,
@@ -48,7 +50,7 @@ def make_survey_env(run_dir: str | Path, split: str = "train", config: SurveyCon
         config = SurveyConfig()
     elif isinstance(config, dict):
         config = SurveyConfig.from_dict(config)
-    sites = make_sites(run_dir, split, n_sites, config.area, seed, central=config.central)
+    sites = make_sites(Dataset(run_dir), split, n_sites, config.area, seed, central=config.central)
     if perception is None:
         perception = load_perception(run_dir)
     return SurveyEnv(sites=sites, config=config, perception=perception, render_mode=render_mode)
@@ -69,3 +71,22 @@ def survey_env(sites: list[Site] | None = None, perception: Perception | str | N
         return make_survey_env(run_dir, split, config, perception, n_sites, seed, render_mode)
     return SurveyEnv(sites=sites, perception=perception if perception is not None else load_perception(run_dir),
                      config=config, render_mode=render_mode)
+
+
+def method_policy(method: str, cfg: PipelineConfig, run_dir: str | Path, env, reward: str, epsilon: str):
+    """The evaluation policy of one comparison ``method``: a learned one ("dqn", "sb3",
+    "qlearning") loaded from the run's ``agent/<method>-<reward>-<epsilon>/`` (greedy), or a
+    hand-written one ("random", "heuristic", "raster") built from ``cfg.agent``."""
+    from pipelines.agents.policies import LEARNED_METHODS, baseline_policy, load_policy
+
+    if method in LEARNED_METHODS:
+        return load_policy(RunLayout(run_dir).agent_run(method, reward, epsilon), env, cfg)
+    return baseline_policy(method, cfg.agent)
+
+
+def run_sites(survey, run_dir: str | Path, split: str, n_sites: int | None = None) -> list[Site]:
+    """The sites of ``split`` of ``run_dir``'s dataset as the stages lay them out
+    (:func:`pipelines.survey.sites.stage_sites`)."""
+    from pipelines.survey.sites import stage_sites
+
+    return stage_sites(survey, Dataset(run_dir), split, n_sites)

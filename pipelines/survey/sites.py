@@ -39,7 +39,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -229,7 +228,8 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
                central: float = 0.5, require_apex: bool = True) -> list[Site]:
     """Survey sites from the scenes of one split of a generated dataset.
 
-    dataset: a :class:`pipelines.generate.dataset.Dataset` or its run directory (``data/<run>``).
+    dataset: a :class:`pipelines.generate.dataset.Dataset` (a run's:
+    ``Dataset(data_dir / run)``).
     split: "train" for training sites; "test" for test sites (the dataset's ``val`` split
     when it has no test scenes, with a warning); any other split name is taken as is.
     n_sites: how many sites (None: one per scene). Scenes are used in a seeded random order
@@ -241,10 +241,6 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
     at least (elsewhere the pipe leaves no hyperbola at all and no episode can succeed).
     seed: seeds the scene order and the axes.
     """
-    from pipelines.generate.dataset import Dataset
-
-    if isinstance(dataset, (str, Path)):
-        dataset = Dataset(dataset)
     if not area > 0:
         raise ValueError(f"the survey area side must be positive (got {area})")
     if not 0 < central <= 1:
@@ -293,8 +289,9 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
     return sites
 
 
-def stage_sites(survey, run_dir, split: str, n_sites: int | None = None) -> list[Site]:
-    """The sites of ``split`` that the stages lay out with the ``[survey]`` section ``survey``
+def stage_sites(survey, dataset, split: str, n_sites: int | None = None) -> list[Site]:
+    """The sites of ``split`` of ``dataset`` (a :class:`pipelines.generate.dataset.Dataset`)
+    that the stages lay out with the ``[survey]`` section ``survey``
     (a :class:`pipelines.config.SurveyStageConfig`): train sites with ``n_train_sites`` and
     ``site_seed``, val / test sites with ``n_test_sites`` and ``site_seed + 1`` (a count of 0:
     one per scene); ``n_sites`` overrides the count. The "no test scenes: test sites come from
@@ -304,7 +301,7 @@ def stage_sites(survey, run_dir, split: str, n_sites: int | None = None) -> list
     seed = survey.site_seed if train else survey.site_seed + 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return make_sites(run_dir, split, n or None, survey.area, seed, central=survey.central)
+        return make_sites(dataset, split, n or None, survey.area, seed, central=survey.central)
 
 
 def synthetic_site(material: str = "metal", area: float = 3.0, axis_point=(1.5, 1.5), axis_angle: float = 0.0,

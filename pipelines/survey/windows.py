@@ -23,7 +23,6 @@ Why these windows: docs/experiments.md, "2026-12-21".
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -54,9 +53,9 @@ def _split_windows(job: tuple):
     from pipelines.survey.sites import stage_sites
     from pipelines.survey.views import WindowSet, crossing_lines, random_lines, site_windows
 
-    run_dir, cfg, split, detector, a, b, classes, worker, n_workers = job
+    dataset, cfg, split, detector, a, b, classes, worker, n_workers = job
     s, c = cfg.survey, cfg.classifier
-    sites = stage_sites(s, run_dir, split, c.survey_sites if split == "train" else None)
+    sites = stage_sites(s, dataset, split, c.survey_sites if split == "train" else None)
     parts = []
     w = s.max_line_traces
     for i in range(worker, len(sites), n_workers):
@@ -74,19 +73,17 @@ def _split_windows(job: tuple):
     return WindowSet.concat(parts), len(sites)
 
 
-def build_window_sets(run_dir: str | Path, cfg: PipelineConfig, detector: RoiDetectorConfig, a: float, b: float,
+def build_window_sets(dataset, cfg: PipelineConfig, detector: RoiDetectorConfig, a: float, b: float,
                       classes, say: Callable[[str], None] = lambda m: None, workers: int = 1) -> dict:
     """split -> :class:`~pipelines.survey.views.WindowSet` of the train, val and test sites
     (module doc; a split without scenes gives an empty set), windows in site order. Each site's
     lines are drawn from its own seed (the classifier's seed, the split, the site index), so
-    ``workers`` (processes sharing the sites) does not change the result."""
-    from pipelines.generate.dataset import Dataset
+    ``workers`` (processes sharing the sites) does not change the result. ``dataset``: a
+    :class:`pipelines.generate.dataset.Dataset`."""
     from pipelines.survey.views import WindowSet
 
-    run_dir = Path(run_dir)
-    dataset = Dataset(run_dir)
     splits = [s for s in SPLITS if dataset.count(s) > 0]
-    jobs = [(str(run_dir), cfg, split, detector, a, b, tuple(classes), w, max(1, workers))
+    jobs = [(dataset, cfg, split, detector, a, b, tuple(classes), w, max(1, workers))
             for split in splits for w in range(max(1, workers))]
     t = time.perf_counter()
     if workers <= 1:
