@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["iou_matrix", "from_yolo", "to_yolo", "clip_boxes", "box_areas"]
+__all__ = ["iou_matrix", "from_yolo", "to_yolo", "box_areas"]
 
 
 def box_areas(boxes: np.ndarray) -> np.ndarray:
@@ -42,11 +42,3 @@ def to_yolo(boxes: np.ndarray, classes: np.ndarray, width: int, height: int) -> 
     return np.column_stack([np.asarray(classes, dtype=np.float64), (b[:, 0] + b[:, 2]) / 2 / width,
                             (b[:, 1] + b[:, 3]) / 2 / height, (b[:, 2] - b[:, 0]) / width,
                             (b[:, 3] - b[:, 1]) / height])
-
-
-def clip_boxes(boxes: np.ndarray, width: float, height: float) -> np.ndarray:
-    """Boxes (N, 4) clipped to the image [0, width] x [0, height]."""
-    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4).copy()
-    b[:, [0, 2]] = np.clip(b[:, [0, 2]], 0, width)
-    b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, height)
-    return b

@@ -20,8 +20,7 @@ from pipelines.artefacts import ArtefactError
 from .boxes import from_yolo
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
-__all__ = ["PgprImage", "default_pgpr_root", "load_split", "read_labels", "read_gray_image", "PGPR_ENV",
-           ]
+__all__ = ["PgprImage", "default_pgpr_root", "load_split", "read_yolo_rows", "read_labels", "read_gray_image", "PGPR_ENV"]
 
 PGPR_ENV = "ACGPR_PGPR_ROOT"
 
@@ -73,12 +72,13 @@ def read_gray_image(path: str | Path) -> np.ndarray:
     return img
 
 
-def read_labels(path: str | Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Boxes (N, 4) in pixels and classes (N,) of a YOLO label file; a missing file means no
-    boxes; a malformed line raises ArtefactError naming the file and line."""
+def read_yolo_rows(path: str | Path) -> np.ndarray:
+    """The label rows (N, 5) ``class cx cy w h`` (centre and size normalised to the image) of a
+    YOLO label file, as P-GPR ships them; a missing file means no labels; a malformed line or a
+    class other than 0 (steel) or 1 (pipe) raises ArtefactError naming the file and line."""
     path = Path(path)
     if not path.exists():
-        return np.zeros((0, 4)), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 5))
     rows = []
     for n, line in enumerate(path.read_text().splitlines(), 1):
         parts = line.split()
@@ -93,7 +93,13 @@ def read_labels(path: str | Path, width: int, height: int) -> tuple[np.ndarray, 
         if vals[0] not in (0.0, 1.0):
             raise ArtefactError(f"{path}:{n}: class {parts[0]} is neither 0 (steel) nor 1 (pipe)")
         rows.append(vals)
-    return from_yolo(np.array(rows).reshape(-1, 5), width, height)
+    return np.array(rows).reshape(-1, 5)
+
+
+def read_labels(path: str | Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes (N, 4) in pixels (float edges) and classes (N,) of a YOLO label file
+    (:func:`read_yolo_rows`)."""
+    return from_yolo(read_yolo_rows(path), width, height)
 
 
 def load_split(root: str | Path, split: str) -> list[PgprImage]:

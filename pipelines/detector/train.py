@@ -35,7 +35,7 @@ from .network import CenterNet
 from .render import RenderRanges, render_record
 from .targets import decode, encode_targets
 
-__all__ = ["DetectorRun", "SimSource", "ImageSource", "MixedSource", "train_detector", "predict",
+__all__ = ["DetectorRun", "SimSource", "ImageSource", "train_detector", "predict",
            "pad_to_stride"]
 
 
@@ -80,17 +80,6 @@ class SimSource:
         r = self.records[int(rng.integers(len(self.records)))]
         return render_record(r["traces"], r["spacing"], r["dt"], r["boxes_m"], r["classes"], rng, self.ranges,
                              self.max_columns)
-
-
-class MixedSource:
-    """Draws from ``sources`` with probabilities ``weights``."""
-
-    def __init__(self, sources: Sequence, weights: Sequence[float]):
-        self.sources, w = list(sources), np.asarray(weights, dtype=np.float64)
-        self.p = w / w.sum()
-
-    def draw(self, rng: np.random.Generator):
-        return self.sources[int(rng.choice(len(self.sources), p=self.p))].draw(rng)
 
 
 def pad_to_stride(image: np.ndarray, fill: int | None = None) -> np.ndarray:

@@ -20,6 +20,7 @@ from ..artefacts import ArtefactError
 from ..artefacts import save_png as _save_png
 from ..plotting import new_figure as _figure
 from ..roi.detector import RoiDetectorConfig, detect_rois, roi_reward
+from ..detector.pgpr import read_yolo_rows
 from ..roi.inputs import load_bscan
 from ..vocabulary import DETECTOR_CLASSES, IMAGE_SUFFIXES
 from ..roi.metrics import apex_hit, box_iou
@@ -52,27 +53,10 @@ def yolo_box(cx: float, cy: float, w: float, h: float, width: int, height: int) 
 
 
 def read_yolo_labels(path: str | Path, width: int, height: int) -> list[tuple[int, Box, tuple[float, float]]]:
-    """Labels of one image: (class id, box in pixels (:func:`yolo_box`), centre (trace, sample)
-    in pixels). A missing file means no labels; a malformed line raises ArtefactError."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    out = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        parts = line.split()
-        if not parts:
-            continue
-        try:
-            cls = int(float(parts[0]))
-            cx, cy, w, h = (float(v) for v in parts[1:5])
-            if len(parts) != 5 or not all(math.isfinite(v) for v in (cx, cy, w, h)):
-                raise ValueError
-        except ValueError:
-            raise ArtefactError(f"{path}:{n}: not a YOLO label line 'class cx cy w h': {line!r}") from None
-        if cls not in (0, 1):
-            raise ArtefactError(f"{path}:{n}: class {cls} is neither 0 (steel) nor 1 (pipe)")
-        out.append((cls, yolo_box(cx, cy, w, h, width, height), (cx * width, cy * height)))
-    return out
+    """Labels of one image (:func:`pipelines.detector.pgpr.read_yolo_rows`): (class id, box in
+    whole pixels (:func:`yolo_box`), centre (trace, sample) in pixels)."""
+    return [(int(c), yolo_box(cx, cy, w, h, width, height), (cx * width, cy * height))
+            for c, cx, cy, w, h in read_yolo_rows(path).tolist()]
 
 
 def pgpr_files(root: str | Path, split: str = "val") -> list[tuple[Path, Path]]:

@@ -142,7 +142,3 @@ class Belief:
     def declared_view(self) -> View | None:
         """The view whose RoI a declaration reports: the best score."""
         return max(self.views, key=lambda v: v.score) if self.views else None
-
-    def apex_points(self) -> np.ndarray:
-        """Ground points (V, 2) of the views' apexes (metres)."""
-        return np.array([v.apex_point for v in self.views]).reshape(-1, 2)
