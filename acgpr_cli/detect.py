@@ -129,7 +129,7 @@ def _entropy(paths, run, data_dir, index, freq, max_rois, out, overlay, many):
     """The paper's detector and the run's classifier on each file (the former ``acgpr detect``)."""
     from pipelines.stages.train_classifier import load_classifier
     from pipelines.classifier.entropy_inference import detect_and_classify, nominal_dt, plot_detection
-    from pipelines.roi.inputs import load_bscan
+    from pipelines.readers.bscan import load_bscan
     from pipelines.stages.build_roi import load_roi_detector
 
     run_dir = data_dir / run

@@ -25,7 +25,8 @@ from pipelines.detector.infer import detect_image
 from pipelines.detector.metrics import detection_report
 from pipelines.detector.model_file import load_detector
 from pipelines.vocabulary import DETECTOR_CLASSES
-from pipelines.detector.pgpr import default_pgpr_root, load_split
+from pipelines.detector.pgpr import load_split
+from pipelines.readers.pgpr import default_pgpr_root
 
 #: P-GPR's README, test split, both classes: (precision, recall, mAP@0.5); COCO-pretrained.
 PGPR_PUBLISHED = {"YOLOv8n": (0.880, 0.875, 0.919), "Faster R-CNN": (0.752, 0.968, 0.917),

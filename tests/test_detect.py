@@ -21,7 +21,7 @@ from pipelines.artefacts import ArtefactError, save_npz
 from pipelines.classifier import MaterialCNN
 from pipelines.config import ConfigError
 from pipelines.roi import RoiDetectorConfig, synthetic_hyperbola
-from pipelines.roi.inputs import image_to_bscan, load_bscan
+from pipelines.readers.bscan import image_to_bscan, load_bscan
 from pipelines.classifier.entropy_inference import detect_and_classify, plot_detection
 from pipelines.evaluate.pgpr_entropy import evaluate_pgpr, plot_pgpr_examples, read_yolo_labels, yolo_box
 

@@ -4,7 +4,7 @@ The cases (tests/fuzz/cases.py) mutate seed inputs with the seeded mutators of
 tests/fuzz/mutate.py and feed them to the readers the CLI uses: gprMax ``.in`` and TOML
 model files (``read_model`` and the engine's pre-run checks, never the time loop), ``--set``
 lists and TOML config files (``parse_sets`` / ``load_overrides`` / ``apply_overrides``), B-scan
-files for ``acgpr detect`` (``pipelines.roi.inputs.load_bscan``: simulate and gprMax .npz,
+files for ``acgpr detect`` (``pipelines.readers.bscan.load_bscan``: simulate and gprMax .npz,
 PNG, JPEG) and, where pipelines.formats exists, field files for ``acgpr convert``
 (``read_field_file``: SEG-Y in three sample formats and the field .npz, from its own writers)
 and, where pipelines.detector exists, all of these through the detector's reader

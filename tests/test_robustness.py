@@ -112,7 +112,7 @@ def _leaks(fn) -> list[str]:
 
 
 def test_a_corrupt_npz_is_closed_on_every_error_path(tmp_path):
-    from pipelines.roi.inputs import load_bscan
+    from pipelines.readers.bscan import load_bscan
 
     good = tmp_path / "good.npz"
     np.savez(good, traces=np.zeros((3, 8), np.float32), dt=np.float64(1e-9))

@@ -1,11 +1,11 @@
 """What ``acgpr detect`` reads, as the detector's image plus the way back to the file's indices.
 
 * An 8-bit grayscale image (PNG, JPEG, BMP, TIFF: rows = time, columns = positions, P-GPR's
-  layout) is taken as it is (:func:`pipelines.detector.pgpr.read_gray_image` refuses colour,
+  layout) is taken as it is (:func:`pipelines.readers.pgpr.read_gray_image` refuses colour,
   16-bit, tiny and unreadable files with one sentence).
 * A field file (GSSI DZT, pulseEKKO DT1 + HD, MALA rd3/rd7 + rad, SEG-Y, acgpr's field npz;
   :func:`pipelines.formats.read_field_file`) and any B-scan file of
-  :func:`pipelines.roi.inputs.load_bscan` (``acgpr simulate`` npz, dataset shards, gprMax
+  :func:`pipelines.readers.bscan.load_bscan` (``acgpr simulate`` npz, dataset shards, gprMax
   outputs) are resampled to the model's geometry from their dt, trace spacing and antenna
   frequency (:func:`pipelines.detector.geometry.bscan_image`). GSSI's two scan-header samples
   at the start of every trace are replaced by the first radar sample.
@@ -23,7 +23,7 @@ from pipelines.artefacts import ArtefactError
 from .geometry import ImageMapping, bscan_image, image_identity
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
-from .pgpr import read_gray_image
+from pipelines.readers.pgpr import read_gray_image
 
 __all__ = ["DetectorInput", "read_for_detector", "expand_inputs", "READABLE_SUFFIXES"]
 
@@ -60,7 +60,7 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
         head = fh.read(8) if path.is_file() else b""
     if suffix in IMAGE_SUFFIXES or head.startswith(_PNG):
         img = read_gray_image(path)
-        from pipelines.roi.inputs import image_to_bscan
+        from pipelines.readers.bscan import image_to_bscan
 
         return DetectorInput(img, image_identity(img), "image", (img.shape[1], img.shape[0]), None, None, None,
                              image_to_bscan(img))
@@ -75,7 +75,7 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
         img, mapping = bscan_image(traces, f.dt, f.trace_spacing, f.frequency)
         return DetectorInput(img, mapping, f"field:{f.format}", traces.shape, f.dt, f.trace_spacing, f.frequency,
                              traces)
-    from pipelines.roi.inputs import load_bscan
+    from pipelines.readers.bscan import load_bscan
 
     bscan, dt, kind = load_bscan(path, index=index, freq=freq)
     if bscan.shape[0] < 2:

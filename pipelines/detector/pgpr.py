@@ -1,15 +1,8 @@
-"""P-GPR (CC BY 4.0; Yue et al., CIKM '26): real 1.6 GHz B-scans with YOLO boxes of hyperbolas,
-class 0 steel (rebar) and 1 pipe. Reading its splits as arrays for the learned detector.
-
-Layout: ``<root>/<split>/images/*.png`` (8-bit grayscale, 256 rows over 8 ns, width
-proportional to the line) and ``<root>/<split>/labels/<stem>.txt`` (one ``class cx cy w h``
-line per box, normalised). Where the root is looked for: :func:`default_pgpr_root`.
-"""
+"""P-GPR's splits as the learned detector's arrays: each image with its boxes in pixels. The
+files are read by :mod:`pipelines.readers.pgpr` (layout, images, labels, where the root lies)."""
 
 from __future__ import annotations
 
-import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,21 +11,10 @@ import numpy as np
 from pipelines.artefacts import ArtefactError
 
 from .boxes import from_yolo
+from pipelines.readers.pgpr import read_gray_image, read_yolo_rows
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
-__all__ = ["PgprImage", "default_pgpr_root", "load_split", "read_yolo_rows", "read_labels", "read_gray_image", "PGPR_ENV"]
-
-PGPR_ENV = "ACGPR_PGPR_ROOT"
-
-
-def default_pgpr_root() -> Path:
-    """``$ACGPR_PGPR_ROOT``, else ``shared/datasets/p-gpr`` beside the checkout this package runs
-    from, else beside the current directory (the first that exists; the checkout's when none does)."""
-    if os.environ.get(PGPR_ENV):
-        return Path(os.environ[PGPR_ENV])
-    candidates = [Path(__file__).resolve().parents[3] / "shared" / "datasets" / "p-gpr",
-                  Path.cwd().resolve().parent / "shared" / "datasets" / "p-gpr"]
-    return next((c for c in candidates if c.is_dir()), candidates[0])
+__all__ = ["PgprImage", "load_split", "read_labels"]
 
 
 @dataclass(frozen=True)
@@ -45,55 +27,6 @@ class PgprImage:
     classes: np.ndarray
     name: str
     device: str
-
-
-def read_gray_image(path: str | Path) -> np.ndarray:
-    """An 8-bit single-channel image as uint8 (rows, columns); ArtefactError naming the file
-    for anything else (colour, 16-bit, unreadable, empty)."""
-    import cv2
-
-    path = Path(path)
-    if not path.is_file():
-        raise ArtefactError(f"{path}: no such image file")
-    data = np.fromfile(path, dtype=np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None:
-        raise ArtefactError(f"{path}: not a readable image (PNG, JPEG, BMP or TIFF)")
-    if img.dtype != np.uint8:
-        raise ArtefactError(f"{path}: {img.dtype} samples; the detector reads 8-bit grayscale B-scans")
-    if img.ndim == 3:
-        if img.shape[2] >= 3 and np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 1], img[..., 2]):
-            img = img[..., 0]  # a gray image stored as RGB
-        else:
-            raise ArtefactError(f"{path}: a colour image ({img.shape[2]} channels); the detector reads 8-bit "
-                                "grayscale B-scans")
-    if img.ndim != 2 or min(img.shape) < 8:
-        raise ArtefactError(f"{path}: image of shape {img.shape} is too small to hold a B-scan")
-    return img
-
-
-def read_yolo_rows(path: str | Path) -> np.ndarray:
-    """The label rows (N, 5) ``class cx cy w h`` (centre and size normalised to the image) of a
-    YOLO label file, as P-GPR ships them; a missing file means no labels; a malformed line or a
-    class other than 0 (steel) or 1 (pipe) raises ArtefactError naming the file and line."""
-    path = Path(path)
-    if not path.exists():
-        return np.zeros((0, 5))
-    rows = []
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        parts = line.split()
-        if not parts:
-            continue
-        try:
-            vals = [float(v) for v in parts]
-            if len(vals) != 5 or not all(math.isfinite(v) for v in vals):
-                raise ValueError
-        except ValueError:
-            raise ArtefactError(f"{path}:{n}: not a YOLO label line 'class cx cy w h': {line!r}") from None
-        if vals[0] not in (0.0, 1.0):
-            raise ArtefactError(f"{path}:{n}: class {parts[0]} is neither 0 (steel) nor 1 (pipe)")
-        rows.append(vals)
-    return np.array(rows).reshape(-1, 5)
 
 
 def read_labels(path: str | Path, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:

@@ -20,8 +20,8 @@ from ..artefacts import ArtefactError
 from ..artefacts import save_png as _save_png
 from ..plotting import new_figure as _figure
 from ..roi.detector import RoiDetectorConfig, detect_rois, roi_reward
-from ..detector.pgpr import read_yolo_rows
-from ..roi.inputs import load_bscan
+from ..readers.pgpr import read_yolo_rows
+from ..readers.bscan import load_bscan
 from ..vocabulary import DETECTOR_CLASSES, IMAGE_SUFFIXES
 from ..roi.metrics import apex_hit, box_iou
 
@@ -53,7 +53,7 @@ def yolo_box(cx: float, cy: float, w: float, h: float, width: int, height: int) 
 
 
 def read_yolo_labels(path: str | Path, width: int, height: int) -> list[tuple[int, Box, tuple[float, float]]]:
-    """Labels of one image (:func:`pipelines.detector.pgpr.read_yolo_rows`): (class id, box in
+    """Labels of one image (:func:`pipelines.readers.pgpr.read_yolo_rows`): (class id, box in
     whole pixels (:func:`yolo_box`), centre (trace, sample) in pixels)."""
     return [(int(c), yolo_box(cx, cy, w, h, width, height), (cx * width, cy * height))
             for c, cx, cy, w, h in read_yolo_rows(path).tolist()]
@@ -161,7 +161,7 @@ def evaluate_pgpr(root: str | Path, detector_config: RoiDetectorConfig, classifi
     detector_config, a, b: the calibrated detector and its reward weights (``build-roi``);
     classifier, meta: the trained classifier and its metadata (``meta["classes"]``); None
     skips classification. split: "train", "val", "test" or "all"; limit: first N images only.
-    Each image is read with :func:`~pipelines.roi.inputs.load_bscan` (columns = traces,
+    Each image is read with :func:`~pipelines.readers.bscan.load_bscan` (columns = traces,
     rows = samples; global-median zero) with dt = 8 ns / height, and searched for up to
     ``max_rois`` RoIs with :func:`~pipelines.roi.detector.detect_rois`.
 

@@ -1,5 +1,5 @@
 """Readers of field GPR files in the vendors' formats, beside the B-scan loaders of
-:mod:`pipelines.roi.inputs`:
+:mod:`pipelines.readers.bscan`:
 
 - GSSI ``.DZT`` (:mod:`.dzt`): 8/16/32-bit samples, one or more channels, extended headers;
 - Sensors & Software pulseEKKO ``.DT1`` + ``.HD`` (:mod:`.pulseekko`);

@@ -16,7 +16,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pipelines.config import PipelineConfig
-from pipelines.detector.pgpr import default_pgpr_root
+from pipelines.readers.pgpr import default_pgpr_root
 
 from pipelines.evaluate.convergence import moving_average, steps_to_convergence
 from pipelines.evaluate.sweeps import sweep_points

@@ -42,7 +42,8 @@ from pipelines.config import ConfigError, PipelineConfig, config_dict
 from pipelines.detector.metrics import detection_report
 from pipelines.detector.model_file import save_detector
 from pipelines.vocabulary import DETECTOR_CLASSES
-from pipelines.detector.pgpr import default_pgpr_root, load_split
+from pipelines.detector.pgpr import load_split
+from pipelines.readers.pgpr import default_pgpr_root
 
 OUTPUTS = ("model.npz", "model_card.md", "metrics.json", "examples.png")
 

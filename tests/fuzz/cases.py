@@ -361,7 +361,7 @@ def _byte_case(kind: str, i: int, seed: int, workdir: Path, seeds: list[tuple[st
 
 def bscan_cases(seed: int, n: int, workdir: Path) -> Tally:
     """``n`` byte mutations of B-scan files, read as ``acgpr detect`` reads them (load_bscan)."""
-    from pipelines.roi.inputs import load_bscan
+    from pipelines.readers.bscan import load_bscan
 
     return byte_cases("bscan", seed, n, workdir, bscan_seeds(workdir), load_bscan)
 

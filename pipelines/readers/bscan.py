@@ -28,9 +28,9 @@ from typing import Literal
 
 import numpy as np
 
-from ..artefacts import ArtefactError, load_npz
-from ..config import ConfigError
-from ..vocabulary import IMAGE_SUFFIXES
+from pipelines.artefacts import ArtefactError, load_npz
+from pipelines.config import ConfigError
+from pipelines.vocabulary import IMAGE_SUFFIXES
 
 __all__ = ["load_bscan", "image_to_bscan", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
 
@@ -141,7 +141,7 @@ def _from_simulate(path: Path, data: dict) -> np.ndarray:
 
 
 def _load_shard(path: Path, index: int | None, freq: int | None) -> tuple[np.ndarray, float, str]:
-    from ..generate.shards import find_scene, load_shard
+    from pipelines.generate.shards import find_scene, load_shard
 
     if index is None:
         index = 0 if path.is_dir() else int(load_shard(path)["scene_range"][0])
