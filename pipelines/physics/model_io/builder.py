@@ -327,29 +327,29 @@ class ModelBuilder:
             if not math.isfinite(p.tau) or p.tau <= 0:
                 raise where.error(f"Debye pole {k}: tau must be finite and positive, got {p.tau:g}")
 
+    def _dispersive(self, name: str, where: Where) -> Material:
+        """The user material ``name`` that dispersion is added to; an error naming it when it
+        is built in, unknown or PEC."""
+        if name in BUILTIN_MATERIALS:
+            raise where.error(f"cannot add dispersion to the built-in material '{name}'")
+        if name not in self.model.materials:
+            raise where.error(f"unknown material '{name}' (known: {self._known_materials()})")
+        m = self.model.materials[name]
+        if m.pec:
+            raise where.error(f"cannot add dispersion to the PEC material '{name}'")
+        return m
+
     def add_debye(self, poles: Sequence[DebyePole], names: Sequence[str], where: Where) -> None:
         """gprMax semantics: the material's Debye poles become exactly ``poles``."""
         self._check_poles(poles, where)
         for name in names:
-            if name in BUILTIN_MATERIALS:
-                raise where.error(f"cannot add dispersion to the built-in material '{name}'")
-            if name not in self.model.materials:
-                raise where.error(f"unknown material '{name}' (known: {self._known_materials()})")
-            m = self.model.materials[name]
-            if m.pec:
-                raise where.error(f"cannot add dispersion to the PEC material '{name}'")
+            m = self._dispersive(name, where)
             self.model.materials[name] = Material(m.name, m.eps_r, m.sigma, tuple(poles))
 
     def add_poles(self, poles: Sequence, names: Sequence[str], where: Where, kind: str) -> None:
         """Lorentz or Drude poles: they replace the material's poles of the same kind."""
         for name in names:
-            if name in BUILTIN_MATERIALS:
-                raise where.error(f"cannot add dispersion to the built-in material '{name}'")
-            if name not in self.model.materials:
-                raise where.error(f"unknown material '{name}' (known: {self._known_materials()})")
-            m = self.model.materials[name]
-            if m.pec:
-                raise where.error(f"cannot add dispersion to the PEC material '{name}'")
+            m = self._dispersive(name, where)
             kept = tuple(p for p in m.poles if type(p) is not type(poles[0]))
             self.model.materials[name] = Material(m.name, m.eps_r, m.sigma, kept + tuple(poles))
 
