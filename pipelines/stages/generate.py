@@ -288,18 +288,9 @@ def _write_shard(scenes_dir: Path, result: ShardResult, lo: int, hi: int) -> dic
     return record
 
 
-def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, device: str = "cpu",
-                 shard: tuple[int, int] | None = None, executor: str = "local", progress: bool = True,
-                 force: bool = False, log: Callable[[str], None] | None = None,
-                 max_memory: int | None = None) -> GenerateSummary:
-    """Generate (or resume, or check) the dataset of ``cfg.generate`` under ``run_dir/scenes``.
-
-    max_memory: bytes the simulations may use in all (None: half of the memory available);
-    a config whose largest scene does not fit is refused before any is simulated
-    (:func:`check_scene_memory`)."""
-    t_start = time.perf_counter()
-    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    gcfg = cfg.generate
+def _check_run_options(executor: str, workers: int, shard: tuple[int, int] | None, device: str) -> None:
+    """Raise ConfigError for an unknown executor, fewer than one worker or a bad ``--shard K/N``;
+    for a device other than the CPU, the backend's own error when it is not there."""
     if executor not in EXECUTORS:
         raise ConfigError(f"unknown executor '{executor}' (known: {', '.join(EXECUTORS)})")
     if workers < 1:
@@ -310,33 +301,32 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
         from pipelines.physics.simulate import resolve_backend
 
         resolve_backend(device, "auto")  # clear error when CUDA is not there
-    messages: list[str] = []
 
-    def say(msg: str) -> None:
-        messages.append(msg)
-        if log is not None:
-            log(msg)
 
+def _sample_specs(cfg: PipelineConfig, say: Callable[[str], None]) -> list[SceneSpec]:
+    """The scenes of ``cfg``'s family (walls or soil scenes; for soil scenes a warning is said
+    when the grid is coarse); ConfigError when there are none."""
+    gcfg = cfg.generate
     wall = gcfg.family == "wall"
-    fcfg = family_config(cfg)
     if wall:
         from pipelines.scenes.walls import sample_walls
 
-        specs = sample_walls(fcfg)
+        specs = sample_walls(family_config(cfg))
     else:
         specs = list(_scenes().sample_scenes(gcfg))
     if not specs:
         raise ConfigError("the generate config yields no scenes")
     if not wall:
         _warn_resolution(specs, gcfg, say)
-    h = config_hash(fcfg)
-    scenes_dir = Path(run_dir) / "scenes"
-    _probe_writable(scenes_dir)
-    ranges = shards.shard_ranges(len(specs), fcfg.shard_size)
-    selected = shards.select_shards(len(ranges), shard)
-    summary = GenerateSummary(scenes_dir, len(specs), len(specs) * (1 if wall else len(gcfg.frequencies)),
-                              len(ranges), selected, messages=messages)
+    return specs
 
+
+def _open_index(scenes_dir: Path, h: str, n_scenes: int, fcfg: GenerateConfig | WallConfig, n_shards: int,
+                shard: tuple[int, int] | None, selected: list[int], force: bool,
+                say: Callable[[str], None]) -> dict:
+    """The shard index of ``scenes_dir`` for config hash ``h``: a dataset of another config is
+    refused (ConfigError) unless ``force``, which clears the dataset (or only the selected
+    shards when ``--shard`` is given and the config is the same)."""
     index = shards.read_index(scenes_dir)
     reset = False
     if index is not None and index.get("config_hash") != h:
@@ -347,10 +337,14 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     if force:
         _clear(scenes_dir, None if (reset or shard is None) else selected)
         say(f"--force: cleared {'the dataset' if reset or shard is None else 'the selected shards'} in {scenes_dir}")
-    index = shards.init_index(scenes_dir, h, len(specs), fcfg.shard_size, len(ranges),
-                              reset=reset or (force and shard is None))
+    return shards.init_index(scenes_dir, h, n_scenes, fcfg.shard_size, n_shards,
+                             reset=reset or (force and shard is None))
 
-    # which of our shards need (re)computing
+
+def _shards_to_do(scenes_dir: Path, selected: list[int], index: dict, summary: GenerateSummary,
+                  say: Callable[[str], None]) -> list[int]:
+    """The selected shard indices to simulate: missing, unrecorded or bad ones (bad ones go into
+    ``summary.redone`` with the reason and out of the index); good ones go into ``summary.kept``."""
     shards.remove_partial_files(scenes_dir, selected)
     todo = []
     for k in selected:
@@ -366,70 +360,150 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
             if rec is not None:
                 shards.record_shard(scenes_dir, name, None)
         todo.append(k)
+    return todo
 
+
+def _other_shard_problems(scenes_dir: Path, todo: list[int], h: str, n_shards: int) -> list | None:
+    """(shard name, problem) of every shard on disk when nothing is to do and the manifest is
+    current (an empty list: the dataset is complete); None otherwise (nothing checked)."""
     manifest_path = scenes_dir / MANIFEST
-    others_bad = None
-    if not todo and manifest_path.exists() and _manifest_current(manifest_path, h, len(ranges)):
-        others_bad = shards.verify_shards(scenes_dir)  # the shards of other --shard jobs too
-    if others_bad == []:
-        summary.complete = summary.skipped = True
-        summary.manifest = manifest_path
-        summary.wall_seconds = time.perf_counter() - t_start
-        _fill_costs(summary, shards.read_index(scenes_dir))
-        say(f"{scenes_dir}: dataset complete and current ({len(specs)} scenes, {summary.n_bscans} B-scans); "
-            "nothing to do (--force regenerates it)")
-        return summary
+    if not todo and manifest_path.exists() and _manifest_current(manifest_path, h, n_shards):
+        return shards.verify_shards(scenes_dir)  # the shards of other --shard jobs too
+    return None
 
+
+def _withdraw_manifest(scenes_dir: Path, todo: list[int], others_bad: list | None, summary: GenerateSummary,
+                       say: Callable[[str], None]) -> None:
+    """Say the other jobs' bad shards; remove the manifest, card and examples of an incomplete
+    dataset; say how many selected shards a resumed run keeps."""
     for name, problem in others_bad or []:
         say(f"{scenes_dir / name}: {problem} (the manifest is withdrawn until it is redone)")
     if todo or others_bad:  # the dataset is not complete: no manifest or card may claim it is
         for name in (MANIFEST, CARD, EXAMPLES_PNG):
             (scenes_dir / name).unlink(missing_ok=True)
     if summary.kept:
-        say(f"resuming: {len(summary.kept)} of {len(selected)} shard(s) already complete")
+        say(f"resuming: {len(summary.kept)} of {len(summary.selected)} shard(s) already complete")
+
+
+def _skipped(summary: GenerateSummary, t_start: float, say: Callable[[str], None]) -> GenerateSummary:
+    """``summary`` of a dataset found complete and current (with its recorded costs and the
+    seconds since ``t_start``, a ``time.perf_counter`` reading), said as nothing to do."""
+    scenes_dir = summary.scenes_dir
+    summary.complete = summary.skipped = True
+    summary.manifest = scenes_dir / MANIFEST
+    summary.wall_seconds = time.perf_counter() - t_start
+    _fill_costs(summary, shards.read_index(scenes_dir))
+    say(f"{scenes_dir}: dataset complete and current ({summary.n_scenes} scenes, {summary.n_bscans} B-scans); "
+        "nothing to do (--force regenerates it)")
+    return summary
+
+
+def _shard_tasks(cfg: PipelineConfig, specs: list[SceneSpec], ranges: list, todo: list[int], h: str,
+                 executor: str, workers: int, device: str, max_memory: int | None) -> list[ShardTask]:
+    """One ShardTask per shard index in ``todo`` (scene ranges ``ranges``, config hash ``h``),
+    each with its process's share of ``max_memory`` (bytes); for soil scenes
+    :func:`check_scene_memory` first refuses a dataset whose largest scene does not fit."""
+    wall = cfg.generate.family == "wall"
     procs = min(workers, len(todo)) if executor == "local" else 1
-    worker_memory = (check_scene_memory(specs, gcfg, procs, device, max_memory) if todo and not wall
+    worker_memory = (check_scene_memory(specs, cfg.generate, procs, device, max_memory) if todo and not wall
                      else (max_memory // procs if max_memory else None))
-    tasks = [ShardTask(k, *ranges[k], specs[ranges[k][0]:ranges[k][1]], fcfg, h, device, worker_memory)
-             for k in todo]
-    n_todo_scenes = sum(t.hi - t.lo for t in tasks)
-    n_sel_scenes = sum(ranges[k][1] - ranges[k][0] for k in selected)
-    t_compute = time.perf_counter()
+    fcfg = family_config(cfg)
+    return [ShardTask(k, *ranges[k], specs[ranges[k][0]:ranges[k][1]], fcfg, h, device, worker_memory)
+            for k in todo]
+
+
+def _simulate_shards(tasks: list[ShardTask], scenes_dir: Path, n_selected_scenes: int, executor: str,
+                     workers: int, device: str, progress: bool, summary: GenerateSummary) -> tuple[int, float]:
+    """Simulate and write ``tasks``' shards (each index appended to ``summary.computed``) with a
+    progress bar over the ``n_selected_scenes``; returns (cell updates, engine seconds) computed."""
+    from tqdm import tqdm
+
     computed_cells = 0
     computed_seconds = 0.0
-    if tasks:
-        from tqdm import tqdm
+    n_todo_scenes = sum(t.hi - t.lo for t in tasks)
+    bar = tqdm(total=n_selected_scenes, initial=n_selected_scenes - n_todo_scenes, unit="scene", desc="generate",
+               disable=not progress, file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+    in_process = executor == "local" and (workers == 1 or len(tasks) <= 1)
 
-        bar = tqdm(total=n_sel_scenes, initial=n_sel_scenes - n_todo_scenes, unit="scene", desc="generate",
-                   disable=not progress, file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
-        in_process = executor == "local" and (workers == 1 or len(tasks) <= 1)
+    def on_scene(sec: float) -> None:
+        bar.update(1)
+        bar.set_postfix_str(f"{sec:.2f} s/scene")
 
-        def on_scene(sec: float) -> None:
-            bar.update(1)
-            bar.set_postfix_str(f"{sec:.2f} s/scene")
+    fn = (lambda t: compute_shard(t, on_scene)) if in_process else compute_shard
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("once")
+            for task, result in run_tasks(fn, tasks, executor, workers, device):
+                _write_shard(scenes_dir, result, task.lo, task.hi)
+                summary.computed.append(task.index)
+                computed_cells += sum(result.cell_updates)
+                computed_seconds += sum(result.seconds)
+                if not in_process:
+                    bar.update(task.hi - task.lo)
+                    bar.set_postfix_str(f"{sum(result.seconds) / max(1, task.hi - task.lo):.2f} s/scene")
+    finally:
+        bar.close()
+    return computed_cells, computed_seconds
 
-        fn = (lambda t: compute_shard(t, on_scene)) if in_process else compute_shard
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("once")
-                for task, result in run_tasks(fn, tasks, executor, workers, device):
-                    _write_shard(scenes_dir, result, task.lo, task.hi)
-                    summary.computed.append(task.index)
-                    computed_cells += sum(result.cell_updates)
-                    computed_seconds += sum(result.seconds)
-                    if not in_process:
-                        bar.update(task.hi - task.lo)
-                        bar.set_postfix_str(f"{sum(result.seconds) / max(1, task.hi - task.lo):.2f} s/scene")
-        finally:
-            bar.close()
-    compute_wall = time.perf_counter() - t_compute
 
-    index = shards.read_index(scenes_dir)
+def _final_check(scenes_dir: Path, say: Callable[[str], None]) -> list:
+    """(shard name, problem) of every missing or bad shard of the dataset: a cheap check that
+    all are there, then, when they are, a full one (said) before the manifest vouches for them."""
     bad = shards.verify_shards(scenes_dir, full=False)  # cheap: are all shards there?
     if not bad:
         bad = shards.verify_shards(scenes_dir)  # once, before the manifest vouches for them
         for name, problem in bad:
             say(f"{scenes_dir / name}: {problem}; rerun to simulate it again")
+    return bad
+
+
+def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, device: str = "cpu",
+                 shard: tuple[int, int] | None = None, executor: str = "local", progress: bool = True,
+                 force: bool = False, log: Callable[[str], None] | None = None,
+                 max_memory: int | None = None) -> GenerateSummary:
+    """Generate (or resume, or check) the dataset of ``cfg.generate`` under ``run_dir/scenes``.
+
+    max_memory: bytes the simulations may use in all (None: half of the memory available);
+    a config whose largest scene does not fit is refused before any is simulated
+    (:func:`check_scene_memory`)."""
+    t_start = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    gcfg = cfg.generate
+    _check_run_options(executor, workers, shard, device)
+    messages: list[str] = []
+
+    def say(msg: str) -> None:
+        messages.append(msg)
+        if log is not None:
+            log(msg)
+
+    wall = gcfg.family == "wall"
+    fcfg = family_config(cfg)
+    specs = _sample_specs(cfg, say)
+    h = config_hash(fcfg)
+    scenes_dir = Path(run_dir) / "scenes"
+    _probe_writable(scenes_dir)
+    ranges = shards.shard_ranges(len(specs), fcfg.shard_size)
+    selected = shards.select_shards(len(ranges), shard)
+    summary = GenerateSummary(scenes_dir, len(specs), len(specs) * (1 if wall else len(gcfg.frequencies)),
+                              len(ranges), selected, messages=messages)
+    index = _open_index(scenes_dir, h, len(specs), fcfg, len(ranges), shard, selected, force, say)
+    todo = _shards_to_do(scenes_dir, selected, index, summary, say)
+
+    others_bad = _other_shard_problems(scenes_dir, todo, h, len(ranges))
+    if others_bad == []:
+        return _skipped(summary, t_start, say)
+    _withdraw_manifest(scenes_dir, todo, others_bad, summary, say)
+
+    tasks = _shard_tasks(cfg, specs, ranges, todo, h, executor, workers, device, max_memory)
+    n_sel_scenes = sum(ranges[k][1] - ranges[k][0] for k in selected)
+    t_compute = time.perf_counter()
+    computed_cells, computed_seconds = (_simulate_shards(tasks, scenes_dir, n_sel_scenes, executor, workers,
+                                                         device, progress, summary) if tasks else (0, 0.0))
+    compute_wall = time.perf_counter() - t_compute
+
+    index = shards.read_index(scenes_dir)
+    bad = _final_check(scenes_dir, say)
     summary.wall_seconds = time.perf_counter() - t_start
     throughput = computed_cells / compute_wall if computed_cells and compute_wall > 0 else None
     _fill_costs(summary, index, throughput)

@@ -57,7 +57,7 @@ import torch
 from pipelines.layout import CLASSIFIER_DIR, CLASSIFIER_HISTORY, CLASSIFIER_META, CLASSIFIER_MODEL, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG, METRICS, RELIABILITY_PNG
 from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
                                  write_stage_manifest)
-from pipelines.config import PipelineConfig, config_dict
+from pipelines.config import ClassifierConfig, PipelineConfig, config_dict
 from pipelines.generate.dataset import Dataset, with_dataset_config
 from pipelines.roi.detector import RoiDetectorConfig
 
@@ -66,7 +66,7 @@ from pipelines.classifier.calibration import apply_temperature, calibration_repo
 from pipelines.classifier.figures import plot_confusion, plot_fig9, plot_learning_curve, plot_reliability
 from pipelines.classifier.metrics import classification_metrics, metal_vs_nonmetal, physics_metrics, separability_metrics
 from pipelines.classifier.crops import CROP_SIZE
-from pipelines.classifier.data import build_crops, detector_config_from_dict
+from pipelines.classifier.data import CropSet, build_crops, detector_config_from_dict
 from pipelines.vocabulary import CLASSES
 from pipelines.classifier.model import MaterialCNN
 from pipelines.survey.windows import build_window_sets, window_config, window_metrics
@@ -182,38 +182,50 @@ def _write_history(history: list[dict], path: Path) -> None:
 
 # --- the stage -----------------------------------------------------------------------------
 
-def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
-                         log: Callable[[str], None] | None = None, workers: int = 1) -> dict:
-    """Run the stage for ``run_dir`` (= data/<run>); returns a summary dict (``skipped``,
-    ``metrics``, ``stage_dir``, timings, counts). ``workers``: processes that cut the survey
-    windows (the result does not depend on it). Raises ArtefactError / ConfigError with one
-    clear sentence for a missing or bad input."""
-    say = log or (lambda msg: None)
-    run_dir = Path(run_dir)
-    cfg = with_dataset_config(cfg, run_dir)
-    ccfg = cfg.classifier
-    dataset = Dataset(run_dir)
-    if dataset.count("train") == 0:
-        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has no training scenes; regenerate it "
-                            "with a larger generate.scenes_per_material or generate.split[0] > 0")
-    if dataset.count("val") == 0 and dataset.count("test") == 0:
-        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has neither test nor validation scenes, "
-                            "so the classifier cannot be evaluated; regenerate it with generate.split "
-                            "giving val/test a share")
-    detector, a, b, roi_sha = load_detector(run_dir, dataset.manifest_sha256)
-    stage_dir = run_dir / CLASSIFIER_DIR
-    config = config_dict(ccfg)
-    if ccfg.survey_sites:
-        config["survey_windows"] = window_config(cfg)
-    inputs = {"dataset_manifest": dataset.manifest_sha256, "roi": roi_sha}
-    if not force and stage_is_current(stage_dir, config, inputs):
-        metrics = json.loads((stage_dir / METRICS).read_text())
-        manifest = read_stage_manifest(stage_dir, STAGE, f"--run {run_dir.name}")
-        say(f"{stage_dir}: current (same config and inputs); skipped (use --force to redo)")
-        return {"skipped": True, "stage_dir": str(stage_dir), "metrics": metrics,
-                "timings": manifest.get("timings", {}), "counts": manifest.get("counts", {})}
+def _no_training_scenes(dataset: Dataset) -> ArtefactError:
+    """The error for a dataset without training scenes (raised before and after cropping)."""
+    return ArtefactError(f"{dataset.scenes_dir}: the dataset has no training scenes; regenerate it "
+                         "with a larger generate.scenes_per_material or generate.split[0] > 0")
 
-    t_start = time.perf_counter()
+
+def _no_evaluation_scenes(dataset: Dataset) -> ArtefactError:
+    """The error for a dataset with neither val nor test scenes (raised before and after cropping)."""
+    return ArtefactError(f"{dataset.scenes_dir}: the dataset has neither test nor validation scenes, "
+                         "so the classifier cannot be evaluated; regenerate it with generate.split "
+                         "giving val/test a share")
+
+
+def _check_dataset_splits(dataset: Dataset) -> None:
+    """Raise ArtefactError unless ``dataset`` has training scenes and val or test scenes."""
+    if dataset.count("train") == 0:
+        raise _no_training_scenes(dataset)
+    if dataset.count("val") == 0 and dataset.count("test") == 0:
+        raise _no_evaluation_scenes(dataset)
+
+
+def _stage_config(cfg: PipelineConfig) -> dict:
+    """The config the manifest records: the classifier section, plus the survey windows'
+    settings when ``classifier.survey_sites`` > 0."""
+    config = config_dict(cfg.classifier)
+    if cfg.classifier.survey_sites:
+        config["survey_windows"] = window_config(cfg)
+    return config
+
+
+def _skipped_summary(stage_dir: Path, run_dir: Path, say: Callable[[str], None]) -> dict:
+    """The summary of a current stage (its metrics.json and manifest timings / counts), said as skipped."""
+    metrics = json.loads((stage_dir / METRICS).read_text())
+    manifest = read_stage_manifest(stage_dir, STAGE, f"--run {run_dir.name}")
+    say(f"{stage_dir}: current (same config and inputs); skipped (use --force to redo)")
+    return {"skipped": True, "stage_dir": str(stage_dir), "metrics": metrics,
+            "timings": manifest.get("timings", {}), "counts": manifest.get("counts", {})}
+
+
+def _crop_sets(dataset: Dataset, detector: RoiDetectorConfig, ccfg: ClassifierConfig,
+               say: Callable[[str], None]) -> dict:
+    """split -> CropSet of ``dataset``'s B-scans cut with ``detector`` (``ccfg.crop_source``
+    boxes, with features; truth crops too for val and test when the boxes are detected),
+    saying the progress every 500 B-scans."""
     n_bscans = int(dataset.manifest.get("counts", {}).get("bscans", 0))
     seen = [0]
 
@@ -222,31 +234,36 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         if n_bscans and (seen[0] % 500 == 0 or seen[0] == n_bscans):
             say(f"crops: {seen[0]}/{n_bscans} B-scans")
 
-    sets = build_crops(dataset, detector, ccfg.crop_source, on_record=tick,
+    return build_crops(dataset, detector, ccfg.crop_source, on_record=tick,
                        truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else (), features=True)
-    t_crops = time.perf_counter() - t_start
+
+
+def _evaluation_split(dataset: Dataset, sets: dict, say: Callable[[str], None]) -> tuple[str, CropSet, str]:
+    """(split name, CropSet, note) the metrics are on: test, else val (with a warning said);
+    ArtefactError when ``sets`` has no training crops or neither test nor val crops."""
     train, val, test = sets["train"], sets["val"], sets["test"]
-    counts = {s: len(c) for s, c in sets.items()}
-    say(f"crops ({ccfg.crop_source} boxes): train {counts['train']}, val {counts['val']}, "
-        f"test {counts['test']} in {t_crops:.1f} s")
     if not len(train):
-        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has no training scenes; regenerate it "
-                            "with a larger generate.scenes_per_material or generate.split[0] > 0")
+        raise _no_training_scenes(dataset)
     if len(test):
-        eval_split, eval_set, note = "test", test, "evaluated on the held-out test split"
-    elif len(val):
-        eval_split, eval_set = "val", val
+        return "test", test, "evaluated on the held-out test split"
+    if len(val):
         note = ("the dataset has no test split: metrics are on the validation split, which also "
                 "selected the epoch, so they are optimistic")
         say(f"warning: {note}")
-    else:
-        raise ArtefactError(f"{dataset.scenes_dir}: the dataset has neither test nor validation scenes, "
-                            "so the classifier cannot be evaluated; regenerate it with generate.split "
-                            "giving val/test a share")
+        return "val", val, note
+    raise _no_evaluation_scenes(dataset)
 
+
+def _training_data(run_dir: Path, cfg: PipelineConfig, detector: RoiDetectorConfig, a: float, b: float,
+                   train: CropSet, val: CropSet, say: Callable[[str], None],
+                   workers: int) -> tuple[dict | None, float, tuple, tuple]:
+    """(survey windows split -> WindowSet or None, seconds spent cutting them, (train_x, train_y),
+    (select_x, select_y)): the training crops, joined by the training windows when
+    ``classifier.survey_sites`` > 0, and the crops that select the epoch (val's, or the val
+    windows when there are any)."""
     windows, t_windows = None, 0.0
     train_x, train_y, select_x, select_y = train.crops, train.labels, val.crops, val.labels
-    if ccfg.survey_sites:
+    if cfg.classifier.survey_sites:
         t_w = time.perf_counter()
         windows = build_window_sets(run_dir, cfg, detector, a, b, CLASSES, say, workers=workers)
         t_windows = time.perf_counter() - t_w
@@ -254,49 +271,90 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         train_y = np.concatenate([train.labels, windows["train"].labels])
         if len(windows["val"]):
             select_x, select_y = windows["val"].crops, windows["val"].labels
+    return windows, t_windows, (train_x, train_y), (select_x, select_y)
 
-    t1 = time.perf_counter()
-    model, history = train_classifier(train_x, train_y, select_x, select_y, ccfg, n_classes=len(CLASSES), log=say)
-    t_train = time.perf_counter() - t1
-    best = max(history, key=lambda r: (r["val_acc"], -r["val_loss"]) if len(val)
+
+def _selected_epoch(history: list[dict], has_val: bool) -> dict:
+    """The history row of the selected epoch: best val accuracy (then lowest val loss), or
+    the training figures when there is no val split."""
+    return max(history, key=lambda r: (r["val_acc"], -r["val_loss"]) if has_val
                else (r["train_acc"], -r["train_loss"]))
-    _, _, probs = evaluate(model, eval_set.crops, eval_set.labels)
+
+
+def _generate_ranges(dataset: Dataset) -> tuple[tuple, tuple, tuple | None]:
+    """(depth range, diameter range, media or None) of ``dataset``'s generate config."""
     depth_range = tuple(dataset.config["generate"]["depth"])
     diameter_range = tuple(dataset.config["generate"]["diameter"])
     media = tuple(dataset.config["generate"].get("media", ())) or None
-    metrics = classification_metrics(probs, eval_set.labels, eval_set.meta, depth_range, media,
-                                     diameter_range=diameter_range)
-    val_metrics, calibration = None, None
-    if len(val) and eval_split != "val":
-        vl, va, vp = evaluate(model, val.crops, val.labels)
-        val_metrics = {"accuracy": va, "loss": vl,
-                       "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(vp.argmax(1), val.labels).mean())}
-        calibration = calibration_report(vp, val.labels, probs, eval_set.labels)
-        t = calibration["temperature"]
-        calibration["fusion"] = fusion_report(apply_temperature(vp, t), val.labels, val.meta["scene_id"],
-                                              apply_temperature(probs, t), eval_set.labels,
-                                              eval_set.meta["scene_id"], metal_class=CLASSES.index("metal"))
-        fu = calibration["fusion"]
-        say(f"temperature {t:.2f} (fitted on val): {eval_split} ECE "
-            f"{calibration['ece_before']:.3f} -> {calibration['ece_after']:.3f}; views of a scene fused with "
-            f"tau {fu['tempering']:.2f}: accuracy {fu['one_view']['accuracy']:.3f} (one view) -> "
-            f"{fu['fused_tau']['accuracy']:.3f} fused; metal vs non-metal {fu['one_view']['metal_vs_nonmetal_accuracy']:.3f}"
-            f" -> {fu['fused_tau']['metal_vs_nonmetal_accuracy']:.3f}")
-    on_truth = None
-    if eval_set.truth_crops is not None:
-        _, _, tp = evaluate(model, eval_set.truth_crops, eval_set.labels)
-        tpred = tp.argmax(1)
-        on_truth = {"what": "the same model on truth-box crops of the same B-scans (tells classifier "
-                            "errors from detector errors)",
-                    "accuracy": float((tpred == eval_set.labels).mean()),
-                    "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(tpred, eval_set.labels).mean())}
-    survey = survey_window_report(model, windows, eval_split, cfg.survey.detect_threshold) if windows else None
+    return depth_range, diameter_range, media
+
+
+def _val_and_calibration(model: MaterialCNN, val: CropSet, eval_set: CropSet, eval_split: str, probs: np.ndarray,
+                         say: Callable[[str], None]) -> tuple[dict, dict]:
+    """(val accuracy / loss / metal-vs-non-metal accuracy, calibration report): the temperature
+    fitted on val's probabilities applied to ``probs`` (eval_set's, (N, classes)) and the
+    fusion of a scene's views, said in one line."""
+    vl, va, vp = evaluate(model, val.crops, val.labels)
+    val_metrics = {"accuracy": va, "loss": vl,
+                   "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(vp.argmax(1), val.labels).mean())}
+    calibration = calibration_report(vp, val.labels, probs, eval_set.labels)
+    t = calibration["temperature"]
+    calibration["fusion"] = fusion_report(apply_temperature(vp, t), val.labels, val.meta["scene_id"],
+                                          apply_temperature(probs, t), eval_set.labels,
+                                          eval_set.meta["scene_id"], metal_class=CLASSES.index("metal"))
+    fu = calibration["fusion"]
+    say(f"temperature {t:.2f} (fitted on val): {eval_split} ECE "
+        f"{calibration['ece_before']:.3f} -> {calibration['ece_after']:.3f}; views of a scene fused with "
+        f"tau {fu['tempering']:.2f}: accuracy {fu['one_view']['accuracy']:.3f} (one view) -> "
+        f"{fu['fused_tau']['accuracy']:.3f} fused; metal vs non-metal {fu['one_view']['metal_vs_nonmetal_accuracy']:.3f}"
+        f" -> {fu['fused_tau']['metal_vs_nonmetal_accuracy']:.3f}")
+    return val_metrics, calibration
+
+
+def _on_truth_crops(model: MaterialCNN, eval_set: CropSet) -> dict | None:
+    """``metrics.json``'s ``on_truth_crops``: the model's accuracy on the truth-box crops of
+    the evaluated B-scans (None when there are none, i.e. truth boxes were the crops)."""
+    if eval_set.truth_crops is None:
+        return None
+    _, _, tp = evaluate(model, eval_set.truth_crops, eval_set.labels)
+    tpred = tp.argmax(1)
+    return {"what": "the same model on truth-box crops of the same B-scans (tells classifier "
+                    "errors from detector errors)",
+            "accuracy": float((tpred == eval_set.labels).mean()),
+            "metal_vs_nonmetal_accuracy": float(metal_vs_nonmetal(tpred, eval_set.labels).mean())}
+
+
+def _survey_windows(model: MaterialCNN, windows: dict | None, eval_split: str, detect_threshold: float,
+                    say: Callable[[str], None]) -> dict | None:
+    """:func:`survey_window_report` when there are survey ``windows`` (None otherwise), said in one line."""
+    survey = survey_window_report(model, windows, eval_split, detect_threshold) if windows else None
     if survey:
         wc = survey.get("calibration")
         say(f"survey windows: accuracy val {survey['val'].get('accuracy', float('nan')):.3f}, "
             f"{eval_split} {survey[eval_split].get('accuracy', float('nan')):.3f}"
             + (f"; temperature {wc['temperature']:.2f} (fitted on val windows): ECE {wc['ece_before']:.3f} -> "
                f"{wc['ece_after']:.3f}" if wc else ""))
+    return survey
+
+
+def _stage_metrics(cfg: PipelineConfig, dataset: Dataset, model: MaterialCNN, sets: dict, history: list[dict],
+                   best: dict, evaluation: tuple[str, CropSet, str], windows: dict | None,
+                   say: Callable[[str], None]) -> tuple[dict, dict | None]:
+    """(the ``metrics.json`` dict, the calibration report or None without a separate val split)
+    of ``model`` on ``evaluation`` = (split, CropSet, note), with the diagnostics and the
+    learning curve (which trains further networks)."""
+    ccfg = cfg.classifier
+    train, val, test = sets["train"], sets["val"], sets["test"]
+    eval_split, eval_set, note = evaluation
+    _, _, probs = evaluate(model, eval_set.crops, eval_set.labels)
+    depth_range, diameter_range, media = _generate_ranges(dataset)
+    metrics = classification_metrics(probs, eval_set.labels, eval_set.meta, depth_range, media,
+                                     diameter_range=diameter_range)
+    val_metrics, calibration = None, None
+    if len(val) and eval_split != "val":
+        val_metrics, calibration = _val_and_calibration(model, val, eval_set, eval_split, probs, say)
+    on_truth = _on_truth_crops(model, eval_set)
+    survey = _survey_windows(model, windows, eval_split, cfg.survey.detect_threshold, say)
     pool = _diagnostic_set(train, val) if eval_split != "val" else train
     separability = separability_metrics(train, eval_set, depth_range, media, pool=pool)
     baselines = baseline_metrics(train, eval_set)
@@ -309,15 +367,18 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
                "survey_windows": survey,
                "val": val_metrics, "calibration": calibration, "on_truth_crops": on_truth, "baselines": baselines, "separability": separability,
                "physics": physics,
-               "learning_curve": curve, "counts": counts,
+               "learning_curve": curve, "counts": {s: len(c) for s, c in sets.items()},
                "training_scenes": int(len(np.unique(train.meta["scene_id"]))),
                **metrics}
+    return metrics, calibration
 
-    stage_dir.mkdir(parents=True, exist_ok=True)
-    tmp = stage_dir / f".{CLASSIFIER_MODEL}.part"
-    torch.save(model.state_dict(), tmp)
-    os.replace(tmp, stage_dir / CLASSIFIER_MODEL)
-    meta = {
+
+def _classifier_meta(ccfg: ClassifierConfig, detector: RoiDetectorConfig, a: float, b: float, roi_sha: str,
+                     config: dict, dataset: Dataset, best: dict, metrics: dict, calibration: dict | None) -> dict:
+    """``classifier.json``: what :func:`load_classifier` and the agents' perceptor need (classes,
+    crop, network, detector, temperature and fusion tempering) and what the model came from."""
+    survey = metrics["survey_windows"]
+    return {
         "classes": list(CLASSES),
         "crop_size": CROP_SIZE,
         "model": {"architecture": "MaterialCNN (paper Table II)", "n_classes": len(CLASSES),
@@ -333,32 +394,92 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
         "dataset_manifest_sha256": dataset.manifest_sha256,
         "dataset_config_hash": dataset.config_hash,
         "selected_epoch": best["epoch"],
-        "evaluated_split": eval_split,
+        "evaluated_split": metrics["evaluated_split"],
         "temperature": (survey["calibration"]["temperature"] if survey and survey.get("calibration")
                         else calibration["temperature"] if calibration else 1.0),
         "temperature_fitted_on": ("val survey windows" if survey and survey.get("calibration")
                                   else "val B-scan crops" if calibration else None),
         "fusion_tempering": calibration["fusion"]["tempering"] if calibration else 1.0,
     }
-    save_json(stage_dir / CLASSIFIER_META, meta)
-    _write_history(history, stage_dir / CLASSIFIER_HISTORY)
-    save_json(stage_dir / METRICS, metrics)
-    title = f"{run_dir.name}: {eval_split} split, {ccfg.crop_source} RoIs, n = {metrics['n']}"
+
+
+def _write_model(stage_dir: Path, model: MaterialCNN) -> None:
+    """``model.pt``: the state_dict, written atomically (``stage_dir`` is created)."""
+    stage_dir.mkdir(parents=True, exist_ok=True)
+    tmp = stage_dir / f".{CLASSIFIER_MODEL}.part"
+    torch.save(model.state_dict(), tmp)
+    os.replace(tmp, stage_dir / CLASSIFIER_MODEL)
+
+
+def _write_figures(stage_dir: Path, run_name: str, crop_source: str, metrics: dict, calibration: dict | None) -> None:
+    """The confusion matrix, Fig. 9, the learning curve and (with a calibration) the reliability diagram."""
+    title = f"{run_name}: {metrics['evaluated_split']} split, {crop_source} RoIs, n = {metrics['n']}"
     plot_confusion(np.asarray(metrics["confusion_matrix"]["counts"]), stage_dir / CONFUSION_PNG,
                    f"{title}\naccuracy {metrics['accuracy']:.1%}")
     plot_fig9(metrics, stage_dir / FIG9_PNG, f"Classification accuracy vs RoI size ({title})")
     plot_learning_curve(metrics, stage_dir / LEARNING_CURVE_PNG, f"Learning curve ({title})")
     if calibration:
         plot_reliability(calibration, stage_dir / RELIABILITY_PNG, f"Reliability ({title})")
-    timings = {"crops_s": t_crops, "survey_windows_s": t_windows, "train_s": t_train,
-               "total_s": time.perf_counter() - t_start}
+
+
+def _write_manifest(stage_dir: Path, config: dict, inputs: dict, timings: dict, sets: dict,
+                    windows: dict | None, metrics: dict, calibration: dict | None) -> None:
+    """``manifest.json``: config, inputs, outputs, ``timings`` (seconds), crop / window /
+    fallback counts per split and the headline metrics."""
+    counts = {s: len(c) for s, c in sets.items()}
     outputs = list(OUTPUTS) + ([RELIABILITY_PNG] if calibration else [])
     write_stage_manifest(stage_dir, STAGE, config, inputs, outputs, timings=timings,
                          counts={**counts, **({"survey_windows": {k: len(w) for k, w in windows.items()}}
                                               if windows else {}), "fallbacks": {s: int(c.meta["fallback"].sum()) if len(c) else 0
                                                          for s, c in sets.items()}},
-                         metrics={"evaluated_split": eval_split, "accuracy": metrics["accuracy"],
+                         metrics={"evaluated_split": metrics["evaluated_split"], "accuracy": metrics["accuracy"],
                                   "metal_vs_nonmetal_accuracy": metrics["metal_vs_nonmetal_accuracy"]})
+
+
+def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
+                         log: Callable[[str], None] | None = None, workers: int = 1) -> dict:
+    """Run the stage for ``run_dir`` (= data/<run>); returns a summary dict (``skipped``,
+    ``metrics``, ``stage_dir``, timings, counts). ``workers``: processes that cut the survey
+    windows (the result does not depend on it). Raises ArtefactError / ConfigError with one
+    clear sentence for a missing or bad input."""
+    say = log or (lambda msg: None)
+    run_dir = Path(run_dir)
+    cfg = with_dataset_config(cfg, run_dir)
+    ccfg = cfg.classifier
+    dataset = Dataset(run_dir)
+    _check_dataset_splits(dataset)
+    detector, a, b, roi_sha = load_detector(run_dir, dataset.manifest_sha256)
+    stage_dir = run_dir / CLASSIFIER_DIR
+    config = _stage_config(cfg)
+    inputs = {"dataset_manifest": dataset.manifest_sha256, "roi": roi_sha}
+    if not force and stage_is_current(stage_dir, config, inputs):
+        return _skipped_summary(stage_dir, run_dir, say)
+
+    t_start = time.perf_counter()
+    sets = _crop_sets(dataset, detector, ccfg, say)
+    t_crops = time.perf_counter() - t_start
+    counts = {s: len(c) for s, c in sets.items()}
+    say(f"crops ({ccfg.crop_source} boxes): train {counts['train']}, val {counts['val']}, "
+        f"test {counts['test']} in {t_crops:.1f} s")
+    evaluation = _evaluation_split(dataset, sets, say)
+    windows, t_windows, (train_x, train_y), (select_x, select_y) = _training_data(
+        run_dir, cfg, detector, a, b, sets["train"], sets["val"], say, workers)
+
+    t1 = time.perf_counter()
+    model, history = train_classifier(train_x, train_y, select_x, select_y, ccfg, n_classes=len(CLASSES), log=say)
+    t_train = time.perf_counter() - t1
+    best = _selected_epoch(history, bool(len(sets["val"])))
+    metrics, calibration = _stage_metrics(cfg, dataset, model, sets, history, best, evaluation, windows, say)
+
+    _write_model(stage_dir, model)
+    save_json(stage_dir / CLASSIFIER_META,
+              _classifier_meta(ccfg, detector, a, b, roi_sha, config, dataset, best, metrics, calibration))
+    _write_history(history, stage_dir / CLASSIFIER_HISTORY)
+    save_json(stage_dir / METRICS, metrics)
+    _write_figures(stage_dir, run_dir.name, ccfg.crop_source, metrics, calibration)
+    timings = {"crops_s": t_crops, "survey_windows_s": t_windows, "train_s": t_train,
+               "total_s": time.perf_counter() - t_start}
+    _write_manifest(stage_dir, config, inputs, timings, sets, windows, metrics, calibration)
     say(f"wrote {stage_dir} in {timings['total_s']:.1f} s")
     return {"skipped": False, "stage_dir": str(stage_dir), "metrics": metrics, "timings": timings,
             "counts": counts}
