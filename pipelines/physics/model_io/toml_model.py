@@ -220,102 +220,167 @@ def parse_toml(text: str, source: str = "<string>", max_memory: Optional[int] = 
 
     max_memory: bytes that realising fractal boxes may use (None: the default share of the
     available memory, :func:`pipelines.physics.resources.memory_limit`)."""
+    data = _load_toml(text, source)
+    top = _Table(data, Where(f"{source}: top level"), _TOP_KEYS)
+    b = ModelBuilder(source, max_memory)
+    _read_grid(top, b, source)
+    _read_run_settings(top, b, source)
+    _read_entries(top, b, source)
+    _read_geometry(top, b, source)
+    return b.finish()
+
+
+def _load_toml(text: str, source: str) -> dict:
+    """The TOML document of ``text``; ModelError naming ``source`` when it is not TOML."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ModelError(f"{source}: invalid TOML: {e}") from None
-    top = _Table(data, Where(f"{source}: top level"), _TOP_KEYS)
 
-    def key_where(key: str) -> Where:
-        return Where(f"{source}: key '{key}'")
 
-    b = ModelBuilder(source, max_memory)
+def _key_where(source: str, key: str) -> Where:
+    """Where a top-level key's errors point: ``source: key 'key'``."""
+    return Where(f"{source}: key '{key}'")
+
+
+def _read_grid(top: _Table, b: ModelBuilder, source: str) -> None:
+    """The required ``domain`` and ``cell`` (metres, x and y) into ``b``."""
+    data = top.data
     for key in ("domain", "cell"):
         if key not in data:
             raise ModelError(f"{source}: missing required key '{key}' "
                              "(a model needs domain, cell and time_window)")
-    domain = _Table({"domain": data["domain"]}, key_where("domain"), ("domain",)).numbers("domain", 2)
-    cell = _Table({"cell": data["cell"]}, key_where("cell"), ("cell",)).numbers("cell", 2)
-    b.set_grid(domain, cell, key_where("domain"), key_where("cell"))
+    domain = _Table({"domain": data["domain"]}, _key_where(source, "domain"), ("domain",)).numbers("domain", 2)
+    cell = _Table({"cell": data["cell"]}, _key_where(source, "cell"), ("cell",)).numbers("cell", 2)
+    b.set_grid(domain, cell, _key_where(source, "domain"), _key_where(source, "cell"))
 
+
+def _read_run_settings(top: _Table, b: ModelBuilder, source: str) -> None:
+    """The time window (exactly one of ``time_window`` in seconds or ``iterations``) and the
+    optional ``title``, ``pml_cells``, ``src_step`` and ``rx_step`` (metres per trace) into ``b``."""
+    data = top.data
     has_t, has_i = "time_window" in data, "iterations" in data
     if has_t == has_i:
         raise ModelError(f"{source}: give exactly one of 'time_window' (seconds) or 'iterations'")
     if has_t:
-        b.set_time_window(key_where("time_window"), seconds=top.num("time_window"))
+        b.set_time_window(_key_where(source, "time_window"), seconds=top.num("time_window"))
     else:
-        b.set_time_window(key_where("iterations"), iterations=top.integer("iterations"))
+        b.set_time_window(_key_where(source, "iterations"), iterations=top.integer("iterations"))
     if "title" in data:
         b.set_title(top.string("title"))
     if "pml_cells" in data:
-        b.set_pml(top.integer("pml_cells"), key_where("pml_cells"))
+        b.set_pml(top.integer("pml_cells"), _key_where(source, "pml_cells"))
     for key, which in (("src_step", "src"), ("rx_step", "rx")):
         if key in data:
-            b.set_step(which, top.numbers(key, 2), key_where(key))
+            b.set_step(which, top.numbers(key, 2), _key_where(source, key))
 
+
+def _read_entries(top: _Table, b: ModelBuilder, source: str) -> None:
+    """The ``[[material]]``, ``[[soil]]``, ``[[waveform]]``, ``[[source]]`` and ``[[receiver]]``
+    arrays, in that order, into ``b``."""
     for i, d in enumerate(top.array_of_tables("material"), 1):
-        w = _entry_where(source, "material", i, d)
-        t = _Table(d, w, _TABLE_KEYS["material"])
-        poles = []
-        if t.has("debye"):
-            raw = d["debye"]
-            if not isinstance(raw, list):
-                raise w.error(f"'debye' must be an array of [delta_eps, tau] pairs, got {raw!r}")
-            for k, p in enumerate(raw, 1):
-                pair = _Table({"debye": p}, w, ("debye",)).numbers("debye", 2)
-                poles.append(DebyePole(*pair))
-        b.add_material(Material(t.string("name"), t.num("eps_r", 1.0), t.num("sigma", 0.0),
-                                tuple(poles), t.boolean("pec", False)), w)
+        _read_material(d, _entry_where(source, "material", i, d), b)
     for i, d in enumerate(top.array_of_tables("soil"), 1):
-        w = _entry_where(source, "soil", i, d)
-        t = _Table(d, w, _TABLE_KEYS["soil"])
-        lo, hi = t.numbers("water", 2)
-        b.add_soil(t.string("name"), t.num("sand"), t.num("clay"), t.num("bulk_density"),
-                   t.num("sand_density"), lo, hi, w)
+        _read_soil(d, _entry_where(source, "soil", i, d), b)
     for i, d in enumerate(top.array_of_tables("waveform"), 1):
-        w = _entry_where(source, "waveform", i, d)
-        t = _Table(d, w, _TABLE_KEYS["waveform"])
-        b.add_waveform(t.string("kind"), t.num("amplitude", 1.0), t.num("frequency"),
-                       t.string("name"), w)
+        _read_waveform(d, _entry_where(source, "waveform", i, d), b)
     for i, d in enumerate(top.array_of_tables("source"), 1):
-        w = _entry_where(source, "source", i, None)
-        t = _Table(d, w, _TABLE_KEYS["source"])
-        pol = t.string("polarisation", "z")
-        if pol.lower() != "z":
-            raise w.error(f"only z-polarised sources are possible in a 2-D TMz model, got '{pol}'")
-        b.add_source(t.num("x"), t.num("y"), t.string("waveform"), w)
+        _read_source(d, _entry_where(source, "source", i, None), b)  # a source has no name
     for i, d in enumerate(top.array_of_tables("receiver"), 1):
-        w = _entry_where(source, "receiver", i, d)
-        t = _Table(d, w, _TABLE_KEYS["receiver"])
-        b.add_receiver(t.num("x"), t.num("y"), w)
+        _read_receiver(d, _entry_where(source, "receiver", i, d), b)
 
+
+def _read_material(d: Any, w: Where, b: ModelBuilder) -> None:
+    """One ``[[material]]`` table (eps_r default 1, sigma in S/m default 0, Debye poles, pec)."""
+    t = _Table(d, w, _TABLE_KEYS["material"])
+    poles = _debye_poles(t, w) if t.has("debye") else []
+    b.add_material(Material(t.string("name"), t.num("eps_r", 1.0), t.num("sigma", 0.0),
+                            tuple(poles), t.boolean("pec", False)), w)
+
+
+def _debye_poles(t: _Table, w: Where) -> list[DebyePole]:
+    """The poles of a material's ``debye`` array, one ``[delta_eps, tau (s)]`` pair each."""
+    raw = t.data["debye"]
+    if not isinstance(raw, list):
+        raise w.error(f"'debye' must be an array of [delta_eps, tau] pairs, got {raw!r}")
+    return [DebyePole(*_Table({"debye": p}, w, ("debye",)).numbers("debye", 2)) for p in raw]
+
+
+def _read_soil(d: Any, w: Where, b: ModelBuilder) -> None:
+    """One ``[[soil]]`` table (Peplinski soil: fractions, densities in g/cm^3, water range)."""
+    t = _Table(d, w, _TABLE_KEYS["soil"])
+    lo, hi = t.numbers("water", 2)
+    b.add_soil(t.string("name"), t.num("sand"), t.num("clay"), t.num("bulk_density"),
+               t.num("sand_density"), lo, hi, w)
+
+
+def _read_waveform(d: Any, w: Where, b: ModelBuilder) -> None:
+    """One ``[[waveform]]`` table (amplitude default 1, frequency in Hz)."""
+    t = _Table(d, w, _TABLE_KEYS["waveform"])
+    b.add_waveform(t.string("kind"), t.num("amplitude", 1.0), t.num("frequency"),
+                   t.string("name"), w)
+
+
+def _read_source(d: Any, w: Where, b: ModelBuilder) -> None:
+    """One ``[[source]]`` table: a z-polarised Hertzian dipole at (x, y) metres."""
+    t = _Table(d, w, _TABLE_KEYS["source"])
+    pol = t.string("polarisation", "z")
+    if pol.lower() != "z":
+        raise w.error(f"only z-polarised sources are possible in a 2-D TMz model, got '{pol}'")
+    b.add_source(t.num("x"), t.num("y"), t.string("waveform"), w)
+
+
+def _read_receiver(d: Any, w: Where, b: ModelBuilder) -> None:
+    """One ``[[receiver]]`` table at (x, y) metres."""
+    t = _Table(d, w, _TABLE_KEYS["receiver"])
+    b.add_receiver(t.num("x"), t.num("y"), w)
+
+
+def _read_geometry(top: _Table, b: ModelBuilder, source: str) -> None:
+    """The ``[[geometry]]`` array into ``b``, in file order (a later entry overrides an earlier one)."""
     for i, d in enumerate(top.array_of_tables("geometry"), 1):
         kind = d.get("type") if isinstance(d, dict) else None
         w = Where(f"{source}: [[geometry]] #{i}" + (f" ({kind})" if isinstance(kind, str) else ""))
         if not isinstance(kind, str) or kind not in _GEOMETRY_KEYS:
             raise w.error(f"'type' must be one of {', '.join(_GEOMETRY_KEYS)}, got {kind!r}")
-        t = _Table(d, w, _GEOMETRY_KEYS[kind])
-        if kind == "box":
-            b.add_box(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"), t.string("material"),
-                      t.boolean("smoothing", True), w)
-        elif kind == "cylinder":
-            b.add_cylinder(t.num("cx"), t.num("cy"), t.num("radius"), t.string("material"),
-                           t.boolean("smoothing", True), w)
-        elif kind == "fractal_box":
-            if t.has("soil") == t.has("material"):
-                raise w.error("give exactly one of 'soil' or 'material'")
-            mix = t.string("soil") if t.has("soil") else t.string("material")
-            n = t.integer("n_materials", _MISSING if t.has("soil") else 1)
-            b.add_fractal_box(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"),
-                              t.num("dimension"), t.numbers("weights", 3, (1.0, 1.0, 1.0)),  # type: ignore[arg-type]
-                              n, mix, t.string("id"), t.opt_integer("seed"),
-                              t.boolean("smoothing", False), w)
-        else:
-            b.add_surface_roughness(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"),
-                                    t.num("dimension"), t.numbers("weights", 2, (1.0, 1.0)),  # type: ignore[arg-type]
-                                    t.numbers("limits", 2), t.string("fractal_box"),  # type: ignore[arg-type]
-                                    t.opt_integer("seed"), w)
-    return b.finish()
+        _GEOMETRY_READERS[kind](_Table(d, w, _GEOMETRY_KEYS[kind]), w, b)
+
+
+def _read_box(t: _Table, w: Where, b: ModelBuilder) -> None:
+    """A ``box`` entry: corners (x0, y0), (x1, y1) in metres."""
+    b.add_box(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"), t.string("material"),
+              t.boolean("smoothing", True), w)
+
+
+def _read_cylinder(t: _Table, w: Where, b: ModelBuilder) -> None:
+    """A ``cylinder`` entry: centre (cx, cy) and radius in metres."""
+    b.add_cylinder(t.num("cx"), t.num("cy"), t.num("radius"), t.string("material"),
+                   t.boolean("smoothing", True), w)
+
+
+def _read_fractal_box(t: _Table, w: Where, b: ModelBuilder) -> None:
+    """A ``fractal_box`` entry: a box of a soil's (or one material's) fractal mixture."""
+    if t.has("soil") == t.has("material"):
+        raise w.error("give exactly one of 'soil' or 'material'")
+    mix = t.string("soil") if t.has("soil") else t.string("material")
+    n = t.integer("n_materials", _MISSING if t.has("soil") else 1)
+    b.add_fractal_box(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"),
+                      t.num("dimension"), t.numbers("weights", 3, (1.0, 1.0, 1.0)),  # type: ignore[arg-type]
+                      n, mix, t.string("id"), t.opt_integer("seed"),
+                      t.boolean("smoothing", False), w)
+
+
+def _read_surface_roughness(t: _Table, w: Where, b: ModelBuilder) -> None:
+    """A ``surface_roughness`` entry: a rough line on an outer face of a fractal box."""
+    b.add_surface_roughness(t.num("x0"), t.num("y0"), t.num("x1"), t.num("y1"),
+                            t.num("dimension"), t.numbers("weights", 2, (1.0, 1.0)),  # type: ignore[arg-type]
+                            t.numbers("limits", 2), t.string("fractal_box"),  # type: ignore[arg-type]
+                            t.opt_integer("seed"), w)
+
+
+#: the reader of each geometry ``type`` (the keys of :data:`_GEOMETRY_KEYS`)
+_GEOMETRY_READERS = {"box": _read_box, "cylinder": _read_cylinder, "fractal_box": _read_fractal_box,
+                     "surface_roughness": _read_surface_roughness}
 
 
 # --------------------------------------------------------------------------- writer
