@@ -289,31 +289,78 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
     run_dir = Path(run_dir)
     roi_dir = run_dir / ROI_DIR
     messages: list[str] = []
-
-    def say(msg: str) -> None:
-        messages.append(msg)
-        if log is not None:
-            log(msg)
-
+    say = _collecting_log(messages, log)
     ds = Dataset(run_dir)  # ArtefactError naming `acgpr generate --run X` when missing
     cfg = with_dataset_config(cfg, run_dir)
     inputs = {INPUT_KEY: ds.manifest_sha256}
     scfg = stage_config(cfg)
     if not force and stage_is_current(roi_dir, scfg, inputs):
-        metrics = json.loads((roi_dir / METRICS).read_text())
-        roi = json.loads((roi_dir / ROI_JSON).read_text())
-        summary = _summary_from_metrics(roi_dir, metrics, roi)
-        summary.messages = messages
-        say(f"{roi_dir}: calibrated detector current for this dataset and config; nothing to do "
-            "(--force redoes it)")
-        return summary
+        return _cached_summary(roi_dir, messages, say)
     split, split_note = _eval_split(ds)
     rcfg = cfg.roi
     if workers < 1:
         raise ConfigError(f"--workers must be at least 1 (got {workers})")
 
     # 1. calibration on the training split
-    t_load = time.perf_counter()
+    clock = {"start": t0, "load": time.perf_counter()}
+    train, n_eligible = _training_samples(ds, rcfg)
+    say(_calibration_plan(len(train), n_eligible, rcfg, workers))
+    clock["calibrate"] = time.perf_counter()
+    cal = _calibrate(train, rcfg, workers, progress)
+    det = cal.detector
+    if cal.reward_fit["fallback"]:
+        say("reward fit: neither term of r_i predicts the IoU on the training split; keeping a = b = 1")
+
+    # 2. scoring on the test (or val) split, beside two trivial boxes sized on the training split
+    clock["score"] = time.perf_counter()
+    scores = _score_split(ds, split, det, _trivial_boxes(train), progress)
+    examples = _fig5_examples(scores.examples, det)
+    metrics = _metrics(split, split_note, scores, det)
+
+    # 3. artefacts
+    clock["write"] = time.perf_counter()
+    _clear_manifest(roi_dir)
+    save_json(roi_dir / ROI_JSON, _roi_record(ds, cal, train, n_eligible, rcfg.seed))
+    save_json(roi_dir / METRICS, metrics)
+    _plot_fig5(examples, roi_dir / ROI_FIG5)
+    _plot_bars(metrics, roi_dir / ROI_BARS_PNG)
+    clock["end"] = time.perf_counter()
+    timings = _timings(started, clock, workers)
+    n_scored, n_outside = len(scores.rows), len(scores.outside)
+    write_stage_manifest(roi_dir, "build-roi", scfg, inputs, list(OUTPUTS), timings=timings,
+                         counts={"train_eligible": n_eligible, "train_used": len(train),
+                                 "eval_split": split, "eval_scored": n_scored, "eval_out_of_window": n_outside},
+                         dataset_config_hash=ds.config_hash, overall=metrics["overall"])
+    return BuildRoiSummary(roi_dir, False, split, n_eligible, len(train), n_scored + n_outside,
+                           cal.point, det.a, det.b, metrics["overall"], metrics["default_detector"]["overall"],
+                           timings, messages)
+
+
+def _collecting_log(messages: list[str], log: Callable[[str], None] | None) -> Callable[[str], None]:
+    """A ``say(msg)`` that appends ``msg`` to ``messages`` and passes it to ``log`` (if any)."""
+    def say(msg: str) -> None:
+        messages.append(msg)
+        if log is not None:
+            log(msg)
+
+    return say
+
+
+def _cached_summary(roi_dir: Path, messages: list[str], say: Callable[[str], None]) -> BuildRoiSummary:
+    """The summary of a current ``roi_dir`` (read from its roi.json and metrics.json), saying so."""
+    metrics = json.loads((roi_dir / METRICS).read_text())
+    roi = json.loads((roi_dir / ROI_JSON).read_text())
+    summary = _summary_from_metrics(roi_dir, metrics, roi)
+    summary.messages = messages
+    say(f"{roi_dir}: calibrated detector current for this dataset and config; nothing to do "
+        "(--force redoes it)")
+    return summary
+
+
+def _training_samples(ds: Dataset, rcfg) -> tuple[list[CalibrationSample], int]:
+    """The calibration samples (at most ``rcfg.max_train_bscans``, drawn with ``rcfg.seed``) of the
+    training B-scans whose apex lies in the time window, and how many such B-scans there are.
+    ArtefactError when there is none."""
     n_train = {"eligible": 0}
 
     def eligible():
@@ -326,29 +373,57 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
     if not train:
         raise ArtefactError(f"{ds.scenes_dir}: the training split has no B-scan with the pipe's apex inside the "
                             "time window; nothing to calibrate the detector on")
+    return train, n_train["eligible"]
+
+
+def _calibration_plan(n_used: int, n_eligible: int, rcfg, workers: int) -> str:
+    """The log line announcing the calibration: B-scans, grid size, workers."""
     n_configs = int(np.prod([len(v) for v in (rcfg.alphas, rcfg.smooth_samples, rcfg.smooth_traces, rcfg.gains,
                                               rcfg.thresholds)]))
-    say(f"calibrating on {len(train)} of {n_train['eligible']} training B-scans (apex in the window), "
-        f"{n_configs} detector configurations, {workers} worker(s)")
-    t_cal = time.perf_counter()
+    return (f"calibrating on {n_used} of {n_eligible} training B-scans (apex in the window), "
+            f"{n_configs} detector configurations, {workers} worker(s)")
+
+
+def _calibrate(train: list[CalibrationSample], rcfg, workers: int, progress: bool) -> Calibration:
+    """The grid search and reward fit of :func:`~pipelines.roi.calibrate.calibrate` on ``train``;
+    its ValueError (an impossible setting) becomes a ConfigError."""
     with _progress(len(train), "build-roi calibrate", progress) as bar:
         try:
-            cal: Calibration = calibrate(train, rcfg.alphas, rcfg.smooth_samples, rcfg.smooth_traces, rcfg.gains,
-                                         workers=workers, on_done=bar.update, thresholds=rcfg.thresholds,
-                                         refine=refine_search(rcfg))
+            return calibrate(train, rcfg.alphas, rcfg.smooth_samples, rcfg.smooth_traces, rcfg.gains,
+                             workers=workers, on_done=bar.update, thresholds=rcfg.thresholds,
+                             refine=refine_search(rcfg))
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-    det = cal.detector
-    if cal.reward_fit["fallback"]:
-        say("reward fit: neither term of r_i predicts the IoU on the training split; keeping a = b = 1")
 
-    # 2. scoring on the test (or val) split, beside two trivial boxes sized on the training split
-    t_eval = time.perf_counter()
+
+def _trivial_boxes(train: list[CalibrationSample]) -> dict[str, tuple]:
+    """The two detection-free baseline boxes (trace0, sample0, trace1, sample1): the whole
+    B-scan, and the training split's mean truth-box size at the centre."""
     mean_w, mean_h = mean_box_size(s.box for s in train)
     shape = train[0].bscan.shape
-    trivial = {"whole_image": whole_image_box(shape), "centred_mean_box": centred_box(shape, mean_w, mean_h)}
-    rows, default_rows, outside, examples = [], [], [], {}
-    trivial_rows: dict[str, list[dict]] = {k: [] for k in trivial}
+    return {"whole_image": whole_image_box(shape), "centred_mean_box": centred_box(shape, mean_w, mean_h)}
+
+
+@dataclass
+class _SplitScores:
+    """The per-B-scan rows (:func:`_score` dicts) of the evaluation split."""
+
+    trivial: dict[str, tuple]  # baseline name -> box, :func:`_trivial_boxes`
+    rows: list[dict] = field(default_factory=list)  # apex in the window, calibrated detector
+    default_rows: list[dict] = field(default_factory=list)  # the same B-scans, RoiDetectorConfig() defaults
+    trivial_rows: dict[str, list[dict]] = field(init=False)  # the same B-scans, each baseline box
+    outside: list[dict] = field(default_factory=list)  # apex outside the window, calibrated detector
+    examples: dict = field(default_factory=dict)  # medium -> Fig. 5 candidate, :func:`_offer_example`
+
+    def __post_init__(self) -> None:
+        self.trivial_rows = {k: [] for k in self.trivial}
+
+
+def _score_split(ds: Dataset, split: str, det: RoiDetectorConfig, trivial: dict[str, tuple],
+                 progress: bool) -> _SplitScores:
+    """Every B-scan of ``split`` scored with the calibrated detector ``det``; those with the
+    apex in the window also with the default detector and the ``trivial`` boxes."""
+    scores = _SplitScores(trivial)
     n_eval = ds.count(split) * len(ds.frequencies)
     with _progress(n_eval, f"build-roi score {split}", progress) as bar:
         for rec in ds.records(split=split):
@@ -356,73 +431,94 @@ def run_build_roi(cfg: PipelineConfig, run_dir: str | Path, force: bool = False,
             res = detect_roi(s.bscan, s.dt, det)
             score = _score(s, res, det.a, det.b)
             if bool(rec.truth["in_window"]):
-                rows.append(score)
-                default_rows.append(_score(s, detect_roi(s.bscan, s.dt, RoiDetectorConfig()), det.a, det.b))
+                scores.rows.append(score)
+                scores.default_rows.append(_score(s, detect_roi(s.bscan, s.dt, RoiDetectorConfig()), det.a, det.b))
                 for name, box in trivial.items():
-                    trivial_rows[name].append({"iou": box_iou(box, s.box), "hit": apex_hit(box, s.apex_trace,
-                                               s.apex_sample), "detected": True, "reward": 0.0})
-                _offer_example(examples, s, res, score, ds.config["generate"]["materials"], ds.frequencies)
+                    scores.trivial_rows[name].append({"iou": box_iou(box, s.box), "hit": apex_hit(box, s.apex_trace,
+                                                      s.apex_sample), "detected": True, "reward": 0.0})
+                _offer_example(scores.examples, s, res, score, ds.config["generate"]["materials"], ds.frequencies)
             else:
-                outside.append(score)
+                scores.outside.append(score)
             bar.update(1)
+    return scores
+
+
+def _fig5_examples(examples: dict,
+                   det: RoiDetectorConfig) -> list[tuple[CalibrationSample, np.ndarray, RoiResult, dict]]:
+    """(sample, preprocessed B-scan (traces, samples), result, score) of each kept Fig. 5 example
+    (``examples``: :attr:`_SplitScores.examples`)."""
     from pipelines.roi.detector import _prepare
 
-    examples_list = [(s, _prepare(s.bscan, s.dt, det)[0], res, score) for _, s, res, score in examples.values()]
-    metrics = {"split": split, "split_note": split_note, "n_bscans": len(rows) + len(outside),
-               **score_groups(rows),
-               "out_of_window": {"n": len(outside),
-                                 "no_roi_rate": (float(np.mean([not r["detected"] for r in outside]))
-                                                 if outside else None),
-                                 "mean_reward": float(np.mean([r["reward"] for r in outside])) if outside else None},
-               "default_detector": {"config": "RoiDetectorConfig() defaults, reward with the calibrated a, b",
-                                    "overall": _group_stats(default_rows)},
-               "baselines": {name: {"box": list(box), "overall": _group_stats(trivial_rows[name])}
-                             for name, box in trivial.items()},
-               "reward": {"a": det.a, "b": det.b,
-                          "pearson_reward_iou": (float(np.corrcoef([r["reward"] for r in rows],
-                                                                   [r["iou"] for r in rows])[0, 1])
-                                                 if len(rows) > 1 and np.std([r["reward"] for r in rows]) > 0
-                                                 and np.std([r["iou"] for r in rows]) > 0 else None)},
-               "definitions": {
-                   "scored": "B-scans whose apex lies inside the time window (truth.in_window); the others are "
-                             "counted under out_of_window",
-                   "hit": "the truth apex (fractional trace, sample) lies inside the detected box",
-                   "baselines": "whole_image: one box over the whole B-scan; centred_mean_box: a box of the "
-                                "training split's mean truth-box size at the image centre (no detection at all)",
-                   "iou": "intersection over union of the detected box and the truth box (no RoI = 0)",
-                   "no_roi_rate": "fraction of B-scans for which the detector returns no box",
-                   "reward": "r_i = a dE_tau dE_w + b (dtau / n_samples)(dw / n_traces), 0 for no RoI"}}
+    return [(s, _prepare(s.bscan, s.dt, det)[0], res, score) for _, s, res, score in examples.values()]
 
-    # 3. artefacts
-    t_write = time.perf_counter()
+
+def _metrics(split: str, split_note: str | None, scores: _SplitScores, det: RoiDetectorConfig) -> dict:
+    """metrics.json: the scores of the calibrated detector, the default detector and the
+    baselines on ``split``, the reward weights, and what each number means."""
+    rows, outside = scores.rows, scores.outside
+    return {"split": split, "split_note": split_note, "n_bscans": len(rows) + len(outside),
+            **score_groups(rows),
+            "out_of_window": _out_of_window_stats(outside),
+            "default_detector": {"config": "RoiDetectorConfig() defaults, reward with the calibrated a, b",
+                                 "overall": _group_stats(scores.default_rows)},
+            "baselines": {name: {"box": list(box), "overall": _group_stats(scores.trivial_rows[name])}
+                          for name, box in scores.trivial.items()},
+            "reward": {"a": det.a, "b": det.b, "pearson_reward_iou": _pearson_reward_iou(rows)},
+            "definitions": {
+                "scored": "B-scans whose apex lies inside the time window (truth.in_window); the others are "
+                          "counted under out_of_window",
+                "hit": "the truth apex (fractional trace, sample) lies inside the detected box",
+                "baselines": "whole_image: one box over the whole B-scan; centred_mean_box: a box of the "
+                             "training split's mean truth-box size at the image centre (no detection at all)",
+                "iou": "intersection over union of the detected box and the truth box (no RoI = 0)",
+                "no_roi_rate": "fraction of B-scans for which the detector returns no box",
+                "reward": "r_i = a dE_tau dE_w + b (dtau / n_samples)(dw / n_traces), 0 for no RoI"}}
+
+
+def _out_of_window_stats(outside: list[dict]) -> dict:
+    """Count, "no RoI" rate and mean reward of the B-scans without the apex in the window (None when none)."""
+    return {"n": len(outside),
+            "no_roi_rate": float(np.mean([not r["detected"] for r in outside])) if outside else None,
+            "mean_reward": float(np.mean([r["reward"] for r in outside])) if outside else None}
+
+
+def _pearson_reward_iou(rows: list[dict]) -> float | None:
+    """Pearson correlation of r_i and IoU over ``rows`` (None for fewer than 2 rows or a constant one)."""
+    rewards, ious = [r["reward"] for r in rows], [r["iou"] for r in rows]
+    if len(rows) > 1 and np.std(rewards) > 0 and np.std(ious) > 0:
+        return float(np.corrcoef(rewards, ious)[0, 1])
+    return None
+
+
+def _clear_manifest(roi_dir: Path) -> None:
+    """Make ``roi_dir`` and remove its manifest: a half-redone stage must not look current."""
     roi_dir.mkdir(parents=True, exist_ok=True)
-    (roi_dir / "manifest.json").unlink(missing_ok=True)  # a half-redone stage must not look current
-    roi = {"format": FORMAT, "format_version": FORMAT_VERSION,
-           "detector": detector_config_to_dict(det), "a": det.a, "b": det.b,
-           "reward_definition": "r_i = a * dE_tau * dE_w + b * (dtau / n_samples) * (dw / n_traces); a, b >= 0 "
-                                "fitted by least squares so that r_i predicts the box's IoU with the truth "
-                                "on the training split",
-           "dataset": {"manifest_sha256": ds.manifest_sha256, "config_hash": ds.config_hash,
-                       "n_traces": int(train[0].bscan.shape[0]), "n_samples": int(train[0].bscan.shape[1]),
-                       "dt": float(train[0].dt)},
-           "calibration": {**cal.as_dict(), "point": cal.point, "n_train_eligible": n_train["eligible"],
-                           "split": "train", "seed": rcfg.seed}}
-    save_json(roi_dir / ROI_JSON, roi)
-    save_json(roi_dir / METRICS, metrics)
-    _plot_fig5(examples_list, roi_dir / ROI_FIG5)
-    _plot_bars(metrics, roi_dir / ROI_BARS_PNG)
-    t_end = time.perf_counter()
-    timings = {"started": started, "load_seconds": round(t_cal - t_load, 3),
-               "calibrate_seconds": round(t_eval - t_cal, 3), "score_seconds": round(t_write - t_eval, 3),
-               "write_seconds": round(t_end - t_write, 3), "wall_seconds": round(t_end - t0, 3),
-               "workers": workers}
-    write_stage_manifest(roi_dir, "build-roi", scfg, inputs, list(OUTPUTS), timings=timings,
-                         counts={"train_eligible": n_train["eligible"], "train_used": len(train),
-                                 "eval_split": split, "eval_scored": len(rows), "eval_out_of_window": len(outside)},
-                         dataset_config_hash=ds.config_hash, overall=metrics["overall"])
-    return BuildRoiSummary(roi_dir, False, split, n_train["eligible"], len(train), len(rows) + len(outside),
-                           cal.point, det.a, det.b, metrics["overall"], metrics["default_detector"]["overall"],
-                           timings, messages)
+    (roi_dir / "manifest.json").unlink(missing_ok=True)
+
+
+def _roi_record(ds: Dataset, cal: Calibration, train: list[CalibrationSample], n_eligible: int, seed: int) -> dict:
+    """roi.json: the calibrated detector, its reward weights, the dataset and the calibration."""
+    det = cal.detector
+    return {"format": FORMAT, "format_version": FORMAT_VERSION,
+            "detector": detector_config_to_dict(det), "a": det.a, "b": det.b,
+            "reward_definition": "r_i = a * dE_tau * dE_w + b * (dtau / n_samples) * (dw / n_traces); a, b >= 0 "
+                                 "fitted by least squares so that r_i predicts the box's IoU with the truth "
+                                 "on the training split",
+            "dataset": {"manifest_sha256": ds.manifest_sha256, "config_hash": ds.config_hash,
+                        "n_traces": int(train[0].bscan.shape[0]), "n_samples": int(train[0].bscan.shape[1]),
+                        "dt": float(train[0].dt)},
+            "calibration": {**cal.as_dict(), "point": cal.point, "n_train_eligible": n_eligible,
+                            "split": "train", "seed": seed}}
+
+
+def _timings(started: str, clock: dict[str, float], workers: int) -> dict:
+    """The manifest's timings (seconds) from the ``time.perf_counter`` readings in ``clock`` at
+    the start and at the start of each phase (load, calibrate, score, write) and the end."""
+    return {"started": started, "load_seconds": round(clock["calibrate"] - clock["load"], 3),
+            "calibrate_seconds": round(clock["score"] - clock["calibrate"], 3),
+            "score_seconds": round(clock["write"] - clock["score"], 3),
+            "write_seconds": round(clock["end"] - clock["write"], 3),
+            "wall_seconds": round(clock["end"] - clock["start"], 3), "workers": workers}
 
 
 def format_summary(s: BuildRoiSummary) -> str:
