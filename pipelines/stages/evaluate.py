@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
@@ -236,9 +237,6 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     """Run the stage (module doc); returns ``{"skipped", "report_dir", "index", "metrics",
     "timings"}``. ``scheduler``: the run's worker pool (its sweep-dataset tasks are waited for
     here; the trainings, the comparison and the sweep evaluations run on it)."""
-    from pipelines.stages.comparison import run_comparison
-    from pipelines.classifier.figures import plot_fig9
-
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     cfg = with_dataset_config(cfg, run_dir)
@@ -248,23 +246,9 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     _probe_writable(report_dir)
     timings: dict[str, float] = {}
 
-    t = time.perf_counter()
-    jobs = run_training(cfg, run_dir, workers=workers, log=say, scheduler=scheduler)
-    timings["training_s"] = time.perf_counter() - t
-    t = time.perf_counter()
-    if scheduler is not None:
-        _collect_early_sweeps(scheduler, cfg, say)
-    sweeps = generate_sweeps(cfg, run_dir, log=say)
-    timings["sweep_generate_s"] = time.perf_counter() - t
-
-    inputs = dict(upstream)
-    for j in jobs:
-        inputs[f"{j['stage_dir']}/manifest.json"] = sha256_of(run_dir / j["stage_dir"] / "manifest.json")
-    for s in sweeps:
-        inputs[f"sweeps/{s['name']}"] = s["manifest_sha256"]
-    root = pgpr_root(cfg)
-    config = {"run": run_dir.name, **config_dict(cfg),
-              "pgpr_dataset": {"root": str(root), "available": root.is_dir()}}
+    jobs, sweeps = _make_runs_and_sweeps(cfg, run_dir, workers, say, scheduler, timings)
+    inputs = _report_inputs(run_dir, upstream, jobs, sweeps)
+    config = _report_config(cfg, run_dir)
     if not force and stage_is_current(report_dir, config, inputs):
         say(f"{report_dir}: report current (same config and inputs); skipped (--force redoes it)")
         m = json.loads((report_dir / "metrics.json").read_text())
@@ -273,6 +257,73 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
 
     fig_dir = report_dir / FIGURES_DIR
     fig_dir.mkdir(parents=True, exist_ok=True)
+    results = _run_experiments(cfg, run_dir, fig_dir, workers, say, scheduler, timings)
+    clf = json.loads((run_dir / "classifier" / "metrics.json").read_text())
+    roi = json.loads((run_dir / "roi" / "metrics.json").read_text())
+    headline = _headline(results.comparison)
+    _draw_figures(cfg, run_dir, fig_dir, results, clf)
+    metrics = _report_metrics(cfg, run_dir.name, config, headline, results, clf, roi, sweeps, jobs, timings)
+    from pipelines.evaluate.report import write_report
+
+    timings["total_s"] = time.perf_counter() - t0
+    metrics["timings"] = timings
+    outputs = write_report(metrics, cfg, report_dir)
+    write_stage_manifest(report_dir, STAGE, config, inputs, outputs, timings=timings)
+    say(f"wrote {report_dir / 'index.html'} ({time.perf_counter() - t0:.0f} s)")
+    return {"skipped": False, "report_dir": str(report_dir), "index": str(report_dir / "index.html"),
+            "metrics": metrics, "timings": timings}
+
+
+def _make_runs_and_sweeps(cfg: PipelineConfig, run_dir: Path, workers: int | None, say: Callable[[str], None],
+                          scheduler: Scheduler | None, timings: dict[str, float]) -> tuple[list[dict], list[dict]]:
+    """Every training run and sweep dataset the report needs (cached ones skipped): their
+    records, (jobs, sweeps). Adds ``training_s`` and ``sweep_generate_s`` to ``timings``."""
+    t = time.perf_counter()
+    jobs = run_training(cfg, run_dir, workers=workers, log=say, scheduler=scheduler)
+    timings["training_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if scheduler is not None:
+        _collect_early_sweeps(scheduler, cfg, say)
+    sweeps = generate_sweeps(cfg, run_dir, log=say)
+    timings["sweep_generate_s"] = time.perf_counter() - t
+    return jobs, sweeps
+
+
+def _report_inputs(run_dir: Path, upstream: dict[str, str], jobs: list[dict], sweeps: list[dict]) -> dict[str, str]:
+    """sha256 of everything the report reads: the upstream artefacts, each training run's and
+    each sweep dataset's manifest."""
+    inputs = dict(upstream)
+    for j in jobs:
+        inputs[f"{j['stage_dir']}/manifest.json"] = sha256_of(run_dir / j["stage_dir"] / "manifest.json")
+    for s in sweeps:
+        inputs[f"sweeps/{s['name']}"] = s["manifest_sha256"]
+    return inputs
+
+
+def _report_config(cfg: PipelineConfig, run_dir: Path) -> dict:
+    """The config the report's manifest records: the run's name, the config, and where P-GPR is."""
+    root = pgpr_root(cfg)
+    return {"run": run_dir.name, **config_dict(cfg),
+            "pgpr_dataset": {"root": str(root), "available": root.is_dir()}}
+
+
+@dataclass
+class _Experiments:
+    """What the report's experiments returned."""
+
+    comparison: dict  # the headline comparison, :func:`~pipelines.stages.comparison.run_comparison`
+    points: list[dict]  # the sweep points of Figs. 7 and 8, :func:`evaluate_sweeps`
+    curves: list[dict]  # the convergence runs of Fig. 10, :func:`convergence_curves`
+    pgpr: dict  # the detector and classifier on P-GPR, :func:`run_pgpr`
+
+
+def _run_experiments(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, workers: int | None,
+                     say: Callable[[str], None], scheduler: Scheduler | None,
+                     timings: dict[str, float]) -> _Experiments:
+    """The headline comparison, the sweeps, the convergence curves and the P-GPR runs (its
+    figures into ``fig_dir``). Adds ``comparison_s``, ``sweep_evaluate_s`` and ``pgpr_s`` to ``timings``."""
+    from pipelines.stages.comparison import run_comparison
+
     t = time.perf_counter()
     say("headline comparison on the test sites ...")
     comparison = run_comparison(cfg, run_dir, cfg.survey.reward, HEADLINE_EPSILON, log=say, scheduler=scheduler)
@@ -285,12 +336,17 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     t = time.perf_counter()
     pgpr = run_pgpr(cfg, run_dir, fig_dir, log=say)
     timings["pgpr_s"] = time.perf_counter() - t
+    return _Experiments(comparison, points, curves, pgpr)
 
-    clf = json.loads((run_dir / "classifier" / "metrics.json").read_text())
-    roi = json.loads((run_dir / "roi" / "metrics.json").read_text())
+
+def _draw_figures(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, results: _Experiments, clf: dict) -> None:
+    """The report's figures into ``fig_dir``: drawn from ``results`` and the classifier's
+    metrics ``clf``, or copied from the build-roi and train-classifier stages."""
+    from pipelines.classifier.figures import plot_fig9
+
+    comparison, points, curves = results.comparison, results.points, results.curves
     methods = tuple(cfg.evaluate.sweep_methods)
     name = run_dir.name
-    headline = _headline(comparison)
     figures.plot_comparison(comparison["methods"], fig_dir / "comparison.png",
                             f"{name}: {comparison['eval_episodes']} episodes on {comparison['test_sites']} "
                             f"{comparison['test_split']} sites")
@@ -310,30 +366,28 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     _copy_figure(run_dir / "classifier" / "learning_curve.png", fig_dir / "learning_curve.png")
     _copy_figure(run_dir / "classifier" / "reliability.png", fig_dir / "reliability.png")
 
-    metrics = {
+
+def _report_metrics(cfg: PipelineConfig, name: str, config: dict, headline: dict, results: _Experiments,
+                    clf: dict, roi: dict, sweeps: list[dict], jobs: list[dict], timings: dict[str, float]) -> dict:
+    """metrics.json of the report (every number in it), without its timings: ``headline``
+    (:func:`_headline`), the experiments' ``results``, the classifier's and the RoI detector's
+    metrics ``clf`` and ``roi``, the sweep datasets and the training runs."""
+    methods = tuple(cfg.evaluate.sweep_methods)
+    return {
         "run": name, "preset": cfg.preset, "written": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "config_hash": config_hash(config),
         "headline": headline,
-        "sweeps": _sweep_metrics(points, methods),
+        "sweeps": _sweep_metrics(results.points, methods),
         "sweep_resolution": _sweep_resolution(cfg, timings["sweep_evaluate_s"]),
         "fig9": _fig9_metrics(clf),
-        "convergence": _convergence_metrics(curves, cfg),
+        "convergence": _convergence_metrics(results.curves, cfg),
         "perception": {"roi_split": roi.get("split"), "roi": roi.get("overall"),
                        "roi_baselines": {k: v.get("overall") for k, v in (roi.get("baselines") or {}).items()},
                        "roi_per_medium": {k: v.get("hit_rate") for k, v in roi.get("per_medium", {}).items()},
                        "classifier_accuracy": clf.get("accuracy"),
                        "metal_vs_nonmetal_accuracy": clf.get("metal_vs_nonmetal_accuracy")},
-        "pgpr": pgpr,
+        "pgpr": results.pgpr,
         "sweep_datasets": [{k: s[k] for k in ("name", "factor", "value", "medium", "scenes")} for s in sweeps],
         "training_runs": [{k: j[k] for k in ("job", "group", "stage_dir", "steps", "episodes", "train_s")}
                           for j in jobs],
     }
-    from pipelines.evaluate.report import write_report
-
-    timings["total_s"] = time.perf_counter() - t0
-    metrics["timings"] = timings
-    outputs = write_report(metrics, cfg, report_dir)
-    write_stage_manifest(report_dir, STAGE, config, inputs, outputs, timings=timings)
-    say(f"wrote {report_dir / 'index.html'} ({time.perf_counter() - t0:.0f} s)")
-    return {"skipped": False, "report_dir": str(report_dir), "index": str(report_dir / "index.html"),
-            "metrics": metrics, "timings": timings}
