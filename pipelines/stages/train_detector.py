@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -210,24 +210,13 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     """Train and score the detector (module doc); returns a summary dict."""
     import torch
 
-    from pipelines.generate.walls import wall_records
-
-    from pipelines.detector.network import CenterNet
     from pipelines.detector.numpy_net import export_weights
-    from pipelines.detector.train import DetectorRun, ImageSource, SimSource, train_detector
 
     say = log or (lambda _m: None)
     dcfg = cfg.detector
     run_dir = Path(run_dir)
     scenes = run_dir / "scenes"
-    if cfg.generate.family != "wall":
-        raise ConfigError("train-detector trains on the wall family: use --preset pgpr (generate.family = wall)")
-    if not (scenes / "manifest.json").exists():
-        raise ArtefactError(f"{scenes}: no complete wall dataset; run `acgpr generate --preset {cfg.preset} "
-                            f"--run {run_dir.name}` first")
-    root = Path(dcfg.pgpr_root) if dcfg.pgpr_root else default_pgpr_root()
-    if not root.is_dir():
-        raise ArtefactError(f"{root}: P-GPR not found (set detector.pgpr_root or $ACGPR_PGPR_ROOT)")
+    root = _check_sources(cfg, run_dir, scenes)
     stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
     inputs = {"scenes/manifest.json": sha256_of(scenes / "manifest.json"),
@@ -239,93 +228,178 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     if dcfg.threads:
         torch.set_num_threads(dcfg.threads)
     t_start = time.perf_counter()
-    sim_train = wall_records(scenes, "train")
-    sim_val = wall_records(scenes, "val") or sim_train[-4:]
-    real_train, real_val = load_split(root, "train"), load_split(root, "val")
-    say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
-        f"{len(real_val)} val images")
-    pre_cfg = DetectorRun(dcfg, steps=dcfg.pretrain_steps, learning_rate=dcfg.pretrain_lr, seed=dcfg.seed)
-    fine_cfg = DetectorRun(dcfg, steps=dcfg.finetune_steps, learning_rate=dcfg.finetune_lr, seed=dcfg.seed + 1)
-    experiments: dict[str, dict] = {}
-
-    def record(name: str, model, history, seconds: float, what: str) -> tuple[float, bool]:
-        rep, thr, flip = _score(model, real_val)
-        experiments[name] = {"what": what, "val": rep, "history": history, "train_seconds": round(seconds, 1)}
-        say(f"{name}: val mAP@0.5 {rep['map50']:.3f}, P {rep['precision'] or 0:.3f} R {rep['recall'] or 0:.3f} "
-            f"at score {thr:.3f}{' (mirror averaged)' if flip else ''} ({seconds:.0f} s)")
-        return thr, flip
-
-    say(f"(a) pretraining on simulated walls, {pre_cfg.steps} steps")
-    t = time.perf_counter()
-    sim_model, h_pre = train_detector(SimSource(sim_train), pre_cfg, _sim_val_images(sim_val, dcfg.seed), log=say)
-    t_pre = time.perf_counter() - t
-    record("sim_only", sim_model, h_pre, t_pre, "simulation only: pretrained on simulated walls, checkpoint chosen "
-                                                 "on simulated val walls; zero real labels")
-    pre_state = {k: v.clone() for k, v in sim_model.state_dict().items()}
+    data = _load_images(scenes, root, say)
+    runs = _Trainings(dcfg, data, say)
+    t_pre = runs.pretrain()
     stage_dir.mkdir(parents=True, exist_ok=True)
-    torch.save(pre_state, stage_dir / "pretrained.pt")  # the sim-only model, for further fine-tuning runs
-
-    def finetune(images, seed_offset: int = 0):
-        m = CenterNet()
-        m.load_state_dict(pre_state)
-        return train_detector(ImageSource(images), replace(fine_cfg, seed=fine_cfg.seed + seed_offset), real_val,
-                              model=m, log=say)
-
-    say(f"(c) fine-tuning on P-GPR train, {fine_cfg.steps} steps")
-    t = time.perf_counter()
-    model_c, h_c = finetune(real_train)
-    t_c = time.perf_counter() - t
-    thr_c, flip_c = record("sim_then_real", model_c, h_c, t_pre + t_c, "pretrained on simulated walls, fine-tuned on "
-                                                                       "all P-GPR train images")
+    torch.save(runs.pre_state, stage_dir / "pretrained.pt")  # the sim-only model, for further fine-tuning runs
+    model_c, t_c, thr_c, flip_c = runs.finetune_all(t_pre)
     if dcfg.experiments:
-        say(f"(b) real only, from random weights, {pre_cfg.steps + fine_cfg.steps} steps")
-        t = time.perf_counter()
-        model_b, h_b = train_detector(ImageSource(real_train), replace(fine_cfg, steps=pre_cfg.steps + fine_cfg.steps,
-                                                                       learning_rate=dcfg.pretrain_lr), real_val,
-                                      log=say)
-        record("real_only", model_b, h_b, time.perf_counter() - t, "random weights, trained on all P-GPR train "
-                                                                   "images for the steps of both phases")
-        for frac in dcfg.real_fractions:
-            sub = _subset(real_train, frac, dcfg.seed + int(frac * 1000))
-            say(f"(c) fine-tuning on {len(sub)} P-GPR train images ({frac:g})")
-            t = time.perf_counter()
-            m, h = finetune(sub, seed_offset=int(frac * 1000))
-            record(f"sim_then_real_{frac:g}", m, h, t_pre + time.perf_counter() - t,
-                   f"pretrained on simulated walls, fine-tuned on {len(sub)} of {len(real_train)} P-GPR train images")
-            say(f"(b) real only on the same {len(sub)} images")
-            t = time.perf_counter()
-            mb, hb = train_detector(ImageSource(sub), replace(fine_cfg, steps=pre_cfg.steps + fine_cfg.steps,
-                                                              learning_rate=dcfg.pretrain_lr,
-                                                              seed=fine_cfg.seed + int(frac * 1000)), real_val, log=say)
-            record(f"real_only_{frac:g}", mb, hb, time.perf_counter() - t,
-                   f"random weights, trained on the same {len(sub)} P-GPR train images")
-    preds_d = entropy_predictions(real_val)
-    truths = [(im.boxes, im.classes) for im in real_val]
-    thr_d = choose_threshold(preds_d, truths)
-    experiments["entropy"] = {"what": "the paper's Renyi-entropy RoI detector (detect_rois, detector defaults), "
-                                      "every box class steel, score r_i / max r_i of the image",
-                              "val": detection_report(preds_d, truths, DETECTOR_CLASSES, thr_d)}
+        runs.label_experiments(t_pre)
+    runs.experiments["entropy"] = _entropy_experiment(data.real_val)
     total = time.perf_counter() - t_start
-    metrics = {"split": "val", "pgpr_root": str(root), "images": len(real_val), "experiments": experiments,
+    metrics = {"split": "val", "pgpr_root": str(root), "images": len(data.real_val), "experiments": runs.experiments,
                "shipped": "sim_then_real", "score_threshold": thr_c,
                "note": "checkpoints (fine-tuning) and score thresholds were chosen on this split",
                "seconds": round(total, 1)}
     stage_dir.mkdir(parents=True, exist_ok=True)
     (stage_dir / "manifest.json").unlink(missing_ok=True)
-    meta = {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c, "width": model_c.width,
-            "stride": 4,
-            "image_rows": 256,
-            "training": {"sim_records": len(sim_train), "real_images": len(real_train), "seconds": t_pre + t_c,
-                         "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
-                         "machine": "2 CPU cores", "pretrain_steps": pre_cfg.steps,
-                         "finetune_steps": fine_cfg.steps, "val_map50": experiments["sim_then_real"]["val"]["map50"]}}
+    meta = _model_meta(runs, model_c, thr_c, flip_c, t_pre + t_c)
     save_detector(stage_dir / "model.npz", export_weights(model_c.state_dict()), meta)
     (stage_dir / "model_card.md").write_text(_card(meta, metrics, command))
     save_json(stage_dir / "metrics.json", metrics)
-    _plot_examples(model_c, real_val, thr_c, stage_dir / "examples.png", flip_c)
+    _plot_examples(model_c, data.real_val, thr_c, stage_dir / "examples.png", flip_c)
     write_stage_manifest(stage_dir, "train-detector", stage_cfg, inputs, list(OUTPUTS),
                          timings={"total_s": round(total, 1), "pretrain_s": round(t_pre, 1), "finetune_s": round(t_c, 1)})
     return {"stage_dir": stage_dir, "skipped": False, "metrics": metrics}
+
+
+def _check_sources(cfg: PipelineConfig, run_dir: Path, scenes: Path) -> Path:
+    """The P-GPR root, after checking that the config is of the wall family and that the wall
+    dataset ``scenes`` and P-GPR are there (ConfigError, ArtefactError otherwise)."""
+    if cfg.generate.family != "wall":
+        raise ConfigError("train-detector trains on the wall family: use --preset pgpr (generate.family = wall)")
+    if not (scenes / "manifest.json").exists():
+        raise ArtefactError(f"{scenes}: no complete wall dataset; run `acgpr generate --preset {cfg.preset} "
+                            f"--run {run_dir.name}` first")
+    dcfg = cfg.detector
+    root = Path(dcfg.pgpr_root) if dcfg.pgpr_root else default_pgpr_root()
+    if not root.is_dir():
+        raise ArtefactError(f"{root}: P-GPR not found (set detector.pgpr_root or $ACGPR_PGPR_ROOT)")
+    return root
+
+
+@dataclass
+class _TrainingData:
+    """The stage's training and scoring data."""
+
+    sim_train: list  # simulated wall records, :func:`~pipelines.generate.walls.wall_records`
+    sim_val: list  # the same, val split (the last 4 train walls when it is empty)
+    real_train: list  # P-GPR train images, :func:`~pipelines.detector.pgpr.load_split`
+    real_val: list  # P-GPR val images
+
+
+def _load_images(scenes: Path, root: Path, say: Callable[[str], None]) -> _TrainingData:
+    """The simulated walls of ``scenes`` and P-GPR's train and val images under ``root``, saying how many."""
+    from pipelines.generate.walls import wall_records
+
+    sim_train = wall_records(scenes, "train")
+    sim_val = wall_records(scenes, "val") or sim_train[-4:]
+    real_train, real_val = load_split(root, "train"), load_split(root, "val")
+    say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
+        f"{len(real_val)} val images")
+    return _TrainingData(sim_train, sim_val, real_train, real_val)
+
+
+class _Trainings:
+    """The experiments' trainings, each scored on P-GPR val as it ends; ``experiments`` holds
+    their records (metrics.json's), by name, in the order they ran."""
+
+    def __init__(self, dcfg, data: _TrainingData, say: Callable[[str], None]):
+        from pipelines.detector.train import DetectorRun
+
+        self.dcfg, self.data, self.say = dcfg, data, say
+        self.pre_cfg = DetectorRun(dcfg, steps=dcfg.pretrain_steps, learning_rate=dcfg.pretrain_lr, seed=dcfg.seed)
+        self.fine_cfg = DetectorRun(dcfg, steps=dcfg.finetune_steps, learning_rate=dcfg.finetune_lr,
+                                    seed=dcfg.seed + 1)
+        self.experiments: dict[str, dict] = {}
+        self.pre_state: dict | None = None  # the pretrained weights (state dict), set by :meth:`pretrain`
+
+    def record(self, name: str, model, history, seconds: float, what: str) -> tuple[float, bool]:
+        """Score ``model`` on P-GPR val and keep it under ``name``; returns (threshold, flip_average)."""
+        rep, thr, flip = _score(model, self.data.real_val)
+        self.experiments[name] = {"what": what, "val": rep, "history": history, "train_seconds": round(seconds, 1)}
+        self.say(f"{name}: val mAP@0.5 {rep['map50']:.3f}, P {rep['precision'] or 0:.3f} R {rep['recall'] or 0:.3f} "
+                 f"at score {thr:.3f}{' (mirror averaged)' if flip else ''} ({seconds:.0f} s)")
+        return thr, flip
+
+    def pretrain(self) -> float:
+        """(a): pretraining on the simulated walls, recorded as ``sim_only``; keeps its weights in
+        ``pre_state``. Returns its training time in seconds."""
+        from pipelines.detector.train import SimSource, train_detector
+
+        self.say(f"(a) pretraining on simulated walls, {self.pre_cfg.steps} steps")
+        t = time.perf_counter()
+        sim_model, h_pre = train_detector(SimSource(self.data.sim_train), self.pre_cfg,
+                                          _sim_val_images(self.data.sim_val, self.dcfg.seed), log=self.say)
+        t_pre = time.perf_counter() - t
+        self.record("sim_only", sim_model, h_pre, t_pre, "simulation only: pretrained on simulated walls, checkpoint "
+                                                         "chosen on simulated val walls; zero real labels")
+        self.pre_state = {k: v.clone() for k, v in sim_model.state_dict().items()}
+        return t_pre
+
+    def finetune(self, images, seed_offset: int = 0):
+        """The pretrained network fine-tuned on ``images``: (model, history)."""
+        from pipelines.detector.network import CenterNet
+        from pipelines.detector.train import ImageSource, train_detector
+
+        m = CenterNet()
+        m.load_state_dict(self.pre_state)
+        return train_detector(ImageSource(images), replace(self.fine_cfg, seed=self.fine_cfg.seed + seed_offset),
+                              self.data.real_val, model=m, log=self.say)
+
+    def real_only(self, images, seed_offset: int = 0):
+        """The network from random weights trained on ``images`` for the steps of both phases: (model, history)."""
+        from pipelines.detector.train import ImageSource, train_detector
+
+        source = ImageSource(images)
+        run = replace(self.fine_cfg, steps=self.pre_cfg.steps + self.fine_cfg.steps,
+                      learning_rate=self.dcfg.pretrain_lr, seed=self.fine_cfg.seed + seed_offset)
+        return train_detector(source, run, self.data.real_val, log=self.say)
+
+    def finetune_all(self, t_pre: float) -> tuple[Any, float, float, bool]:
+        """(c): fine-tuning on all P-GPR train images, recorded as ``sim_then_real`` (the shipped
+        model). Returns (model, fine-tuning seconds, score threshold, flip_average)."""
+        self.say(f"(c) fine-tuning on P-GPR train, {self.fine_cfg.steps} steps")
+        t = time.perf_counter()
+        model_c, h_c = self.finetune(self.data.real_train)
+        t_c = time.perf_counter() - t
+        thr_c, flip_c = self.record("sim_then_real", model_c, h_c, t_pre + t_c, "pretrained on simulated walls, "
+                                                                                "fine-tuned on all P-GPR train images")
+        return model_c, t_c, thr_c, flip_c
+
+    def label_experiments(self, t_pre: float) -> None:
+        """(b) real only on all P-GPR train images, then (c) and (b) on each of ``real_fractions`` of them."""
+        real_train = self.data.real_train
+        self.say(f"(b) real only, from random weights, {self.pre_cfg.steps + self.fine_cfg.steps} steps")
+        t = time.perf_counter()
+        model_b, h_b = self.real_only(real_train)
+        self.record("real_only", model_b, h_b, time.perf_counter() - t, "random weights, trained on all P-GPR train "
+                                                                        "images for the steps of both phases")
+        for frac in self.dcfg.real_fractions:
+            sub = _subset(real_train, frac, self.dcfg.seed + int(frac * 1000))
+            self.say(f"(c) fine-tuning on {len(sub)} P-GPR train images ({frac:g})")
+            t = time.perf_counter()
+            m, h = self.finetune(sub, seed_offset=int(frac * 1000))
+            self.record(f"sim_then_real_{frac:g}", m, h, t_pre + time.perf_counter() - t,
+                        f"pretrained on simulated walls, fine-tuned on {len(sub)} of {len(real_train)} P-GPR train "
+                        "images")
+            self.say(f"(b) real only on the same {len(sub)} images")
+            t = time.perf_counter()
+            mb, hb = self.real_only(sub, seed_offset=int(frac * 1000))
+            self.record(f"real_only_{frac:g}", mb, hb, time.perf_counter() - t,
+                        f"random weights, trained on the same {len(sub)} P-GPR train images")
+
+
+def _entropy_experiment(real_val) -> dict:
+    """(d): the paper's entropy RoI detector on P-GPR val, at its best-F1 score threshold."""
+    preds_d = entropy_predictions(real_val)
+    truths = [(im.boxes, im.classes) for im in real_val]
+    thr_d = choose_threshold(preds_d, truths)
+    return {"what": "the paper's Renyi-entropy RoI detector (detect_rois, detector defaults), "
+                    "every box class steel, score r_i / max r_i of the image",
+            "val": detection_report(preds_d, truths, DETECTOR_CLASSES, thr_d)}
+
+
+def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: float) -> dict:
+    """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time)."""
+    return {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c,
+            "width": model_c.width, "stride": 4, "image_rows": 256,
+            "training": {"sim_records": len(runs.data.sim_train), "real_images": len(runs.data.real_train),
+                         "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
+                         "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,
+                         "finetune_steps": runs.fine_cfg.steps,
+                         "val_map50": runs.experiments["sim_then_real"]["val"]["map50"]}}
 
 
 def ship_model(stage_dir: str | Path) -> Path:
