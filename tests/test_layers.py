@@ -32,3 +32,19 @@ def test_a_library_module_importing_a_stage_breaks_the_contract(tmp_path, monkey
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.chdir(tmp_path)
     assert _lint(tmp_path / "pyproject.toml") == 1
+
+
+def test_no_function_is_longer_than_80_lines():
+    """The house rule (docs/design.md section 1): every Python function of the package, the
+    command line and the benchmarks fits in 80 lines (the C kernel is not Python)."""
+    import ast
+
+    too_long = []
+    for folder in ("pipelines", "acgpr_cli", "benchmarks"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > 80:
+                        too_long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
+    assert too_long == []
