@@ -176,6 +176,7 @@ def test_tiny_training_run_learns_and_exports(tmp_path):
 
 def test_model_file_of_the_wrong_kind_is_refused(tmp_path):
     from pipelines.artefacts import ArtefactError
+    from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import load_detector
 
     other = tmp_path / "other.npz"
@@ -322,3 +323,45 @@ def test_pgpr_benchmark_script_scores_a_split(tmp_path):
     r = subprocess.run([sys.executable, str(script), "--root", str(tmp_path), "--split", "test"], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 2 and r.stderr.startswith("error: ") and "Traceback" not in r.stderr
+
+
+def test_train_detector_is_a_stage_like_the_others(tmp_path):
+    """``acgpr train-detector`` through its real entry point on a miniature: two simulated wall
+    lines and a P-GPR root of one labelled fixture image in train and val. The stage writes a
+    model the shipped loader reads and runs, its metrics name every experiment, and a second
+    call is current; the soil family is refused naming the wall family."""
+    import shutil
+
+    from pipelines.detector.infer import detect_image
+    from pipelines.detector.model_file import load_detector
+    from pipelines.stages import STAGES, RUN_STAGES
+
+    fixture = Path(__file__).parent / "data" / "pgpr"
+    for split in ("train", "val"):
+        for sub, suffix in (("images", ".png"), ("labels", ".txt")):
+            (tmp_path / "pgpr" / split / sub).mkdir(parents=True)
+            shutil.copy(fixture / f"IECAS_0090{suffix}", tmp_path / "pgpr" / split / sub)
+    data = tmp_path / "data"
+    base = ("--preset", "pgpr", "--run", "p", "--data-dir", str(data), "--no-progress")
+    r = run_cli("generate", *base, "--set", "walls.n_scenes=2", "--set", "walls.line_length=(0.5,0.6)")
+    assert r.returncode == 0, r.stderr[-2000:]
+    train = (*base, "--set", "walls.n_scenes=2", "--set", "walls.line_length=(0.5,0.6)",
+             "--set", "detector.pretrain_steps=3", "--set", "detector.finetune_steps=3",
+             "--set", "detector.eval_every=3", "--set", "detector.batch_size=2",
+             "--set", "detector.experiments=false", "--set", f"detector.pgpr_root={tmp_path / 'pgpr'}")
+    r = run_cli("train-detector", *train)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = data / "p" / "detector"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert {"sim_only", "sim_then_real"} <= set(metrics["experiments"])
+    for e in metrics["experiments"].values():
+        assert 0.0 <= e["val"]["map50"] <= 1.0 and 0.0 <= e["val"]["recall"] <= 1.0
+    model = load_detector(out / "model.npz")
+    image = np.full((256, 320), 128, dtype=np.uint8)
+    det = detect_image(model, image, score_threshold=0.0, max_boxes=5)
+    assert det.boxes.shape == (5, 4) and np.all((det.scores >= 0) & (det.scores <= 1))
+    assert "skipped (current)" in run_cli("train-detector", *train).stdout
+    r = run_cli("train-detector", "--preset", "smoke", "--run", "p", "--data-dir", str(data), "--no-progress")
+    assert r.returncode == 2 and "wall" in r.stderr and "Traceback" not in r.stderr
+    names = [s.name for s in STAGES]
+    assert "train-detector" in names and "train-detector" not in [s.name for s in RUN_STAGES]
