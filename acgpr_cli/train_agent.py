@@ -10,7 +10,7 @@ from typing import List, Optional
 import typer
 
 from pipelines.stages.comparison import run_comparison
-from pipelines.layout import RunLayout
+from pipelines.layout import COMPARISON_MD, RunLayout
 from pipelines.stages import StageContext, stage
 from pipelines.agents.run_config import EPSILONS, POLICIES, REWARDS
 from pipelines.config import ConfigError, resolve_config
@@ -72,4 +72,4 @@ def train_agent(
             typer.echo(f"  {m['label']:<32} success {_pct(sm['success_rate']):>8}  material {_pct(sm['material_accuracy']):>8}"
                        f"  steps {sm['mean_steps']:6.1f}  distance {sm['mean_distance_m']:6.2f} m"
                        f"  traces {sm['mean_traces']:6.0f}  battery {_pct(sm['mean_battery_used']):>8}")
-        typer.echo(f"  wrote {run_dir / 'agent' / 'comparison.md'}")
+        typer.echo(f"  wrote {RunLayout(run_dir).agent / COMPARISON_MD}")

@@ -21,7 +21,7 @@ from pipelines.stages.train_agent import make_env, run_train_agent, test_split_n
 from pipelines.agents.run_config import SB3_MISSING, extra_seeds, sb3_available, seed_config, seed_stage_dir
 from pipelines.stages.scheduler import Scheduler, Task
 from pipelines.evaluate.spread import format_spread, seed_row, seed_spread
-from pipelines.layout import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD
+from pipelines.layout import AGENT_DIR, COMPARISON_CSV, COMPARISON_JSON, COMPARISON_MD, METRICS, RunLayout
 
 # --- the comparison ---------------------------------------------------------------------------
 
@@ -102,7 +102,7 @@ def _diagnostics(methods: dict, run_dir: Path) -> dict:
         out[f"{key}: declared {len(declared)}, material right {sum(bool(r['material_correct']) for r in declared)}, "
             f"successes {sum(r['success'] for r in rows)}"] = ", ".join(
             f"{k} {v}" for k, v in res["summary"]["truncation_reasons"].items()) or "no truncations"
-    metrics = run_dir / "classifier" / "metrics.json"
+    metrics = RunLayout(run_dir).classifier / METRICS
     if metrics.exists():
         try:
             m = json.loads(metrics.read_text())
@@ -110,7 +110,7 @@ def _diagnostics(methods: dict, run_dir: Path) -> dict:
                 f"{m.get('accuracy', float('nan')):.1%} on {m.get('evaluated_split')}")
         except (OSError, ValueError, TypeError):
             pass
-    roi = run_dir / "roi" / "metrics.json"
+    roi = RunLayout(run_dir).roi / METRICS
     if roi.exists():
         try:
             m = json.loads(roi.read_text())

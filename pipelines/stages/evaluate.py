@@ -25,7 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-from pipelines.layout import FIGURES_DIR, REPORT_DIR
+from pipelines.layout import CONFUSION_PNG, FIGURES_DIR, LEARNING_CURVE_PNG, METRICS, RELIABILITY_PNG, REPORT_DIR, ROI_BARS_PNG, ROI_FIG5, RunLayout
 from pipelines.artefacts import (ArtefactError, config_hash, sha256_of, stage_is_current,
                                  write_stage_manifest)
 from pipelines.config import PipelineConfig, config_dict
@@ -258,8 +258,9 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     fig_dir = report_dir / FIGURES_DIR
     fig_dir.mkdir(parents=True, exist_ok=True)
     results = _run_experiments(cfg, run_dir, fig_dir, workers, say, scheduler, timings)
-    clf = json.loads((run_dir / "classifier" / "metrics.json").read_text())
-    roi = json.loads((run_dir / "roi" / "metrics.json").read_text())
+    lay = RunLayout(run_dir)
+    clf = json.loads((lay.classifier / METRICS).read_text())
+    roi = json.loads((lay.roi / METRICS).read_text())
     headline = _headline(results.comparison)
     _draw_figures(cfg, run_dir, fig_dir, results, clf)
     metrics = _report_metrics(cfg, run_dir.name, config, headline, results, clf, roi, sweeps, jobs, timings)
@@ -360,11 +361,12 @@ def _draw_figures(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, results: _E
     figures.plot_fig10(curves, fig_dir / "fig10_convergence.png",
                        f"{name}: episode return vs time steps ({cfg.evaluate.convergence_steps} steps per run, "
                        f"moving average over {cfg.evaluate.convergence_window} episodes)")
-    _copy_figure(run_dir / "roi" / "fig5_examples.png", fig_dir / "fig5_roi_examples.png")
-    _copy_figure(run_dir / "roi" / "hit_rate_by_medium_material.png", fig_dir / "roi_hit_rate.png")
-    _copy_figure(run_dir / "classifier" / "confusion.png", fig_dir / "confusion.png")
-    _copy_figure(run_dir / "classifier" / "learning_curve.png", fig_dir / "learning_curve.png")
-    _copy_figure(run_dir / "classifier" / "reliability.png", fig_dir / "reliability.png")
+    lay = RunLayout(run_dir)
+    _copy_figure(lay.roi / ROI_FIG5, fig_dir / "fig5_roi_examples.png")
+    _copy_figure(lay.roi / ROI_BARS_PNG, fig_dir / "roi_hit_rate.png")
+    _copy_figure(lay.classifier / CONFUSION_PNG, fig_dir / "confusion.png")
+    _copy_figure(lay.classifier / LEARNING_CURVE_PNG, fig_dir / "learning_curve.png")
+    _copy_figure(lay.classifier / RELIABILITY_PNG, fig_dir / "reliability.png")
 
 
 def _report_metrics(cfg: PipelineConfig, name: str, config: dict, headline: dict, results: _Experiments,

@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, SCENES_CSV
+from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, RunLayout, SCENES_CSV
 from pipelines.artefacts import ArtefactError, save_json, sha256_of
 from pipelines.artefacts import config_hash as artefact_hash
 from pipelines.config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
@@ -481,7 +481,7 @@ def run_generate(cfg: PipelineConfig, run_dir: str | Path, workers: int = 1, dev
     fcfg = family_config(cfg)
     specs = _sample_specs(cfg, say)
     h = config_hash(fcfg)
-    scenes_dir = Path(run_dir) / "scenes"
+    scenes_dir = RunLayout(run_dir).scenes
     _probe_writable(scenes_dir)
     ranges = shards.shard_ranges(len(specs), fcfg.shard_size)
     selected = shards.select_shards(len(ranges), shard)

@@ -49,14 +49,14 @@ from pipelines.generate.dataset import with_dataset_config
 
 from pipelines.agents.run_config import EPSILONS, POLICIES, REWARDS, SB3_MISSING, STAGE, agent_dir, check_choice, resume_key, sb3_available, stage_config, survey_config
 
-from pipelines.layout import AGENT_CURVE_PNG, CHECKPOINTS_DIR, CHECKPOINT_STAGE, EPISODES_CSV
+from pipelines.layout import AGENT_CURVE_PNG, CHECKPOINTS_DIR, CHECKPOINT_STAGE, CLASSIFIER_DIR, CLASSIFIER_MODEL, EPISODES_CSV, MANIFEST, ROI_DIR, ROI_JSON, SCENES_DIR
 from pipelines.agents.trainers import TRAINERS, check_checkpoint_stage, plot_learning_curve, read_episodes
 
 # --- upstream artefacts ---------------------------------------------------------------------
 
 #: the upstream stages of train-agent (and evaluate), in order, with the artefact each leaves
-UPSTREAM: tuple[tuple[str, str], ...] = (("generate", "scenes/manifest.json"), ("build-roi", "roi/roi.json"),
-                                         ("train-classifier", "classifier/model.pt"))
+UPSTREAM: tuple[tuple[str, str], ...] = (("generate", f"{SCENES_DIR}/{MANIFEST}"), ("build-roi", f"{ROI_DIR}/{ROI_JSON}"),
+                                         ("train-classifier", f"{CLASSIFIER_DIR}/{CLASSIFIER_MODEL}"))
 
 
 def upstream_inputs(run_dir: str | Path) -> dict[str, str]:

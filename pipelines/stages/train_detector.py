@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipelines.layout import DETECTOR_DIR
+from pipelines.layout import DETECTOR_DIR, MANIFEST, RunLayout, SCENES_DIR
 from pipelines.artefacts import ArtefactError, save_json, sha256_of, stage_is_current, write_stage_manifest
 from pipelines.config import ConfigError, PipelineConfig, config_dict
 
@@ -216,11 +216,11 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     say = log or (lambda _m: None)
     dcfg = cfg.detector
     run_dir = Path(run_dir)
-    scenes = run_dir / "scenes"
+    scenes = RunLayout(run_dir).scenes
     root = _check_sources(cfg, run_dir, scenes)
     stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
-    inputs = {"scenes/manifest.json": sha256_of(scenes / "manifest.json"),
+    inputs = {f"{SCENES_DIR}/{MANIFEST}": sha256_of(scenes / MANIFEST),
               "pgpr_train_val": _pgpr_digest(root)}
     if not force and stage_is_current(stage_dir, stage_cfg, inputs):
         say(f"{stage_dir}: current for this dataset and config; nothing to do (--force retrains)")
