@@ -1,17 +1,34 @@
-"""The batched time loop on the CPU through the native kernel (see native/fdtd2d.c).
+"""The batched time loop on the CPU through the native kernels (native/fdtd2d_lanes.c and
+native/fdtd2d.c).
 
-Same inputs, outputs and arithmetic as :func:`pipelines.physics.solver_torch.run_torch`;
-traces run in parallel with OpenMP, one trace per task, each kept in cache.
+Same inputs, outputs and arithmetic as :func:`pipelines.physics.solver_torch.run_torch`. The
+trace-lanes kernel advances up to :data:`LANES` traces of one model as the lanes of one SIMD
+vector, several time steps per sweep of the rows; the trace kernel runs one trace per OpenMP
+task. Both give the same bits (docs/roofline.md); "auto" takes lanes where a model has at
+least ``LANES // 2`` traces (below that most lanes would idle).
 """
 
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import load_kernel
+from .native import LANES, load_kernel, load_lanes_kernel
 from .pml import oriented, slab_regions
 
+
+#: The native kernels: chosen per run ("auto"), trace lanes (fdtd2d_lanes.c) or one trace per
+#: task (fdtd2d.c).
+KERNELS: tuple[str, ...] = ("auto", "lanes", "trace")
+#: Time steps per sweep of the rows while every running group's fields fit in the last-level
+#: cache, and beyond it (docs/roofline.md, "Time blocking").
+TIME_BLOCK_CACHED, TIME_BLOCK_STREAMED = 4, 16
+_FALLBACK_L3 = 8 << 20
 
 _threads = 0  # OpenMP threads of the kernel's runs in this process; 0 = the runtime's default
 
@@ -33,25 +50,125 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
-def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True) -> dict[str, np.ndarray]:
+@lru_cache(maxsize=1)
+def last_level_cache() -> int:
+    """Bytes of the CPU's largest cache (Linux sysfs), or 8 MiB where the OS does not say."""
+    sizes = [0]
+    for index in Path("/sys/devices/system/cpu/cpu0/cache").glob("index*"):
+        try:
+            text = (index / "size").read_text().strip().upper()
+        except OSError:
+            continue
+        unit = {"K": 1 << 10, "M": 1 << 20}.get(text[-1:], 1)
+        digits = text.rstrip("KM")
+        if digits.isdigit():
+            sizes.append(int(digits) * unit)
+    return max(sizes) or _FALLBACK_L3
+
+
+def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int) -> int:
+    """Time steps per sweep for ``groups_at_once`` lane groups running together on an
+    (nx, ny)-cell grid with ``poles`` Debye poles: :data:`TIME_BLOCK_CACHED` while their fields
+    (Ez, Hx, Hy and one array per pole, ``LANES`` float32 per node) fit in half the last-level
+    cache, :data:`TIME_BLOCK_STREAMED` when they stream from memory (measured in
+    docs/roofline.md)."""
+    field_bytes = (3 + poles) * (nx + 1) * (ny + 1) * 4 * LANES * max(1, groups_at_once)
+    return TIME_BLOCK_CACHED if field_bytes <= last_level_cache() // 2 else TIME_BLOCK_STREAMED
+
+
+def choose_kernel(traces: TraceSet) -> str:
+    """"lanes" when the models average at least ``LANES // 2`` traces each, else "trace"."""
+    models = len(np.unique(traces.model_index))
+    return "lanes" if len(traces.model_index) >= (LANES // 2) * models else "trace"
+
+
+def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True,
+               kernel: str = "auto", time_block: int = 0, lanes: int = LANES) -> dict[str, np.ndarray]:
     """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
 
     light_cone: update, at each step, only the nodes the source can have reached and that can
     still reach the receiver (native/fdtd2d.c; docs/design.md section 3, "Light cone"); the receiver's
     samples are bit for bit those of the whole-grid update (``False``), in fewer node updates.
+    kernel: "lanes" (native/fdtd2d_lanes.c: up to ``lanes`` traces of one model per SIMD
+    group, ``time_block`` time steps per sweep of the rows; 0 = :func:`time_block_for`),
+    "trace" (native/fdtd2d.c: one trace per task, one step per sweep) or "auto"
+    (:func:`choose_kernel`); the samples are the same bits (docs/roofline.md).
     """
-    fn = load_kernel()
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)} (got '{kernel}')")
+    if not 0 <= int(time_block) <= 64:
+        raise ValueError(f"time_block must be 1 to 64 time steps, or 0 for the default (got {time_block})")
+    kernel = choose_kernel(traces) if kernel == "auto" else kernel
+    fn = load_kernel() if kernel == "trace" else load_lanes_kernel(lanes)
     if fn is None:
         raise RuntimeError("the native kernel is not available (no C compiler?)")
+    a = _kernel_arrays(models, traces)
+    B, n_iter = len(traces.model_index), models[0].iterations
+    out = np.zeros((B, 3, n_iter), dtype=np.float32)
+    shared = (a.nx, a.ny, n_iter, _ptr(a.index), _ptr(a.ca), _ptr(a.cb), a.dbx, a.dby, a.db, a.P,
+              _ptr(a.e0eqt2), _ptr(a.eqt), _ptr(a.zt), a.T, _ptr(a.pml), _ptr(a.src), _ptr(a.rx),
+              _ptr(a.src_values), a.inv_dx, a.inv_dy, int(bool(light_cone)))
+    if kernel == "trace":
+        failures = fn(B, *shared, _threads, _ptr(out))
+    else:
+        starts = lane_groups(traces.model_index, lanes)
+        if not time_block:
+            running = min(len(starts) - 1, _threads or os.cpu_count() or 1)
+            time_block = time_block_for(a.nx, a.ny, a.P, running)
+        cbx, cby = a.cb * np.float32(a.inv_dx), a.cb * np.float32(a.inv_dy)
+        failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
+                      int(time_block), _threads, _ptr(out))
+    if failures:
+        raise MemoryError(f"the native kernel could not allocate the fields of {failures} traces")
+    return {"Ez": out[:, 0].copy(), "Hx": out[:, 1].copy(), "Hy": out[:, 2].copy()}
+
+
+def lane_groups(model_index: np.ndarray, lanes: int) -> np.ndarray:
+    """Group boundaries, int32 (G + 1,): runs of consecutive traces of one model, cut into
+    groups of at most ``lanes`` traces of as even a size as the run allows (a run of 12
+    traces gives 6 + 6, not 8 + 4)."""
+    index = np.asarray(model_index)
+    cuts = [0] + [k for k in range(1, len(index)) if index[k] != index[k - 1]] + [len(index)]
+    starts = [0]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        groups = -(-(b - a) // lanes)
+        starts.extend(a + ((b - a) * (g + 1)) // groups for g in range(groups))
+    return np.array(starts, dtype=np.int32)
+
+
+@dataclass
+class _Arrays:
+    """The kernels' shared inputs, contiguous float32 / int32 (layouts in native/fdtd2d.c)."""
+
+    nx: int
+    ny: int
+    index: np.ndarray
+    ca: np.ndarray
+    cb: np.ndarray
+    dbx: float
+    dby: float
+    db: float
+    P: int
+    e0eqt2: np.ndarray
+    eqt: np.ndarray
+    zt: np.ndarray
+    T: int
+    pml: np.ndarray
+    src: np.ndarray
+    rx: np.ndarray
+    src_values: np.ndarray
+    inv_dx: float
+    inv_dy: float
+
+
+def _kernel_arrays(models: list[CompiledModel], traces: TraceSet) -> _Arrays:
     cm0 = models[0]
-    nx, ny, n_iter = cm0.nx, cm0.ny, cm0.iterations
-    B = len(traces.model_index)
+    nx, ny = cm0.nx, cm0.ny
     f32 = np.float32
 
     def stack(name: str) -> np.ndarray:
         return np.ascontiguousarray(np.stack([getattr(m.coeffs, name) for m in models]), dtype=f32)
 
-    ca, cb = stack("ca"), stack("cb")
     dispersive = any(m.coeffs.dispersive for m in models)
     P = len(cm0.coeffs.eqt) if dispersive else 0
     if dispersive and len({tuple(m.coeffs.eqt.tolist()) for m in models}) != 1:
@@ -60,6 +177,7 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     e0eqt2 = np.ascontiguousarray(cm0.coeffs.e0eqt2, dtype=f32) if P else np.zeros(1, dtype=f32)
     eqt = np.ascontiguousarray(cm0.coeffs.eqt, dtype=f32) if P else np.zeros(1, dtype=f32)
     T = cm0.model.pml_cells if cm0.slabs else 0
+    pml = np.zeros(1, dtype=f32)
     if T:
         pml = np.zeros((len(models), 4, 2, 4, T), dtype=f32)
         for k, m in enumerate(models):
@@ -67,17 +185,11 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
                 reverse = slab_regions(slab.side, T, nx, ny)[4]
                 pml[k, s, 0] = np.stack(oriented(slab.e, reverse))
                 pml[k, s, 1] = np.stack(oriented(slab.h, reverse))
-    else:
-        pml = np.zeros(1, dtype=f32)
-    index = np.ascontiguousarray(traces.model_index, dtype=np.int32)
-    src = np.ascontiguousarray(traces.src, dtype=np.int32)
-    rx = np.ascontiguousarray(traces.rx, dtype=np.int32)
-    src_values = np.ascontiguousarray(traces.src_values, dtype=f32)
-    out = np.zeros((B, 3, n_iter), dtype=f32)
-    failures = fn(B, nx, ny, n_iter, _ptr(index), _ptr(ca), _ptr(cb),
-                  cm0.coeffs.dbx, cm0.coeffs.dby, cm0.coeffs.db, P, _ptr(e0eqt2), _ptr(eqt),
-                  _ptr(zt), T, _ptr(pml), _ptr(src), _ptr(rx), _ptr(src_values),
-                  float(f32(1.0 / cm0.dx)), float(f32(1.0 / cm0.dy)), int(bool(light_cone)), _threads, _ptr(out))
-    if failures:
-        raise MemoryError(f"the native kernel could not allocate the fields of {failures} traces")
-    return {"Ez": out[:, 0].copy(), "Hx": out[:, 1].copy(), "Hy": out[:, 2].copy()}
+
+    def i32(a) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.int32)
+
+    return _Arrays(nx, ny, i32(traces.model_index), stack("ca"), stack("cb"), cm0.coeffs.dbx,
+                   cm0.coeffs.dby, cm0.coeffs.db, P, e0eqt2, eqt, zt, T, pml, i32(traces.src),
+                   i32(traces.rx), np.ascontiguousarray(traces.src_values, dtype=f32),
+                   float(f32(1.0 / cm0.dx)), float(f32(1.0 / cm0.dy)))

@@ -15,6 +15,9 @@ from pathlib import Path
 from pipelines.native_build import load_library
 
 SOURCE = Path(__file__).with_name("fdtd2d.c")
+LANES_SOURCE = Path(__file__).with_name("fdtd2d_lanes.c")
+#: Traces per SIMD group of the trace-lanes kernel (``LANES`` in fdtd2d_lanes.c).
+LANES = 8
 FLAGS = ["-O3", "-march=native", "-fopenmp", "-std=c99"]
 
 
@@ -27,5 +30,19 @@ def load_kernel():
     fn = lib.acgpr_fdtd2d_run
     f, i, p = ctypes.c_float, ctypes.c_int, ctypes.c_void_p
     fn.argtypes = [i, i, i, i, p, p, p, f, f, f, i, p, p, p, i, p, p, p, p, f, f, i, i, p]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+@lru_cache(maxsize=None)
+def load_lanes_kernel(lanes: int = LANES):
+    """The ctypes function ``acgpr_fdtd2d_lanes_run`` (fdtd2d_lanes.c) built for ``lanes``
+    traces per group, or None."""
+    lib = load_library(LANES_SOURCE, [*FLAGS, f"-DLANES={int(lanes)}"])
+    if lib is None:
+        return None
+    fn = lib.acgpr_fdtd2d_lanes_run
+    f, i, p = ctypes.c_float, ctypes.c_int, ctypes.c_void_p
+    fn.argtypes = [i, p, i, i, i, p, p, p, p, p, f, f, f, i, p, p, p, i, p, p, p, p, f, f, i, i, i, p]
     fn.restype = ctypes.c_int
     return fn

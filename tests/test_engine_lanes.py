@@ -1,0 +1,131 @@
+"""The trace-lanes kernel (native/fdtd2d_lanes.c) against the one-trace-per-task kernel
+(native/fdtd2d.c): the same receiver bits for every trace, whatever the grouping, the time
+blocking, the light cone, the Debye poles or the PML; and the rules that pick a kernel."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from pipelines.physics.solver_native import native_available
+
+pytestmark = pytest.mark.skipif(not native_available(), reason="native kernel unavailable")
+
+
+def _quick_scene(index: int = 2):
+    from pipelines.config import preset
+    from pipelines.physics.compiled import compile_model
+    from pipelines.scenes import sample_scenes
+    from pipelines.scenes.build import build_scene_models
+
+    cfg = preset("quick").generate
+    model = build_scene_models(sample_scenes(cfg)[index], cfg)[0]  # 250 MHz: 136 x 73 cells, 336 steps
+    return compile_model(model, check_resolution=False)
+
+
+def _bench_model():
+    from pipelines.physics.compiled import compile_model
+    from pipelines.physics.examples import cylinder_bscan_2d
+
+    return compile_model(cylinder_bscan_2d())
+
+
+def _two_poles(cm):
+    """``cm`` with a second Debye pole of zero strength (it adds exactly 0 to every node)."""
+    c, f32 = cm.coeffs, np.float32
+    two = replace(c, eqt=np.concatenate([c.eqt, f32([0.5])]), e0eqt2=np.concatenate([c.e0eqt2, f32([1e-12])]),
+                  zt=np.concatenate([c.zt, np.zeros_like(c.zt)]))
+    return replace(cm, coeffs=two)
+
+
+def _same(a: dict, b: dict) -> bool:
+    return all(np.array_equal(a[k], b[k]) for k in ("Ez", "Hx", "Hy"))
+
+
+@pytest.mark.parametrize("case,n,cone,block", [
+    ("bench", 13, False, 1),   # no Debye pole, 10-cell PML on a small grid; groups of 7 and 6
+    ("bench", 13, True, 5),    # the light cone with five steps per sweep
+    ("quick", 11, False, 16),  # one Debye pole (the fused pass), 16 steps per sweep
+    ("quick", 11, True, 3),
+    ("two-pole", 9, True, 4),  # several poles take the generic passes
+])
+def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block):
+    from pipelines.physics.compiled import trace_set
+    from pipelines.physics.solver_native import run_native
+
+    cm = _bench_model() if case == "bench" else _quick_scene()
+    cm = _two_poles(cm) if case == "two-pole" else cm
+    ts = trace_set([cm], n)
+    ref = run_native([cm], ts, light_cone=False, kernel="trace")
+    got = run_native([cm], ts, light_cone=cone, kernel="lanes", time_block=block)
+    assert _same(got, ref)
+    # every trace carries its own echo: neighbouring lanes are not copies of one another
+    assert np.abs(ref["Ez"]).max() > 0.1
+    assert np.abs(np.diff(ref["Ez"], axis=0)).max() > 1e-4 * np.abs(ref["Ez"]).max()
+
+
+def test_lanes_keep_models_apart_and_fill_part_groups():
+    """Two models of one grid batched together (3 and 1 traces: a group of one trace runs with
+    seven idle lanes), on one thread and on the default: each trace's bits as alone."""
+    from pipelines.physics.compiled import TraceSet, trace_set
+    from pipelines.physics.model import Material
+    from pipelines.physics.simulate import compile_model
+    from pipelines.physics.examples import cylinder_bscan_2d
+    from pipelines.physics.solver_native import run_native, set_native_threads
+
+    m2 = cylinder_bscan_2d()
+    m2.materials["half_space"] = Material("half_space", 9.0, 0.002)
+    models = [_bench_model(), compile_model(m2)]
+    both = trace_set(models, 3)
+    keep = np.array([0, 1, 2, 3])  # three traces of the first model, one of the second
+    ts = TraceSet(*(getattr(both, f)[keep] for f in ("model_index", "src", "rx", "src_values", "src_pos", "rx_pos")))
+    ref = run_native(models, ts, kernel="trace")
+    try:
+        set_native_threads(1)
+        one = run_native(models, ts, kernel="lanes", time_block=2)
+    finally:
+        set_native_threads(0)
+    assert _same(one, ref) and _same(run_native(models, ts, kernel="lanes"), ref)
+    assert np.abs(ref["Ez"][3] - ref["Ez"][0]).max() > 0.1 * np.abs(ref["Ez"][0]).max()
+
+
+@pytest.mark.parametrize("index,lanes,starts", [
+    ([0] * 8, 8, [0, 8]),
+    ([0] * 12, 8, [0, 6, 12]),         # even groups, not 8 + 4
+    ([0] * 17, 8, [0, 5, 11, 17]),
+    ([0, 0, 0, 1, 1], 8, [0, 3, 5]),   # never two models in one group
+    ([2] * 3 + [0] * 9, 4, [0, 3, 6, 9, 12]),
+])
+def test_lane_groups(index, lanes, starts):
+    from pipelines.physics.solver_native import lane_groups
+
+    assert lane_groups(np.array(index), lanes).tolist() == starts
+
+
+def test_kernel_and_time_block_rules(monkeypatch):
+    import pipelines.physics.solver_native as sn
+
+    def traces(counts):
+        index = np.repeat(np.arange(len(counts)), counts)
+        return sn.TraceSet(index, *(np.zeros((len(index), 2)) for _ in range(5)))
+
+    assert sn.choose_kernel(traces([3])) == "trace" and sn.choose_kernel(traces([4])) == "lanes"
+    assert sn.choose_kernel(traces([3, 3])) == "trace" and sn.choose_kernel(traces([60, 2])) == "lanes"
+    assert sn.last_level_cache() >= 1 << 20
+    monkeypatch.setattr(sn, "last_level_cache", lambda: 32 << 20)
+    # 121 x 106 nodes, 3 arrays of 8 lanes: 1.2 MB a group, cached; 659 x 529 nodes with a
+    # pole: 44.6 MB a group, streamed
+    assert sn.time_block_for(120, 105, 0, 2) == sn.TIME_BLOCK_CACHED
+    assert sn.time_block_for(658, 528, 1, 1) == sn.TIME_BLOCK_STREAMED
+
+
+def test_bad_kernel_settings_are_refused():
+    from pipelines.physics.compiled import trace_set
+    from pipelines.physics.solver_native import run_native
+
+    cm = _bench_model()
+    ts = trace_set([cm], 2)
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        run_native([cm], ts, kernel="simd")
+    with pytest.raises(ValueError, match="time_block"):
+        run_native([cm], ts, kernel="lanes", time_block=65)
