@@ -72,6 +72,30 @@ def write_dt1(path: Path, data: np.ndarray, step=0.05, unit="m", freq=250.0, win
     return path
 
 
+def write_redefined_dt1(path: Path, data: np.ndarray, elevation: np.ndarray, channel: int, latitude: float,
+                        window=20.0) -> Path:
+    """A DT1 + HD as Conquest-era units write them: the .HD redefines trace-header words 3
+    (elevation, a float: word 3 no longer holds the number of points), 6 (a 32-bit integer
+    channel: word 6 no longer holds the bytes per point) and 9-10 (an 8-byte latitude)."""
+    n, npts = data.shape
+    out = bytearray()
+    for k in range(n):
+        head = bytearray(struct.pack("<25f", *([0.0] * 25)) + b"\0" * 28)
+        struct.pack_into("<ff", head, 0, k + 1, 0.1 * k)          # words 1-2: trace number, position
+        struct.pack_into("<f", head, 8, float(elevation[k]))       # word 3: elevation (redefined)
+        struct.pack_into("<i", head, 20, channel)                  # word 6: channel, int32 (redefined)
+        struct.pack_into("<d", head, 32, latitude + 1e-6 * k)      # words 9-10: latitude, double (redefined)
+        out += head + data[k].astype("<" + data.dtype.str[1:]).tobytes()
+    path.write_bytes(bytes(out))
+    lines = ["1234", "Data Collected with Conquest (synthetic)", "2026-03-04",
+             f"NUMBER OF TRACES   = {n}", f"NUMBER OF PTS/TRC  = {npts}", "TIMEZERO AT POINT  = 4",
+             f"TOTAL TIME WINDOW  = {window}", "STEP SIZE USED     = 0.1", "POSITION UNITS     = m",
+             "NOMINAL FREQUENCY  = 1000", "TRACEHEADERDEF_3 = Elevation", "TRACEHEADERDEF_6 = Channel (int32)",
+             "TRACEHEADERDEF_9 = GPS Latitude (double)"]
+    path.with_suffix(".HD").write_bytes("\r\n".join(lines).encode() + b"\r\n")
+    return path
+
+
 def write_mala(path: Path, data: np.ndarray, fs_mhz=2000.0, dx=0.02, last=None, antennas="500 MHz shielded") -> Path:
     path.write_bytes(data.astype("<i2" if path.suffix == ".rd3" else "<i4").tobytes())
     n, ns = data.shape
@@ -199,6 +223,39 @@ def test_dt1_with_hd_reads_exactly(tmp_path, dtype):
     np.testing.assert_array_equal(b.traces, data.astype(np.float32))
     assert b.dt == pytest.approx(1e-9) and b.frequency == 250e6 and b.time_zero == 12.5
     assert b.trace_spacing == pytest.approx(0.1524) and b.spacing_unit == "ft" and b.metadata["date"] == "2026-01-02"
+
+
+@pytest.mark.parametrize("dtype", [np.int16, np.float32])
+def test_dt1_whose_hd_redefines_header_words_is_read_by_hd_and_file_size(tmp_path, dtype):
+    data = RNG.integers(-3000, 3000, size=(4, 37)).astype(dtype)
+    elevation = np.array([101.5, 101.25, 100.75, 100.5])
+    p = write_redefined_dt1(tmp_path / "CONQ1.DT1", data, elevation, channel=7, latitude=45.123456789)
+    b = read_field_file(p)
+    np.testing.assert_array_equal(b.traces, data.astype(np.float32))
+    m = b.metadata
+    assert b.format == "dt1" and b.traces.shape == (4, 37) and b.dt == pytest.approx(20e-9 / 37)
+    assert m["bytes_per_point"] == data.dtype.itemsize and "file size" in m["bytes_per_point_source"]
+    assert m["trace_header_definitions"] == {"3": "Elevation", "6": "Channel (int32)", "9": "GPS Latitude (double)"}
+    words = m["trace_header_words"]
+    assert words["Elevation"] == [101.5, 100.5] and words["Channel (int32)"] == [7, 7]
+    assert words["GPS Latitude (double)"] == pytest.approx([45.123456789, 45.123459789], abs=1e-12)
+    assert m["trace_numbers_first_last"] == [1.0, 4.0]        # classic words keep their meaning
+    json.dumps(m, allow_nan=False)
+
+
+def test_dt1_redefined_but_inconsistent_in_size_is_refused_with_the_numbers(tmp_path):
+    data = RNG.integers(-99, 99, size=(3, 20)).astype(np.int16)
+    p = write_redefined_dt1(tmp_path / "CONQ2.DT1", data, np.zeros(3), channel=1, latitude=0.0)
+    p.write_bytes(p.read_bytes()[:-6])                           # 498 bytes: 3 x 168 = 504 or 3 x 208 = 624
+    with pytest.raises(FieldFormatError) as exc:
+        read_field_file(p)
+    assert_names(exc, p, "498 bytes", "166 per trace", "NUMBER OF TRACES = 3", "NUMBER OF PTS/TRC = 20", "504",
+                 "624", "128 + 20 x 2 = 168", "TRACEHEADERDEF_6", "not a whole number")
+    hd = p.with_suffix(".HD")
+    hd.write_bytes(hd.read_bytes() + b"TRACEHEADERDEF_40 = Odometer\r\n")
+    with pytest.raises(FieldFormatError) as exc:
+        read_field_file(p)
+    assert_names(exc, hd, "TRACEHEADERDEF_40", "words 1-32")
 
 
 @pytest.mark.parametrize("suffix", [".rd3", ".rd7"])

@@ -11,6 +11,12 @@ vendor's file-format notes.
   4 (32-bit float), as the header's word 6 says. Header words (1-based) read here: 1 trace
   number, 2 position, 3 number of points, 4 topography, 6 bytes per point, 8 stacks,
   21 time-zero adjustment, 22 zero flag, 24 time of day (s), 25 comment flag.
+- Redefined words: an .HD may give trace-header words new meanings (``TRACEHEADERDEF_n = ...``
+  lines, Conquest and newer pulseEKKO units; :mod:`.pulseekko_words` for the rule). Then, as the
+  vendor's software reads such files, the .HD and the file size decide: NUMBER OF TRACES and
+  NUMBER OF PTS/TRC from the .HD, and the record size from the file (file bytes = traces x
+  (128 + points x sample bytes), sample bytes 2 or 4); a redefined word is neither checked nor
+  used in its classic meaning and is read as its definition says (``metadata["trace_header_words"]``).
 
 dt = TOTAL TIME WINDOW / NUMBER OF PTS/TRC; trace spacing = STEP SIZE USED in POSITION
 UNITS, converted to metres; frequency = NOMINAL FREQUENCY; time_zero = TIMEZERO AT POINT
@@ -25,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .base import (FieldBScan, FieldFormatError, file_size, jsonable, length_to_m, nbytes, parse_guard)
+from .pulseekko_words import WordDefinition, defined_word_values, is_redefined, parse_word_definitions
 
 __all__ = ["read_dt1", "sniff_dt1", "parse_hd", "find_hd", "TRACE_HEADER_BYTES"]
 
@@ -96,7 +103,9 @@ def read_dt1(path: str | Path, channel: int = 0) -> FieldBScan:
     metres (spacing_unit = POSITION UNITS as written, e.g. "ft"); frequency = NOMINAL
     FREQUENCY; time_zero = TIMEZERO AT POINT. Raises FieldFormatError when the .HD is
     missing, a required key is absent, the .DT1 is shorter or longer than the .HD promises,
-    the trace headers contradict the .HD, or the bytes per point are neither 2 nor 4.
+    the trace headers contradict the .HD, or the bytes per point are neither 2 nor 4. Words the
+    .HD redefines (``TRACEHEADERDEF_n``) are not checked against their classic meaning; with word
+    6 redefined, the file size gives the bytes per point (module doc).
     """
     path = Path(path)
     with parse_guard(path, "pulseEKKO DT1"):
@@ -108,19 +117,24 @@ def _read(path: Path, channel: int) -> FieldBScan:
     if channel != 0:
         raise FieldFormatError(f"{path}: channel {channel} was asked for, but a pulseEKKO .DT1 holds one channel (0)")
     hd, pairs, other, n_traces, npts, window = _read_hd(path)
+    defs = parse_word_definitions(pairs, hd.name)
     size = file_size(path)
-    bpp = _bytes_per_point(path, hd, size, n_traces)
+    if is_redefined(defs, 6):
+        bpp = _bytes_per_point_from_size(path, hd, size, n_traces, npts)
+    else:
+        bpp = _bytes_per_point(path, hd, size, n_traces)
     dtype = _POINT_TYPES[int(bpp)]
     trace_bytes = TRACE_HEADER_BYTES + npts * dtype.itemsize
     _check_file_size(path, hd, size, n_traces, npts, bpp, trace_bytes)
 
     raw = np.fromfile(path, dtype=np.uint8).reshape(n_traces, trace_bytes)
     words = raw[:, :100].view("<f4")          # (n_traces, 25) strided view of the trace headers
-    _check_trace_headers(path, hd, words, npts, bpp)
+    _check_trace_headers(path, hd, words, npts, bpp, defs)
     traces = raw[:, TRACE_HEADER_BYTES:].view(dtype).astype(np.float32)
     if dtype.kind == "f" and not np.all(np.isfinite(traces)):
-        raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) = 4 says 32-bit floats, but the points "
-                               f"hold NaN or infinite values: not that sample format")
+        said = "the file size says" if is_redefined(defs, 6) else "trace header word 6 (bytes per point) = 4 says"
+        raise FieldFormatError(f"{path}: {said} 32-bit floats, but the points hold NaN or infinite values: not that "
+                               f"sample format")
 
     step = _number(hd, pairs, "STEP SIZE USED", required=False)
     unit_text = pairs.get("POSITION UNITS", "m").strip() or "m"
@@ -141,11 +155,13 @@ def _read(path: Path, channel: int) -> FieldBScan:
         "n_traces": n_traces,
         "n_points": npts,
         "bytes_per_point": int(bpp),
+        "bytes_per_point_source": "the file size (word 6 is redefined)" if is_redefined(defs, 6) else
+                                  "trace header word 6",
         "sample_type": "int16" if bpp == 2 else "float32",
         "time_window_ns": window,
         "step_size": step,
         "position_units": unit_text,
-        **_trace_header_summary(raw, words),
+        **_trace_header_summary(raw, words, defs),
         "time_zero_source": "TIMEZERO AT POINT" if tz is not None else "none in the .HD",
     }
     return FieldBScan(traces=traces, dt=(window / npts) * 1e-9, trace_spacing=spacing,
@@ -190,6 +206,23 @@ def _bytes_per_point(path: Path, hd: Path, size: int, n_traces: int) -> float:
     return bpp
 
 
+def _bytes_per_point_from_size(path: Path, hd: Path, size: int, n_traces: int, npts: int) -> float:
+    """Bytes per point (2.0 or 4.0) that make the .DT1's ``size`` (bytes) exactly ``n_traces``
+    records of a 128-byte header and ``npts`` points (word 6 being redefined, the file size
+    decides); a FieldFormatError naming the file and the numbers when neither does."""
+    records = {b: TRACE_HEADER_BYTES + npts * b for b in (2, 4)}
+    for b, rec in records.items():
+        if size == n_traces * rec:
+            return float(b)
+    per = f"{size / n_traces:,.2f}" if size % n_traces else nbytes(size // n_traces)
+    raise FieldFormatError(
+        f"{path}: the file holds {nbytes(size)} bytes ({per} per trace), but {hd.name}'s NUMBER OF TRACES = {n_traces} "
+        f"and NUMBER OF PTS/TRC = {npts} make {nbytes(n_traces * records[2])} bytes with 2-byte points (records of "
+        f"{TRACE_HEADER_BYTES} + {npts} x 2 = {nbytes(records[2])}) or {nbytes(n_traces * records[4])} with 4-byte "
+        f"points ({nbytes(records[4])}); trace header word 6 is redefined (TRACEHEADERDEF_6), so only the file "
+        f"size can give the sample size, and it is not a whole number of such records")
+
+
 def _check_file_size(path: Path, hd: Path, size: int, n_traces: int, npts: int, bpp: float,
                      trace_bytes: int) -> None:
     """A FieldFormatError unless the .DT1's ``size`` (bytes) is the .HD's n_traces x trace_bytes."""
@@ -209,34 +242,43 @@ def _check_file_size(path: Path, hd: Path, size: int, n_traces: int, npts: int, 
                            f"header contradicts the data")
 
 
-def _check_trace_headers(path: Path, hd: Path, words: np.ndarray, npts: int, bpp: float) -> None:
+def _check_trace_headers(path: Path, hd: Path, words: np.ndarray, npts: int, bpp: float,
+                         defs: dict[int, WordDefinition]) -> None:
     """A FieldFormatError naming the first trace whose header (``words``: (n_traces, 25)
-    float32) disagrees with the .HD's point count or trace 1's bytes per point."""
+    float32) disagrees with the .HD's point count (word 3) or trace 1's bytes per point (word 6);
+    a word the .HD redefines (``defs``) is not checked."""
     pts_field = words[:, 2]
-    bad = np.flatnonzero(pts_field != npts)
+    bad = np.flatnonzero(pts_field != npts) if not is_redefined(defs, 3) else np.zeros(0, dtype=np.intp)
     if bad.size:
         k = int(bad[0])
         raise FieldFormatError(f"{path}: trace header word 3 (number of points) of trace {k + 1} says "
                                f"{float(pts_field[k]):g}, but {hd.name}'s NUMBER OF PTS/TRC says {npts}")
-    bad = np.flatnonzero(words[:, 5] != bpp)
+    bad = np.flatnonzero(words[:, 5] != bpp) if not is_redefined(defs, 6) else np.zeros(0, dtype=np.intp)
     if bad.size:
         k = int(bad[0])
         raise FieldFormatError(f"{path}: trace header word 6 (bytes per point) of trace {k + 1} says "
                                f"{float(words[k, 5]):g}, trace 1's says {bpp:g}: traces of different sizes")
 
 
-def _trace_header_summary(raw: np.ndarray, words: np.ndarray) -> dict:
+def _trace_header_summary(raw: np.ndarray, words: np.ndarray, defs: dict[int, WordDefinition]) -> dict:
     """Metadata from the trace headers (``raw``: uint8 (n_traces, trace bytes); ``words``:
     their first 25 float32 words): first/last trace numbers, positions, times of day, stacks,
-    zero flags, the first time-zero adjustment and the distinct comments (of up to 1,000 traces)."""
-    positions = words[:, 1].astype(np.float64)
-    return {
-        "trace_numbers_first_last": [float(words[0, 0]), float(words[-1, 0])],
-        "positions_first_last": [float(positions[0]), float(positions[-1])],
-        "stacks": float(words[0, 7]),
-        "time_of_day_first_last_s": [float(words[0, 23]), float(words[-1, 23])],
-        "zero_flag_traces": int(np.count_nonzero(words[:, 21])),
-        "time_zero_adjustment_first": float(words[0, 20]),
-        "comments": sorted({bytes(raw[k, 100:128]).split(b"\0", 1)[0].decode("latin-1").strip()
-                            for k in np.flatnonzero(words[:, 24])[:1000]} - {""}),
+    zero flags, the first time-zero adjustment and the distinct comments (of up to 1,000 traces),
+    each only where its word keeps its classic meaning; the words the .HD redefines (``defs``)
+    under their own names, read as their definitions say."""
+    first_last = lambda k: [float(words[0, k]), float(words[-1, k])]  # noqa: E731
+    classic = {
+        "trace_numbers_first_last": ((1,), lambda: first_last(0)),
+        "positions_first_last": ((2,), lambda: first_last(1)),
+        "stacks": ((8,), lambda: float(words[0, 7])),
+        "time_of_day_first_last_s": ((24,), lambda: first_last(23)),
+        "zero_flag_traces": ((22,), lambda: int(np.count_nonzero(words[:, 21]))),
+        "time_zero_adjustment_first": ((21,), lambda: float(words[0, 20])),
+        "comments": ((25, 26, 27, 28, 29, 30, 31, 32), lambda: sorted({bytes(raw[k, 100:128]).split(b"\0", 1)[0].decode("latin-1").strip()
+                                         for k in np.flatnonzero(words[:, 24])[:1000]} - {""})),
     }
+    out = {key: get() for key, (used, get) in classic.items() if not any(is_redefined(defs, w) for w in used)}
+    if defs:
+        out["trace_header_definitions"] = {str(d.word): d.name for d in defs.values()}
+        out["trace_header_words"] = defined_word_values(raw[:, :TRACE_HEADER_BYTES], defs)
+    return out
