@@ -6,7 +6,7 @@ published baselines (its README: test split, COCO-pretrained detectors).
     python benchmarks/bench_detector_pgpr.py --json               # one JSON object
 
 Prints precision and recall at the model's score threshold and IoU 0.5, mAP@0.5 and
-mAP@[0.5:0.95], per class, the one-to-one match at IoU 0.3 with steel-vs-pipe accuracy on
+mAP@[0.5:0.95] (all-points, and by COCO's definition beside them), per class, the one-to-one match at IoU 0.3 with steel-vs-pipe accuracy on
 the matched boxes, and the inference time per image. The root is $ACGPR_PGPR_ROOT or
 shared/datasets/p-gpr beside the checkout (``--root`` names another). Do not choose
 anything on the test split: the shipped model's checkpoint and threshold were chosen on val.
@@ -73,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'detector':<26} {'precision':>9} {'recall':>7} {'mAP@0.5':>8} {'mAP@.5:.95':>10}")
     print(f"{'acgpr (this model)':<26} {_fmt(rep['precision']):>9} {_fmt(rep['recall']):>7} "
           f"{_fmt(rep['map50']):>8} {_fmt(rep['map50_95']):>10}")
+    print(f"{'acgpr, COCO definition':<26} {'':>9} {'':>7} {_fmt(rep['map50_coco']):>8} "
+          f"{_fmt(rep['map50_95_coco']):>10}   (pycocotools' 101-point AP, maxDets 100)")
     for name, (p, r, m) in PGPR_PUBLISHED.items():
         print(f"{name + ' (P-GPR test)':<26} {p:>9.3f} {r:>7.3f} {m:>8.3f} {'':>10}")
     for name, c in rep["per_class"].items():

@@ -1,14 +1,31 @@
-"""Detection metrics as P-GPR reports them, and a one-to-one matching at a looser IoU.
+"""Detection metrics as P-GPR reports them, COCO's mAP beside them, and a one-to-one matching
+at a looser IoU.
 
 All functions take per-image lists: ``preds`` of (boxes (N, 4), classes (N,), scores (N,))
 and ``truths`` of (boxes (M, 4), classes (M,)), boxes in pixels (:mod:`.boxes`).
 
 * :func:`average_precision`: per class, predictions over all images sorted by score, each
   matched greedily to the unmatched truth of its class and image with the highest IoU >= t;
-  AP is the area under the precision-recall curve after making precision monotone (the
-  all-points interpolation of PASCAL VOC 2010+ and of COCO-style toolkits before their
-  101-point sampling). mAP@0.5 averages AP over classes at t = 0.5; mAP@[0.5:0.95] also over
-  t = 0.50, 0.55, ..., 0.95.
+  the mean over the classes that have truths. Two definitions of AP from the same matches
+  (``interpolation``):
+
+  - ``"all_points"`` (the project's figure, ``map50`` / ``map50_95``): the area under the
+    precision-recall curve after making precision monotone (precision at recall r = the best
+    precision at any recall >= r), summed over every recall step: PASCAL VOC 2010+'s all-points
+    AP. Every detection counts.
+  - ``"coco"`` (``map50_coco`` / ``map50_95_coco``): pycocotools' ``COCOeval`` bbox AP with
+    area range "all" and maxDets 100, the figures of its ``stats[1]`` and ``stats[0]``: the
+    same monotone precision read at the 101 recalls 0, 0.01, ..., 1 (at each, the precision of
+    the first point whose recall reaches it; 0 past the largest recall) and averaged; only the
+    100 best-scoring detections of each class in each image count; among equally good truths
+    the last is matched; the IoU thresholds are numpy's ``linspace(0.5, 0.95, 10)`` as COCO's.
+    Area ranges do not enter: "all" admits every box.
+
+  The two differ by the interpolation alone on images with at most 100 detections per class:
+  101-point sampling of a step curve is not its area (e.g. one class, two truths, detections
+  hit, miss, hit: all-points 0.5 x 1 + 0.5 x 2/3 = 0.8333, COCO (51 x 1 + 50 x 2/3) / 101 =
+  0.8350). tests/test_metrics_coco.py checks "coco" against pycocotools to 1e-9.
+  mAP@0.5 averages AP over classes at t = 0.5; mAP@[0.5:0.95] also over t = 0.50, 0.55, ..., 0.95.
 * :func:`precision_recall`: at a score threshold and IoU t, per class and pooled.
 * :func:`one_to_one`: class-agnostic matching at IoU >= t (default 0.3): recall, precision,
   and the class accuracy (steel vs pipe) on the matched pairs.
@@ -18,15 +35,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from typing import Literal
+
 from .boxes import iou_matrix
 
-__all__ = ["average_precision", "precision_recall", "one_to_one", "detection_report"]
+__all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "detection_report"]
 
 IOU_THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2))
+#: COCOeval's IoU thresholds, recall sampling points and detections per image and class.
+COCO_IOU_THRESHOLDS = tuple(float(t) for t in np.linspace(0.5, 0.95, 10))
+COCO_RECALLS = np.linspace(0.0, 1.0, 101)
+COCO_MAX_DETS = 100
+
+Interpolation = Literal["all_points", "coco"]
 
 
-def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.inf):
-    """Score-sorted (scores, true-positive flags) of class ``cls`` and the number of truths."""
+def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.inf, coco: bool = False):
+    """Score-sorted (scores, true-positive flags) of class ``cls`` and the number of truths.
+    ``coco``: COCOeval's rules (the module doc): the 100 best detections per image, the last of
+    equally good truths."""
     scores, tps, n_true = [], [], 0
     for (pb, pc, ps), (tb, tc) in zip(preds, truths):
         tsel = np.asarray(tc) == cls
@@ -36,13 +63,15 @@ def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.i
         pbox = np.asarray(pb, dtype=np.float64).reshape(-1, 4)[psel]
         psc = np.asarray(ps, dtype=np.float64)[psel]
         order = np.argsort(-psc, kind="stable")
+        if coco:
+            order = order[:COCO_MAX_DETS]
         iou = iou_matrix(pbox[order], tbox) if len(tbox) else np.zeros((len(order), 0))
         used = np.zeros(len(tbox), dtype=bool)
         for k, i in enumerate(order):
             hit = False
             if len(tbox):
                 cand = np.where(~used, iou[k], -1.0)
-                j = int(np.argmax(cand))
+                j = len(cand) - 1 - int(np.argmax(cand[::-1])) if coco else int(np.argmax(cand))
                 if cand[j] >= iou_t:
                     used[j] = hit = True
             scores.append(psc[i])
@@ -53,7 +82,9 @@ def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.i
     return scores[order], tps[order], n_true
 
 
-def _ap(tps: np.ndarray, n_true: int) -> float | None:
+def _ap(tps: np.ndarray, n_true: int, interpolation: Interpolation = "all_points") -> float | None:
+    """AP of score-sorted true-positive flags ``tps`` (D,) against ``n_true`` truths (module
+    doc for the two interpolations); None without truths."""
     if n_true == 0:
         return None
     if tps.size == 0:
@@ -62,18 +93,26 @@ def _ap(tps: np.ndarray, n_true: int) -> float | None:
     fp = np.cumsum(~tps)
     recall = tp / n_true
     precision = tp / np.maximum(tp + fp, 1)
+    if interpolation == "coco":
+        q = np.maximum.accumulate(precision[::-1])[::-1]
+        idx = np.searchsorted(recall, COCO_RECALLS, side="left")
+        return float(np.where(idx < len(q), q[np.minimum(idx, len(q) - 1)], 0.0).mean())
+    if interpolation != "all_points":
+        raise ValueError(f"interpolation must be 'all_points' or 'coco', got {interpolation!r}")
     r = np.concatenate([[0.0], recall, [recall[-1]]])
     p = np.concatenate([[1.0], precision, [0.0]])
     p = np.maximum.accumulate(p[::-1])[::-1]
     return float(np.sum((r[1:] - r[:-1]) * p[1:]))
 
 
-def average_precision(preds, truths, n_classes: int, iou_t: float = 0.5) -> dict:
-    """AP per class at IoU ``iou_t`` and their mean over the classes that have truths."""
+def average_precision(preds, truths, n_classes: int, iou_t: float = 0.5,
+                      interpolation: Interpolation = "all_points") -> dict:
+    """AP per class at IoU ``iou_t`` and their mean over the classes that have truths;
+    ``interpolation`` "all_points" (the project's) or "coco" (pycocotools', module doc)."""
     per = {}
     for c in range(n_classes):
-        _, tps, n = _match_class(preds, truths, c, iou_t)
-        per[c] = _ap(tps, n)
+        _, tps, n = _match_class(preds, truths, c, iou_t, coco=interpolation == "coco")
+        per[c] = _ap(tps, n, interpolation)
     vals = [v for v in per.values() if v is not None]
     return {"per_class": per, "mean": float(np.mean(vals)) if vals else None}
 
@@ -124,8 +163,17 @@ def one_to_one(preds, truths, score_threshold: float, iou_t: float = 0.3) -> dic
             "detections": n_det, "truths": n_true}
 
 
+def coco_map(preds, truths, n_classes: int) -> tuple[float | None, float | None]:
+    """(mAP@0.5, mAP@[0.5:0.95]) by COCO's definition (``interpolation="coco"`` at COCO's ten IoU
+    thresholds): what pycocotools' COCOeval reports as stats[1] and stats[0] (module doc)."""
+    aps = [average_precision(preds, truths, n_classes, t, "coco")["mean"] for t in COCO_IOU_THRESHOLDS]
+    valid = [a for a in aps if a is not None]
+    return aps[0], (float(np.mean(valid)) if valid else None)
+
+
 def detection_report(preds, truths, class_names: tuple[str, ...], score_threshold: float) -> dict:
-    """Every metric of the module doc, with class names as keys."""
+    """Every metric of the module doc, with class names as keys; ``map50`` / ``map50_95`` are
+    the project's all-points figures, ``map50_coco`` / ``map50_95_coco`` COCO's."""
     k = len(class_names)
     ap50 = average_precision(preds, truths, k, 0.5)
     aps = [average_precision(preds, truths, k, t) for t in IOU_THRESHOLDS]
@@ -139,6 +187,7 @@ def detection_report(preds, truths, class_names: tuple[str, ...], score_threshol
         "precision": pr["precision"], "recall": pr["recall"],
         "map50": ap50["mean"],
         "map50_95": float(np.mean([a["mean"] for a in aps if a["mean"] is not None])) if aps else None,
+        **dict(zip(("map50_coco", "map50_95_coco"), coco_map(preds, truths, k))),
         "per_class": {class_names[c]: {"precision": pr["per_class"][c]["precision"],
                                        "recall": pr["per_class"][c]["recall"],
                                        "ap50": ap50["per_class"][c], "ap50_95": per_class_5095[c],
