@@ -19,9 +19,11 @@ def _num(v):
 
 @user_errors
 def detect(
-    files: List[Path] = typer.Argument(..., help="B-scan files or directories: 8-bit images (PNG, JPEG; rows = "
-                                                 "time, columns = positions), field files (DZT, DT1 + HD, rd3/rd7 "
-                                                 "+ rad, SEG-Y), acgpr npz, dataset shards, gprMax outputs."),
+    files: List[Path] = typer.Argument(..., help="B-scan files or directories: pictures (PNG, JPEG, BMP, TIFF; "
+                                                 "rows = time, columns = positions; gray, or exports/screenshots "
+                                                 "whose radargram is cropped out of axes and status bars), field "
+                                                 "files (DZT, DT1 + HD, rd3/rd7 + rad, SEG-Y), acgpr npz, dataset "
+                                                 "shards, gprMax outputs."),
     detector: str = typer.Option("learned", help="learned (the CenterNet, --model) or entropy (the paper's "
                                                  "Renyi-entropy RoI detector and material CNN of --run)."),
     model: Optional[Path] = typer.Option(None, "--model", help="Detector model file (default: the shipped "
@@ -78,20 +80,31 @@ def detect(
         typer.echo(json.dumps({"detector": detector, "results": results, "errors": errors,
                                "box_convention": "x0, y0, x1, y1 in pixels of the image the detector saw (x = column, "
                                                  "y = row); trace0, sample0, trace1, sample1 in the file's own traces "
-                                                 "and samples"}, indent=2))
+                                                 "and samples (for a picture: its columns and rows; radargram: the "
+                                                 "picture's x0, y0, x1, y1 the detector saw)"}, indent=2))
     else:
-        for r in results:
-            typer.echo(f"{r['file']} ({r['kind']}, {r['shape'][0]} traces x {r['shape'][1]} samples): "
-                       f"{len(r['boxes'])} box(es)")
-            for i, b in enumerate(r["boxes"], 1):
-                typer.echo(f"  #{i} {b['class']} {b['score']:.2f}: traces {b['trace0']:.0f}-{b['trace1']:.0f}, "
-                           f"samples {b['sample0']:.0f}-{b['sample1']:.0f}")
-            if r.get("overlay"):
-                typer.echo(f"  overlay -> {r['overlay']}")
-        for e in errors:
-            typer.echo(f"error: {e['error']}", err=True)
+        _print_text(results, errors)
     if errors:
         raise typer.Exit(2)
+
+
+def _print_text(results: list, errors: list) -> None:
+    """The text report of ``acgpr detect``: each file's boxes (in the file's traces and samples),
+    its radargram crop and overlay, then the errors on stderr."""
+    for r in results:
+        typer.echo(f"{r['file']} ({r['kind']}, {r['shape'][0]} traces x {r['shape'][1]} samples): "
+                   f"{len(r['boxes'])} box(es)")
+        rg = r.get("radargram")
+        if rg is not None and rg != [0, 0, r["shape"][0], r["shape"][1]]:
+            typer.echo(f"  radargram: columns {rg[0]}-{rg[2]}, rows {rg[1]}-{rg[3]} of the picture (axes, labels "
+                       f"and margins cropped; boxes in the picture's pixels)")
+        for i, b in enumerate(r["boxes"], 1):
+            typer.echo(f"  #{i} {b['class']} {b['score']:.2f}: traces {b['trace0']:.0f}-{b['trace1']:.0f}, "
+                       f"samples {b['sample0']:.0f}-{b['sample1']:.0f}")
+        if r.get("overlay"):
+            typer.echo(f"  overlay -> {r['overlay']}")
+    for e in errors:
+        typer.echo(f"error: {e['error']}", err=True)
 
 
 def _target(p: Path, out: Optional[Path], many: bool) -> Path:
@@ -117,7 +130,11 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
                       "sample1": float(f[3])})
     res = {"file": str(p), "kind": inp.kind, "shape": list(inp.shape), "image_shape": list(inp.image.shape),
            "dt": inp.dt, "trace_spacing": inp.spacing, "frequency": inp.frequency, "boxes": boxes,
-           "score_threshold": mdl.score_threshold if thr is None else thr}
+           "score_threshold": mdl.score_threshold if thr is None else thr, "warnings": list(inp.warnings)}
+    if inp.radargram is not None:
+        res["radargram"] = list(inp.radargram)
+    for w in inp.warnings:
+        typer.echo(f"warning: {w}", err=True)
     if overlay:
         from pipelines.detector.overlay import draw_overlay
 

@@ -234,11 +234,13 @@ def test_detect_cli_bad_inputs(tmp_path):
     empty.write_bytes(b"")
     text = tmp_path / "notes.png"
     text.write_text("not an image at all\n")
-    for path, what in ((colour, "colour"), (deep, "uint16"), (tiny, "too small"), (empty, "not a readable image"),
+    for path, what in ((deep, "uint16"), (tiny, "too small"), (empty, "not a readable image"),
                        (text, "not a readable image")):
         r = _cli("detect", str(path), "--no-overlay")
         assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr, (what, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1
+    r = _cli("detect", str(colour), "--no-overlay")          # colour is read as its luminance, with a warning
+    assert r.returncode == 0 and "warning:" in r.stderr and "luminance" in r.stderr, r.stderr
     (good.parent / "b_broken.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
     r = _cli("detect", str(good.parent), "--json", "--no-overlay")
     assert r.returncode == 2 and "Traceback" not in r.stderr

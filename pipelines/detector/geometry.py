@@ -8,7 +8,9 @@ known, the whole record when dt is not known), the columns 1.4 mm x 1.6 GHz / f 
 (one trace per column when the spacing is not known); amplitudes become gray levels with
 the simulation renderer's mapping (:func:`pipelines.detector.render.gray_map`, mid-gray 128,
 the 99th percentile of |amplitude| below the direct wave at full scale). An 8-bit image is
-taken as it is. :class:`ImageMapping` takes boxes back to (trace, sample) of the file.
+taken as it is, or its radargram cropped out of a screenshot's frame
+(:mod:`pipelines.readers.radargram`). :class:`ImageMapping` takes boxes back to (trace, sample)
+of the file, for a picture its own pixels (column, row).
 """
 
 from __future__ import annotations
@@ -20,24 +22,29 @@ import numpy as np
 from .layout import IMAGE_ROWS, TRAINED_COLUMN_SPACING, TRAINED_FREQUENCY, TRAINED_WINDOW
 from .render import DIRECT_WAVE_ROWS, gray_map
 
-__all__ = ["ImageMapping", "bscan_image", "image_identity"]
+__all__ = ["ImageMapping", "bscan_image", "image_identity", "image_crop"]
 
 
 @dataclass(frozen=True)
 class ImageMapping:
-    """Image pixel -> file index: trace = column x ``traces_per_column``, sample = row x
-    ``samples_per_row``; ``n_traces``, ``n_samples`` of the file."""
+    """Image pixel -> file index: trace = ``trace_offset`` + column x ``traces_per_column``,
+    sample = ``sample_offset`` + row x ``samples_per_row``; ``n_traces``, ``n_samples`` of the
+    file. The offsets are where a cropped picture's radargram starts in the file's picture
+    (columns, rows; 0 for a picture taken whole and for B-scan files)."""
 
     traces_per_column: float
     samples_per_row: float
     n_traces: int
     n_samples: int
+    trace_offset: float = 0.0
+    sample_offset: float = 0.0
 
     def to_file(self, boxes: np.ndarray) -> np.ndarray:
         """Boxes (N, 4) image pixels (x0, y0, x1, y1) -> (trace0, sample0, trace1, sample1) of the
         file, clipped to it."""
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) * np.array(
             [self.traces_per_column, self.samples_per_row, self.traces_per_column, self.samples_per_row])
+        b += np.array([self.trace_offset, self.sample_offset, self.trace_offset, self.sample_offset])
         b[:, [0, 2]] = np.clip(b[:, [0, 2]], 0, self.n_traces)
         b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, self.n_samples)
         return b
@@ -46,6 +53,12 @@ class ImageMapping:
 def image_identity(image: np.ndarray) -> ImageMapping:
     """The mapping of an image taken as it is (one column per trace, one row per sample)."""
     return ImageMapping(1.0, 1.0, int(image.shape[1]), int(image.shape[0]))
+
+
+def image_crop(shape: tuple[int, int], col0: int, row0: int) -> ImageMapping:
+    """The mapping of a crop of a picture of ``shape`` (rows, columns) whose first pixel is the
+    picture's (``row0``, ``col0``): one column per column, one row per row, shifted back."""
+    return ImageMapping(1.0, 1.0, int(shape[1]), int(shape[0]), float(col0), float(row0))
 
 
 def bscan_image(bscan: np.ndarray, dt: float | None = None, spacing: float | None = None,

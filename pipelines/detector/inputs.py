@@ -1,8 +1,12 @@
 """What ``acgpr detect`` reads, as the detector's image plus the way back to the file's indices.
 
-* An 8-bit grayscale image (PNG, JPEG, BMP, TIFF: rows = time, columns = positions, P-GPR's
-  layout) is taken as it is (:func:`pipelines.readers.pgpr.read_gray_image` refuses colour,
-  16-bit, tiny and unreadable files with one sentence).
+* A picture (PNG, JPEG, BMP, TIFF: rows = time, columns = positions, P-GPR's layout): 8-bit
+  gray, or RGB/RGBA with equal channels (an export or screenshot from vendor software), read
+  as gray; a colour map converted to its luminance with a warning
+  (:func:`pipelines.readers.picture.read_picture`; 16-bit, tiny and unreadable files get one
+  sentence). The radargram is then found within the frame and cropped out of axes, tick labels,
+  margins and status bars (:func:`pipelines.readers.radargram.find_radargram`); a P-GPR image
+  is all radargram and is taken whole. Boxes map back to the picture's own pixels.
 * A field file (GSSI DZT, pulseEKKO DT1 + HD, MALA rd3/rd7 + rad, SEG-Y, acgpr's field npz;
   :func:`pipelines.formats.read_field_file`) and any B-scan file of
   :func:`pipelines.readers.bscan.load_bscan` (``acgpr simulate`` npz, dataset shards, gprMax
@@ -20,10 +24,11 @@ import numpy as np
 
 from pipelines.artefacts import ArtefactError
 
-from .geometry import ImageMapping, bscan_image, image_identity
+from .geometry import ImageMapping, bscan_image, image_crop
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
-from pipelines.readers.pgpr import read_gray_image
+from pipelines.readers.picture import read_picture
+from pipelines.readers.radargram import find_radargram
 
 __all__ = ["DetectorInput", "read_for_detector", "expand_inputs", "READABLE_SUFFIXES"]
 
@@ -37,7 +42,9 @@ class DetectorInput:
     """``image`` uint8 (256 or the image's rows, W) for the detector; ``mapping`` back to the
     file; ``kind`` of source; ``shape`` (n_traces, n_samples) of the file's B-scan;
     ``dt`` (s), ``spacing`` (m), ``frequency`` (Hz) where known; ``bscan`` float32
-    (n_traces, n_samples) for the entropy detector."""
+    (n_traces, n_samples) for the entropy detector; ``radargram`` (x0, y0, x1, y1): the
+    picture's pixels the detector saw (None for B-scan files); ``warnings``: sentences for the
+    user (a colour picture read as its luminance)."""
 
     image: np.ndarray
     mapping: ImageMapping
@@ -47,6 +54,8 @@ class DetectorInput:
     spacing: float | None
     frequency: float | None
     bscan: np.ndarray
+    radargram: tuple[int, int, int, int] | None = None
+    warnings: tuple[str, ...] = ()
 
 
 def read_for_detector(path: str | Path, channel: int = 0, index: int | None = None,
@@ -59,11 +68,7 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
     with open(path, "rb") as fh:
         head = fh.read(8) if path.is_file() else b""
     if suffix in IMAGE_SUFFIXES or head.startswith(_PNG):
-        img = read_gray_image(path)
-        from pipelines.readers.bscan import image_to_bscan
-
-        return DetectorInput(img, image_identity(img), "image", (img.shape[1], img.shape[0]), None, None, None,
-                             image_to_bscan(img))
+        return _read_picture(path)
     if suffix in _FIELD or (suffix == ".npz" and _is_field_npz(path)):
         from pipelines.formats import read_field_file
 
@@ -82,6 +87,18 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
         raise ArtefactError(f"{path}: holds {bscan.shape[0]} trace (an A-scan); detection needs a B-scan")
     img, mapping = bscan_image(bscan, dt)
     return DetectorInput(img, mapping, kind, bscan.shape, dt, None, None, bscan)
+
+
+def _read_picture(path: Path) -> DetectorInput:
+    """A picture's radargram (module doc) as the detector's image, mapped back to its pixels."""
+    from pipelines.readers.bscan import image_to_bscan
+
+    pic = read_picture(path)
+    rect = find_radargram(pic.gray)
+    img = np.ascontiguousarray(rect.crop(pic.gray))
+    full = pic.gray.shape
+    return DetectorInput(img, image_crop(full, rect.col0, rect.row0), "image", (full[1], full[0]), None, None, None,
+                         image_to_bscan(img), radargram=rect.box, warnings=pic.warnings)
 
 
 def _is_field_npz(path: Path) -> bool:

@@ -6,6 +6,9 @@ acgpr as a B-scan is read here, and the CLI, the stages and the benchmarks share
 - :func:`read_field_file` (:mod:`pipelines.formats`): GSSI DZT, pulseEKKO DT1/HD, MALA
   rd3/rd7, SEG-Y, field npz, with their headers;
 - :mod:`.pgpr`: P-GPR's gray images and YOLO label files, its splits and where it lies.
+- :mod:`.picture`: a B-scan picture (gray, gray stored as RGB/RGBA, or a colour map read as its
+  luminance with a warning) as one gray image; :mod:`.radargram`: where the radargram lies in a
+  screenshot's or export's frame (axes, labels, margins and status bars around it).
 
 The learned detector's own view of any of these (a gray image and its geometry) is
 :func:`pipelines.detector.inputs.read_for_detector`, built on these readers.

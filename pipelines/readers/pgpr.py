@@ -16,6 +16,8 @@ import numpy as np
 
 from pipelines.artefacts import ArtefactError
 
+from .picture import MIN_SIDE, decode_image, to_gray
+
 __all__ = ["PGPR_ENV", "default_pgpr_root", "read_gray_image", "read_yolo_rows"]
 
 
@@ -33,28 +35,22 @@ def default_pgpr_root() -> Path:
 
 
 def read_gray_image(path: str | Path) -> np.ndarray:
-    """An 8-bit single-channel image as uint8 (rows, columns); ArtefactError naming the file
-    for anything else (colour, 16-bit, unreadable, empty)."""
-    import cv2
-
+    """An 8-bit single-channel image (or RGB/RGBA with equal channels) as uint8 (rows,
+    columns); ArtefactError naming the file for anything else (colour, 16-bit, unreadable,
+    empty, smaller than 8 x 8). P-GPR's images are gray; ``acgpr detect`` reads pictures of
+    any kind through :func:`pipelines.readers.picture.read_picture`, which converts colour."""
     path = Path(path)
-    if not path.is_file():
-        raise ArtefactError(f"{path}: no such image file")
-    data = np.fromfile(path, dtype=np.uint8)
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if img is None:
-        raise ArtefactError(f"{path}: not a readable image (PNG, JPEG, BMP or TIFF)")
-    if img.dtype != np.uint8:
-        raise ArtefactError(f"{path}: {img.dtype} samples; the detector reads 8-bit grayscale B-scans")
-    if img.ndim == 3:
-        if img.shape[2] >= 3 and np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 1], img[..., 2]):
-            img = img[..., 0]  # a gray image stored as RGB
-        else:
-            raise ArtefactError(f"{path}: a colour image ({img.shape[2]} channels); the detector reads 8-bit "
-                                "grayscale B-scans")
-    if img.ndim != 2 or min(img.shape) < 8:
+    img = decode_image(path)
+    try:
+        gray, colour = to_gray(img)
+    except ValueError as exc:
+        raise ArtefactError(f"{path}: {exc}") from None
+    if colour:
+        raise ArtefactError(f"{path}: a colour image ({img.shape[2]} channels); the detector reads 8-bit "
+                            "grayscale B-scans")
+    if min(gray.shape) < MIN_SIDE:
         raise ArtefactError(f"{path}: image of shape {img.shape} is too small to hold a B-scan")
-    return img
+    return gray
 
 
 def read_yolo_rows(path: str | Path) -> np.ndarray:
