@@ -1,13 +1,16 @@
-"""The native FDTD kernel with its light cone against the whole-grid update, on dataset scenes.
+"""The native FDTD kernels on dataset scenes: trace lanes against one trace per task, each with
+its light cone and over the whole grid.
 
-    python benchmarks/light_cone.py [--preset quick] [--scenes 12] [--rounds 2]
+    python benchmarks/kernels.py [--preset quick] [--scenes 12] [--rounds 2]
 
 Builds every ``len(scenes) // --scenes``-th scene of the preset's dataset at each of its
-frequencies (all its traces), runs the native kernel on each model with and without the light
-cone (docs/design.md section 3), alternating the order over ``--rounds`` rounds, and prints the
-summed seconds of each, their ratio, the share of node updates the cone skips (counted from the
-grids, the sources and the receivers), and whether every Ez, Hx and Hy sample is the same bits.
-Nothing is written.
+frequencies (all its traces) and runs each model through both native kernels (trace lanes,
+native/fdtd2d_lanes.c, and one trace per task, native/fdtd2d.c), with and without the light
+cone (docs/design.md section 3), the four ways in a rotating order over ``--rounds`` rounds.
+Prints the summed seconds and the rate (Gcells/s: whole-grid cells x iterations x traces over
+seconds) of each way, the ratios, the share of node updates the cone skips (counted from the
+grids, the sources and the receivers), and whether every Ez, Hx and Hy sample is the same bits
+all four ways. Nothing is written.
 """
 
 from __future__ import annotations
@@ -52,8 +55,9 @@ def main() -> None:
     gcfg = resolve_config(args.preset).generate
     specs = sample_scenes(gcfg)
     picked = specs[:: max(1, len(specs) // max(1, args.scenes))][: args.scenes]
-    seconds = {False: 0.0, True: 0.0}
-    same, shares, weights = True, [], []
+    ways = [(k, c) for k in ("lanes", "trace") for c in (False, True)]
+    seconds = {w: 0.0 for w in ways}
+    same, shares, weights, cells = True, [], [], 0.0
     for spec in picked:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -61,20 +65,23 @@ def main() -> None:
         for cm in models:
             ts = trace_set([cm], gcfg.n_traces)
             out = {}
-            for k in range(args.rounds):
-                for cone in ((False, True) if k % 2 == 0 else (True, False)):
+            for r in range(args.rounds):
+                for w in ways[r % len(ways):] + ways[: r % len(ways)]:
                     t = time.perf_counter()
-                    out[cone] = run_native([cm], ts, light_cone=cone)
-                    seconds[cone] += time.perf_counter() - t
-            same &= all(np.array_equal(out[False][n], out[True][n]) for n in ("Ez", "Hx", "Hy"))
+                    out[w] = run_native([cm], ts, light_cone=w[1], kernel=w[0])
+                    seconds[w] += time.perf_counter() - t
+            same &= all(np.array_equal(out[ways[0]][n], out[w][n]) for w in ways for n in ("Ez", "Hx", "Hy"))
             shares.append(cone_share(cm.nx, cm.ny, cm.iterations, ts.src, ts.rx))
             weights.append((cm.nx + 1) * (cm.ny + 1) * cm.iterations)
+            cells += cm.nx * cm.ny * cm.iterations * gcfg.n_traces * args.rounds
     skipped = 1.0 - float(np.average(shares, weights=weights))
     print(f"{len(picked)} scenes x {len(gcfg.frequencies)} frequencies x {gcfg.n_traces} traces, "
-          f"{args.rounds} rounds each way")
-    print(f"  whole grid  {seconds[False]:8.1f} s")
-    print(f"  light cone  {seconds[True]:8.1f} s   {seconds[False] / seconds[True]:.2f}x, "
-          f"{skipped:.0%} of the node updates skipped, samples identical: {same}")
+          f"{args.rounds} rounds each way; the light cone skips {skipped:.0%} of the node updates")
+    base = seconds[("trace", False)]
+    for w in ways:
+        print(f"  {w[0]:5s} {'light cone' if w[1] else 'whole grid'}  {seconds[w]:8.1f} s  "
+              f"{cells / seconds[w] / 1e9:5.2f} Gcells/s  {base / seconds[w]:4.2f}x the trace kernel's whole grid")
+    print(f"  samples identical all four ways: {same}")
 
 
 if __name__ == "__main__":
