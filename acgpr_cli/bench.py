@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from pipelines.physics.bench import bench_engine
+from pipelines.physics.bench import bench_engine, bench_roofline, format_roofline
 
 from .errors import user_errors
 
@@ -14,9 +14,12 @@ def bench(
     traces: int = typer.Option(60, help="Traces in the benchmark B-scan."),
     repeat: int = typer.Option(3, help="Timed runs per backend (best is reported)."),
     torch_cpu: bool = typer.Option(True, help="Also time the PyTorch CPU backend."),
+    roofline: bool = typer.Option(True, help="Measure this machine's roofline (about 1 s) and place "
+                                  "the native whole-grid run on it."),
 ) -> None:
     """Time the 60-trace cylinder_Bscan_2D model (120 x 105 cells, 637 iterations): the native
-    kernel with its light cone and over the whole grid, and the torch backend."""
+    kernel with its light cone and over the whole grid, and the torch backend; then the whole-grid
+    run's fraction of this machine's roofline (docs/roofline.md)."""
     import torch
 
     runs = [("cpu", "native", True), ("cpu", "native", False)]
@@ -25,13 +28,18 @@ def bench(
     if torch.cuda.is_available():
         runs.append(("cuda", "torch", False))
     typer.echo(f"{'device':<8}{'backend':<9}{'grid':<12}{'traces':>7}{'seconds':>10}{'Mcells/s':>11}")
+    whole = None
     for device, backend, cone in runs:
         try:
             r = bench_engine(device, backend, traces, repeat, light_cone=cone)
         except Exception as exc:  # a backend that cannot run here is reported, not fatal
             typer.echo(f"{device:<8}{backend:<9}  unavailable: {exc}")
             continue
+        if (device, backend, cone) == ("cpu", "native", False):
+            whole = r
         grid = "light cone" if r.light_cone else "whole"
         typer.echo(f"{r.device:<8}{r.backend:<9}{grid:<12}{r.traces:>7}{r.seconds:>10.3f}{r.mcells_per_second:>11.0f}")
     typer.echo("Mcells/s: grid cells x iterations x traces / seconds, the whole grid counted also where the "
                "light cone skips nodes (docs/design.md section 3)")
+    if roofline and whole is not None:
+        typer.echo(format_roofline(bench_roofline(whole)))
