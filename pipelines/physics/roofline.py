@@ -3,8 +3,8 @@
 Two halves:
 
 - the machine: :func:`measure_machine` times native/roofline.c, built the way the kernel is
-  (same compiler and flags): a read+write stream ``a[i] = b[i] * s + c[i]`` at working sets that
-  sit in L1, L2, L3 and DRAM, and the FP32 peak (AVX2 FMA, and separate mul and add, the
+  (same compiler and flags): a read+write stream ``a[i] = a[i] * s + b[i]`` at working sets
+  that sit in L1, L2, L3 and DRAM, and the FP32 peak (AVX2 FMA, and separate mul and add, the
   kernel's instruction mix), on one thread and on all of them;
 - the kernel: :func:`node_cost` and :func:`pml_cost` count the flops and bytes of each kind of
   node update per time step, read off native/fdtd2d.c, and :func:`roofline_bound` gives
@@ -28,8 +28,9 @@ from typing import Mapping, Sequence
 from .resources import native_threads
 
 LEVELS = ("L1", "L2", "L3", "DRAM")
-STREAM_BYTES_PER_ELEMENT = 12  # a = b s + c: two 4-byte loads, one 4-byte store (write-allocate not counted)
-_GUESS_GBS = {"L1": 250.0, "L2": 100.0, "L3": 50.0, "DRAM": 20.0}  # per thread, sizes the timed blocks
+STREAM_BYTES_PER_ELEMENT = 12  # a = a s + b: two 4-byte loads, one 4-byte store (no write-allocate)
+STREAM_ARRAYS = 2
+_GUESS_GBS = {"L1": 250.0, "L2": 140.0, "L3": 80.0, "DRAM": 25.0}  # per thread, sizes the timed blocks
 _GUESS_GFLOPS = 90.0  # per thread
 
 
@@ -63,7 +64,7 @@ def detect_caches(root: Path = Path("/sys/devices/system/cpu/cpu0/cache")) -> Ca
 
 
 def stream_working_sets(caches: CacheSizes, threads: int, quick: bool = False) -> dict[str, int]:
-    """Bytes per thread of the stream's three arrays at each level: half of L1, half of L2,
+    """Bytes per thread of the stream's two arrays at each level: half of L1, half of L2,
     an eighth of L3 shared out over ``threads`` (at least 4x L2), and 4x L3 (2x when ``quick``)."""
     return {"L1": caches.l1 // 2, "L2": caches.l2 // 2,
             "L3": max(caches.l3 // (8 * max(1, threads)), 4 * caches.l2),
@@ -75,7 +76,7 @@ class MachineRoofline:
     """Measured ceilings of this machine (best of the repeats; the machine may be shared).
 
     threads: the thread counts measured, ascending (1 and all the kernel uses).
-    working_set: level -> bytes per thread of the stream's arrays.
+    working_set: level -> bytes per thread of the stream's two arrays.
     bandwidth_gbs: level -> threads -> GB/s of the stream, all threads together.
     peak_fma_gflops, peak_muladd_gflops: threads -> FP32 GFLOP/s, all threads together, of
     AVX2 FMA chains and of separate mul and add chains (the kernel's mix; no FMA).
@@ -109,10 +110,10 @@ def _library():
 def stream_bandwidth(bytes_per_thread: int, threads: int, seconds: float = 0.02,
                      repeats: int = 5, guess_gbs: float = 50.0) -> float:
     """Best GB/s (all threads together) of ``repeats`` timed blocks of the stream over
-    ``bytes_per_thread`` bytes of arrays per thread; each block runs about ``seconds``
-    if a thread streams ``guess_gbs`` GB/s."""
+    ``bytes_per_thread`` bytes of arrays per thread (12 bytes moved per element of 8 held);
+    each block runs about ``seconds`` if a thread streams ``guess_gbs`` GB/s."""
     lib = _library()
-    n = max(16, bytes_per_thread // STREAM_BYTES_PER_ELEMENT)
+    n = max(16, bytes_per_thread // (4 * STREAM_ARRAYS))
     reps = max(1, round(guess_gbs * 1e9 * seconds / (STREAM_BYTES_PER_ELEMENT * n)))
     times = (ctypes.c_double * repeats)()
     if lib.acgpr_roof_stream(n, reps, repeats, threads, 0.5, times) != 0:
@@ -135,17 +136,18 @@ def peak_gflops(threads: int, fma: bool, seconds: float = 0.02, repeats: int = 5
     return threads * iters * per_iter / best / 1e9
 
 
-def measure_machine(threads: Sequence[int] | None = None, quick: bool = False, repeats: int = 5,
-                    caches: CacheSizes | None = None,
+def measure_machine(threads: Sequence[int] | None = None, quick: bool = False,
+                    repeats: int | None = None, caches: CacheSizes | None = None,
                     working_sets: Mapping[str, int] | None = None) -> MachineRoofline:
     """Measure the stream bandwidth per level and the FP32 peak on each thread count
-    (default: 1 and :func:`pipelines.physics.resources.native_threads`). ``quick``: blocks of
-    about 8 ms instead of 20 ms and a smaller DRAM set (about 1 s in all on 2 cores);
-    ``working_sets`` (level -> bytes per thread) replaces :func:`stream_working_sets`."""
+    (default: 1 and :func:`pipelines.physics.resources.native_threads`), best of ``repeats``
+    short blocks each (default 9 of about 10 ms; ``quick``: 5 of about 5 ms and a smaller DRAM
+    set, about 0.5 s in all on 2 cores). ``working_sets`` (level -> bytes per thread) replaces
+    :func:`stream_working_sets`."""
     caches = caches or detect_caches()
     counts = tuple(sorted(set(threads or (1, native_threads()))))
     sets = dict(working_sets or stream_working_sets(caches, counts[-1], quick))
-    block = 0.008 if quick else 0.02
+    block, repeats = (0.005 if quick else 0.01), (repeats or (5 if quick else 9))
     peak_gflops(counts[-1], True, seconds=0.05, repeats=1)  # warm-up: clocks up, threads started
     bandwidth = {level: {t: stream_bandwidth(size, t, block, repeats, _GUESS_GBS.get(level, 20.0))
                          for t in counts} for level, size in sets.items()}

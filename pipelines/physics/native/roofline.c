@@ -2,12 +2,14 @@
  * machine, measured with the compiler and flags of the FDTD kernel (pipelines/physics/roofline.py
  * turns the timings into GB/s and GFLOP/s; docs/roofline.md).
  *
- * acgpr_roof_stream: every thread of an OpenMP team of `threads` owns three float arrays of n
+ * acgpr_roof_stream: every thread of an OpenMP team of `threads` owns two float arrays of n
  * elements (one block, allocated and first touched by that thread) and runs `reps` passes of
- * a[i] = b[i] * s + c[i] over them (two loads, one store; a mul and an add, not contracted to
- * an FMA under -std=c99, as in the kernel), `repeats` times after one untimed pass. seconds[t]
- * receives the wall time of the t-th block of passes, from a barrier before its first pass to a
- * barrier after its last. Returns the number of threads whose allocation failed (0: success).
+ * a[i] = a[i] * s + b[i] over them: two loads and one store per element, the kernel's pattern of
+ * read-modify-write fields and read-only coefficients (a store to a line just loaded, so no
+ * write-allocate read beyond the bytes counted; a mul and an add, not contracted to an FMA under
+ * -std=c99, as in the kernel), `repeats` times after one untimed pass. seconds[t] receives the
+ * wall time of the t-th block of passes, from a barrier before its first pass to a barrier after
+ * its last. Returns the number of threads whose allocation failed (0: success).
  *
  * acgpr_roof_peak: every thread runs `iters` rounds of independent 8-wide chains: with fma != 0,
  * NFMA chains of acc = acc * m + a (one FMA, 2 flops per lane); with fma == 0, NMUL chains of
@@ -27,9 +29,8 @@
 #define NADD 7
 #define SKEW 336
 
-static void stream_pass(float *restrict a, const float *restrict b, const float *restrict c,
-                        float s, long n) {
-    for (long i = 0; i < n; i++) a[i] = b[i] * s + c[i];
+static void stream_pass(float *restrict a, const float *restrict b, float s, long n) {
+    for (long i = 0; i < n; i++) a[i] = a[i] * s + b[i];
     __asm__ __volatile__("" ::: "memory"); /* each pass is a pass: no fusion across passes */
 }
 
@@ -45,13 +46,13 @@ int acgpr_roof_stream(long n, int reps, int repeats, int threads, float s, doubl
 #pragma omp parallel num_threads(team) reduction(+ : failures)
     {
         /* one block per thread, the arrays staggered by SKEW floats so that a store to a and
-         * the next loads of b and c do not alias modulo 4 KiB */
-        float *a = aligned_floats(3 * n + 2 * SKEW);
+         * the next loads of b do not alias modulo 4 KiB */
+        float *a = aligned_floats(2 * n + SKEW);
         const int ok = a != NULL;
-        float *b = ok ? a + n + SKEW : NULL, *c = ok ? b + n + SKEW : NULL;
+        float *b = ok ? a + n + SKEW : NULL;
         if (ok) {
-            for (long i = 0; i < n; i++) { a[i] = 0.0f; b[i] = 1.0f; c[i] = 0.5f; }
-            stream_pass(a, b, c, s, n);
+            for (long i = 0; i < n; i++) { a[i] = 0.0f; b[i] = 1.0f; }
+            stream_pass(a, b, s, n);
         } else {
             failures += 1;
         }
@@ -61,7 +62,7 @@ int acgpr_roof_stream(long n, int reps, int repeats, int threads, float s, doubl
             t0 = omp_get_wtime();
 #pragma omp barrier
             if (ok)
-                for (int r = 0; r < reps; r++) stream_pass(a, b, c, s, n);
+                for (int r = 0; r < reps; r++) stream_pass(a, b, s, n);
 #pragma omp barrier
 #pragma omp master
             seconds[t] = omp_get_wtime() - t0;
