@@ -16,6 +16,8 @@ def bench(
     torch_cpu: bool = typer.Option(True, help="Also time the PyTorch CPU backend."),
     roofline: bool = typer.Option(True, help="Measure this machine's roofline (about 1 s) and place "
                                   "the native whole-grid run on it."),
+    roofline_cache: bool = typer.Option(True, help="Take the best of this run's ceilings and those "
+                                        "of earlier runs (kept in the cache directory)."),
 ) -> None:
     """Time the 60-trace cylinder_Bscan_2D model (120 x 105 cells, 637 iterations): the native
     kernel with its light cone and over the whole grid, and the torch backend; then the whole-grid
@@ -42,4 +44,4 @@ def bench(
     typer.echo("Mcells/s: grid cells x iterations x traces / seconds, the whole grid counted also where the "
                "light cone skips nodes (docs/design.md section 3)")
     if roofline and whole is not None:
-        typer.echo(format_roofline(bench_roofline(whole)))
+        typer.echo(format_roofline(bench_roofline(whole, cache=roofline_cache)))

@@ -104,6 +104,19 @@ def test_best_of_takes_each_ceiling_s_best():
     assert m.bandwidth("L1", 1) == 150 and m.bandwidth("DRAM", 1) == 30 and m.peak(1) == 100
 
 
+def test_ceilings_round_trip_and_the_cache_keeps_the_best(tmp_path, monkeypatch):
+    from pipelines.physics import bench
+
+    m = machine(l1=123.5, dram=7.0)
+    assert rl.machine_from_dict(rl.machine_to_dict(m)) == m
+    monkeypatch.setenv("ACGPR_CACHE", str(tmp_path))
+    runs = iter([machine(l1=100, l2=80), machine(l1=50, l2=90)])
+    monkeypatch.setattr(bench, "measure_machine", lambda **kw: next(runs))
+    assert bench.machine_ceilings(1).bandwidth("L1", 1) == 100
+    second = bench.machine_ceilings(1)
+    assert (second.bandwidth("L1", 1), second.bandwidth("L2", 1)) == (100, 90)
+
+
 def test_the_profile_table_from_given_timings():
     m = machine()
     per_step = {"base": 1e-3, "pml": 1.5e-3, "debye1": 2e-3}  # seconds per step, 2 traces

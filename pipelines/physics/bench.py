@@ -3,11 +3,19 @@ the native kernel's place on this machine's roofline (:mod:`.roofline`)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
+
+from pipelines.native_build import cache_dir
 
 from .examples import cylinder_bscan_2d
-from .roofline import MachineRoofline, RooflineBound, grid_bound, measure_machine
+from .roofline import (MachineRoofline, RooflineBound, best_of, grid_bound, machine_from_dict,
+                       machine_to_dict, measure_machine)
 from .simulate import resolve_backend, simulate
 
 
@@ -54,29 +62,69 @@ class BenchRoofline:
 
     gcells: the measured rate, Gcells/s; threads: the kernel's threads that had a trace;
     bound: the roofline of the model's mix of plain and PML node updates; fraction:
-    gcells / bound.gcells; machine: the ceilings measured for it."""
+    gcells / bound.gcells; machine: the ceilings used; ceilings: where they come from."""
 
     gcells: float
     threads: int
     bound: RooflineBound
     fraction: float
     machine: MachineRoofline
+    ceilings: str = "measured now"
 
 
-def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None) -> BenchRoofline:
+def _ceilings_path(threads: tuple[int, ...]) -> Path:
+    try:
+        cpu = next((ln for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                    if ln.startswith("model name")), "")
+    except OSError:
+        cpu = ""
+    from .native.roofline_loader import SOURCE
+
+    key = hashlib.sha256(f"{cpu}|{os.cpu_count()}|{threads}|".encode() + SOURCE.read_bytes()).hexdigest()[:16]
+    return cache_dir() / f"roofline-{key}.json"
+
+
+def machine_ceilings(threads: int, cache: bool = True) -> MachineRoofline:
+    """This machine's ceilings on 1 and ``threads`` threads: measured now (:func:`measure_machine`,
+    quick: about 0.5 s on an idle machine) and, with ``cache``, the best of that and of every
+    earlier run on this CPU (kept in the cache directory, $ACGPR_CACHE or ~/.cache/acgpr; other
+    jobs on a shared machine only ever lower a measurement, so the best converges on the
+    ceilings)."""
+    counts = tuple(sorted({1, threads}))
+    now = measure_machine(threads=counts, quick=True)
+    if not cache:
+        return now
+    path = _ceilings_path(counts)
+    try:
+        best = best_of([now, machine_from_dict(json.loads(path.read_text()))])
+    except (OSError, ValueError, KeyError, TypeError):
+        best = now
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, suffix=".tmp") as f:
+            json.dump(machine_to_dict(best), f)
+        os.replace(f.name, path)
+    except OSError:
+        pass  # a read-only cache: the ceilings of this run alone next time too
+    return best
+
+
+def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None,
+                   cache: bool = True) -> BenchRoofline:
     """Place a whole-grid native :func:`bench_engine` result on the roofline of the benchmark
-    model; ``machine`` None measures the ceilings now (:func:`measure_machine`, quick: about 1 s)."""
+    model; ``machine`` None takes :func:`machine_ceilings` (``cache``: with earlier runs' best)."""
     from .resources import native_threads
 
     if result.backend != "native" or result.light_cone:
         raise ValueError("the roofline compares whole-grid native runs (light_cone=False)")
     threads = max(1, min(native_threads(), result.traces))
-    machine = machine or measure_machine(threads=(1, threads), quick=True)
+    ceilings = "given" if machine else "the best measured here" if cache else "measured now"
+    machine = machine or machine_ceilings(threads, cache)
     model = cylinder_bscan_2d()
     nx, ny = model.shape
     bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells)
     gcells = result.mcells_per_second / 1e3
-    return BenchRoofline(gcells, threads, bound, gcells / bound.gcells, machine)
+    return BenchRoofline(gcells, threads, bound, gcells / bound.gcells, machine, ceilings)
 
 
 def format_roofline(r: BenchRoofline) -> str:
@@ -85,5 +133,5 @@ def format_roofline(r: BenchRoofline) -> str:
     return (f"roofline: native whole grid {r.gcells:.2f} Gcells/s = {r.fraction:.0%} of its "
             f"{b.gcells:.2f} Gcells/s bound ({b.limiter}-bound, working set in {b.level}; "
             f"{b.level} {m.bandwidth(b.level, r.threads):.0f} GB/s, L1 {m.bandwidth('L1', r.threads):.0f} GB/s, "
-            f"FP32 {m.peak(r.threads):.0f} GFLOP/s on {r.threads} thread{'s' if r.threads > 1 else ''}; "
-            "docs/roofline.md)")
+            f"FP32 {m.peak(r.threads):.0f} GFLOP/s on {r.threads} thread{'s' if r.threads > 1 else ''}, "
+            f"{r.ceilings}; docs/roofline.md)")

@@ -166,6 +166,24 @@ def best_of(machines: Sequence[MachineRoofline]) -> MachineRoofline:
                            top(lambda m: m.peak_fma_gflops), top(lambda m: m.peak_muladd_gflops))
 
 
+def machine_to_dict(m: MachineRoofline) -> dict:
+    """A JSON-ready form of ``m`` (:func:`machine_from_dict` reads it back)."""
+    return {"caches": [m.caches.l1, m.caches.l2, m.caches.l3], "threads": list(m.threads),
+            "working_set": dict(m.working_set),
+            "bandwidth_gbs": {lv: {str(t): v for t, v in per.items()} for lv, per in m.bandwidth_gbs.items()},
+            "peak_fma_gflops": {str(t): v for t, v in m.peak_fma_gflops.items()},
+            "peak_muladd_gflops": {str(t): v for t, v in m.peak_muladd_gflops.items()}}
+
+
+def machine_from_dict(d: Mapping) -> MachineRoofline:
+    """The :class:`MachineRoofline` of :func:`machine_to_dict`'s output (thread keys back to int)."""
+    ints = (lambda per: {int(t): float(v) for t, v in per.items()})
+    return MachineRoofline(CacheSizes(*(int(v) for v in d["caches"])), tuple(int(t) for t in d["threads"]),
+                           {lv: int(v) for lv, v in d["working_set"].items()},
+                           {lv: ints(per) for lv, per in d["bandwidth_gbs"].items()},
+                           ints(d["peak_fma_gflops"]), ints(d["peak_muladd_gflops"]))
+
+
 # --------------------------------------------------------------------------- the kernel's work
 
 
