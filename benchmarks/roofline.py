@@ -3,14 +3,15 @@
     python benchmarks/roofline.py [--sizes 120x105,400x300,1000x600] [--threads 1,2]
                                   [--machine-rounds 3] [--repeats 3] [--updates 1.2e8]
 
-Measures the machine (pipelines.physics.roofline.measure_machine: the stream a = b s + c in L1,
+Measures the machine (pipelines.physics.roofline.measure_machine: the stream a = a s + b in L1,
 L2, L3 and DRAM, the FP32 peak with FMA and with separate mul and add; ``--machine-rounds``
 times, spread before and after the profile, the best of each ceiling kept: other jobs on a
 shared machine only slow a measurement down), prints the analytic flops and bytes of each kind of
 node update with its arithmetic intensity and its bound per level for one trace per task and for
 8 trace lanes, the bound of each grid with lanes and time blocking, and the per-kind profile of
 the kernel (pipelines.physics.kernel_profile: differential whole-grid timing through simulate)
-on each thread count, against its roofline. About a minute on 2 cores; nothing is written.
+on each thread count, against its roofline. About a minute on 2 cores. The only thing written is
+the ceilings' entry that ``acgpr bench`` keeps in the cache directory (the best seen).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def print_kinds(m, threads: int) -> None:
     kinds = [node_cost(0), node_cost(1), node_cost(3).combine(node_cost(2), -1, "extra pole (3rd)"),
              pml_cost("x"), pml_cost("y")]
     print(f"\nkinds of node update (per trace and time step; flops: add/sub/mul, no FMA); "
-          f"bounds in Gcells/s on {threads} threads, one trace per task / 8 lanes")
+          f"bounds in Gcells/s on {threads} thread(s), one trace per task / 8 lanes")
     print(f"{'kind':<22}{'flops':>6}{'bytes':>7}{'AI':>6}{'L=8 B':>7}{'AI':>6}{'L1 B':>6}"
           + "".join(f"{lv + ' bound':>14}" for lv in LEVELS))
     for c in kinds:
@@ -64,7 +65,8 @@ def print_grids(m, sizes, threads: int) -> None:
     """The whole-grid bound (plain + PML mix, Debye 1 pole) per size, lanes and k."""
     from pipelines.physics.roofline import grid_bound, resident_level, working_set
 
-    print(f"\ngrid bounds, Gcells/s on {threads} threads (level of the working set in brackets)")
+    print(f"\ngrid bounds (plain + 10-cell PML, and with a 1-pole Debye soil), Gcells/s on {threads} "
+          "thread(s), the level of the working set in brackets")
     cases = ((1, 1), (8, 1), (1, 4), (8, 4))
     print(f"{'grid':<22}{'MiB/trace':>10}" + "".join(f"{f'L={lanes} k={k}':>18}" for lanes, k in cases))
     for nx, ny in sizes:
@@ -98,6 +100,7 @@ def main() -> None:
     ap.add_argument("--updates", type=float, default=1.2e8, help="node updates of each variant's longer run")
     args = ap.parse_args()
 
+    from pipelines.physics.bench import remember_ceilings
     from pipelines.physics.kernel_profile import profile_kernel
     from pipelines.physics.resources import native_threads
     from pipelines.physics.roofline import best_of, measure_machine
@@ -110,10 +113,13 @@ def main() -> None:
     rows = [r for t in counts for r in profile_kernel(first, args.sizes, t, args.updates, args.repeats)]
     machines += [measure_machine(threads=counts) for _ in range(rounds // 2)]
     m = best_of(machines)
+    remember_ceilings(m)  # acgpr bench's ceilings: the best of this and its own quick runs
     rows = [r.rebound(m) for r in rows]
     print_machine(m)
-    print_kinds(m, counts[-1])
-    print_grids(m, args.sizes, counts[-1])
+    for t in counts:
+        print_kinds(m, t)
+    for t in counts:
+        print_grids(m, args.sizes, t)
     print_profile(rows)
     print(f"\n{time.perf_counter() - start:.0f} s; load average {load0:.2f} before, "
           f"{os.getloadavg()[0]:.2f} after (other jobs share this machine: best of repeats, ratios)")

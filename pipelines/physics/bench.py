@@ -84,29 +84,31 @@ def _ceilings_path(threads: tuple[int, ...]) -> Path:
     return cache_dir() / f"roofline-{key}.json"
 
 
-def machine_ceilings(threads: int, cache: bool = True) -> MachineRoofline:
-    """This machine's ceilings on 1 and ``threads`` threads: measured now (:func:`measure_machine`,
-    quick: about 0.5 s on an idle machine) and, with ``cache``, the best of that and of every
-    earlier run on this CPU (kept in the cache directory, $ACGPR_CACHE or ~/.cache/acgpr; other
-    jobs on a shared machine only ever lower a measurement, so the best converges on the
-    ceilings)."""
-    counts = tuple(sorted({1, threads}))
-    now = measure_machine(threads=counts, quick=True)
-    if not cache:
-        return now
-    path = _ceilings_path(counts)
+def remember_ceilings(machine: MachineRoofline) -> MachineRoofline:
+    """The best of ``machine`` and of every earlier measurement on this CPU with the same thread
+    counts, kept in the cache directory ($ACGPR_CACHE or ~/.cache/acgpr), which it updates:
+    other jobs on a shared machine only ever lower a measurement, so the best converges on the
+    ceilings (benchmarks/roofline.py adds its longer measurements too)."""
+    path = _ceilings_path(machine.threads)
     try:
-        best = best_of([now, machine_from_dict(json.loads(path.read_text()))])
+        best = best_of([machine, machine_from_dict(json.loads(path.read_text()))])
     except (OSError, ValueError, KeyError, TypeError):
-        best = now
+        best = machine
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, suffix=".tmp") as f:
             json.dump(machine_to_dict(best), f)
         os.replace(f.name, path)
     except OSError:
-        pass  # a read-only cache: the ceilings of this run alone next time too
+        pass  # a read-only cache: this measurement alone next time too
     return best
+
+
+def machine_ceilings(threads: int, cache: bool = True) -> MachineRoofline:
+    """This machine's ceilings on 1 and ``threads`` threads: measured now (:func:`measure_machine`,
+    quick: about 0.5 s on an idle machine) and, with ``cache``, :func:`remember_ceilings`."""
+    now = measure_machine(threads=tuple(sorted({1, threads})), quick=True)
+    return remember_ceilings(now) if cache else now
 
 
 def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None,
