@@ -14,7 +14,7 @@ def bench(
     traces: int = typer.Option(60, help="Traces in the benchmark B-scan."),
     repeat: int = typer.Option(3, help="Timed runs per backend (best is reported)."),
     torch_cpu: bool = typer.Option(True, help="Also time the PyTorch CPU backend."),
-    roofline: bool = typer.Option(True, help="Measure this machine's roofline (about 1 s) and place "
+    roofline: bool = typer.Option(True, help="Measure this machine's roofline (a second or two) and place "
                                   "the native whole-grid run on it."),
     roofline_cache: bool = typer.Option(True, help="Take the best of this run's ceilings and those "
                                         "of earlier runs (kept in the cache directory)."),

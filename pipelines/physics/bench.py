@@ -106,7 +106,7 @@ def remember_ceilings(machine: MachineRoofline) -> MachineRoofline:
 
 def machine_ceilings(threads: int, cache: bool = True) -> MachineRoofline:
     """This machine's ceilings on 1 and ``threads`` threads: measured now (:func:`measure_machine`,
-    quick: about 0.5 s on an idle machine) and, with ``cache``, :func:`remember_ceilings`."""
+    quick: 1.7 s on the shared 2-core machine of docs/roofline.md) and, with ``cache``, :func:`remember_ceilings`."""
     now = measure_machine(threads=tuple(sorted({1, threads})), quick=True)
     return remember_ceilings(now) if cache else now
 

@@ -142,7 +142,8 @@ def measure_machine(threads: Sequence[int] | None = None, quick: bool = False,
     """Measure the stream bandwidth per level and the FP32 peak on each thread count
     (default: 1 and :func:`pipelines.physics.resources.native_threads`), best of ``repeats``
     short blocks each (default 9 of about 10 ms; ``quick``: 5 of about 5 ms and a smaller DRAM
-    set, about 0.5 s in all on 2 cores). ``working_sets`` (level -> bytes per thread) replaces
+    set, 1.7 s in all on the shared 2-core machine of docs/roofline.md, most of it waiting on a
+    busy second core). ``working_sets`` (level -> bytes per thread) replaces
     :func:`stream_working_sets`."""
     caches = caches or detect_caches()
     counts = tuple(sorted(set(threads or (1, native_threads()))))
