@@ -90,10 +90,12 @@ def test_estimate_counts_cells_poles_traces_and_grows_with_them():
     assert resources.grid_size(probe_model(200, 150, poles=2)).poles == 2
     big = resources.estimate_resources(probe_model(2000, 1500), 1)
     assert 90 < big.compile_bytes / e1.compile_bytes < 110
-    # torch keeps every trace of a chunk in flight; native only its threads
+    # torch keeps every trace of a chunk in flight; native only its threads' traces (the lanes
+    # kernel: a group of LANES traces per thread), one per thread below 4 traces a model
     t = resources.estimate_resources(m, 64, backend="torch")
     n = resources.estimate_resources(m, 64, backend="native", threads=2)
-    assert t.fields_bytes > n.fields_bytes and n.in_flight == 2 and t.in_flight == 64
+    assert t.fields_bytes > n.fields_bytes and n.in_flight == 2 * resources.LANES and t.in_flight == 64
+    assert resources.estimate_resources(m, 3, backend="native", threads=2).in_flight == 2
     # a compiled model is not rasterised again
     from pipelines.physics.compiled import compile_model
 
@@ -198,7 +200,7 @@ CHILD = textwrap.dedent("""\
     m = probe_model(nx, ny, poles)
     base = status("VmRSS")  # the interpreter with the engine's modules imported and the model built
     est = resources.estimate_resources(m, n, "native")
-    simulate(m, n, backend="native", check_resolution=False)
+    simulate(m, n, backend="native", check_resolution=False, light_cone=False)  # every field page touched
     # the peak RSS of this process image: ru_maxrss would also count the parent's RSS at the
     # (v)fork before exec (Linux keeps the old image's high-water mark across exec)
     peak = status("VmHWM")

@@ -19,7 +19,10 @@ T PML cells, I iterations, B traces in all, b traces per chunk, k traces in flig
 * kept per compiled model: ``N (16 + 4 P)``, the float32 ca, cb, cbx, cby and Debye zt arrays;
 * the time loop of one chunk: the native kernel stacks ca, cb (and zt) of the chunk's models,
   ``N (8 + 4 P)`` per model, and each trace in flight (k = min(b, threads)) has its Ez, Hx,
-  Hy and Debye histories, ``4 N (3 + P)``, and PML histories, ``16 T (nx + ny)``; the torch
+  Hy and Debye histories, ``4 N (3 + P)``, and PML histories, ``16 T (nx + ny)``; its
+  trace-lanes form (chunks of at least 4 traces a model) adds cbx and cby, ``N (16 + 4 P)``
+  per model, and keeps ``LANES`` = 8 traces in flight per thread (k = 8 min(ceil(b / 8),
+  threads), the idle lanes of a part group included); the torch
   backend keeps all b traces in flight and its temporaries, ``N (40 + 8 P)`` per trace;
 * the batch: source values and the recorded Ez, Hx, Hy of all B traces (kept, gathered and
   concatenated), ``28 B I``, plus ``12 b I`` for one chunk's output;
@@ -38,6 +41,8 @@ import os
 import re
 from dataclasses import dataclass
 from typing import Optional, Sequence, Union
+
+from .native import LANE_KERNEL_MIN_TRACES, LANES
 
 from .model import Box, Cylinder, Mask, MaterialMap, Model, ModelError
 
@@ -213,6 +218,21 @@ def memory_limit(max_memory: Optional[int] = None) -> tuple[Optional[int], str]:
                                                   f"{format_bytes(avail)} available; --max-memory to change")
 
 
+def return_freed_memory() -> None:
+    """Hand the C heap's freed pages back to the OS (glibc's malloc_trim; nothing elsewhere).
+
+    Rasterising frees some tens of bytes per cell of temporaries that glibc keeps in its heap;
+    the native kernels' field blocks are fresh zero pages from the OS, so without this the
+    time loop's peak would sit on top of that residue instead of reusing it (the estimate
+    takes the larger of the two phases; tests/test_resources.py)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 def native_threads() -> int:
     """Threads the native kernel runs (OMP_NUM_THREADS, else the CPUs this process may use)."""
     env = os.environ.get("OMP_NUM_THREADS", "").split(",")[0].strip()
@@ -328,7 +348,12 @@ def estimate_grids(grids: Sequence[GridSize], n_traces: int = 1, backend: str = 
         g = GridSize(nx, ny, poles, pml, iters)
         b = chunk_traces(g, members * n_traces, memory_budget)
         models_in_chunk = min(members, -(-b // n_traces) + 1)
-        if backend == "native":
+        if backend == "native" and b >= LANE_KERNEL_MIN_TRACES * models_in_chunk:
+            # the trace-lanes kernel: each thread's group holds LANES traces' fields, full or not
+            k = min(-(-b // LANES), threads) * LANES
+            mats = models_in_chunk * g.nodes * (16 + 4 * poles)
+            fields = k * 4 * g.nodes * (3 + poles)
+        elif backend == "native":
             k = min(b, threads)
             mats = models_in_chunk * g.nodes * (8 + 4 * poles)
             fields = k * (4 * g.nodes * (3 + poles) + 4 * (ny + 1))

@@ -165,6 +165,7 @@ def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
         return []
     preflight(models, n_traces, which, device, memory_budget, max_memory)
     compiled = [compile_model(m, check_resolution) for m in models]
+    resources.return_freed_memory()
     results: list[SimulationResult | None] = [None] * len(models)
     groups: dict[tuple, list[int]] = {}
     for k, cm in enumerate(compiled):

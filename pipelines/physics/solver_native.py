@@ -5,7 +5,7 @@ Same inputs, outputs and arithmetic as :func:`pipelines.physics.solver_torch.run
 trace-lanes kernel advances up to :data:`LANES` traces of one model as the lanes of one SIMD
 vector, several time steps per sweep of the rows; the trace kernel runs one trace per OpenMP
 task. Both give the same bits (docs/roofline.md); "auto" takes lanes where a model has at
-least ``LANES // 2`` traces (below that most lanes would idle).
+least :data:`LANE_KERNEL_MIN_TRACES` traces (below that most lanes would idle).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import LANES, load_kernel, load_lanes_kernel
+from .native import LANE_KERNEL_MIN_TRACES, LANES, load_kernel, load_lanes_kernel
 from .pml import oriented, slab_regions
 
 
@@ -77,9 +77,10 @@ def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int) -> int:
 
 
 def choose_kernel(traces: TraceSet) -> str:
-    """"lanes" when the models average at least ``LANES // 2`` traces each, else "trace"."""
+    """"lanes" when the models average at least :data:`LANE_KERNEL_MIN_TRACES` traces each,
+    else "trace"."""
     models = len(np.unique(traces.model_index))
-    return "lanes" if len(traces.model_index) >= (LANES // 2) * models else "trace"
+    return "lanes" if len(traces.model_index) >= LANE_KERNEL_MIN_TRACES * models else "trace"
 
 
 def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True,

@@ -16,8 +16,10 @@ from pipelines.native_build import load_library
 
 SOURCE = Path(__file__).with_name("fdtd2d.c")
 LANES_SOURCE = Path(__file__).with_name("fdtd2d_lanes.c")
-#: Traces per SIMD group of the trace-lanes kernel (``LANES`` in fdtd2d_lanes.c).
+#: Traces per SIMD group of the trace-lanes kernel (``LANES`` in fdtd2d_lanes.c), and the
+#: traces a model needs (on average in a run) for the lanes kernel to be chosen.
 LANES = 8
+LANE_KERNEL_MIN_TRACES = LANES // 2
 FLAGS = ["-O3", "-march=native", "-fopenmp", "-std=c99"]
 
 

@@ -34,7 +34,6 @@
  * (G + 1): the traces of group g are group_start[g] .. group_start[g+1]-1 (at most LANES, one
  * model); a group's unused lanes run with a zero source and their samples are dropped.
  */
-#define _POSIX_C_SOURCE 200112L
 #include <stdlib.h>
 #include <string.h>
 #include <stdint.h>
@@ -430,21 +429,22 @@ static void sweep(const Lanes *g, const Probes *p, int n0, int k, int n_iter, in
         }
 }
 
-static vf *zeroed(size_t n) {
-    void *p = NULL;
-    if (n == 0) n = 1;
-    if (posix_memalign(&p, 64, n * sizeof(vf)) != 0) return NULL;
-    memset(p, 0, n * sizeof(vf));
-    return (vf *)p;
+/* n zeroed vectors, 64-byte aligned, from calloc (*raw: the block to free): a large block
+ * comes as untouched zero pages, so nodes the light cone never reaches take no memory. */
+static vf *zeroed(size_t n, void **raw) {
+    *raw = calloc(n * sizeof(vf) + 64, 1);
+    if (!*raw) return NULL;
+    return (vf *)(((uintptr_t)*raw + 63) & ~(uintptr_t)63);
 }
 
 static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) {
     const int nx = g.nx, ny = g.ny, T = g.T, P = g.P;
     const size_t N = (size_t)(nx + 1) * (size_t)(ny + 1);
-    vf *fields = zeroed(3 * N), *tz = P > 0 ? zeroed((size_t)P * N) : NULL;
-    vf *phi = T > 0 ? zeroed(2 * (size_t)T * (size_t)(ny + nx) * 2) : NULL;
+    void *raw[3] = {NULL, NULL, NULL};
+    vf *fields = zeroed(3 * N, &raw[0]), *tz = P > 0 ? zeroed((size_t)P * N, &raw[1]) : NULL;
+    vf *phi = T > 0 ? zeroed(2 * (size_t)T * (size_t)(ny + nx) * 2, &raw[2]) : NULL;
     if (!fields || (P > 0 && !tz) || (T > 0 && !phi)) {
-        free(fields); free(tz); free(phi);
+        free(raw[0]); free(raw[1]); free(raw[2]);
         return 1;
     }
     g.ez = fields; g.hx = fields + N; g.hy = fields + 2 * N; g.tz = tz;
@@ -455,7 +455,7 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
     }
     const int k = MAX(1, MIN(depth, 64));
     for (int n0 = 0; n0 < n_iter; n0 += k) sweep(&g, p, n0, MIN(k, n_iter - n0), n_iter, cone);
-    free(fields); free(tz); free(phi);
+    free(raw[0]); free(raw[1]); free(raw[2]);
     return 0;
 }
 
