@@ -77,7 +77,10 @@ def test_coarse_grid_warns_with_cells_per_wavelength(tmp_path):
 def test_bench_prints_mcells_per_second():
     p = run("bench", "--traces", 4, "--repeat", 1, "--no-torch-cpu")
     assert p.returncode == 0, p.stderr
-    rows = [ln for ln in p.stdout.splitlines() if ln.startswith("cpu")]
-    assert len(rows) == 2 and "light cone" in rows[0] and "whole" in rows[1]  # the native kernel both ways
-    for row in (r.split() for r in rows):
+    rows = [ln.split() for ln in p.stdout.splitlines() if ln.startswith("cpu")]
+    # both native kernels, each with its light cone and over the whole grid
+    assert [(r[2], r[3]) for r in rows] == [("lanes", "light"), ("lanes", "whole"), ("trace", "light"), ("trace", "whole")]
+    for row in rows:
         assert row[1] == "native" and np.isfinite(float(row[-1])) and float(row[-1]) > 0  # Mcells/s
+    ratios = [ln for ln in p.stdout.splitlines() if ln.startswith("lanes / trace")]
+    assert len(ratios) == 2 and all(float(r.split()[-1].rstrip("x")) > 0 for r in ratios)

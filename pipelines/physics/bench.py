@@ -21,20 +21,25 @@ from .simulate import resolve_backend, simulate
 
 @dataclass
 class BenchResult:
+    """One backend's best run: ``kernel`` is the native kernel that ran ("lanes" or "trace"),
+    "" for torch."""
+
     device: str
     backend: str
     light_cone: bool
     traces: int
     seconds: float
     mcells_per_second: float
+    kernel: str = ""
 
 
 def bench_engine(device: str = "cpu", backend: str = "auto", traces: int = 60,
-                 repeat: int = 3, light_cone: bool = True) -> BenchResult:
+                 repeat: int = 3, light_cone: bool = True, kernel: str = "auto") -> BenchResult:
     """Best of ``repeat`` runs of the 60-trace cylinder B-scan on one device/backend
     (one untimed warm-up run first, to build the kernel and warm caches). Mcells/s counts the
     whole grid at every step, also where the native kernel's light cone (``light_cone``)
-    skips nodes: it is the rate at which B-scans come out, comparable across backends."""
+    skips nodes: it is the rate at which B-scans come out, comparable across backends.
+    kernel: the native kernel ("auto", "lanes", "trace"; pipelines.physics.solver_native)."""
     which = resolve_backend(device, backend)  # type: ignore[arg-type]
     model = cylinder_bscan_2d()
     simulate(model, n_traces=1, device=device, backend=which)  # type: ignore[arg-type]
@@ -42,7 +47,7 @@ def bench_engine(device: str = "cpu", backend: str = "auto", traces: int = 60,
     for _ in range(repeat):
         t0 = time.perf_counter()
         res = simulate(model, n_traces=traces, device=device, backend=which,  # type: ignore[arg-type]
-                       light_cone=light_cone)
+                       light_cone=light_cone, native_kernel=kernel)
         if device.startswith("cuda"):
             import torch
 
@@ -52,7 +57,13 @@ def bench_engine(device: str = "cpu", backend: str = "auto", traces: int = 60,
             best = (dt, res)
     seconds, res = best  # type: ignore[misc]
     mcells = res.traces.size * res.cells / seconds / 1e6
-    return BenchResult(device, which, light_cone and which == "native", traces, seconds, mcells)
+    ran = ""
+    if which == "native":
+        from .solver_native import choose_kernel
+        from .compiled import compile_model, trace_set
+
+        ran = kernel if kernel != "auto" else choose_kernel(trace_set([compile_model(model)], traces))
+    return BenchResult(device, which, light_cone and which == "native", traces, seconds, mcells, ran)
 
 
 @dataclass(frozen=True)
@@ -121,10 +132,18 @@ def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None,
         raise ValueError("the roofline compares whole-grid native runs (light_cone=False)")
     threads = max(1, min(native_threads(), result.traces))
     ceilings = "given" if machine else "the best measured here" if cache else "measured now"
-    machine = machine or machine_ceilings(threads, cache)
+    machine = machine or machine_ceilings(native_threads(), cache)
+    from .solver_native import LANES, time_block_for
+
     model = cylinder_bscan_2d()
     nx, ny = model.shape
-    bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells)
+    if result.kernel == "lanes":
+        groups = -(-result.traces // LANES)
+        threads = max(1, min(native_threads(), groups))
+        k = time_block_for(nx, ny, 0, threads)
+        bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells, LANES, k, "lanes")
+    else:
+        bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells)
     gcells = result.mcells_per_second / 1e3
     return BenchRoofline(gcells, threads, bound, gcells / bound.gcells, machine, ceilings)
 

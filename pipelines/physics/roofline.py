@@ -230,9 +230,19 @@ class UpdateCost:
                           self.l1_coeff_bytes + weight * other.l1_coeff_bytes)
 
 
-def node_cost(poles: int = 0) -> UpdateCost:
+#: The native kernels the counts describe (pipelines.physics.solver_native.KERNELS less "auto").
+KERNELS: tuple[str, ...] = ("trace", "lanes")
+
+
+def _check_kernel(kernel: str) -> None:
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {', '.join(KERNELS)} (got {kernel!r})")
+
+
+def node_cost(poles: int = 0, kernel: str = "trace") -> UpdateCost:
     """One interior node, H and E parts, with ``poles`` Debye poles (the kernel updates every node
-    of a dispersive model through the pole loop).
+    of a dispersive model through the pole loop); ``kernel`` "trace" (native/fdtd2d.c, below) or
+    "lanes" (:func:`lanes_node_cost`).
 
     h_row: hx -= dby (ez[j+1] - ez[j]) and hy += dbx (ezn - ez): 3 flops each; loads ez[j+1],
     ez, hx and ezn, ez, hy, stores hx, hy (8 accesses). e_row, no pole: ez = ca ez + (cb idx)
@@ -248,13 +258,33 @@ def node_cost(poles: int = 0) -> UpdateCost:
     """
     if poles < 0:
         raise ValueError(f"poles must be >= 0 (got {poles})")
+    _check_kernel(kernel)
+    if kernel == "lanes" and poles <= 1:
+        return lanes_node_cost(poles)
     flops = 15 + (2 + 7 * poles if poles else 0)
     l1 = 64 if poles == 0 else 76 if poles == 1 else 72 + 24 * poles
     name = "plain node" if poles == 0 else f"Debye node ({poles} pole{'s' if poles > 1 else ''})"
     return UpdateCost(name, flops, 24 + 8 * poles, 8 + 4 * poles, l1, 8 + 4 * poles)
 
 
-def pml_cost(slab: str) -> UpdateCost:
+def lanes_node_cost(poles: int = 0) -> UpdateCost:
+    """One interior node in the trace-lanes kernel's fused span (native/fdtd2d_lanes.c), per
+    trace, for no pole or one (several poles take the generic passes: :func:`node_cost`'s
+    counts). The E update reads cbx = cb inv_dx and cby = cb inv_dy from arrays (2 muls fewer:
+    13 flops, 22 with a pole); Ez of the next column and the new Hx of the previous one stay in
+    registers, so the loop issues 5 field loads (ez[j+1], hx, ezn, hy, hyp) and 3 stores (hx,
+    hy, ez): 32 bytes per trace, plus 3 coefficient broadcasts (ca, cbx, cby: 12 bytes) that
+    serve every lane. A pole adds the history's load and store (8) and the zt and cb
+    broadcasts (8, shared). From the working set's level: Ez, Hx, Hy (and the history) read
+    and written, ca, cbx, cby (and zt, cb) read."""
+    if poles not in (0, 1):
+        raise ValueError(f"the fused span has no pole or one (got {poles})")
+    if poles == 0:
+        return UpdateCost("plain node (lanes)", 13, 24, 12, 32 + 12, 12)
+    return UpdateCost("Debye node (1 pole, lanes)", 22, 32, 20, 40 + 20, 20)
+
+
+def pml_cost(slab: str, kernel: str = "trace") -> UpdateCost:
     """The CFS-PML share of one node of a slab, E and H parts together, on top of its
     :func:`node_cost`. Each part: d = (f1 - f0) inv_d (2), f += c (c0 d + c1 psi) (5),
     psi = c2 psi - c3 d (3): 10 flops; from the working set's level only the psi history is
@@ -264,12 +294,19 @@ def pml_cost(slab: str) -> UpdateCost:
     stores ez, psi (E): 52 bytes, 4 of them cb. slab "y" (columns next to y = 0 and y = max;
     loops of pml_cells nodes per row, coefficients c0..c3 per column): H adds the loads of c0..c3,
     E of c0..c3 and cb: 84 bytes, 36 of them coefficients.
+    The lanes kernel does the same arithmetic inside the fused span, the fields already in
+    registers: per part the psi history's load and store (8 bytes) and cb's broadcast for the E
+    part; "y" adds the four per-column coefficient broadcasts per part (shared by the lanes).
     """
+    _check_kernel(kernel)
+    if slab not in ("x", "y"):
+        raise ValueError(f"slab must be 'x' or 'y' (got {slab!r})")
+    if kernel == "lanes":
+        coeff = 4 + (32 if slab == "y" else 0)
+        return UpdateCost(f"PML node ({slab} slab, lanes)", 20, 16, 0, 16 + coeff, coeff)
     if slab == "x":
         return UpdateCost("PML node (x slab)", 20, 16, 0, 52, 4)
-    if slab == "y":
-        return UpdateCost("PML node (y slab)", 20, 16, 0, 84, 36)
-    raise ValueError(f"slab must be 'x' or 'y' (got {slab!r})")
+    return UpdateCost("PML node (y slab)", 20, 16, 0, 84, 36)
 
 
 def pml_nodes(nx: int, ny: int, pml_cells: int) -> tuple[int, int]:
@@ -278,21 +315,22 @@ def pml_nodes(nx: int, ny: int, pml_cells: int) -> tuple[int, int]:
     return 2 * pml_cells * ny, 2 * pml_cells * nx
 
 
-def pml_mix(nx: int, ny: int, pml_cells: int) -> UpdateCost:
+def pml_mix(nx: int, ny: int, pml_cells: int, kernel: str = "trace") -> UpdateCost:
     """The average PML node of an nx x ny grid: x- and y-slab nodes weighted by their counts."""
     x, y = pml_nodes(nx, ny, pml_cells)
     zero = UpdateCost("PML node", 0, 0, 0, 0, 0)
     if x + y == 0:
         return zero
-    return zero.combine(pml_cost("x"), x / (x + y)).combine(pml_cost("y"), y / (x + y))
+    return zero.combine(pml_cost("x", kernel), x / (x + y)).combine(pml_cost("y", kernel), y / (x + y))
 
 
-def grid_cost(nx: int, ny: int, poles: int = 0, pml_cells: int = 0) -> UpdateCost:
+def grid_cost(nx: int, ny: int, poles: int = 0, pml_cells: int = 0, kernel: str = "trace") -> UpdateCost:
     """The average work per cell (nx ny cells, the Mcells/s convention) of one step of the kernel
     over the whole grid: every node's :func:`node_cost` plus the PML nodes' :func:`pml_cost`."""
     x, y = pml_nodes(nx, ny, pml_cells)
     cells = nx * ny
-    cost = node_cost(poles).combine(pml_cost("x"), x / cells).combine(pml_cost("y"), y / cells)
+    cost = (node_cost(poles, kernel).combine(pml_cost("x", kernel), x / cells)
+            .combine(pml_cost("y", kernel), y / cells))
     return UpdateCost(f"{nx} x {ny} grid", cost.flops, cost.field_bytes, cost.coeff_bytes,
                       cost.l1_bytes, cost.l1_coeff_bytes)
 
@@ -378,11 +416,11 @@ def roofline_bound(cost: UpdateCost, machine: MachineRoofline, level: str, threa
 
 
 def grid_bound(nx: int, ny: int, machine: MachineRoofline, threads: int, poles: int = 0,
-               pml_cells: int = 0, lanes: int = 1, k: int = 1) -> RooflineBound:
-    """The bound of the kernel's whole-grid step on an nx x ny grid (:func:`grid_cost`), its
-    working set placed by :func:`resident_level`."""
+               pml_cells: int = 0, lanes: int = 1, k: int = 1, kernel: str = "trace") -> RooflineBound:
+    """The bound of the kernel's whole-grid step on an nx x ny grid (:func:`grid_cost` of
+    ``kernel``'s counts), its working set placed by :func:`resident_level`."""
     level = resident_level(working_set(nx, ny, poles, pml_cells), machine.caches, threads, lanes)
-    return roofline_bound(grid_cost(nx, ny, poles, pml_cells), machine, level, threads, lanes, k)
+    return roofline_bound(grid_cost(nx, ny, poles, pml_cells, kernel), machine, level, threads, lanes, k)
 
 
 def fraction_of_roofline(measured_gcells: float, cost: UpdateCost, machine: MachineRoofline,

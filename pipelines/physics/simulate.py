@@ -129,11 +129,12 @@ def _check_trace_positions(m: Model, n_traces: int) -> None:
                                  f"{m.domain} m")
 
 
-def _run(models: list[CompiledModel], traces: TraceSet, device: str, backend: str, light_cone: bool = True) -> dict:
+def _run(models: list[CompiledModel], traces: TraceSet, device: str, backend: str, light_cone: bool = True,
+         native_kernel: str = "auto") -> dict:
     if backend == "native":
         from .solver_native import run_native
 
-        return run_native(models, traces, light_cone)
+        return run_native(models, traces, light_cone, kernel=native_kernel)
     from .solver_torch import run_torch
 
     return run_torch(models, traces, device)
@@ -147,14 +148,15 @@ def _subset(ts: TraceSet, sel: slice | np.ndarray) -> TraceSet:
 def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
                   backend: Backend = "auto", memory_budget: int = 2 << 30,
                   check_resolution: bool = True, max_memory: int | None = None,
-                  light_cone: bool = True) -> list[SimulationResult]:
+                  light_cone: bool = True, native_kernel: str = "auto") -> list[SimulationResult]:
     """Simulate each model's ``n_traces``-trace B-scan; models of equal grid share batches.
 
     max_memory: bytes the run may use (None: half of the memory available now); a run whose
     estimated peak is larger is refused before anything big is allocated (:func:`preflight`).
     light_cone: the native kernel updates only the nodes that can matter to the receiver
     (the same samples, bit for bit; docs/design.md section 3, "Light cone"); False updates the whole grid
-    at every step, as gprMax and the torch backend do."""
+    at every step, as gprMax and the torch backend do. native_kernel: "auto", "lanes" or "trace"
+    (:func:`pipelines.physics.solver_native.run_native`; the same samples)."""
     n_traces = _trace_count(n_traces)
     if any(not m.classic for m in models):
         return [simulate_many([m], n_traces, device, backend, memory_budget, check_resolution,
@@ -183,7 +185,7 @@ def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
             used = sorted(set(sub.model_index.tolist()))
             remap = np.searchsorted(used, sub.model_index)
             sub.model_index = remap
-            out = _run([group[u] for u in used], sub, device, which, light_cone)
+            out = _run([group[u] for u in used], sub, device, which, light_cone, native_kernel)
             for name in parts:
                 parts[name].append(out[name])
         seconds = time.perf_counter() - start
@@ -199,12 +201,13 @@ def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
 
 def simulate(model: Model, n_traces: int = 1, device: str = "cpu", backend: Backend = "auto",
              memory_budget: int = 2 << 30, check_resolution: bool = True,
-             max_memory: int | None = None, light_cone: bool = True) -> SimulationResult:
+             max_memory: int | None = None, light_cone: bool = True,
+             native_kernel: str = "auto") -> SimulationResult:
     """Simulate one model: an A-scan (n_traces = 1) or an n_traces B-scan in one batch.
 
-    max_memory, light_cone: as :func:`simulate_many`."""
+    max_memory, light_cone, native_kernel: as :func:`simulate_many`."""
     return simulate_many([model], n_traces, device, backend, memory_budget, check_resolution,
-                         max_memory, light_cone)[0]
+                         max_memory, light_cone, native_kernel)[0]
 
 
 def _simulate_extended(m: Model, n_traces: int, device: str, backend: str,
