@@ -106,9 +106,56 @@ def averaged_map(paints: list[Paint], background: Material, box: tuple[int, int,
     Uncut cells keep their pure material (its own name); cut cells get mixtures named
     ``{prefix}{k}``, one per distinct (eps_r, sigma, poles) to ``EPS_DECIMALS`` /
     ``SIGMA_DECIMALS`` digits."""
+    _, _, ni, nj = box
+    return averaged_map_over(paints, [background], np.zeros((ni, nj), dtype=np.int32), box, dx, dy,
+                             n_sub, prefix, keep_background=False)
+
+
+def averaged_map_over(paints: list[Paint], backgrounds: list[Material], background_index: np.ndarray,
+                      box: tuple[int, int, int, int], dx: float, dy: float, n_sub: int = 8,
+                      prefix: str = "mix", keep_background: bool = True) -> tuple[MaterialMap, dict[str, Material]]:
+    """:func:`averaged_map` over a background that varies from cell to cell (a rasterised scene):
+    cell (i, j) of the box holds ``backgrounds[background_index[i, j]]`` (int array of shape
+    (ni, nj)) under the paints, and a cut cell mixes its own background. ``keep_background``:
+    the cells no paint touches get index -1 (left as they are, their smoothing included)."""
     i0, j0, ni, nj = box
-    mats, frac = cell_fractions(paints, background, i0, j0, ni, nj, dx, dy, n_sub)
+    if background_index.shape != (ni, nj):
+        raise ModelError(f"background_index has shape {background_index.shape}, the box {(ni, nj)}")
+    mats, frac, untouched = _fractions_over(paints, backgrounds, background_index, box, dx, dy, n_sub)
+    names, out, index = _assign(mats, frac, prefix)
+    if keep_background:
+        index[untouched] = -1
+    return (MaterialMap(i0 * dx, j0 * dy, (i0 + ni) * dx, (j0 + nj) * dy, index, tuple(names)), out)
+
+
+def _fractions_over(paints: list[Paint], backgrounds: list[Material], background_index: np.ndarray,
+                    box: tuple[int, int, int, int], dx: float, dy: float,
+                    n_sub: int) -> tuple[list[Material], np.ndarray, np.ndarray]:
+    """The distinct materials (backgrounds first, then the paints' in order), their fractions
+    (n_materials, ni, nj) and the cells no paint touches (bool (ni, nj))."""
+    i0, j0, ni, nj = box
+    pmats, pfrac = cell_fractions(paints, _UNDER, i0, j0, ni, nj, dx, dy, n_sub)
+    mats: list[Material] = []
+    for m in list(backgrounds) + pmats[1:]:
+        if m not in mats:
+            mats.append(m)
+    frac = np.zeros((len(mats), ni, nj))
+    for b, m in enumerate(backgrounds):
+        frac[mats.index(m)] += np.where(background_index == b, pfrac[0], 0.0)
+    for k, m in enumerate(pmats[1:], start=1):
+        frac[mats.index(m)] += pfrac[k]
+    return mats, frac, pfrac[0] >= 1.0
+
+
+#: What lies under the paints, while their fractions are counted (never a real material).
+_UNDER = Material("__under_the_paints__", 1.0, 0.0)
+
+
+def _assign(mats: list[Material], frac: np.ndarray, prefix: str) -> tuple[list[str], dict[str, Material], np.ndarray]:
+    """Each cell's material from its fractions (module docstring): the map's material names,
+    the user materials by name, and the index array (ni, nj)."""
     pec = np.array([m.pec for m in mats])
+    ni, nj = frac.shape[1:]
     pec_frac = frac[pec].sum(axis=0) if pec.any() else np.zeros((ni, nj))
     names: list[str] = []
     lookup: dict[tuple, int] = {}
@@ -139,4 +186,4 @@ def averaged_map(paints: list[Paint], background: Material, box: tuple[int, int,
         index[i, j] = add(m)
     if pec.any():
         index[pec_frac >= 0.5] = pec_id
-    return (MaterialMap(i0 * dx, j0 * dy, (i0 + ni) * dx, (j0 + nj) * dy, index, tuple(names)), out)
+    return names, out, index
