@@ -20,4 +20,5 @@ from .overrides import apply_overrides, config_dict, load_overrides, parse_sets,
 from .perception import REFINE_KINDS, ROI_REFINE_FIELDS, ClassifierConfig, DetectorConfig, RoiConfig
 from .pipeline import PipelineConfig
 from .presets import PRESETS, preset
+from .world import WORLDS, ScenesConfig
 from .survey import BELIEF_PROBABILITIES, REWARD_KINDS, RM_FORMS, START_MODES, SurveyConfig, SurveyStageConfig

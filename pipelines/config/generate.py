@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from .world import ScenesConfig
 
 #: Scene families of ``generate.family``.
 FAMILIES: tuple[str, ...] = ("soil", "wall")
@@ -22,6 +24,9 @@ class GenerateConfig:
     family: str = "soil"
     """"soil" (buried pipes under the four media, every field below) or "wall" (indoor walls at
     1.6 GHz, the ``[walls]`` section; the fields below are then unused)"""
+    scenes: ScenesConfig = field(default_factory=ScenesConfig)
+    """the soil family's world (``--set scenes.materials=paper|utilities``, a ``[scenes]``
+    table): the paper's pipes and the ranges below, or the utilities' (:mod:`.world`)"""
     scenes_per_material: int = 100
     """scenes per pipe material (each simulated at every frequency)"""
     frequencies: tuple[float, float, float] = (250e6, 375e6, 500e6)

@@ -75,6 +75,7 @@ def _override_target(sections: dict[str, Any], key: str) -> tuple[str, tuple[str
     parts = key.split(".")
     if len(parts) == 1:
         parts = ["generate", *parts]
+    parts = _sectioned(sections, parts)
     section, path = parts[0], tuple(parts[1:])
     if section not in sections:
         raise ConfigError(f"unknown config section '{section}' in '{key}' (known: {', '.join(sections)})")
@@ -105,6 +106,16 @@ def _override_target(sections: dict[str, Any], key: str) -> tuple[str, tuple[str
     return section, path, template, fixed
 
 
+def _sectioned(sections: dict[str, Any], parts: list[str]) -> list[str]:
+    """``parts`` of a key with its section first: a table embedded in ``[generate]`` named
+    alone (``scenes.materials``, a ``[scenes]`` TOML table) is ``generate``'s."""
+    gen = sections.get("generate")
+    if (parts[0] not in sections and dataclasses.is_dataclass(gen)
+            and dataclasses.is_dataclass(getattr(gen, parts[0], None))):
+        return ["generate", *parts]
+    return parts
+
+
 def _replace_path(obj: Any, path: tuple[str, ...], value: Any) -> Any:
     """``obj`` (a frozen dataclass) with the field at ``path`` set to ``value``; each level's
     own validation runs."""
@@ -125,14 +136,16 @@ def apply_overrides(cfg: PipelineConfig, overrides: dict[str, Any]) -> PipelineC
             new_sections[section] = _replace_path(new_sections[section], path, coerced)
         except (ValueError, TypeError, ArithmeticError) as exc:  # a section's own validation
             msg = str(exc)
-            named = msg.startswith((f"{key}:", f"{key} ", f"{section}.{'.'.join(path)}"))
+            head = msg.split(":", 1)[0]
+            named = msg.startswith((f"{key}:", f"{key} ", f"{section}.{'.'.join(path)}")) or (
+                "." in head and f"{section}.{'.'.join(path)}".endswith(f".{head}"))  # scenes.X of generate.scenes.X
             raise ConfigError(msg if named else f"{key}: {msg}") from None
     return replace(cfg, **new_sections)
 
 
 def _is_table(sections: dict[str, Any], dotted: str) -> bool:
     """Whether ``dotted`` names a section or a config embedded in one (a TOML table there)."""
-    parts = dotted.split(".")
+    parts = _sectioned(sections, dotted.split("."))
     obj = sections.get(parts[0])
     for name in parts[1:]:
         if not dataclasses.is_dataclass(obj) or name not in {f.name for f in fields(obj)}:

@@ -57,6 +57,10 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     },
 }
 
+#: The paper preset draws the paper's world (``--set scenes.materials=paper``), whichever world
+#: the defaults draw (docs/design.md section 4, "The utilities world").
+CHANGES["paper"]["generate"]["scenes"] = {"materials": "paper"}
+
 
 def _changed(obj: Any, changes: dict[str, Any]) -> Any:
     """``obj`` (a frozen dataclass) with ``changes``: a nested dict changes an embedded config

@@ -70,15 +70,16 @@ class Dataset:
 
     def records(self, split: str | None = None, freq_index: int | None = None) -> Iterator[BScanRecord]:
         """Every B-scan (optionally of one split and one frequency), shard by shard."""
-        from pipelines.generate.shards import SPEC_FIELDS
+        from pipelines.generate.shards import OPTIONAL_SPEC_FIELDS, SPEC_FIELDS
 
         for data in self.iter_shards():
             dt = float(data["dt"])
             truth_keys = [k for k in data if k.startswith("truth_")]
+            spec_keys = SPEC_FIELDS + tuple(k for k in OPTIONAL_SPEC_FIELDS if k in data)
             for pos in range(data["scene_id"].shape[0]):
                 if split is not None and str(data["split"][pos]) != split:
                     continue
-                scene = {k: data[k][pos].item() for k in SPEC_FIELDS}
+                scene = {k: data[k][pos].item() for k in spec_keys}
                 for k in range(data["traces"].shape[1]):
                     if freq_index is not None and k != freq_index:
                         continue
@@ -113,6 +114,15 @@ def with_dataset_config(cfg, run_dir: str | Path):
     overrides = {}
     for section in ("generate", "walls"):
         known = {f.name for f in fields(getattr(cfg, section))}
-        overrides.update({f"{section}.{k}": v for k, v in (recorded.get(section) or {}).items() if k in known})
+        overrides.update(_flat({k: v for k, v in (recorded.get(section) or {}).items() if k in known}, f"{section}."))
     return apply_overrides(replace(cfg), overrides) if overrides else cfg
+
+
+def _flat(values: dict, prefix: str) -> dict:
+    """Recorded config values as override keys: an embedded table (``generate.scenes``) by its
+    fields (``generate.scenes.materials``)."""
+    out = {}
+    for k, v in values.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
 

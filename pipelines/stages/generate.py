@@ -58,8 +58,13 @@ def _scenes():
 
 def config_hash(gcfg: GenerateConfig | WallConfig) -> str:
     """sha256 of the generate section (or, for the wall family, of the walls section): the
-    dataset is a pure function of it."""
-    return artefact_hash(config_dict(gcfg))
+    dataset is a pure function of it. The paper world's dataset does not depend on the
+    ``scenes`` table (its utilities' ranges are unused), so that table is left out of its hash:
+    every paper-world dataset keeps the hash it had before the table existed."""
+    values = config_dict(gcfg)
+    if isinstance(gcfg, GenerateConfig) and not gcfg.scenes.utilities:
+        values.pop("scenes")
+    return artefact_hash(values)
 
 
 def family_config(cfg: PipelineConfig) -> GenerateConfig | WallConfig:
