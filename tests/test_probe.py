@@ -126,7 +126,7 @@ def test_delay_and_alignment_measure_known_shifts():
 
 def test_steel_echo_moves_with_depth_at_the_soil_velocity():
     soil = Soil(4.0, 0.001)
-    steel = Pipe("steel", 0.2)
+    steel = Pipe("metal", 0.2)
     runs = [run_apex([steel], soil, d, 1e9) for d in (0.2, 0.3)]
     onsets = [onset_time(r.echoes[0], r.dt) for r in runs]
     expected = 2 * 0.1 * math.sqrt(4.0) / C0

@@ -5,9 +5,11 @@ trace of the same grid without the pipe (everything else, the PML's small reflec
 included, cancels exactly). So a probe scene is small: the pipe, ``SIDE_MARGIN`` of soil
 each side, ``BOTTOM_MARGIN`` below the invert, a thin air layer, a 10-cell PML round it.
 
-Materials (docs/design.md section 4, "Pipes as they are built"; sources in docs/experiments.md):
+Materials (docs/design.md section 4, "Pipes as they are built"; sources in docs/experiments.md);
+the pipes are the utilities world's (:class:`pipelines.scenes.utility_pipes.Pipe`, painted by
+its :func:`~pipelines.scenes.utility_pipes.pipe_paints`), with the ranges the probe ran:
 
-* steel / ductile iron: a perfect conductor (a solid disc: its inside is shielded);
+* steel / ductile iron (material "metal"): a perfect conductor (a solid disc: its inside is shielded);
 * PVC / PE: eps_r 2.8-3.3, lossless, wall 3-6 % of the outer diameter (SDR 17-35);
 * reinforced concrete: eps_r 6-10, 0.01-0.05 S/m, wall = bore / 12 + 25 mm (ASTM C76 walls
   A/B), i.e. ``(D + 0.3 m) / 14`` for outer diameter D;
@@ -33,20 +35,18 @@ from typing import Literal
 
 from pipelines.physics.constants import C0, EPS0
 from pipelines.physics.grid import cfl_time_step, iteration_count
-from pipelines.physics.model import (PEC, Box, Cylinder, Material, Model, ModelError, Receiver,
+from pipelines.physics.model import (Box, Cylinder, Material, Model, ModelError, Receiver,
                                      Source, Waveform)
 from pipelines.physics.peplinski import peplinski_at, TAU_WATER
-from pipelines.physics.subcell import Paint, averaged_map, disc, disc_below
-from pipelines.scenes.grid import tidy_cell
+from pipelines.physics.subcell import averaged_map
+from pipelines.scenes.grid import rule_cell
+from pipelines.scenes.utility_pipes import WATER, Pipe, concrete_wall, pipe_paints
+from pipelines.vocabulary import MATERIALS as PIPE_MATERIALS, UTILITY_FILLS as FILLS
 
-PipeMaterial = Literal["steel", "pvc", "concrete"]
-Fill = Literal["air", "water", "partial"]
+__all__ = ["FILLS", "PIPE_MATERIALS", "WATER", "GridRule", "Layout", "Pipe", "Soil", "cell_size", "concrete_wall",
+           "layout", "pipe_paints", "probe_model", "soil_at", "staircase_pipe", "time_window", "two_way_times",
+           "wall_delay"]
 Representation = Literal["averaged", "staircase"]
-
-PIPE_MATERIALS: tuple[str, ...] = ("steel", "pvc", "concrete")
-FILLS: tuple[str, ...] = ("air", "water", "partial")
-WATER = Material("water", 80.0, 0.05)
-AIR = Material("free_space", 1.0, 0.0)
 PVC_EPS = (2.8, 3.3)
 PVC_WALL_FRACTION = (0.03, 0.06)
 CONCRETE_EPS = (6.0, 10.0)
@@ -58,15 +58,9 @@ AIR_GAP = 0.03  # m of air above the ground (at least MIN_AIR_CELLS)
 ANTENNA_CELLS = 2  # antennas this many cells above the ground
 MIN_AIR_CELLS = 5
 TX_RX_OFFSET = 0.04  # m, rounded to whole cells (>= 1)
-BANDWIDTH_FACTOR = 2.8  # highest significant frequency of the Ricker / its centre frequency
 #: Time after the last geometric echo kept in the window, in Ricker periods (its delay to
 #: peak is sqrt(2) periods and its tail about as much again).
 WINDOW_TAIL_PERIODS = 4.0
-
-
-def concrete_wall(outer_diameter: float) -> float:
-    """ASTM C76-like wall (m) of a concrete pipe of ``outer_diameter`` (m): bore / 12 + 25 mm."""
-    return (outer_diameter + 0.3) / 14.0
 
 
 @dataclass(frozen=True)
@@ -92,64 +86,6 @@ def soil_at(sand: float, clay: float, mv: float, frequency: float,
     eps_r = eps_inf + delta / (1.0 + wt * wt)
     loss = delta * wt / (1.0 + wt * wt)
     return Soil(float(eps_r), float(sigma + 2.0 * math.pi * frequency * EPS0 * loss))
-
-
-@dataclass(frozen=True)
-class Pipe:
-    """A buried pipe (axis out of the plane).
-
-    material: steel (PEC), pvc or concrete. outer_diameter (m). wall (m), eps_wall, sigma_wall
-    (S/m): the wall of a pvc or concrete pipe (ignored for steel). fill: air, water or
-    partial, with fill_level the water's share of the bore's height (0..1; partial only).
-    cage_bars: longitudinal steel bars of ``bar_diameter`` (m) evenly round the wall's
-    mid-radius of a concrete pipe (its rebar cage as the 2-D cross-section cuts it; 0: none)."""
-
-    material: PipeMaterial
-    outer_diameter: float
-    wall: float = 0.0
-    eps_wall: float = 1.0
-    sigma_wall: float = 0.0
-    fill: Fill = "air"
-    fill_level: float = 0.0
-    cage_bars: int = 0
-    bar_diameter: float = 0.012
-
-    def __post_init__(self) -> None:
-        if self.cage_bars and self.material != "concrete":
-            raise ModelError(f"cage_bars: only a concrete pipe has a rebar cage (got '{self.material}')")
-        if self.cage_bars < 0 or not (0 < self.bar_diameter < self.wall or not self.cage_bars):
-            raise ModelError(f"cage_bars must be >= 0 and bar_diameter below the wall {self.wall:g} m "
-                             f"(got {self.cage_bars}, {self.bar_diameter})")
-        if self.material not in PIPE_MATERIALS:
-            raise ModelError(f"pipe material must be one of {', '.join(PIPE_MATERIALS)} (got '{self.material}')")
-        if self.fill not in FILLS:
-            raise ModelError(f"pipe fill must be one of {', '.join(FILLS)} (got '{self.fill}')")
-        if not (math.isfinite(self.outer_diameter) and self.outer_diameter > 0):
-            raise ModelError(f"pipe outer_diameter must be a positive length in m (got {self.outer_diameter})")
-        if self.material != "steel":
-            if not (math.isfinite(self.wall) and 0 < self.wall < self.outer_diameter / 2):
-                raise ModelError(f"pipe wall must be positive and thinner than the radius "
-                                 f"{self.outer_diameter / 2:g} m (got {self.wall})")
-            if not (math.isfinite(self.eps_wall) and self.eps_wall >= 1.0):
-                raise ModelError(f"pipe eps_wall must be at least 1 (got {self.eps_wall})")
-            if not (math.isfinite(self.sigma_wall) and self.sigma_wall >= 0.0):
-                raise ModelError(f"pipe sigma_wall must be non-negative S/m (got {self.sigma_wall})")
-        if not (0.0 <= self.fill_level <= 1.0):
-            raise ModelError(f"pipe fill_level must lie in [0, 1] (got {self.fill_level})")
-
-    @property
-    def bore(self) -> float:
-        """Inner diameter (m); 0 for steel."""
-        return 0.0 if self.material == "steel" else self.outer_diameter - 2.0 * self.wall
-
-    @property
-    def water_level(self) -> float:
-        """Water's share of the bore's height: 0 air, 1 water, fill_level partial."""
-        return {"air": 0.0, "water": 1.0}.get(self.fill, self.fill_level)
-
-    def wall_material(self) -> Material:
-        return PEC if self.material == "steel" else Material(f"{self.material}_wall", self.eps_wall,
-                                                             self.sigma_wall)
 
 
 @dataclass(frozen=True)
@@ -181,19 +117,16 @@ def cell_size(frequency: float, soil: Soil, pipes: list[Pipe], rule: GridRule) -
     """The probe cell (m) for ``pipes`` (one grid for all of them) in ``soil`` at ``frequency``."""
     if not (frequency > 0 and math.isfinite(frequency)):
         raise ModelError(f"frequency must be a positive number of Hz (got {frequency})")
-    eps = max([soil.eps_r] + [p.eps_wall for p in pipes if p.material != "steel"])
-    lam = C0 / (BANDWIDTH_FACTOR * frequency)
-    dx = lam / math.sqrt(eps) / rule.cells_per_wavelength
-    if rule.water_cells_per_wavelength > 0 and any(p.water_level > 0 and p.material != "steel" for p in pipes):
-        dx = min(dx, lam / math.sqrt(WATER.eps_r) / rule.water_cells_per_wavelength)
-    return tidy_cell(dx) / rule.refine
+    eps = max([soil.eps_r] + [p.eps_wall for p in pipes if p.material != "metal"])
+    water = any(p.water_level > 0 and p.material != "metal" for p in pipes)
+    return rule_cell(frequency, eps, rule.cells_per_wavelength, rule.water_cells_per_wavelength, water) / rule.refine
 
 
 def two_way_times(pipe: Pipe, soil: Soil, depth: float) -> dict[str, float]:
     """Two-way vertical travel times (s) at the apex from the ground to the pipe's crown
     (``crown``), to the bore's top (``bore_top``) and to the bore's far side (``far_side``)."""
     crown = 2.0 * depth * math.sqrt(soil.eps_r) / C0
-    if pipe.material == "steel":
+    if pipe.material == "metal":
         return {"crown": crown, "bore_top": crown, "far_side": crown}
     wall = 2.0 * pipe.wall * math.sqrt(pipe.eps_wall) / C0
     level = pipe.water_level
@@ -299,30 +232,6 @@ def probe_model(pipe: Pipe | None, soil: Soil, frequency: float, lay: Layout,
     return model
 
 
-def pipe_paints(pipe: Pipe, centre: tuple[float, float], dx: float = 0.0) -> list[Paint]:
-    """The pipe as shapes painted in order: the outer disc of wall, the bore of air, the water,
-    the cage's bars. A bar thinner than a cell ``dx`` would fall under the half-cover rule of
-    a perfect conductor (:mod:`pipelines.physics.subcell`) and vanish: it is floored to the one
-    cell that holds its centre (centre snapped to that cell's centre, radius 0.6 dx)."""
-    cx, cy = centre
-    r = pipe.outer_diameter / 2
-    out = [Paint(disc(cx, cy, r), pipe.wall_material())]
-    if pipe.material == "steel":
-        return out
-    rb = r - pipe.wall
-    out.append(Paint(disc(cx, cy, rb), AIR))
-    if pipe.water_level > 0:
-        out.append(Paint(disc_below(cx, cy, rb, cy - rb + 2 * rb * pipe.water_level), WATER))
-    mid = r - pipe.wall / 2
-    for k in range(pipe.cage_bars):
-        a = 2 * math.pi * k / pipe.cage_bars
-        bx, by, rad = cx + mid * math.cos(a), cy + mid * math.sin(a), pipe.bar_diameter / 2
-        if dx > 0 and rad < 0.6 * dx:
-            bx, by, rad = (math.floor(bx / dx) + 0.5) * dx, (math.floor(by / dx) + 0.5) * dx, 0.6 * dx
-        out.append(Paint(disc(bx, by, rad), PEC))
-    return out
-
-
 def staircase_pipe(pipe: Pipe, centre: tuple[float, float], dx: float) -> list:
     """The pipe as gprMax cylinders (cell-centre rule), the wall at least one cell thick and
     the bore at least one cell wide (else solid), as the paper world's scenes build it."""
@@ -330,7 +239,7 @@ def staircase_pipe(pipe: Pipe, centre: tuple[float, float], dx: float) -> list:
     r = pipe.outer_diameter / 2
     wall = pipe.wall_material()
     out: list = [Cylinder(cx, cy, r, wall.name)]
-    if pipe.material == "steel":
+    if pipe.material == "metal":
         return out
     if pipe.cage_bars:
         raise ModelError("the staircase representation holds no rebar cage")

@@ -25,6 +25,8 @@ import numpy as np
 from pipelines.probe.echo import (aligned_change, echo_difference, echo_peak_ratio, on_axis,
                                   relative_change, wall_echo_delay)
 from pipelines.probe.run import run_apex
+from pipelines.scenes.utility_pipes import cage_bars as utility_cage_bars
+from pipelines.vocabulary import UTILITY_FILLS
 from pipelines.probe.scene import (CONCRETE_EPS, CONCRETE_SIGMA, PVC_EPS, PVC_WALL_FRACTION,
                                    GridRule, Pipe, Soil, concrete_wall, layout, soil_at, time_window,
                                    two_way_times, wall_delay)
@@ -52,7 +54,7 @@ def canonical_pipes(diameter: float = CANONICAL_DIAMETER) -> dict[str, Pipe]:
     eps_p, frac = CANONICAL_PVC
     eps_c, sig_c = CANONICAL_CONCRETE
     wp, wc = frac * diameter, concrete_wall(diameter)
-    out = {"steel": Pipe("steel", diameter)}
+    out = {"steel": Pipe("metal", diameter)}
     for fill, level in (("air", 0.0), ("water", 0.0), ("partial", 0.5)):
         out[f"pvc_{fill}"] = Pipe("pvc", diameter, wp, eps_p, 0.0, fill, level)
         out[f"concrete_{fill}"] = Pipe("concrete", diameter, wc, eps_c, sig_c, fill, level)
@@ -75,7 +77,7 @@ CAGE_SPACING = 0.15
 
 def cage_bars(mid_diameter: float) -> int:
     """Longitudinal bars round a wall of mean diameter ``mid_diameter`` (m) at ``CAGE_SPACING``."""
-    return max(4, round(math.pi * mid_diameter / CAGE_SPACING))
+    return utility_cage_bars(mid_diameter, CAGE_SPACING)
 
 
 def canonical_rows(frequencies: list[float], rule: GridRule = GridRule(),
@@ -191,7 +193,7 @@ class Triplet:
 
     def pipes(self) -> list[Pipe]:
         """Steel, PVC, concrete, in that order (the class order of the studies)."""
-        return [Pipe("steel", self.diameter),
+        return [Pipe("metal", self.diameter),
                 Pipe("pvc", self.diameter, self.wall_pvc, self.eps_pvc, 0.0, self.fill, self.level),
                 Pipe("concrete", self.diameter, self.wall_concrete, self.eps_concrete,
                      self.sigma_concrete, self.fill, self.level)]
@@ -202,7 +204,7 @@ def draw_triplets(n: int, seed: int, depth: tuple[float, float] = DEPTH_BAND) ->
     partial in turn)."""
     rng = np.random.default_rng(seed)
     out = []
-    fills = ("air", "water", "partial")
+    fills = UTILITY_FILLS
     for k in range(n):
         while True:
             sand, clay = rng.uniform(*SAND_BAND), rng.uniform(*CLAY_BAND)
@@ -277,7 +279,7 @@ def triplet_table(triplets: list[Triplet]) -> dict[str, np.ndarray]:
     cols: dict[str, list] = {}
     for tr in triplets:
         for k, v in asdict(tr).items():
-            cols.setdefault(k, []).append(("air", "water", "partial").index(v) if k == "fill" else v)
+            cols.setdefault(k, []).append(UTILITY_FILLS.index(v) if k == "fill" else v)
     return {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
 
 

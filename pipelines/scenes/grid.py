@@ -37,7 +37,7 @@ from pipelines.physics.constants import C0
 from pipelines.physics.grid import cfl_time_step, iteration_count
 from pipelines.scenes.media import medium_parts, real_permittivity, static_permittivity
 from pipelines.scenes.pipes import PIPE_MATERIALS
-from pipelines.scenes.surfaces import surface_level
+from pipelines.scenes.surfaces import WATER, surface_level
 
 PML_CELLS = 10
 #: Highest significant frequency of the Ricker pulse, as a multiple of its centre frequency.
@@ -173,3 +173,15 @@ def scene_grid(spec, cfg, frequency: float) -> "ScenePlan":
         antenna_y=(ground_cells + ANTENNA_CELLS) * dx,
         tx_rx_offset=max(1, round(TX_RX_OFFSET / dx)) * dx, soil_width=width, soil_depth=depth,
         ref_cell=ref_cell)
+
+
+def rule_cell(frequency: float, eps_max: float, cells_per_wavelength: float,
+              water_cells_per_wavelength: float = 0.0, water: bool = False) -> float:
+    """The tidy cell (m) with ``cells_per_wavelength`` cells per shortest wavelength
+    c / (2.8 f sqrt(eps_max)) and, where ``water`` is counted (``water_cells_per_wavelength``
+    > 0), ``water_cells_per_wavelength`` per water's own c / (2.8 f sqrt(80)); the finer wins."""
+    lam = C0 / (BANDWIDTH_FACTOR * frequency)
+    dx = lam / math.sqrt(eps_max) / cells_per_wavelength
+    if water and water_cells_per_wavelength > 0:
+        dx = min(dx, lam / math.sqrt(WATER.eps_r) / water_cells_per_wavelength)
+    return tidy_cell(dx)
