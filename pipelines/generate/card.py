@@ -17,7 +17,7 @@ import numpy as np
 from ..artefacts import save_png as _save_png
 from ..plotting import new_figure as _figure
 from ..config import GenerateConfig, PipelineConfig
-from ..scenes.spec import SceneSpec
+from ..scenes.spec import SceneSpec, spec_fields
 from . import shards
 
 CATEGORICAL = ("material", "medium", "surface", "fill", "split")
@@ -36,12 +36,13 @@ def _atomic_text(path: Path, text: str) -> Path:
 
 
 def write_scenes_csv(path: str | Path, specs: list[SceneSpec], cfg: GenerateConfig) -> Path:
-    """One row per scene: every SceneSpec field (factors, seed, split) and its shard file."""
+    """One row per scene: every SceneSpec field of its world (factors, seed, split) and its shard file."""
+    names = spec_fields(cfg.scenes.materials)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(list(shards.SPEC_FIELDS) + ["shard"])
+    w.writerow(list(names) + ["shard"])
     for s in specs:
-        row = [getattr(s, f) for f in shards.SPEC_FIELDS]
+        row = [getattr(s, f) for f in names]
         w.writerow([repr(v) if isinstance(v, float) else v for v in row]
                    + [shards.shard_name(s.scene_id // cfg.shard_size)])
     return _atomic_text(Path(path), buf.getvalue())

@@ -5,8 +5,9 @@ holds scenes ``[k * shard_size, min((k + 1) * shard_size, n_scenes))`` and is th
 ``scenes/shard-{k:05d}.npz``. A shard holds, for its ``n`` scenes and ``F`` frequencies:
 
 - ``traces``: (n, F, n_traces, n_samples) in ``store_dtype``, Ez resampled to the stored axis;
-- every :class:`~pipelines.scenes.spec.SceneSpec` field under its own name, shape (n,)
-  (strings as fixed-width unicode, so ``allow_pickle=False`` loads them);
+- every :class:`~pipelines.scenes.spec.SceneSpec` field of its world under its own name, shape
+  (n,) (strings as fixed-width unicode, so ``allow_pickle=False`` loads them): the paper
+  world's fields in every shard, the utilities world's (wall, fill level, cage) only there;
 - ``truth_<field>``: every field of the scene module's RoI ground truth, shape (n, F, ...);
 - ``dt_native``, ``iterations_native``, ``dx_native``, ``cells_native``, ``cell_updates``: (n, F),
   the engine's grid and cost of each B-scan; ``src_positions``, ``rx_positions``: (n, F, n_traces, 2);
@@ -33,7 +34,6 @@ import os
 import re
 import tempfile
 import zipfile
-from dataclasses import fields
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -41,7 +41,7 @@ import numpy as np
 
 from ..artefacts import ArtefactError, load_npz, save_json, sha256_of
 from ..config import ConfigError
-from ..scenes.spec import SceneSpec
+from ..scenes.spec import PAPER_FIELDS, UTILITY_FIELDS
 
 FORMAT_VERSION = 2
 INDEX_NAME = "shards.json"
@@ -49,7 +49,9 @@ LOCK_NAME = ".shards.lock"
 SHARD_RE = re.compile(r"^shard-(\d{5,})\.npz$")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
-SPEC_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(SceneSpec))
+#: Scene fields every shard holds; :data:`OPTIONAL_SPEC_FIELDS` are read where a shard has them.
+SPEC_FIELDS: tuple[str, ...] = PAPER_FIELDS
+OPTIONAL_SPEC_FIELDS: tuple[str, ...] = UTILITY_FIELDS
 SHARD_KEYS: tuple[str, ...] = ("traces", "frequencies", "dt", "time_window", "scene_range",
                                "shard_index", "config_hash", "format_version", "dt_native",
                                "cell_updates") + SPEC_FIELDS
@@ -244,7 +246,7 @@ def load_shard(path: str | Path, verify: bool = True) -> dict[str, np.ndarray]:
                             f"{data['scene_id'].shape} scene ids, {data['frequencies'].shape} frequencies)")
     if traces.dtype not in (np.float16, np.float32):
         raise ArtefactError(f"{path}: traces have dtype {traces.dtype} (expected float16 or float32)")
-    for key in SPEC_FIELDS:
+    for key in SPEC_FIELDS + tuple(k for k in OPTIONAL_SPEC_FIELDS if k in data):
         if data[key].shape != (n,):
             raise ArtefactError(f"{path}: '{key}' has shape {data[key].shape}, expected ({n},)")
     return data

@@ -1,7 +1,9 @@
 """A scene at one antenna frequency as an FDTD :class:`~pipelines.physics.model.Model`.
 
 Geometry, painted in this order (a later object overrides an earlier one): the medium
-(:mod:`.media`), the surface (:mod:`.surfaces`), the pipe (:mod:`.pipes`).
+(:mod:`.media`), the surface (:mod:`.surfaces`), the pipe (:mod:`.pipes`; in the utilities
+world :mod:`.utility_pipes`, averaged over the cells it cuts and over what lies there, so that
+the scene has one geometry at every frequency).
 
 Survey: a Ricker pulse (amplitude 1 A) of centre ``frequency`` drives a Hertzian line source;
 the receiver is ``plan.tx_rx_offset`` further along +x: ``TX_RX_OFFSET`` = 4 cm (about the
@@ -26,9 +28,11 @@ from pipelines.scenes.grid import ANTENNA_CELLS, TX_RX_OFFSET, ScenePlan, scene_
 from pipelines.scenes.media import medium_geometry, medium_parts
 from pipelines.scenes.pipes import pipe_geometry, pipe_materials
 from pipelines.scenes.surfaces import surface_geometry, surface_level, surface_materials
+from pipelines.scenes.utility_pipes import Pipe, paint_pipe
+from pipelines.scenes.world import is_utilities
 
 __all__ = ["ANTENNA_CELLS", "TX_RX_OFFSET", "build_scene_model", "build_scene_models",
-           "pipe_centre", "trace_positions"]
+           "pipe_centre", "spec_pipe", "trace_positions"]
 
 
 def trace_positions(spec, cfg) -> np.ndarray:
@@ -63,7 +67,9 @@ def build_scene_model(spec, cfg, frequency: float, plan: ScenePlan | None = None
     model.materials.update(surface_materials(spec))
     model.geometry.extend(medium_geometry(spec, cfg, plan))
     model.geometry.extend(surface_geometry(spec, cfg, plan))
-    if pipe:
+    if pipe and is_utilities(cfg):
+        paint_pipe(model, spec_pipe(spec, cfg), pipe_centre(spec, cfg, plan))
+    elif pipe:
         model.materials.update(pipe_materials(spec.material, spec.fill))
         cx, cy = pipe_centre(spec, cfg, plan)
         model.geometry.extend(pipe_geometry(spec.material, spec.fill, spec.diameter, cx, cy, d))
@@ -94,6 +100,12 @@ def _untied_start(tx: float, offset: float, step: float, n: int, d: float) -> fl
         if np.all(ri - si == want) and frac.min() > 1e-6:
             return x
     return tx
+
+
+def spec_pipe(spec, cfg) -> Pipe:
+    """The utilities pipe of scene ``spec`` (its bars ``cfg.scenes.bar_diameter`` thick)."""
+    return Pipe(spec.material, spec.diameter, spec.wall, spec.eps_wall, spec.sigma_wall, spec.fill,
+                spec.fill_level, spec.cage_bars, cfg.scenes.bar_diameter)
 
 
 def build_scene_models(spec, cfg) -> list[Model]:

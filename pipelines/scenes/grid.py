@@ -13,12 +13,18 @@ Rules (lengths in metres, times in seconds, frequencies in Hz):
   grass blades are left out on purpose: they are thin or small sub-wavelength features
   (the engine's resolution check will warn about them; simulate with
   ``check_resolution=False``).
+* The utilities world's cell (:func:`utilities_cell_size`, the probe's decided rule):
+  ``cfg.scenes.cells_per_wavelength`` (15) per shortest wavelength in the slowest of the
+  medium's materials and the configured walls' top eps_r, and water at
+  ``cfg.scenes.water_cells_per_wavelength`` (10) per its own when the scene's bore holds water;
+  tolerance :data:`RULE_TOLERANCE` of the echo's peak (water-filled bores: :data:`WATER_BORE_CHANGE`).
 * Domain (PML cells inside it, gprMax's convention; 10 cells per side):
   width = the scene's line_length + 2 margin + 2 PML (whole cells, an even count so that the line
   centre ``x_centre`` is a grid node); height = PML + soil + air gap + PML, where the air
   gap is ``cfg.air_gap`` (at least five cells) and the soil depth (``soil_depth``, the
   same at every frequency of a scene) is enough for the deepest configured pipe,
-  ``cfg.depth[1] + cfg.diameter[1] + cfg.margin`` below the mean surface, but no deeper
+  ``cfg.depth[1] + cfg.diameter[1] + cfg.margin`` below the mean surface (the world's ranges,
+  :func:`pipelines.scenes.world.ranges_config`), but no deeper
   than the time window can see: a reflector deeper than v_fast T / 2 (v_fast: the fastest
   medium layer at 2.8 x the highest configured frequency, +5 %) cannot return within T,
   so that soil is left out exactly (the bottom PML absorbs it), unless this scene's pipe
@@ -38,6 +44,8 @@ from pipelines.physics.grid import cfl_time_step, iteration_count
 from pipelines.scenes.media import medium_parts, real_permittivity, static_permittivity
 from pipelines.scenes.pipes import PIPE_MATERIALS
 from pipelines.scenes.surfaces import WATER, surface_level
+from pipelines.scenes.utility_pipes import water_level
+from pipelines.scenes.world import is_utilities, ranges_config, wall_eps_max
 
 PML_CELLS = 10
 #: Highest significant frequency of the Ricker pulse, as a multiple of its centre frequency.
@@ -104,15 +112,21 @@ def tidy_cell(dx: float) -> float:
 
 def soil_eps_max(spec, cfg) -> float:
     """Largest static relative permittivity the grid must resolve (see module docstring):
-    the medium's materials and every configured (non-PEC) pipe material."""
+    the medium's materials and every configured (non-PEC) pipe material (in the utilities
+    world the top of each configured wall's eps_r range)."""
     parts = medium_parts(spec, cfg)
+    if is_utilities(cfg):
+        return max([static_permittivity(parts.materials[n]) for n in parts.soil] + wall_eps_max(cfg))
     pipes = [static_permittivity(PIPE_MATERIALS[m]) for m in cfg.materials
              if m in PIPE_MATERIALS and not PIPE_MATERIALS[m].pec]
     return max([static_permittivity(parts.materials[n]) for n in parts.soil] + pipes)
 
 
 def cell_size(spec, cfg, frequency: float) -> float:
-    """The tidy cell size (m) that resolves the scene's medium at ``frequency`` Hz."""
+    """The tidy cell size (m) that resolves the scene's medium at ``frequency`` Hz (the
+    utilities world: :func:`utilities_cell_size`)."""
+    if is_utilities(cfg):
+        return utilities_cell_size(spec, cfg, frequency)
     lam = C0 / (BANDWIDTH_FACTOR * frequency * math.sqrt(soil_eps_max(spec, cfg)))
     return tidy_cell(lam / cfg.cells_per_wavelength)
 
@@ -140,7 +154,8 @@ def time_window_reach(spec, cfg) -> float:
 def soil_depth(spec, cfg) -> float:
     """Soil below the nominal ground level (m), the same at every frequency of the scene."""
     below_mean = -surface_level(spec, cfg)
-    need = below_mean + cfg.depth[1] + cfg.diameter[1] + cfg.margin
+    reach = ranges_config(cfg)  # the world's deepest crown and widest pipe
+    need = below_mean + reach.depth[1] + reach.diameter[1] + cfg.margin
     pipe = below_mean + spec.depth + spec.diameter + cfg.margin
     return min(max(need, pipe), max(time_window_reach(spec, cfg), pipe))
 
@@ -175,6 +190,17 @@ def scene_grid(spec, cfg, frequency: float) -> "ScenePlan":
         ref_cell=ref_cell)
 
 
+# --- the utilities world's cell rule (docs/design.md section 4, "The cell rule") -------------
+
+#: The decided rule's tolerance: its echo changes by at most this share of the echo's peak
+#: against the rule at half its cell, once the grid's dispersion delay is taken out (steel,
+#: air- and part-filled pipes, 250 MHz-1 GHz: 1-6 %).
+RULE_TOLERANCE = 0.05
+#: What the rule gives a water-filled bore instead (7-22 % over the window, 4-15 % to the
+#: bore's top): no affordable rule meets RULE_TOLERANCE there (a subgrid round the bore would).
+WATER_BORE_CHANGE = (0.07, 0.22)
+
+
 def rule_cell(frequency: float, eps_max: float, cells_per_wavelength: float,
               water_cells_per_wavelength: float = 0.0, water: bool = False) -> float:
     """The tidy cell (m) with ``cells_per_wavelength`` cells per shortest wavelength
@@ -185,3 +211,14 @@ def rule_cell(frequency: float, eps_max: float, cells_per_wavelength: float,
     if water and water_cells_per_wavelength > 0:
         dx = min(dx, lam / math.sqrt(WATER.eps_r) / water_cells_per_wavelength)
     return tidy_cell(dx)
+
+
+def utilities_cell_size(spec, cfg, frequency: float) -> float:
+    """The utilities world's cell (m) at ``frequency`` Hz (:func:`rule_cell`):
+    ``scenes.cells_per_wavelength`` (15) in the slowest of the medium's materials and the
+    configured walls' top eps_r (:func:`soil_eps_max`), and ``scenes.water_cells_per_wavelength``
+    (10) in water when the scene's fill holds water (water or partial; air-filled scenes do not
+    pay for it), whatever the pipe's material: the cell never depends on the material label."""
+    w = cfg.scenes
+    return rule_cell(frequency, soil_eps_max(spec, cfg), w.cells_per_wavelength, w.water_cells_per_wavelength,
+                     water_level(spec.fill, spec.fill_level) > 0)

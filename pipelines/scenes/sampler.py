@@ -19,6 +19,12 @@ k spm .. (k+1) spm - 1). For each material independently:
   ``cfg.split`` per material, spread evenly over the scenes sorted by (medium, surface)
   so that each stratum is split in proportion too.
 
+The utilities world (``cfg.scenes.materials == "utilities"``, :mod:`pipelines.scenes.world`)
+is sampled the same way from its own stream (:data:`UTILITIES_STREAM`): fills from
+``cfg.scenes.fills``, depth and the soil from ``cfg.scenes``'s ranges, and six more Latin
+hypercube columns per scene for its pipe (outer diameter from its material's band, PVC and
+concrete sharing one; wall, wall eps_r and sigma, a partial fill's level, a concrete pipe's cage).
+
 Each scene's ``seed`` is ``SeedSequence([cfg.seed, scene_id]).generate_state(1)[0]``.
 The same config always gives the same list. ``validate_config`` raises
 :class:`pipelines.config.ConfigError` naming the field of an impossible config.
@@ -38,11 +44,14 @@ from pipelines.physics.peplinski import peplinski_at
 from pipelines.scenes.line import line_length_of
 from pipelines.scenes.media import BULK_DENSITY, HETEROGENEOUS_WINDOW, MOISTURE_BANDS, SAND_DENSITY
 from pipelines.scenes.spec import MEDIA, SPLITS, SURFACES, SceneSpec
-from pipelines.vocabulary import FILLS, MATERIALS
+from pipelines.scenes.world import PIPE_DRAWS, WORLD_RANGES, draw_pipe, is_utilities, ranges_config
+from pipelines.vocabulary import FILLS, MATERIALS, UTILITY_FILLS
 from pipelines.scenes.surfaces import ROUGH_PEAK_TO_PEAK
 
 RANGE_FIELDS = ("diameter", "depth", "x_offset", "sand", "clay", "mv")
 _CATEGORIES = {"media": MEDIA, "surfaces": SURFACES, "materials": MATERIALS, "fills": FILLS}
+#: The last word of the utilities world's sampler seeds (the paper world's is 0x5CE7E).
+UTILITIES_STREAM = 0x07111
 
 
 def _err(name: str, message: str) -> ConfigError:
@@ -57,7 +66,24 @@ def _finite(x) -> bool:
 
 
 def validate_config(cfg: GenerateConfig) -> None:
-    """Raise ConfigError naming the first field of ``cfg`` that makes sampling impossible."""
+    """Raise ConfigError naming the first field of ``cfg`` that makes sampling impossible; in
+    the utilities world its ranges are checked where the paper's are (its fills against
+    :data:`~pipelines.vocabulary.UTILITY_FILLS`), an error naming the ``scenes`` field."""
+    if not is_utilities(cfg):
+        return _validate(cfg)
+    for v in cfg.scenes.fills:
+        if v not in UTILITY_FILLS:
+            raise ConfigError(f"scenes.fills: unknown name '{v}' (known: {', '.join(UTILITY_FILLS)})")
+    try:
+        _validate(ranges_config(cfg))
+    except ConfigError as exc:
+        head, _, rest = str(exc).partition(":")
+        if head.removeprefix("generate.") in WORLD_RANGES:
+            raise ConfigError(f"scenes.{head.removeprefix('generate.')}:{rest}") from None
+        raise
+
+
+def _validate(cfg: GenerateConfig) -> None:
     if int(cfg.scenes_per_material) != cfg.scenes_per_material or cfg.scenes_per_material < 1:
         raise _err("scenes_per_material", f"must be an integer >= 1 (got {cfg.scenes_per_material})")
     for name in RANGE_FIELDS:
@@ -172,37 +198,50 @@ def scene_seed(master: int, scene_id: int) -> int:
     return int(np.random.SeedSequence([int(master), int(scene_id)]).generate_state(1)[0])
 
 
+def _lerp(r, x) -> float:
+    return float(r[0] + (r[1] - r[0]) * x)
+
+
+def _rows(cfg: GenerateConfig, material: str, combos: list[tuple], u: np.ndarray) -> list[dict]:
+    """The factors of one material's scenes from their categorical combinations and uniform
+    draws ``u`` (n, 6 + the utilities' :data:`~pipelines.scenes.world.PIPE_DRAWS`); ``cfg``
+    holds the world's ranges (:func:`~pipelines.scenes.world.ranges_config`)."""
+    mv0, mv1 = cfg.mv
+    rows = []
+    for k in range(len(combos)):
+        medium, surface, fill = combos[k]
+        sand = _lerp(cfg.sand, u[k, 3])
+        clay = _lerp((cfg.clay[0], min(cfg.clay[1], 1.0 - sand)), u[k, 4])
+        if medium == "heterogeneous":
+            width = HETEROGENEOUS_WINDOW * (mv1 - mv0)
+            mv_lo = _lerp((mv0, mv1 - width), u[k, 5])
+            mv_hi = mv_lo + width
+        else:
+            band = MOISTURE_BANDS[medium]
+            mv_lo = mv_hi = _lerp((mv0 + band[0] * (mv1 - mv0), mv0 + band[1] * (mv1 - mv0)), u[k, 5])
+            mv_lo = mv_hi = max(mv_lo, 1e-4)
+        rows.append(dict(material=material, fill=fill, diameter=_lerp(cfg.diameter, u[k, 0]),
+                         depth=_lerp(cfg.depth, u[k, 1]), x_offset=_lerp(cfg.x_offset, u[k, 2]),
+                         medium=medium, sand=sand, clay=clay, mv_lo=mv_lo, mv_hi=mv_hi,
+                         surface=surface))
+        if is_utilities(cfg):
+            rows[-1].update(draw_pipe(cfg.scenes, material, fill, u[k, 6:]))
+    return rows
+
+
 def sample_scenes(cfg: GenerateConfig) -> list[SceneSpec]:
     """All scenes of the dataset (see the module docstring); validates ``cfg`` first."""
     validate_config(cfg)
     spm = int(cfg.scenes_per_material)
     out: list[SceneSpec] = []
-    mv0, mv1 = cfg.mv
+    utilities = is_utilities(cfg)
+    fills = cfg.scenes.fills if utilities else cfg.fills
     for mi, material in enumerate(cfg.materials):
-        rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), mi, 0x5CE7E]))
-        combos = _balanced_combos(rng, spm, [tuple(cfg.media), tuple(cfg.surfaces), tuple(cfg.fills)])
-        u = _lhs(rng, spm, 6)
-
-        def lerp(r, x):
-            return float(r[0] + (r[1] - r[0]) * x)
-
-        rows = []
-        for k in range(spm):
-            medium, surface, fill = combos[k]
-            sand = lerp(cfg.sand, u[k, 3])
-            clay = lerp((cfg.clay[0], min(cfg.clay[1], 1.0 - sand)), u[k, 4])
-            if medium == "heterogeneous":
-                width = HETEROGENEOUS_WINDOW * (mv1 - mv0)
-                mv_lo = lerp((mv0, mv1 - width), u[k, 5])
-                mv_hi = mv_lo + width
-            else:
-                band = MOISTURE_BANDS[medium]
-                mv_lo = mv_hi = lerp((mv0 + band[0] * (mv1 - mv0), mv0 + band[1] * (mv1 - mv0)), u[k, 5])
-                mv_lo = mv_hi = max(mv_lo, 1e-4)
-            rows.append(dict(material=material, fill=fill, diameter=lerp(cfg.diameter, u[k, 0]),
-                             depth=lerp(cfg.depth, u[k, 1]), x_offset=lerp(cfg.x_offset, u[k, 2]),
-                             medium=medium, sand=sand, clay=clay, mv_lo=mv_lo, mv_hi=mv_hi,
-                             surface=surface))
+        rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), mi, UTILITIES_STREAM if utilities
+                                                            else 0x5CE7E]))
+        combos = _balanced_combos(rng, spm, [tuple(cfg.media), tuple(cfg.surfaces), tuple(fills)])
+        u = _lhs(rng, spm, 6 + (PIPE_DRAWS if utilities else 0))
+        rows = _rows(ranges_config(cfg), material, combos, u)
         # Splits: exact proportions, spread evenly over the scenes sorted by stratum.
         order = sorted(range(spm), key=lambda k: (cfg.media.index(rows[k]["medium"]),
                                                   cfg.surfaces.index(rows[k]["surface"]),

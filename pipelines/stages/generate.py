@@ -40,7 +40,7 @@ from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, RunLayout, SCENES_CSV
 from pipelines.artefacts import ArtefactError, save_json, sha256_of
 from pipelines.artefacts import config_hash as artefact_hash
 from pipelines.config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
-from pipelines.scenes.spec import SceneSpec
+from pipelines.scenes.spec import SceneSpec, spec_fields
 from pipelines.generate import shards
 from pipelines.generate.executors import EXECUTORS, run_tasks
 from pipelines.generate.resample import resample_traces, stored_dt
@@ -144,10 +144,11 @@ def _to_store(traces: np.ndarray, dtype: str, first_scene: int) -> np.ndarray:
     return traces.astype(dtype)
 
 
-def spec_arrays(specs: list[SceneSpec]) -> dict[str, np.ndarray]:
-    """Every SceneSpec field as an array (strings fixed-width unicode)."""
+def spec_arrays(specs: list[SceneSpec], names: tuple[str, ...] = shards.SPEC_FIELDS) -> dict[str, np.ndarray]:
+    """The SceneSpec fields ``names`` (the paper world's by default) as arrays (strings
+    fixed-width unicode)."""
     out = {}
-    for name in shards.SPEC_FIELDS:
+    for name in names:
         values = [getattr(s, name) for s in specs]
         if all(isinstance(v, str) for v in values):
             width = max([1] + [len(v) for v in values])
@@ -185,7 +186,7 @@ def compute_shard(task: ShardTask, on_scene: Callable[[float], None] | None = No
                        ("cells_native", np.int64), ("cell_updates", np.int64),
                        ("src_positions", np.float64), ("rx_positions", np.float64)):
         arrays[key] = np.asarray([s[key] for s in per_scene], dtype=dtype)
-    arrays.update(spec_arrays(task.specs))
+    arrays.update(spec_arrays(task.specs, spec_fields(cfg.scenes.materials)))
     truth_keys = list(per_scene[0]["truth"][0]) if per_scene else []
     for key in truth_keys:
         arrays[f"truth_{key}"] = np.asarray([[t[key] for t in s["truth"]] for s in per_scene])
