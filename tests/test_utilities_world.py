@@ -283,6 +283,12 @@ def test_a_utilities_dataset_stores_and_reads_back_its_scene_fields(tmp_path):
         assert SceneSpec(**rec.scene) == specs[rec.scene["scene_id"]]
     back = with_dataset_config(preset("smoke"), tmp_path / "u")
     assert back.generate.scenes == gcfg.scenes and back.generate.frequencies == gcfg.frequencies
+    # a manifest written before the [scenes] table is read as the paper world's
+    manifest = tmp_path / "u" / "scenes" / "manifest.json"
+    data = json.loads(manifest.read_text())
+    del data["config"]["generate"]["scenes"]
+    manifest.write_text(json.dumps(data))
+    assert with_dataset_config(replace(preset("smoke"), generate=gcfg), tmp_path / "u").generate.scenes.materials == "paper"
 
 
 def test_the_paper_world_s_scenes_and_hashes_are_unchanged():

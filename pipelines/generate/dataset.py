@@ -98,8 +98,9 @@ class Dataset:
 def with_dataset_config(cfg, run_dir: str | Path):
     """``cfg`` (a PipelineConfig) with its ``generate`` (and ``walls``) sections replaced by the
     ones the dataset in ``run_dir/scenes`` was generated with, read from its manifest: the
-    stages after ``generate`` need no repeated ``--set generate.*``. Unchanged when there is no
-    manifest (the stage then names the command that makes it)."""
+    stages after ``generate`` need no repeated ``--set generate.*``; a dataset recorded before
+    the ``scenes`` table existed is the paper world's, whatever the default world is now.
+    Unchanged when there is no manifest (the stage then names the command that makes it)."""
     from dataclasses import fields, replace
 
     from pipelines.config import apply_overrides
@@ -115,6 +116,8 @@ def with_dataset_config(cfg, run_dir: str | Path):
     for section in ("generate", "walls"):
         known = {f.name for f in fields(getattr(cfg, section))}
         overrides.update(_flat({k: v for k, v in (recorded.get(section) or {}).items() if k in known}, f"{section}."))
+    if recorded.get("generate") and "scenes" not in recorded["generate"]:
+        overrides["generate.scenes.materials"] = "paper"  # recorded before the [scenes] table: the paper world
     return apply_overrides(replace(cfg), overrides) if overrides else cfg
 
 
