@@ -40,7 +40,7 @@ from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, RunLayout, SCENES_CSV
 from pipelines.artefacts import ArtefactError, save_json, sha256_of
 from pipelines.artefacts import config_hash as artefact_hash
 from pipelines.config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
-from pipelines.scenes.spec import SceneSpec
+from pipelines.scenes.spec import SceneSpec, spec_fields
 from pipelines.generate import shards
 from pipelines.generate.executors import EXECUTORS, run_tasks
 from pipelines.generate.resample import resample_traces, stored_dt
@@ -58,8 +58,13 @@ def _scenes():
 
 def config_hash(gcfg: GenerateConfig | WallConfig) -> str:
     """sha256 of the generate section (or, for the wall family, of the walls section): the
-    dataset is a pure function of it."""
-    return artefact_hash(config_dict(gcfg))
+    dataset is a pure function of it. The paper world's dataset does not depend on the
+    ``scenes`` table (its utilities' ranges are unused), so that table is left out of its hash:
+    every paper-world dataset keeps the hash it had before the table existed."""
+    values = config_dict(gcfg)
+    if isinstance(gcfg, GenerateConfig) and not gcfg.scenes.utilities:
+        values.pop("scenes")
+    return artefact_hash(values)
 
 
 def family_config(cfg: PipelineConfig) -> GenerateConfig | WallConfig:
@@ -139,10 +144,11 @@ def _to_store(traces: np.ndarray, dtype: str, first_scene: int) -> np.ndarray:
     return traces.astype(dtype)
 
 
-def spec_arrays(specs: list[SceneSpec]) -> dict[str, np.ndarray]:
-    """Every SceneSpec field as an array (strings fixed-width unicode)."""
+def spec_arrays(specs: list[SceneSpec], names: tuple[str, ...] = shards.SPEC_FIELDS) -> dict[str, np.ndarray]:
+    """The SceneSpec fields ``names`` (the paper world's by default) as arrays (strings
+    fixed-width unicode)."""
     out = {}
-    for name in shards.SPEC_FIELDS:
+    for name in names:
         values = [getattr(s, name) for s in specs]
         if all(isinstance(v, str) for v in values):
             width = max([1] + [len(v) for v in values])
@@ -180,7 +186,7 @@ def compute_shard(task: ShardTask, on_scene: Callable[[float], None] | None = No
                        ("cells_native", np.int64), ("cell_updates", np.int64),
                        ("src_positions", np.float64), ("rx_positions", np.float64)):
         arrays[key] = np.asarray([s[key] for s in per_scene], dtype=dtype)
-    arrays.update(spec_arrays(task.specs))
+    arrays.update(spec_arrays(task.specs, spec_fields(cfg.scenes.materials)))
     truth_keys = list(per_scene[0]["truth"][0]) if per_scene else []
     for key in truth_keys:
         arrays[f"truth_{key}"] = np.asarray([[t[key] for t in s["truth"]] for s in per_scene])
