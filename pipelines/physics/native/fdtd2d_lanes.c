@@ -360,7 +360,6 @@ static Cone cone_of(const Lanes *g, const Probes *p, int n, int n_iter, int cone
     Cone c = {cone ? MIN(n + CONE_PAD, whole) : whole, cone ? MIN(n_iter - n + CONE_PAD, whole) : whole,
               g->nx + 1, -1, !cone};
     for (int l = 0; l < LANES; l++) {
-        if (!p->src[l]) continue;
         c.i0 = MIN(c.i0, MAX(0, MAX(p->si[l] - c.rs, p->ri[l] - c.rr)));
         c.i1 = MAX(c.i1, MIN(g->nx, MIN(p->si[l] + c.rs, p->ri[l] + c.rr)));
     }
@@ -373,15 +372,14 @@ static int row_columns(const Lanes *g, const Probes *p, const Cone *c, int i, in
         *j1 = g->ny;
         return 1;
     }
+    /* branch-free over the lanes (an idle lane repeats lane 0's probes), so it vectorises */
     int lo = g->ny + 1, hi = -1;
     for (int l = 0; l < LANES; l++) {
-        if (!p->src[l]) continue;
         const int ws = c->rs - abs(i - p->si[l]), wr = c->rr - abs(i - p->ri[l]);
-        if (ws < 0 || wr < 0) continue;
         const int a = MAX(0, MAX(p->sj[l] - ws, p->rj[l] - wr)), b = MIN(g->ny, MIN(p->sj[l] + ws, p->rj[l] + wr));
-        if (a > b) continue;
-        lo = MIN(lo, a);
-        hi = MAX(hi, b);
+        const int ok = (ws >= 0) & (wr >= 0) & (a <= b);
+        lo = MIN(lo, ok ? a : g->ny + 1);
+        hi = MAX(hi, ok ? b : -1);
     }
     *j0 = lo;
     *j1 = hi;
@@ -490,6 +488,9 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
                 p.out[l] = out + (size_t)b * 3 * n_iter;
                 p.si_lo = MIN(p.si_lo, p.si[l]); p.si_hi = MAX(p.si_hi, p.si[l]);
                 p.ri_lo = MIN(p.ri_lo, p.ri[l]); p.ri_hi = MAX(p.ri_hi, p.ri[l]);
+            }
+            for (int l = nb; l < LANES; l++) { /* idle lanes: lane 0's probes, no source, no output */
+                p.si[l] = p.si[0]; p.sj[l] = p.sj[0]; p.ri[l] = p.ri[0]; p.rj[l] = p.rj[0];
             }
             Lanes g = {nx, ny, P, T, ca + m * N, cb + m * N, P > 0 ? zt + m * (size_t)P * N : NULL,
                        e0eqt2, eqt, pml + m * 32 * (size_t)T, cbx + m * N, cby + m * N, dbx, dby, db, inv_dx, inv_dy,
