@@ -31,37 +31,52 @@ def _bench_model():
 
 
 def _two_poles(cm):
-    """``cm`` with a second Debye pole of zero strength (it adds exactly 0 to every node)."""
+    """``cm`` with a second Debye pole of its own relaxation and strength in every soil node
+    (half the first pole's zt): another medium, through the kernels' several-pole passes."""
     c, f32 = cm.coeffs, np.float32
-    two = replace(c, eqt=np.concatenate([c.eqt, f32([0.5])]), e0eqt2=np.concatenate([c.e0eqt2, f32([1e-12])]),
-                  zt=np.concatenate([c.zt, np.zeros_like(c.zt)]))
+    two = replace(c, eqt=np.concatenate([c.eqt, f32([0.9])]), e0eqt2=np.concatenate([c.e0eqt2, 0.5 * c.e0eqt2]),
+                  zt=np.concatenate([c.zt, 0.5 * c.zt]))
     return replace(cm, coeffs=two)
+
+
+def _no_pml():
+    from pipelines.physics.compiled import compile_model
+    from pipelines.physics.examples import cylinder_bscan_2d
+
+    m = cylinder_bscan_2d()
+    m.pml_cells = 0
+    return compile_model(m)
 
 
 def _same(a: dict, b: dict) -> bool:
     return all(np.array_equal(a[k], b[k]) for k in ("Ez", "Hx", "Hy"))
 
 
-@pytest.mark.parametrize("case,n,cone,block", [
-    ("bench", 13, False, 1),   # no Debye pole, 10-cell PML on a small grid; groups of 7 and 6
-    ("bench", 13, True, 5),    # the light cone with five steps per sweep
-    ("quick", 11, False, 16),  # one Debye pole (the fused pass), 16 steps per sweep
-    ("quick", 11, True, 3),
-    ("two-pole", 9, True, 4),  # several poles take the generic passes
+@pytest.mark.parametrize("case,n,cone,block,lanes", [
+    ("bench", 13, False, 1, 8),   # no Debye pole, 10-cell PML on a small grid; groups of 6 and 7
+    ("bench", 13, True, 5, 8),    # the light cone, five steps per sweep (637 steps: a short last one)
+    ("bench", 16, True, 2, 8),    # two full groups of 8
+    ("no-pml", 10, True, 4, 8),   # no PML at all: the spans without slabs
+    ("quick", 11, False, 16, 8),  # one Debye pole (the fused pass), 16 steps per sweep
+    ("quick", 11, True, 5, 8),    # 336 steps in sweeps of 5: a short last one
+    ("quick", 9, True, 3, 4),     # the kernel built for 4 lanes: groups of 3 + 3 + 3
+    ("two-pole", 9, True, 4, 8),  # two poles of their own take the generic passes
 ])
-def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block):
+def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
     from pipelines.physics.compiled import trace_set
     from pipelines.physics.solver_native import run_native
 
-    cm = _bench_model() if case == "bench" else _quick_scene()
+    cm = {"bench": _bench_model, "no-pml": _no_pml}.get(case, _quick_scene)()
     cm = _two_poles(cm) if case == "two-pole" else cm
     ts = trace_set([cm], n)
     ref = run_native([cm], ts, light_cone=False, kernel="trace")
-    got = run_native([cm], ts, light_cone=cone, kernel="lanes", time_block=block)
+    got = run_native([cm], ts, light_cone=cone, kernel="lanes", time_block=block, lanes=lanes)
     assert _same(got, ref)
     # every trace carries its own echo: neighbouring lanes are not copies of one another
     assert np.abs(ref["Ez"]).max() > 0.1
     assert np.abs(np.diff(ref["Ez"], axis=0)).max() > 1e-4 * np.abs(ref["Ez"]).max()
+    if case == "two-pole":  # the second pole is a medium of its own, not an exact no-op
+        assert not np.array_equal(ref["Ez"], run_native([_quick_scene()], ts, kernel="trace")["Ez"])
 
 
 def test_lanes_keep_models_apart_and_fill_part_groups():
@@ -129,3 +144,5 @@ def test_bad_kernel_settings_are_refused():
         run_native([cm], ts, kernel="simd")
     with pytest.raises(ValueError, match="time_block"):
         run_native([cm], ts, kernel="lanes", time_block=65)
+    with pytest.raises(ValueError, match="lanes must be one of"):
+        run_native([cm], ts, kernel="lanes", lanes=3)

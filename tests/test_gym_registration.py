@@ -13,6 +13,8 @@ CHECK = "print('acgpr/Survey-v0' in gym.registry, 'gymnasium' in sys.modules)"
     "import gymnasium as gym, pipelines",
     "import pipelines, gymnasium as gym",
     "import pipelines.physics.simulate; import gymnasium as gym",
+    # a library asking whether Gymnasium is installed, without importing it, spends nothing
+    "import importlib.util, pipelines; importlib.util.find_spec('gymnasium'); import gymnasium as gym",
 ])
 def test_the_id_is_registered_in_either_import_order(imports):
     out = subprocess.run([sys.executable, "-c", f"import sys; {imports}; {CHECK}"],

@@ -229,7 +229,7 @@ def return_freed_memory() -> None:
         import ctypes
 
         ctypes.CDLL(None).malloc_trim(0)
-    except (OSError, AttributeError):
+    except Exception:  # no glibc (or no C library by that call): nothing to hand back
         pass
 
 
@@ -323,8 +323,9 @@ def chunk_traces(g: GridSize, n_traces: int, memory_budget: int) -> int:
 
 def estimate_grids(grids: Sequence[GridSize], n_traces: int = 1, backend: str = "native",
                    memory_budget: int = 2 << 30, threads: Optional[int] = None,
-                   compiled: bool = False, device: str = "cpu") -> ResourceEstimate:
-    """The estimate of simulate_many for models of these grid sizes (module doc)."""
+                   compiled: bool = False, device: str = "cpu", kernel: str = "auto") -> ResourceEstimate:
+    """The estimate of simulate_many for models of these grid sizes (module doc); kernel: the
+    native kernel asked for ("auto", "lanes", "trace")."""
     if isinstance(n_traces, bool) or not isinstance(n_traces, int) or n_traces < 1:
         raise ModelError(f"the number of traces must be an integer >= 1 (got {n_traces!r})")
     if not grids:
@@ -348,9 +349,12 @@ def estimate_grids(grids: Sequence[GridSize], n_traces: int = 1, backend: str = 
         g = GridSize(nx, ny, poles, pml, iters)
         b = chunk_traces(g, members * n_traces, memory_budget)
         models_in_chunk = min(members, -(-b // n_traces) + 1)
-        if backend == "native" and b >= LANE_KERNEL_MIN_TRACES * models_in_chunk:
-            # the trace-lanes kernel: each thread's group holds LANES traces' fields, full or not
-            k = min(-(-b // LANES), threads) * LANES
+        if backend == "native" and kernel != "trace" and (
+                kernel == "lanes" or b >= LANE_KERNEL_MIN_TRACES * max(1, -(-b // n_traces))):
+            # the trace-lanes kernel (taken whenever the chunk's fewest possible models average 4
+            # traces): each thread's group holds LANES traces' fields, full or not; each model's
+            # traces form their own groups, at most ceil(b / LANES) + models_in_chunk - 1 of them
+            k = min(-(-b // LANES) + models_in_chunk - 1, threads) * LANES
             mats = models_in_chunk * g.nodes * (16 + 4 * poles)
             fields = k * 4 * g.nodes * (3 + poles)
         elif backend == "native":
@@ -378,14 +382,15 @@ def estimate_grids(grids: Sequence[GridSize], n_traces: int = 1, backend: str = 
 
 def estimate_resources(models, n_traces: int = 1, backend: str = "native",
                        memory_budget: int = 2 << 30, threads: Optional[int] = None,
-                       device: str = "cpu") -> ResourceEstimate:
+                       device: str = "cpu", kernel: str = "auto") -> ResourceEstimate:
     """The estimated peak memory and cell updates of ``simulate_many(models, n_traces)``.
 
     models: a Model, a CompiledModel or a list of either (all of one kind); backend:
     "native" or "torch" (as :func:`pipelines.physics.simulate.resolve_backend` returns);
     memory_budget: simulate_many's chunk budget; threads: of the native kernel (default
     :func:`native_threads`); device: "cpu" or a CUDA device (then the time loop's fields go
-    to ``device_bytes``). Nothing proportional to the grid is allocated. Raises
+    to ``device_bytes``); kernel: the native kernel asked for ("auto", "lanes", "trace").
+    Nothing proportional to the grid is allocated. Raises
     ModelError for a model whose sizes are not finite or absurd (module constants).
     """
     from .compiled import CompiledModel
@@ -393,7 +398,8 @@ def estimate_resources(models, n_traces: int = 1, backend: str = "native",
     items = list(models) if isinstance(models, (list, tuple)) else [models]
     grids = [grid_size(m) for m in items]
     compiled = bool(items) and all(isinstance(m, CompiledModel) for m in items)
-    return estimate_grids(grids, n_traces, backend, memory_budget, threads, compiled=compiled, device=device)
+    return estimate_grids(grids, n_traces, backend, memory_budget, threads, compiled=compiled, device=device,
+                          kernel=kernel)
 
 
 def check_resources(estimate: ResourceEstimate, max_memory: Optional[int] = None,

@@ -89,12 +89,14 @@ def bytes_per_trace(cm: CompiledModel) -> int:
 
 
 def preflight(models: list[Model], n_traces: int = 1, backend: str = "native", device: str = "cpu",
-              memory_budget: int = 2 << 30, max_memory: int | None = None) -> resources.ResourceEstimate:
+              memory_budget: int = 2 << 30, max_memory: int | None = None,
+              native_kernel: str = "auto") -> resources.ResourceEstimate:
     """The checks of a run that need no allocation: the resource estimate against
     ``max_memory`` (None: the default share of the available memory) and the first and last
     trace of every model inside its domain. Returns the estimate; raises ModelError."""
     n_traces = _trace_count(n_traces)
-    est = resources.estimate_resources(models, n_traces, backend, memory_budget, device=device)
+    est = resources.estimate_resources(models, n_traces, backend, memory_budget, device=device,
+                                       kernel=native_kernel)
     what = f"model '{models[0].title}'" if len(models) == 1 and models[0].title else (
         "the model" if len(models) == 1 else f"the {len(models)} models")
     resources.check_resources(est, max_memory, what)
@@ -160,12 +162,12 @@ def simulate_many(models: list[Model], n_traces: int = 1, device: str = "cpu",
     n_traces = _trace_count(n_traces)
     if any(not m.classic for m in models):
         return [simulate_many([m], n_traces, device, backend, memory_budget, check_resolution,
-                              max_memory, light_cone)[0] if m.classic else
+                              max_memory, light_cone, native_kernel)[0] if m.classic else
                 _simulate_extended(m, n_traces, device, backend, max_memory) for m in models]
     which = resolve_backend(device, backend)
     if not models:
         return []
-    preflight(models, n_traces, which, device, memory_budget, max_memory)
+    preflight(models, n_traces, which, device, memory_budget, max_memory, native_kernel)
     compiled = [compile_model(m, check_resolution) for m in models]
     resources.return_freed_memory()
     results: list[SimulationResult | None] = [None] * len(models)

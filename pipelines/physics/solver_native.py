@@ -10,7 +10,6 @@ least :data:`LANE_KERNEL_MIN_TRACES` traces (below that most lanes would idle).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -18,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import LANE_KERNEL_MIN_TRACES, LANES, load_kernel, load_lanes_kernel
+from .native import LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, load_kernel, load_lanes_kernel
 from .pml import oriented, slab_regions
 
 
@@ -78,7 +77,7 @@ def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int) -> int:
 
 def choose_kernel(traces: TraceSet) -> str:
     """"lanes" when the models average at least :data:`LANE_KERNEL_MIN_TRACES` traces each,
-    else "trace"."""
+    else "trace" (each model's traces are consecutive, as :func:`trace_set` lays them out)."""
     models = len(np.unique(traces.model_index))
     return "lanes" if len(traces.model_index) >= LANE_KERNEL_MIN_TRACES * models else "trace"
 
@@ -99,7 +98,12 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
         raise ValueError(f"kernel must be one of {', '.join(KERNELS)} (got '{kernel}')")
     if not 0 <= int(time_block) <= 64:
         raise ValueError(f"time_block must be 1 to 64 time steps, or 0 for the default (got {time_block})")
-    kernel = choose_kernel(traces) if kernel == "auto" else kernel
+    if lanes not in LANE_WIDTHS:
+        raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))} (got {lanes})")
+    chosen = choose_kernel(traces) if kernel == "auto" else kernel
+    if chosen == "lanes" and load_lanes_kernel(lanes) is None and kernel == "auto":
+        chosen = "trace"  # the lanes build failed where the trace kernel's did not
+    kernel = chosen
     fn = load_kernel() if kernel == "trace" else load_lanes_kernel(lanes)
     if fn is None:
         raise RuntimeError("the native kernel is not available (no C compiler?)")
@@ -114,13 +118,16 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     else:
         starts = lane_groups(traces.model_index, lanes)
         if not time_block:
-            running = min(len(starts) - 1, _threads or os.cpu_count() or 1)
+            from .resources import native_threads
+
+            running = min(len(starts) - 1, _threads or native_threads())
             time_block = time_block_for(a.nx, a.ny, a.P, running)
-        cbx, cby = a.cb * np.float32(a.inv_dx), a.cb * np.float32(a.inv_dy)
+        cbx, cby = _stack(models, "cbx"), _stack(models, "cby")
         failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
                       int(time_block), _threads, _ptr(out))
     if failures:
-        raise MemoryError(f"the native kernel could not allocate the fields of {failures} traces")
+        what = "lane groups" if kernel == "lanes" else "traces"
+        raise MemoryError(f"the native kernel could not allocate the fields of {failures} {what}")
     return {"Ez": out[:, 0].copy(), "Hx": out[:, 1].copy(), "Hy": out[:, 2].copy()}
 
 
@@ -162,13 +169,18 @@ class _Arrays:
     inv_dy: float
 
 
+def _stack(models: list[CompiledModel], name: str) -> np.ndarray:
+    """One coefficient array of every model, float32 (M, nx + 1, ny + 1), contiguous."""
+    return np.ascontiguousarray(np.stack([getattr(m.coeffs, name) for m in models]), dtype=np.float32)
+
+
 def _kernel_arrays(models: list[CompiledModel], traces: TraceSet) -> _Arrays:
     cm0 = models[0]
     nx, ny = cm0.nx, cm0.ny
     f32 = np.float32
 
     def stack(name: str) -> np.ndarray:
-        return np.ascontiguousarray(np.stack([getattr(m.coeffs, name) for m in models]), dtype=f32)
+        return _stack(models, name)
 
     dispersive = any(m.coeffs.dispersive for m in models)
     P = len(cm0.coeffs.eqt) if dispersive else 0

@@ -20,7 +20,11 @@ LANES_SOURCE = Path(__file__).with_name("fdtd2d_lanes.c")
 #: traces a model needs (on average in a run) for the lanes kernel to be chosen.
 LANES = 8
 LANE_KERNEL_MIN_TRACES = LANES // 2
-FLAGS = ["-O3", "-march=native", "-fopenmp", "-std=c99"]
+#: Lane counts the lanes kernel may be built for (``lanes`` of :func:`load_lanes_kernel`).
+LANE_WIDTHS: tuple[int, ...] = (4, 8)
+#: -ffp-contract=off: no multiply-add is fused into an FMA by any compiler (GCC's ISO mode
+#: already does not; clang's default does), so every kernel rounds as the torch solver does.
+FLAGS = ["-O3", "-march=native", "-fopenmp", "-std=c99", "-ffp-contract=off"]
 
 
 @lru_cache(maxsize=1)
@@ -39,7 +43,9 @@ def load_kernel():
 @lru_cache(maxsize=None)
 def load_lanes_kernel(lanes: int = LANES):
     """The ctypes function ``acgpr_fdtd2d_lanes_run`` (fdtd2d_lanes.c) built for ``lanes``
-    traces per group, or None."""
+    traces per group (one of :data:`LANE_WIDTHS`), or None."""
+    if lanes not in LANE_WIDTHS:
+        raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))} (got {lanes})")
     lib = load_library(LANES_SOURCE, [*FLAGS, f"-DLANES={int(lanes)}"])
     if lib is None:
         return None

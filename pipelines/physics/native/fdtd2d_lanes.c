@@ -33,6 +33,8 @@
  * tz (P, nx+1, ny+1, LANES); PML phi blocks (T, ny, LANES) and (nx, T, LANES). group_start
  * (G + 1): the traces of group g are group_start[g] .. group_start[g+1]-1 (at most LANES, one
  * model); a group's unused lanes run with a zero source and their samples are dropped.
+ * The PML slabs must not meet (2 T < min(nx, ny), as compile_model requires); a run that
+ * breaks this, or a group of more than LANES traces, is refused (counted as failed).
  */
 #include <stdlib.h>
 #include <string.h>
@@ -144,7 +146,7 @@ static void e_interior(const Lanes *g, int i, int ja, int jb) {
      * operations per node in the same order) */
     for (int j = ja; j <= jb; j++) {
         const vf e = ezr[j];
-        vf phi = e - e; /* +0 in every lane, as fdtd2d.c's accumulator starts */
+        vf phi = {0}; /* +0 in every lane, as fdtd2d.c's accumulator starts */
         for (int p = 0; p < P; p++) {
             vf *t = g->tz + (size_t)p * N + o;
             const float z = g->zt[(size_t)p * N + o + j];
@@ -160,9 +162,9 @@ static void e_interior(const Lanes *g, int i, int ja, int jb) {
 static void e_row(const Lanes *g, int i, int j0, int j1) {
     const int nx = g->nx, ny = g->ny, T = g->T;
     const size_t o = NODE(i, 0);
-    vf *restrict ezr = g->ez + o;
-    const vf *restrict hyr = g->hy + o, *restrict hxr = g->hx + o;
-    const float *restrict cbr = g->cb + o;
+    vf *ezr = g->ez + o; /* not restrict: e_interior writes these nodes first */
+    const vf *hyr = g->hy + o, *hxr = g->hx + o;
+    const float *cbr = g->cb + o;
     if (i >= 1) e_interior(g, i, MAX(j0, 1), MIN(j1, ny - 1));
     if (T == 0) return;
     const int jx = MIN(j1, ny - 1);
@@ -430,7 +432,7 @@ static void sweep(const Lanes *g, const Probes *p, int n0, int k, int n_iter, in
 /* n zeroed vectors, 64-byte aligned, from calloc (*raw: the block to free): a large block
  * comes as untouched zero pages, so nodes the light cone never reaches take no memory. */
 static vf *zeroed(size_t n, void **raw) {
-    *raw = calloc(n * sizeof(vf) + 64, 1);
+    *raw = calloc(n + 2, sizeof(vf));
     if (!*raw) return NULL;
     return (vf *)(((uintptr_t)*raw + 63) & ~(uintptr_t)63);
 }
@@ -465,6 +467,7 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
                            float inv_dx, float inv_dy, int cone, int depth, int threads, float *out) {
     const size_t N = (size_t)(nx + 1) * (size_t)(ny + 1);
     int failures = 0;
+    if (T < 0 || 2 * T >= MIN(nx, ny)) return G; /* the spans assume slabs that do not meet */
     const int team = threads > 0 ? threads : omp_get_max_threads();
 #pragma omp parallel num_threads(team) reduction(+ : failures)
     {
@@ -475,6 +478,7 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
 #pragma omp for schedule(dynamic, 1)
         for (int gi = 0; gi < G; gi++) {
             const int b0 = group_start[gi], nb = group_start[gi + 1] - b0;
+            if (nb < 1 || nb > LANES) { failures += 1; continue; } /* a malformed group: refused */
             const size_t m = (size_t)model_index[b0];
             Probes p;
             memset(&p, 0, sizeof p);
