@@ -15,7 +15,8 @@ from .agents import (EPSILON_SCHEDULES, IMAGE_STORAGE, LOSSES, MOVED_AGENT_FIELD
                      AgentConfig, DQNConfig, EpsilonSchedule, QLearningConfig)
 from .errors import ConfigError
 from .evaluate import EvaluateConfig
-from .generate import FAMILIES, STORE_DTYPES, WALL_TYPES, GenerateConfig, WallConfig
+from .generate import (FAMILIES, STORE_DTYPES, WALL_TYPES, WINDOW_FIELDS, WINDOW_RULES, GenerateConfig, WallConfig,
+                       dataset_fields)
 from .overrides import apply_overrides, config_dict, load_overrides, parse_sets, resolve_config
 from .perception import REFINE_KINDS, ROI_REFINE_FIELDS, ClassifierConfig, DetectorConfig, RoiConfig
 from .pipeline import PipelineConfig

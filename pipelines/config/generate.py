@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 #: Scene families of ``generate.family``.
 FAMILIES: tuple[str, ...] = ("soil", "wall")
@@ -11,6 +11,11 @@ FAMILIES: tuple[str, ...] = ("soil", "wall")
 STORE_DTYPES: tuple[str, ...] = ("float16", "float32")
 #: Structural wall types of ``walls.wall_types``.
 WALL_TYPES: tuple[str, ...] = ("concrete", "brick")
+#: How long each soil B-scan is simulated (``generate.window_rule``).
+WINDOW_RULES: tuple[str, ...] = ("fixed", "pipe")
+#: Fields that change nothing under ``window_rule = "fixed"``: left out of the dataset's config
+#: hash there (:func:`dataset_fields`), so datasets made before they existed keep their hash.
+WINDOW_FIELDS: tuple[str, ...] = ("window_rule", "window_periods", "window_taper_periods")
 
 
 @dataclass(frozen=True)
@@ -40,7 +45,21 @@ class GenerateConfig:
     line_length: float = 2.0
     """the longest survey line (m); a scene's line is (n_traces - 1) x spacing, capped here"""
     time_window: float = 15e-9
-    """recorded time per trace (s)"""
+    """recorded time per trace (s): the stored record is ``n_samples`` samples over it at every
+    frequency; the longest time any B-scan is simulated (``window_rule``)"""
+    window_rule: str = "fixed"
+    """how long each B-scan is simulated, one of :data:`WINDOW_RULES`: "fixed" = ``time_window`` at
+    every frequency (the smoke and quick presets); "pipe" = per scene and frequency, up to the peak
+    of the echo from the far side of this scene's pipe (two-way through the medium's slowest
+    layers and the pipe's fill, pipelines.scenes.window) plus ``window_periods`` periods, at most
+    ``time_window``; the grid's soil then reaches only as deep as that window can see. The stored
+    record keeps its ``time_window`` axis: exact up to the taper, zero after the simulated window"""
+    window_periods: float = 4.0
+    """rule "pipe": periods of the centre frequency (1 / f, s) simulated after the far-side echo's
+    peak: the wavelet's tail, the ground-truth box's legs (its 3 periods after the apex) and the taper"""
+    window_taper_periods: float = 1.0
+    """rule "pipe": the last periods of the simulated window, in which the record fades to zero
+    (raised cosine), so that it ends without a step"""
     diameter: tuple[float, float] = (0.03, 0.3)
     """(min, max) range sampled for the pipe's diameter (m)"""
     depth: tuple[float, float] = (0.1, 0.5)
@@ -92,6 +111,30 @@ class GenerateConfig:
             raise ValueError(f"generate.time_window must be positive (got {self.time_window})")
         if not self.frequencies or any(not f > 0 for f in self.frequencies):
             raise ValueError(f"generate.frequencies must be positive (got {self.frequencies})")
+        self._check_window()
+
+    def _check_window(self) -> None:
+        """ValueError naming the window field that is impossible."""
+        if self.window_rule not in WINDOW_RULES:
+            raise ValueError(f"generate.window_rule must be one of {', '.join(WINDOW_RULES)} "
+                             f"(got '{self.window_rule}')")
+        for name in ("window_periods", "window_taper_periods"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"generate.{name} must be a finite number of periods >= 0 (got {v})")
+        if self.window_taper_periods > self.window_periods:
+            raise ValueError(f"generate.window_taper_periods ({self.window_taper_periods:g}) must not exceed "
+                             f"generate.window_periods ({self.window_periods:g})")
+
+
+def dataset_fields(cfg: GenerateConfig) -> dict:
+    """The generate section as the dataset's config hash sees it: every field, except the
+    :data:`WINDOW_FIELDS` under ``window_rule = "fixed"`` (they change nothing there)."""
+    out = asdict(cfg)
+    if cfg.window_rule == "fixed":
+        for name in WINDOW_FIELDS:
+            out.pop(name)
+    return out
 
 
 @dataclass(frozen=True)
