@@ -49,12 +49,13 @@ def build_scene_model(spec, cfg, frequency: float, plan: ScenePlan | None = None
     """The FDTD model of scene ``spec`` at antenna centre ``frequency`` (Hz); simulate it
     with ``n_traces = cfg.n_traces`` (``pipelines.physics.simulate.simulate``).
 
-    plan: the scene's grid plan at that frequency (computed when None).
+    plan: the scene's grid plan at that frequency (computed when None); the model runs for its
+    simulated window ``plan.window`` (``cfg.time_window`` under the "fixed" window rule).
     pipe: False leaves the pipe out (the scene's background, e.g. for background removal
     or clutter estimates); everything else, the grid included, is identical."""
     plan = plan if plan is not None else scene_grid(spec, cfg, frequency)
     d = plan.dx
-    model = Model(domain=plan.domain, cell=(d, d), time_window=cfg.time_window,
+    model = Model(domain=plan.domain, cell=(d, d), time_window=plan.window,
                   title=(f"scene {spec.scene_id}: {spec.material}/{spec.fill} pipe, {spec.medium}, "
                          f"{spec.surface} surface, {frequency / 1e6:g} MHz"),
                   pml_cells=plan.pml_cells)

@@ -22,9 +22,14 @@ Rules (lengths in metres, times in seconds, frequencies in Hz):
   than the time window can see: a reflector deeper than v_fast T / 2 (v_fast: the fastest
   medium layer at 2.8 x the highest configured frequency, +5 %) cannot return within T,
   so that soil is left out exactly (the bottom PML absorbs it), unless this scene's pipe
-  lies deeper (then the soil reaches ``margin`` below the pipe).
-* Time: dt is gprMax's 2-D CFL step, ``iterations = ceil(T / dt) + 1`` with
-  T = ``cfg.time_window`` (one window per preset, so every frequency shares the stored axis).
+  lies deeper (then the soil reaches ``margin`` below the pipe). Under ``window_rule = "pipe"``
+  each frequency's grid keeps only the soil its own simulated window can see (``grid_depth``:
+  the same reach with T_sim, at least ``margin`` below the pipe, at most ``soil_depth``); the rows
+  it keeps are the "fixed" grid's, shifted by whole cells, and a fractal soil's field keeps its
+  ``soil_depth`` extent, so every frequency still sees the same soil.
+* Time: dt is gprMax's 2-D CFL step, ``iterations = ceil(T_sim / dt) + 1`` with T_sim the
+  simulated window (:mod:`pipelines.scenes.window`): ``cfg.time_window`` under the "fixed" rule
+  (every frequency shares the stored axis either way).
 * Cost = n_traces x cells x iterations (cell updates; ~1.7e9 per second on 2 CPU cores).
 """
 
@@ -38,6 +43,7 @@ from pipelines.physics.grid import cfl_time_step, iteration_count
 from pipelines.scenes.media import medium_parts, real_permittivity, static_permittivity
 from pipelines.scenes.pipes import PIPE_MATERIALS
 from pipelines.scenes.surfaces import surface_level
+from pipelines.scenes.window import simulated_window
 
 PML_CELLS = 10
 #: Highest significant frequency of the Ricker pulse, as a multiple of its centre frequency.
@@ -64,7 +70,9 @@ class ScenePlan:
     of the antennas (m); tx_rx_offset: receiver minus source x (m), ``TX_RX_OFFSET`` rounded
     to whole cells so that both snap to the grid alike at every trace. soil_width (line + 2 margins) and soil_depth (below ground_y, PML
     not counted) are frequency-independent; ref_cell: the scene's finest cell over all its
-    frequencies (the reference grid of its fractal soil).
+    frequencies (the reference grid of its fractal soil). window: the simulated time (s,
+    iterations = ceil(window / dt) + 1); grid_depth: the soil this grid holds below ground_y (m,
+    PML not counted, <= soil_depth; equal to it under the "fixed" window rule).
     """
 
     frequency: float
@@ -87,6 +95,8 @@ class ScenePlan:
     soil_width: float
     soil_depth: float
     ref_cell: float
+    window: float
+    grid_depth: float
 
     @property
     def mcells(self) -> float:
@@ -117,14 +127,14 @@ def cell_size(spec, cfg, frequency: float) -> float:
     return tidy_cell(lam / cfg.cells_per_wavelength)
 
 
-def time_window_reach(spec, cfg) -> float:
+def time_window_reach(spec, cfg, window: float | None = None) -> float:
     """Deepest point below the ground (m) from which an echo can return within the window.
 
-    One-way time T / 2 through the medium's layers, each at its fastest material's velocity
-    at 2.8 x the highest configured frequency, times 1.05."""
+    One-way time T / 2 (T: ``window`` s, default ``cfg.time_window``) through the medium's layers,
+    each at its fastest material's velocity at 2.8 x the highest configured frequency, times 1.05."""
     f_hi = BANDWIDTH_FACTOR * max(cfg.frequencies)
     parts = medium_parts(spec, cfg)
-    left = cfg.time_window / 2.0
+    left = (cfg.time_window if window is None else window) / 2.0
     depth = 0.0
     for thickness, names in parts.layers:
         eps = min(real_permittivity(parts.materials[n], f_hi) for n in names)
@@ -145,6 +155,17 @@ def soil_depth(spec, cfg) -> float:
     return min(max(need, pipe), max(time_window_reach(spec, cfg), pipe))
 
 
+def grid_depth(spec, cfg, window: float) -> float:
+    """Soil below the nominal ground level (m) of a grid simulated for ``window`` s: what that
+    window can see (:func:`time_window_reach`), at least ``cfg.margin`` below the pipe, at most
+    :func:`soil_depth`; :func:`soil_depth` itself under the "fixed" window rule."""
+    depth = soil_depth(spec, cfg)
+    if cfg.window_rule == "fixed":
+        return depth
+    pipe = -surface_level(spec, cfg) + spec.depth + spec.diameter + cfg.margin
+    return min(depth, max(time_window_reach(spec, cfg, window), pipe))
+
+
 def scene_grid(spec, cfg, frequency: float) -> "ScenePlan":
     """The grid plan of scene ``spec`` at ``frequency`` Hz under config ``cfg``."""
     if not (frequency > 0 and math.isfinite(frequency)):
@@ -153,14 +174,16 @@ def scene_grid(spec, cfg, frequency: float) -> "ScenePlan":
     ref_cell = min(cell_size(spec, cfg, f) for f in set(cfg.frequencies) | {frequency})
     width = spec.line_length + 2.0 * cfg.margin
     depth = soil_depth(spec, cfg)
+    window = simulated_window(spec, cfg, frequency, ANTENNA_CELLS * dx, dx)
+    grid_soil = grid_depth(spec, cfg, window)
     n_line = int(math.ceil(width / dx - 1e-9))
     nx = 2 * PML_CELLS + n_line + (n_line % 2)
-    n_soil = int(math.ceil(depth / dx - 1e-9))
+    n_soil = int(math.ceil(grid_soil / dx - 1e-9))
     n_air = max(int(math.ceil(cfg.air_gap / dx - 1e-9)), MIN_AIR_CELLS)
     ground_cells = PML_CELLS + n_soil
     ny = ground_cells + n_air + PML_CELLS
     dt = cfl_time_step(dx, dx)
-    iterations = iteration_count(cfg.time_window, dt)
+    iterations = iteration_count(window, dt)
     n_cells = nx * ny
     eps_max = soil_eps_max(spec, cfg)
     lam = C0 / (BANDWIDTH_FACTOR * frequency * math.sqrt(eps_max))
@@ -172,4 +195,4 @@ def scene_grid(spec, cfg, frequency: float) -> "ScenePlan":
         ground_y=ground_cells * dx, ground_cells=ground_cells,
         antenna_y=(ground_cells + ANTENNA_CELLS) * dx,
         tx_rx_offset=max(1, round(TX_RX_OFFSET / dx)) * dx, soil_width=width, soil_depth=depth,
-        ref_cell=ref_cell)
+        ref_cell=ref_cell, window=window, grid_depth=grid_soil)

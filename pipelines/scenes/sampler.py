@@ -109,6 +109,7 @@ def validate_config(cfg: GenerateConfig) -> None:
         raise _err("split", f"must be three fractions >= 0 (train, val, test) (got {cfg.split!r})")
     if abs(sum(cfg.split) - 1.0) > 1e-6:
         raise _err("split", f"fractions must sum to 1 (got {sum(cfg.split):g})")
+    _check_window(cfg)
     half = cfg.line_length / 2.0 + cfg.margin
     reach = max(abs(cfg.x_offset[0]), abs(cfg.x_offset[1])) + cfg.diameter[1] / 2.0
     if reach > half:
@@ -124,6 +125,18 @@ def validate_config(cfg: GenerateConfig) -> None:
         raise _err("depth", f"a pipe {cfg.depth[1]:g} m deep echoes at {t * 1e9:.3g} ns even in the "
                             f"driest soil, after the time window of {cfg.time_window * 1e9:.3g} ns: "
                             "the domain could never show it (raise time_window or lower depth)")
+
+
+def _check_window(cfg: GenerateConfig) -> None:
+    """Under ``window_rule = "pipe"`` the exact part of the simulated window (before its taper)
+    must hold the ground-truth box: 3 periods after the far-side echo (2 + 1, pipelines.scenes.truth)."""
+    from pipelines.scenes.truth import BOX_DELAY_PERIODS, BOX_MARGIN_PERIODS
+
+    need = BOX_DELAY_PERIODS + BOX_MARGIN_PERIODS
+    if cfg.window_rule == "pipe" and cfg.window_periods - cfg.window_taper_periods < need:
+        raise _err("window_periods", f"{cfg.window_periods:g} periods minus the {cfg.window_taper_periods:g} of "
+                                     f"the taper leave less than the {need:g} periods the ground-truth box "
+                                     "may reach after the apex")
 
 
 def _lhs(rng: np.random.Generator, n: int, dims: int) -> np.ndarray:
