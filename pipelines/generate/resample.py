@@ -10,9 +10,14 @@ Downsampling first low-passes the trace with a zero-phase Butterworth filter (fo
 backward, so no delay is added) whose cut-off is a fraction of the new Nyquist frequency,
 then evaluates a cubic spline of the filtered trace at the new times. Content above the new
 Nyquist frequency is suppressed instead of folding back into the band as aliases.
+
+A trace simulated for less than the stored window (``generate.window_rule = "pipe"``) is first
+faded to zero over its last stretch (:func:`fade_out`); the stored samples after its end are zero.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -78,3 +83,18 @@ def resample_traces(traces: np.ndarray, dt: float, n_samples: int, time_window: 
     out = spline(np.clip(t_new, 0.0, t_native[-1]))
     out[..., t_new > t_native[-1] + 0.5 * dt] = 0.0
     return np.moveaxis(out.astype(np.float32), -1, axis)
+
+
+def fade_out(traces: np.ndarray, dt: float, end: float, fade: float, axis: int = -1) -> np.ndarray:
+    """``traces`` (sample ``i`` at ``i * dt`` s along ``axis``) faded to zero at ``end`` s:
+    unchanged before ``end - fade``, times 0.5 (1 + cos(pi (t - end + fade) / fade)) in
+    [end - fade, end], zero after ``end``. float64; a pure function."""
+    if not (dt > 0 and math.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number of seconds (got {dt})")
+    if not (fade >= 0 and end >= fade and math.isfinite(end)):
+        raise ValueError(f"need 0 <= fade <= end (got fade {fade}, end {end})")
+    x = np.moveaxis(np.asarray(traces, dtype=np.float64), axis, -1)
+    t = np.arange(x.shape[-1]) * dt
+    u = np.clip((t - (end - fade)) / fade, 0.0, 1.0) if fade > 0 else (t > end).astype(np.float64)
+    weight = np.where(t > end, 0.0, 0.5 * (1.0 + np.cos(np.pi * u)))
+    return np.moveaxis(x * weight, -1, axis)

@@ -10,6 +10,8 @@ holds scenes ``[k * shard_size, min((k + 1) * shard_size, n_scenes))`` and is th
 - ``truth_<field>``: every field of the scene module's RoI ground truth, shape (n, F, ...);
 - ``dt_native``, ``iterations_native``, ``dx_native``, ``cells_native``, ``cell_updates``: (n, F),
   the engine's grid and cost of each B-scan; ``src_positions``, ``rx_positions``: (n, F, n_traces, 2);
+- ``window_native`` (n, F), only under ``generate.window_rule = "pipe"``: the time each B-scan was
+  simulated (s); its stored samples after that time are zero (pipelines.scenes.window);
 - ``frequencies`` (F,), ``dt`` (stored sample interval), ``time_window``, ``scene_range`` (2,),
   ``shard_index``, ``config_hash``, ``format_version``.
 

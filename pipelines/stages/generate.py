@@ -39,11 +39,12 @@ import numpy as np
 from pipelines.layout import CARD, EXAMPLES_PNG, MANIFEST, RunLayout, SCENES_CSV
 from pipelines.artefacts import ArtefactError, save_json, sha256_of
 from pipelines.artefacts import config_hash as artefact_hash
-from pipelines.config import ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, preset
+from pipelines.config import (ConfigError, GenerateConfig, PipelineConfig, WallConfig, config_dict, dataset_fields,
+                              preset)
 from pipelines.scenes.spec import SceneSpec
 from pipelines.generate import shards
 from pipelines.generate.executors import EXECUTORS, run_tasks
-from pipelines.generate.resample import resample_traces, stored_dt
+from pipelines.generate.resample import fade_out, resample_traces, stored_dt
 
 #: Assumed sustained throughput of one modern GPU for the paper-preset estimate (cell updates/s).
 ASSUMED_GPU_CELLS_PER_SECOND = 20e9
@@ -58,8 +59,9 @@ def _scenes():
 
 def config_hash(gcfg: GenerateConfig | WallConfig) -> str:
     """sha256 of the generate section (or, for the wall family, of the walls section): the
-    dataset is a pure function of it."""
-    return artefact_hash(config_dict(gcfg))
+    dataset is a pure function of it. The window fields drop out under the "fixed" window rule
+    (:func:`pipelines.config.dataset_fields`), so datasets made before them keep their hash."""
+    return artefact_hash(dataset_fields(gcfg) if isinstance(gcfg, GenerateConfig) else config_dict(gcfg))
 
 
 def family_config(cfg: PipelineConfig) -> GenerateConfig | WallConfig:
@@ -113,9 +115,11 @@ def simulate_scene(spec: SceneSpec, cfg: GenerateConfig, device: str = "cpu",
     results = simulate_many(models, cfg.n_traces, device=device, check_resolution=False, max_memory=max_memory)
     out: dict[str, Any] = {"traces": [], "truth": [], "dt_native": [], "iterations_native": [],
                            "dx_native": [], "cells_native": [], "cell_updates": [], "seconds": [],
-                           "src_positions": [], "rx_positions": []}
+                           "src_positions": [], "rx_positions": [], "window_native": []}
     for f, model, r in zip(cfg.frequencies, models, results):
-        out["traces"].append(resample_traces(r.traces, r.dt, cfg.n_samples, cfg.time_window))
+        out["traces"].append(resample_traces(_faded(r.traces, r.dt, model.time_window, f, cfg), r.dt,
+                                             cfg.n_samples, cfg.time_window))
+        out["window_native"].append(float(model.time_window))
         out["truth"].append(_truth_dict(sc.ground_truth(spec, cfg, f)))
         out["dt_native"].append(r.dt)
         out["iterations_native"].append(r.iterations)
@@ -126,6 +130,16 @@ def simulate_scene(spec: SceneSpec, cfg: GenerateConfig, device: str = "cpu",
         out["src_positions"].append(np.asarray(r.src_positions, dtype=np.float64))
         out["rx_positions"].append(np.asarray(r.rx_positions, dtype=np.float64))
     return out
+
+
+def _faded(traces: np.ndarray, dt: float, window: float, frequency: float, cfg: GenerateConfig) -> np.ndarray:
+    """The engine's traces (sample i at i dt s) as stored before resampling: unchanged under the
+    "fixed" window rule and wherever the simulated ``window`` reaches ``time_window`` (the record
+    ends there, as it always did); otherwise faded to zero over the window's last
+    ``window_taper_periods`` periods of ``frequency`` (pipelines.scenes.window)."""
+    if cfg.window_rule == "fixed" or window >= cfg.time_window:
+        return traces
+    return fade_out(traces, dt, window, cfg.window_taper_periods / frequency)
 
 
 def _to_store(traces: np.ndarray, dtype: str, first_scene: int) -> np.ndarray:
@@ -180,6 +194,8 @@ def compute_shard(task: ShardTask, on_scene: Callable[[float], None] | None = No
                        ("cells_native", np.int64), ("cell_updates", np.int64),
                        ("src_positions", np.float64), ("rx_positions", np.float64)):
         arrays[key] = np.asarray([s[key] for s in per_scene], dtype=dtype)
+    if cfg.window_rule != "fixed":
+        arrays["window_native"] = np.asarray([s["window_native"] for s in per_scene], dtype=np.float64)
     arrays.update(spec_arrays(task.specs))
     truth_keys = list(per_scene[0]["truth"][0]) if per_scene else []
     for key in truth_keys:
