@@ -42,7 +42,8 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {
         "generate": {"scenes_per_material": 4480, "n_traces": 64, "n_samples": 512,
                      "frequencies": (400e6, 900e6, 1600e6), "depth": (0.1, 0.8), "diameter": (0.02, 0.3),
-                     "line_length": 1.2, "trace_spacing": 1.2 / 63, "time_window": 25e-9, "shard_size": 64},
+                     "line_length": 1.2, "trace_spacing": 1.2 / 63, "time_window": 25e-9, "shard_size": 64,
+                     "window_rule": "pipe"},
         "classifier": {"survey_sites": 2000},
         "survey": {"n_train_sites": 0},
         "evaluate": {"diameter_values": (0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3),
