@@ -295,8 +295,6 @@ def test_the_paper_world_s_scenes_and_hashes_are_unchanged():
     """The paper world's specs are those of the commit before the utilities world (digests
     of the smoke and quick presets' scenes), its shards hold the same scene fields, and the
     ``scenes`` table stays out of its datasets' config hash."""
-    from pipelines.artefacts import config_hash as artefact_hash
-    from pipelines.config import config_dict
     from pipelines.stages.generate import config_hash, spec_arrays
 
     assert PAPER_FIELDS == ("scene_id", "seed", "split", "material", "fill", "diameter", "depth", "x_offset",
@@ -310,9 +308,10 @@ def test_the_paper_world_s_scenes_and_hashes_are_unchanged():
         assert hashlib.sha256(text.encode()).hexdigest() == digest, name
         assert all(getattr(s, f) == 0 for s in specs for f in UTILITY_FIELDS)
         assert set(spec_arrays(specs)) == set(PAPER_FIELDS)
-        g = preset(name).generate
-        values = config_dict(g)
-        values.pop("scenes")
-        assert config_hash(g) == artefact_hash(values)
+    # the datasets' config hashes of the commit before the utilities world and the window rule
+    # (c32136e): neither the scenes table nor the window fields enter them
+    assert {n: config_hash(preset(n).generate) for n in ("smoke", "quick")} == {
+        "smoke": "8c93de14946719b6c56e3f81457eb86460ee01b70e01134b4df9c22dd03bcbe4",
+        "quick": "9a0be7f2d93d37deb08790ca588a555dc103f697fb3aaae6b5ce6dffa4408c6d"}
     utilities = replace(preset("quick").generate, scenes=WORLD)
     assert config_hash(utilities) != config_hash(preset("quick").generate)
