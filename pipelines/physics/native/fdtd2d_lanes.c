@@ -432,7 +432,7 @@ static void sweep(const Lanes *g, const Probes *p, int n0, int k, int n_iter, in
 /* n zeroed vectors, 64-byte aligned, from calloc (*raw: the block to free): a large block
  * comes as untouched zero pages, so nodes the light cone never reaches take no memory. */
 static vf *zeroed(size_t n, void **raw) {
-    *raw = calloc(n + 2, sizeof(vf));
+    *raw = calloc(n + (64 + sizeof(vf) - 1) / sizeof(vf), sizeof(vf)); /* room to align to 64 */
     if (!*raw) return NULL;
     return (vf *)(((uintptr_t)*raw + 63) & ~(uintptr_t)63);
 }
