@@ -32,6 +32,8 @@ from pipelines.artefacts import ArtefactError, load_npz
 from pipelines.config import ConfigError
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
+from .picture import decode_image
+
 __all__ = ["load_bscan", "image_to_bscan", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
 
 GPRMAX_SUFFIXES = (".out", ".h5", ".hdf5")
@@ -199,20 +201,7 @@ def _load_gprmax(path: Path) -> tuple[np.ndarray, float, str]:
 def _load_image(path: Path, zero: str) -> np.ndarray:
     import cv2
 
-    log = getattr(getattr(cv2, "utils", None), "logging", None)  # OpenCV prints its own decode warnings
-    level = log.getLogLevel() if log is not None else None
-    try:
-        if log is not None:
-            log.setLogLevel(log.LOG_LEVEL_SILENT)
-        raw = np.fromfile(path, dtype=np.uint8)
-        img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
-    except (OSError, cv2.error) as exc:
-        raise ArtefactError(f"{path}: cannot be read as an image ({exc})") from exc
-    finally:
-        if log is not None:
-            log.setLogLevel(level)
-    if img is None:
-        raise ArtefactError(f"{path}: not a readable image (empty, truncated or corrupt)")
+    img = decode_image(path)
     if img.ndim == 3:
         code = {3: cv2.COLOR_BGR2GRAY, 4: cv2.COLOR_BGRA2GRAY}.get(img.shape[2])
         img = cv2.cvtColor(img, code) if code is not None else img[..., 0]
