@@ -179,14 +179,11 @@ def _kernel_arrays(models: list[CompiledModel], traces: TraceSet) -> _Arrays:
     nx, ny = cm0.nx, cm0.ny
     f32 = np.float32
 
-    def stack(name: str) -> np.ndarray:
-        return _stack(models, name)
-
     dispersive = any(m.coeffs.dispersive for m in models)
     P = len(cm0.coeffs.eqt) if dispersive else 0
     if dispersive and len({tuple(m.coeffs.eqt.tolist()) for m in models}) != 1:
         raise ValueError("models batched together must share their Debye relaxation times")
-    zt = stack("zt") if P else np.zeros(1, dtype=f32)
+    zt = _stack(models, "zt") if P else np.zeros(1, dtype=f32)
     e0eqt2 = np.ascontiguousarray(cm0.coeffs.e0eqt2, dtype=f32) if P else np.zeros(1, dtype=f32)
     eqt = np.ascontiguousarray(cm0.coeffs.eqt, dtype=f32) if P else np.zeros(1, dtype=f32)
     T = cm0.model.pml_cells if cm0.slabs else 0
@@ -202,7 +199,7 @@ def _kernel_arrays(models: list[CompiledModel], traces: TraceSet) -> _Arrays:
     def i32(a) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.int32)
 
-    return _Arrays(nx, ny, i32(traces.model_index), stack("ca"), stack("cb"), cm0.coeffs.dbx,
+    return _Arrays(nx, ny, i32(traces.model_index), _stack(models, "ca"), _stack(models, "cb"), cm0.coeffs.dbx,
                    cm0.coeffs.dby, cm0.coeffs.db, P, e0eqt2, eqt, zt, T, pml, i32(traces.src),
                    i32(traces.rx), np.ascontiguousarray(traces.src_values, dtype=f32),
                    float(f32(1.0 / cm0.dx)), float(f32(1.0 / cm0.dy)))
