@@ -80,14 +80,14 @@ def test_light_cone_gives_the_whole_grid_s_samples_bit_for_bit():
     of the line and in its middle, where the source's cone meets the PML at different steps;
     the receiver's Ez, Hx and Hy are the same bits with and without the light cone, on one
     OpenMP thread and on the runtime's default."""
-    from pipelines.config import preset
+    from pipelines.config import GenerateConfig
     from pipelines.physics.compiled import compile_model, trace_set
     from pipelines.physics.simulate import _subset
     from pipelines.physics.solver_native import run_native, set_native_threads
     from pipelines.scenes import sample_scenes
     from pipelines.scenes.build import build_scene_models
 
-    cfg = preset("quick").generate
+    cfg = GenerateConfig()  # the paper world at the quick scale
     model = build_scene_models(sample_scenes(cfg)[2], cfg)[0]  # 250 MHz: 136 x 73 cells, 336 steps
     cm = compile_model(model, check_resolution=False)
     assert cm.coeffs.dispersive and cm.model.pml_cells > 0
@@ -112,14 +112,14 @@ def test_single_pole_fused_update_equals_the_generic_pole_passes():
     """The kernel's one-pass update for a one-pole Debye soil against its general pole-major
     passes, reached by giving the same model a second pole of zero strength (its auxiliary
     field stays 0 and adds exactly 0): the receiver's samples are the same bits."""
-    from pipelines.config import preset
+    from pipelines.config import GenerateConfig
     from pipelines.physics.compiled import compile_model, trace_set
     from pipelines.physics.simulate import _subset
     from pipelines.physics.solver_native import run_native
     from pipelines.scenes import sample_scenes
     from pipelines.scenes.build import build_scene_models
 
-    cfg = preset("quick").generate
+    cfg = GenerateConfig()  # the paper world at the quick scale
     cm = compile_model(build_scene_models(sample_scenes(cfg)[2], cfg)[0], check_resolution=False)
     c = cm.coeffs
     assert c.dispersive and len(c.eqt) == 1

@@ -13,12 +13,12 @@ pytestmark = pytest.mark.skipif(not native_available(), reason="native kernel un
 
 
 def _quick_scene(index: int = 2):
-    from pipelines.config import preset
+    from pipelines.config import GenerateConfig
     from pipelines.physics.compiled import compile_model
     from pipelines.scenes import sample_scenes
     from pipelines.scenes.build import build_scene_models
 
-    cfg = preset("quick").generate
+    cfg = GenerateConfig()  # the paper world at the quick scale
     model = build_scene_models(sample_scenes(cfg)[index], cfg)[0]  # 250 MHz: 136 x 73 cells, 336 steps
     return compile_model(model, check_resolution=False)
 

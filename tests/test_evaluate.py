@@ -15,7 +15,7 @@ import pytest
 from cli import run_cli
 from conftest import copy_smoke_run
 
-from pipelines.config import ConfigError, EvaluateConfig, preset
+from pipelines.config import ConfigError, EvaluateConfig, preset, resolve_config
 from pipelines.evaluate import (SweepPoint, compare_trend, convergence_index, moving_average, steps_to_convergence,
                                 sweep_generate_config, sweep_points, trend)
 from pipelines.stages.agent_trainings import training_jobs
@@ -73,9 +73,10 @@ def test_sweep_points_cover_both_figures():
     assert len({p.name for p in pts}) == n  # one directory per point
 
 
+@pytest.mark.parametrize("world", ["paper", "utilities"])
 @pytest.mark.parametrize("factor,value", [("clay", 0.9), ("clay", 0.1), ("sand", 0.9), ("sand", 0.3)])
-def test_sweep_config_pins_the_fraction_and_stays_feasible(factor, value):
-    base = preset("quick").generate
+def test_sweep_config_pins_the_fraction_and_stays_feasible(factor, value, world):
+    base = resolve_config("quick", sets=[f"scenes.materials={world}"]).generate
     e = EvaluateConfig()
     cfg = sweep_generate_config(base, SweepPoint(factor, value, "heterogeneous"), e, index=3)
     scenes = sample_scenes(cfg)  # validates the config too
@@ -88,8 +89,9 @@ def test_sweep_config_pins_the_fraction_and_stays_feasible(factor, value):
     assert cfg.seed != base.seed
 
 
-def test_sweep_config_widens_the_domain_for_a_large_pipe():
-    base = preset("quick").generate
+@pytest.mark.parametrize("world", ["paper", "utilities"])
+def test_sweep_config_widens_the_domain_for_a_large_pipe(world):
+    base = resolve_config("quick", sets=[f"scenes.materials={world}"]).generate
     cfg = sweep_generate_config(base, SweepPoint("diameter", 1.2, "wet_sand"), EvaluateConfig(), index=0)
     scenes = sample_scenes(cfg)  # wet sand: short lines (slow soil), so the margin must grow
     assert all(s.diameter == pytest.approx(1.2) and s.medium == "wet_sand" for s in scenes)

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pipelines.config import preset
+from pipelines.config import GenerateConfig, preset
 from pipelines.physics.constants import C0
 from pipelines.physics.solver_native import native_available
 from pipelines.physics.simulate import simulate_many
@@ -17,7 +17,7 @@ from pipelines.scenes.media import medium_parts, real_permittivity
 from pipelines.scenes.truth import travel_time
 from pipelines.scenes.grid import scene_grid
 
-QUICK = preset("quick").generate
+QUICK = GenerateConfig()  # the paper world at the quick scale (Nyquist-spaced lines)
 
 
 def _spec(medium="dry_sand", mv=0.05, **kw) -> SceneSpec:

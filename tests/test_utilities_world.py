@@ -59,8 +59,11 @@ def _map(model) -> MaterialMap:
 
 def test_the_paper_world_is_the_default_and_the_paper_presets():
     assert GenerateConfig().scenes.materials == "paper"
-    for name in ("smoke", "quick", "paper", "pgpr"):
+    for name in ("smoke", "paper", "pgpr"):
         assert preset(name).generate.scenes.materials == "paper"
+    for name in ("quick", "standard"):
+        assert preset(name).generate.scenes.materials == "utilities"
+        assert resolve_config(name, sets=["scenes.materials=paper"]).generate.scenes.materials == "paper"
     cfg = resolve_config("quick", sets=["scenes.materials=utilities", "generate.scenes.depth=0.3,0.8"])
     assert cfg.generate.scenes.utilities and cfg.generate.scenes.depth == (0.3, 0.8)
     assert resolve_config("paper", sets=["scenes.materials=paper"]).generate.scenes.materials == "paper"
@@ -302,16 +305,98 @@ def test_the_paper_world_s_scenes_and_hashes_are_unchanged():
     assert spec_fields("paper") == PAPER_FIELDS and set(UTILITY_FIELDS) == {f.name for f in fields(SceneSpec)} - set(PAPER_FIELDS)
     pinned = {"smoke": "49c3eea434479cc16870ba467bdadacfa60792dcb80e17209f27d34679af8c3c",
               "quick": "c0d00f02819e33c7bb1a1a253cb9acd31b961fb9f70725b83b81664300cfe34d"}
+    worlds = {"smoke": preset("smoke").generate, "quick": GenerateConfig()}  # quick's paper world: the defaults
     for name, digest in pinned.items():
-        specs = sample_scenes(preset(name).generate)
+        specs = sample_scenes(worlds[name])
         text = json.dumps([[getattr(s, f) for f in PAPER_FIELDS] for s in specs])
         assert hashlib.sha256(text.encode()).hexdigest() == digest, name
         assert all(getattr(s, f) == 0 for s in specs for f in UTILITY_FIELDS)
         assert set(spec_arrays(specs)) == set(PAPER_FIELDS)
     # the datasets' config hashes of the commit before the utilities world and the window rule
     # (c32136e): neither the scenes table nor the window fields enter them
-    assert {n: config_hash(preset(n).generate) for n in ("smoke", "quick")} == {
+    assert {n: config_hash(w) for n, w in worlds.items()} == {
         "smoke": "8c93de14946719b6c56e3f81457eb86460ee01b70e01134b4df9c22dd03bcbe4",
         "quick": "9a0be7f2d93d37deb08790ca588a555dc103f697fb3aaae6b5ce6dffa4408c6d"}
-    utilities = replace(preset("quick").generate, scenes=WORLD)
-    assert config_hash(utilities) != config_hash(preset("quick").generate)
+    utilities = replace(GenerateConfig(), scenes=WORLD)
+    assert config_hash(utilities) != config_hash(GenerateConfig())
+
+
+# --- the receiver's floor, the windows, the presets (issue #29 items 1 and 3) -----------------
+
+def test_the_receiver_floor_has_its_level_band_and_seed():
+    from pipelines.scenes.noise import BAND, with_receiver_noise
+
+    dt, f = 0.1e-9, 500e6
+    bscan = np.zeros((8, 600))
+    bscan[:, 40] = 2.0  # a direct wave of peak 2 V/m
+    noisy = with_receiver_noise(bscan, dt, f, -40.0, seed=11, frequency_index=1)
+    noise = noisy - bscan
+    rms = np.sqrt(np.mean(noise ** 2, axis=1))
+    assert np.allclose(rms, 2.0 * 10 ** (-40 / 20), rtol=1e-9)  # every trace at -40 dB of the peak
+    spec = np.abs(np.fft.rfft(noise, axis=1))
+    freqs = np.fft.rfftfreq(600, dt)
+    outside = (freqs < BAND[0] * f) | (freqs > BAND[1] * f)
+    assert spec[:, outside].max() < 1e-12 * spec.max()  # limited to the antenna's band
+    assert np.abs(np.corrcoef(noise)[np.triu_indices(8, 1)]).max() < 0.3  # independent per trace
+    assert np.array_equal(noisy, with_receiver_noise(bscan, dt, f, -40.0, seed=11, frequency_index=1))
+    assert not np.allclose(noisy, with_receiver_noise(bscan, dt, f, -40.0, seed=11, frequency_index=2))
+    assert np.array_equal(with_receiver_noise(bscan, dt, f, None, seed=11, frequency_index=1), bscan)
+
+
+def test_the_floor_is_the_utilities_world_s_and_refused_when_impossible():
+    assert ScenesConfig(materials="utilities").floor_db == -100.0
+    assert ScenesConfig(materials="paper").floor_db is None  # the paper's noise-free B-scans
+    assert ScenesConfig(materials="utilities", receiver_noise=False).floor_db is None
+    for bad in (0.0, 6.0, float("nan"), float("-inf")):
+        with pytest.raises(ConfigError, match="scenes.noise_floor_db"):
+            ScenesConfig(materials="utilities", noise_floor_db=bad)
+
+
+def test_a_generated_utilities_b_scan_carries_its_floor(tmp_path):
+    from pipelines.stages.generate import simulate_scene
+
+    gcfg = replace(SMALL, frequencies=(200e6, 250e6, 300e6), n_traces=2, n_samples=64, scenes_per_material=1,
+                   margin=0.2, media=("dry_sand",), surfaces=("smooth",))
+    spec = sample_scenes(gcfg)[0]
+    noisy = simulate_scene(spec, replace(gcfg, scenes=replace(gcfg.scenes, noise_floor_db=-60.0)))["traces"]
+    clean = simulate_scene(spec, replace(gcfg, scenes=replace(gcfg.scenes, receiver_noise=False)))["traces"]
+    for n, c in zip(noisy, clean):
+        rms = np.sqrt(np.mean((n - c) ** 2, axis=1))
+        assert np.allclose(rms, np.abs(c).max() * 1e-3, rtol=1e-6)  # -60 dB of the B-scan's direct-wave peak
+
+
+def test_the_window_to_the_far_side_does_not_tell_the_material():
+    from pipelines.scenes.window import simulated_window, utilities_inside_time
+
+    cfg = replace(FULL, window_rule="pipe", time_window=200e-9)
+    for fill in ("air", "water", "partial"):
+        windows = {m: simulated_window(_spec(cfg, material=m, fill=fill, diameter=0.4, wall=w, eps_wall=e), cfg,
+                                       500e6, 0.02, 0.004)
+                   for m, w, e in (("metal", 0.0, 0.0), ("pvc", 0.02, 3.0), ("concrete", 0.05, 8.0))}
+        assert len(set(windows.values())) == 1, fill
+    # the bound: two of the thickest concrete walls at eps_r 10 and the bore as water
+    wall = concrete_wall(0.4) * 1.1
+    expect = (2 * wall * math.sqrt(10.0) + (0.4 - 2 * wall) * math.sqrt(80.0)) / 299_792_458.0
+    spec = _spec(cfg, material="pvc", fill="partial", diameter=0.4)
+    assert utilities_inside_time(spec, cfg) == pytest.approx(expect, rel=1e-12)
+    air = utilities_inside_time(_spec(cfg, material="pvc", fill="air", diameter=0.4), cfg)
+    assert air == pytest.approx((2 * wall * math.sqrt(10.0) + (0.4 - 2 * wall)) / 299_792_458.0, rel=1e-12)
+
+
+def test_the_quick_and_standard_presets_plan_the_world_they_state():
+    from pipelines.scenes.world import stored_ranges
+
+    q, s = preset("quick").generate, preset("standard").generate
+    assert q.frequencies == (250e6, 375e6, 500e6) and s.frequencies == (250e6, 500e6, 1000e6)
+    assert q.window_rule == s.window_rule == "pipe" and q.scenes.floor_db == s.scenes.floor_db == -100.0
+    for cfg in (q, s):
+        specs = sample_scenes(cfg)
+        assert len(specs) == 3 * cfg.scenes_per_material
+        assert {sp.fill for sp in specs} == set(UTILITY_FILLS)
+        assert all(abs(sp.line_length - cfg.line_length) < 1e-12 for sp in specs)  # fixed spacing
+        for sp in specs[::25]:
+            plan = scene_grid(sp, cfg, cfg.frequencies[0])
+            assert plan.window <= cfg.time_window
+    assert stored_ranges({"depth": [0.1, 0.5], "diameter": [0.03, 0.3]}) == ((0.1, 0.5), (0.03, 0.3))
+    from pipelines.config import config_dict
+    assert stored_ranges(config_dict(q)) == ((0.3, 0.6), (0.1, 0.45))

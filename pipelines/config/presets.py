@@ -1,8 +1,11 @@
-"""The named presets (smoke, quick, pgpr, paper) as data: what each changes from the dataclass
-defaults, in the tables of a TOML file (``section -> field -> value``; an embedded config's
-changes as a nested table, or a whole config value). ``quick`` is the defaults themselves (the
-``[agent]`` section's DQN, Q-learning and exploration defaults are :data:`.agents.QUICK_DQN`,
-:data:`.agents.QUICK_QLEARNING` and :data:`.agents.QUICK_EPSILON`)."""
+"""The named presets (smoke, quick, standard, pgpr, paper) as data: what each changes from the
+dataclass defaults, in the tables of a TOML file (``section -> field -> value``; an embedded
+config's changes as a nested table, or a whole config value). The dataclass defaults are the
+paper world at the quick preset's scale before the utilities world (what ``--preset quick
+--set scenes.materials=paper`` keeps apart from the world's own fields); ``quick`` draws the
+utilities world (:data:`QUICK_WORLD`), ``standard`` the probe's whole decision
+(:data:`STANDARD_WORLD`). The ``[agent]`` section's DQN, Q-learning and exploration defaults are
+:data:`.agents.QUICK_DQN`, :data:`.agents.QUICK_QLEARNING` and :data:`.agents.QUICK_EPSILON`."""
 
 from __future__ import annotations
 
@@ -13,6 +16,29 @@ from typing import Any
 from .agents import PAPER_DQN, PAPER_EPISODES
 from .errors import ConfigError
 from .pipeline import PipelineConfig
+
+#: The quick preset's world: the utilities world (docs/design.md section 4, "The quick and
+#: standard presets") at what a 30-minute run affords: antennas 250 / 375 / 500 MHz (the decided
+#: 1 GHz B-scan alone would cost 4x the rest), crowns 0.3-0.6 m, steel 0.1-0.45 m, 16 traces over
+#: 1.2 m, the cell rule at 12 cells in soil and walls and 6 in water, each B-scan simulated to its
+#: pipe's far side within a 60 ns record of 384 samples, the receiver's floor at -100 dB.
+QUICK_WORLD: dict[str, Any] = {
+    "scenes": {"materials": "utilities", "depth": (0.3, 0.6), "metal_diameter": (0.1, 0.45),
+               "cells_per_wavelength": 12.0, "water_cells_per_wavelength": 6.0},
+    "scenes_per_material": 50, "frequencies": (250e6, 375e6, 500e6), "n_traces": 16, "line_length": 1.2,
+    "trace_spacing": 1.2 / 15, "time_window": 60e-9, "n_samples": 384, "window_rule": "pipe"}
+#: The quick preset's Figs. 7-8 sweeps on the utilities world: its own sizes and depths, fewer points.
+QUICK_SWEEPS: dict[str, Any] = {
+    "clay_values": (0.1, 0.5, 0.9), "sand_values": (0.1, 0.5, 0.9), "diameter_values": (0.1, 0.25, 0.45),
+    "depth_values": (0.3, 0.45, 0.6), "sweep_media": ("dry_sand", "heterogeneous"), "sweep_diameter": 0.3,
+    "sweep_depth": 0.45}
+#: The standard preset's world: the pipe-physics probe's decision whole (antennas 250 / 500 /
+#: 1000 MHz, crowns 0.3-1.5 m, the 15 / 10 cell rule, 32 traces over 2 m, windows to the water
+#: bore's far side, 600 scenes): what issue #29's figures are judged on.
+STANDARD_WORLD: dict[str, Any] = {
+    "scenes": {"materials": "utilities"},
+    "scenes_per_material": 200, "frequencies": (250e6, 500e6, 1000e6), "n_traces": 32, "line_length": 2.0,
+    "trace_spacing": 2.0 / 31, "time_window": 100e-9, "n_samples": 640, "window_rule": "pipe", "shard_size": 8}
 
 CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "smoke": {
@@ -34,7 +60,16 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     # trainings are left to the paper preset (why: docs/experiments.md, "2026-12-22: timings moved out of code
     # comments")
     "quick": {
+        "generate": QUICK_WORLD,
         "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": ()},
+        "evaluate": QUICK_SWEEPS,
+    },
+    "standard": {
+        "generate": STANDARD_WORLD,
+        "classifier": {"survey_sites": 1000, "patience": 10},
+        "evaluate": {"clay_values": (0.1, 0.5, 0.9), "sand_values": (0.1, 0.5, 0.9),
+                     "diameter_values": (0.1, 0.3, 0.45, 0.6), "depth_values": (0.3, 0.6, 1.0, 1.5),
+                     "sweep_diameter": 0.3, "sweep_depth": 0.6},
     },
     "pgpr": {
         "generate": {"family": "wall"},

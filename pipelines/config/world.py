@@ -78,6 +78,13 @@ class ScenesConfig:
     world's walls (the paper world uses ``generate.cells_per_wavelength``)"""
     water_cells_per_wavelength: float = 10.0
     """the same in water, counted in a scene whose bore holds water (0: water not counted)"""
+    receiver_noise: bool = True
+    """add the receiver's noise floor to every stored trace (:mod:`pipelines.scenes.noise`;
+    False: a noise-free receiver, as the paper's world)"""
+    noise_floor_db: float = -100.0
+    """the floor's RMS in dB of each B-scan's direct-wave peak (negative): band-limited to the
+    antenna's band, independent per trace. -100 dB is where the pipe-physics probe found PVC and
+    concrete separable (0.86-0.93 at 500 MHz-1 GHz, contrast >= 2); at -60 dB they were not"""
 
     def __post_init__(self) -> None:
         """ConfigError naming the first field that makes the world impossible."""
@@ -87,6 +94,9 @@ class ScenesConfig:
             _check_range(name, getattr(self, name))
         self._check_pipes()
         self._check_fills_and_soil()
+        if not (math.isfinite(self.noise_floor_db) and self.noise_floor_db < 0):
+            raise _bad("noise_floor_db", f"must be a finite number of dB below the direct wave, < 0 "
+                                         f"(got {self.noise_floor_db})")
         for name in ("cells_per_wavelength", "water_cells_per_wavelength"):
             v = getattr(self, name)
             if not (math.isfinite(v) and (v > 0 or (v == 0 and name.startswith("water")))):
@@ -145,6 +155,12 @@ class ScenesConfig:
     def utilities(self) -> bool:
         """Whether this is the utilities world."""
         return self.materials == "utilities"
+
+    @property
+    def floor_db(self) -> float | None:
+        """The receiver's floor (dB of the direct wave) a stored trace gets, None for none (the
+        paper world, or ``receiver_noise`` off)."""
+        return self.noise_floor_db if self.utilities and self.receiver_noise else None
 
 
 def _bad(name: str, message: str) -> ConfigError:

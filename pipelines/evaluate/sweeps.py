@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from pipelines.config import ConfigError, EvaluateConfig, GenerateConfig
+from pipelines.scenes.world import pinned, ranges_config
 
 __all__ = ["SweepPoint", "sweep_points", "sweep_generate_config", "FACTORS"]
 
@@ -69,24 +70,26 @@ def sweep_generate_config(base: GenerateConfig, point: SweepPoint, ecfg: Evaluat
     d, z = float(ecfg.sweep_diameter), float(ecfg.sweep_depth)
     fields = dict(scenes_per_material=int(ecfg.sweep_scenes_per_material), media=(point.medium,),
                   split=(0.0, 0.0, 1.0), seed=int(ecfg.seed) * 100_003 + 1_000 + index,
-                  diameter=(d, d), depth=(z, z), shard_size=max(1, min(base.shard_size, 16)))
+                  shard_size=max(1, min(base.shard_size, 16)))
+    ranges = dict(diameter=(d, d), depth=(z, z))
     v = float(point.value)
+    clay_top = ranges_config(base).clay[1]
     if point.factor == "clay":
         _fraction(v, "clay")
-        fields.update(clay=(v, v), sand=(_MIN_FRACTION, max(_MIN_FRACTION, 1.0 - v - _MIN_FRACTION)))
+        ranges.update(clay=(v, v), sand=(_MIN_FRACTION, max(_MIN_FRACTION, 1.0 - v - _MIN_FRACTION)))
     elif point.factor == "sand":
         _fraction(v, "sand")
-        fields.update(sand=(v, v), clay=(_MIN_FRACTION, max(_MIN_FRACTION, min(base.clay[1], 1.0 - v))))
+        ranges.update(sand=(v, v), clay=(_MIN_FRACTION, max(_MIN_FRACTION, min(clay_top, 1.0 - v))))
     elif point.factor == "diameter":
         if not v > 0:
             raise ConfigError(f"evaluate.diameter_values must be > 0 m (got {v:g})")
-        fields.update(diameter=(v, v))
+        ranges.update(diameter=(v, v))
     else:
-        fields.update(depth=(v, v))
-    cfg = replace(base, **fields)
+        ranges.update(depth=(v, v))
+    cfg = pinned(replace(base, **fields), **ranges)
     # Pipes wider than the dataset's allow must still fit the domain beside each scene's line
     # (its length depends on the soil, pipelines.scenes.line): sample with room to spare first.
-    reach = max(abs(cfg.x_offset[0]), abs(cfg.x_offset[1])) + cfg.diameter[1] / 2.0
+    reach = max(abs(cfg.x_offset[0]), abs(cfg.x_offset[1])) + ranges_config(cfg).diameter[1] / 2.0
     from pipelines.scenes import sample_scenes
 
     shortest = min(s.line_length for s in sample_scenes(replace(cfg, margin=reach, line_length=max(cfg.line_length,

@@ -98,18 +98,6 @@ def onset_time(echo: np.ndarray, dt: float, fraction: float = 0.1) -> float:
     return float(np.argmax(env >= fraction * env.max()) * dt)
 
 
-def band_noise(n: int, dt: float, frequency: float, level: float,
-               rng: np.random.Generator) -> np.ndarray:
-    """Gaussian noise of RMS ``level`` (V/m) band-limited to the Ricker's band (0.2-2.8 x
-    ``frequency``): receiver noise and clutter as a floor under the echo. Shape (n,)."""
-    spec = np.fft.rfft(rng.standard_normal(n))
-    f = np.fft.rfftfreq(n, dt)
-    spec[(f < 0.2 * frequency) | (f > 2.8 * frequency)] = 0.0
-    out = np.fft.irfft(spec, n)
-    rms = np.sqrt(np.mean(out ** 2))
-    return out * (level / rms) if rms > 0 else out
-
-
 def aligned_change(trace: np.ndarray, reference: np.ndarray, dt: float) -> tuple[float, float]:
     """The relative change of ``trace`` against ``reference`` once the delay between them
     (the lag at the peak of their cross-correlation) is taken out, and that delay (s).

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pipelines.probe.echo import band_noise
+from pipelines.scenes.noise import band_noise
 from pipelines.probe.scene import Pipe, soil_at, time_window
 
 NOISE_DB = -60.0

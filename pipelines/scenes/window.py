@@ -39,8 +39,11 @@ from pipelines.physics.constants import C0
 from pipelines.scenes.media import medium_parts, static_permittivity
 from pipelines.scenes.pipes import FILL_MATERIALS, PIPE_MATERIALS, wall_thickness
 from pipelines.scenes.surfaces import grass_material, surface_level, water_troughs
+from pipelines.scenes.world import is_utilities, wall_eps_max
+from pipelines.config.world import concrete_wall
 
-__all__ = ["far_side_time", "layered_time", "pipe_inside_time", "simulated_window", "surface_time"]
+__all__ = ["far_side_time", "layered_time", "pipe_inside_time", "simulated_window", "surface_time",
+           "utilities_inside_time"]
 
 #: sqrt(eps_r) of water (troughs and water fills: eps_r 80).
 WATER_INDEX = math.sqrt(FILL_MATERIALS["water"].eps_r)
@@ -74,7 +77,10 @@ def surface_time(spec, cfg, antenna_height: float) -> float:
 def pipe_inside_time(spec, cfg, dx: float) -> float:
     """One-way time (s) across the pipe's inside, top to bottom: two walls of the slowest
     configured non-metal material and the bore at the scene's fill (module docstring); 0 when
-    the config names metal pipes only. ``dx``: the grid's cell (m), the walls' floor."""
+    the config names metal pipes only. ``dx``: the grid's cell (m), the walls' floor. The
+    utilities world: :func:`utilities_inside_time`."""
+    if is_utilities(cfg):
+        return utilities_inside_time(spec, cfg)
     eps = [static_permittivity(PIPE_MATERIALS[m]) for m in cfg.materials
            if m in PIPE_MATERIALS and not PIPE_MATERIALS[m].pec]
     if not eps:
@@ -87,6 +93,26 @@ def pipe_inside_time(spec, cfg, dx: float) -> float:
     fill = FILL_MATERIALS[spec.fill]
     fill_index = math.sqrt(max(static_permittivity(fill), 1.0)) if not fill.pec else 1.0
     return ((d - bore) * wall_index + bore * fill_index) / C0
+
+
+def utilities_inside_time(spec, cfg) -> float:
+    """:func:`pipe_inside_time` in the utilities world (``cfg.scenes``): two of the thickest
+    walls any configured non-metal material can have at this outer diameter (PVC's largest
+    wall fraction, concrete's (D + 0.3 m) / 14 at its largest spread, below the radius), at the
+    largest configured wall eps_r, and the bore between them at the fill: air at 1, water and a
+    partial fill as all water (eps_r 80, the bound). Whatever the pipe's material (a steel pipe
+    of this diameter gets the same window), so the window never tells the label."""
+    w = cfg.scenes
+    walls = {"pvc": w.pvc_wall_fraction[1] * spec.diameter,
+             "concrete": concrete_wall(spec.diameter) * (1.0 + w.concrete_wall_spread)}
+    thick = [walls[m] for m in cfg.materials if m in walls]
+    if not thick:
+        return 0.0
+    wall = min(max(thick), 0.5 * spec.diameter)
+    wall_index = math.sqrt(max(wall_eps_max(cfg)))
+    bore = spec.diameter - 2.0 * wall
+    fill_index = 1.0 if spec.fill == "air" else WATER_INDEX
+    return (2.0 * wall * wall_index + bore * fill_index) / C0
 
 
 def far_side_time(spec, cfg, antenna_height: float, dx: float) -> float:

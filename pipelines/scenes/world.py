@@ -49,6 +49,31 @@ def ranges_config(cfg: GenerateConfig) -> GenerateConfig:
                    **{name: getattr(w, name) for name in WORLD_RANGES})
 
 
+def stored_ranges(generate: dict) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(crown depth, outer diameter) ranges (m) of a dataset from its stored ``generate``
+    config (a manifest's dict): the ``[generate]`` fields in the paper world, the world's own
+    (:func:`ranges_config`'s) in the utilities world. Datasets from before the ``scenes``
+    table are the paper world."""
+    w = generate.get("scenes") or {}
+    if w.get("materials") != "utilities":
+        return tuple(generate["depth"]), tuple(generate["diameter"])
+    bands = [tuple(w["metal_diameter"] if m == "metal" else w["shared_diameter"]) for m in generate["materials"]]
+    return tuple(w["depth"]), (min(b[0] for b in bands), max(b[1] for b in bands))
+
+
+def pinned(cfg: GenerateConfig, **ranges: tuple[float, float]) -> GenerateConfig:
+    """``cfg`` with the range fields ``ranges`` (depth, diameter, sand, clay: (min, max) each)
+    set in whichever place its world reads them: ``[generate]`` in the paper world, the
+    ``scenes`` table in the utilities world (a diameter there is every material's band)."""
+    if not is_utilities(cfg):
+        return replace(cfg, **ranges)
+    world = dict(ranges)
+    if "diameter" in world:
+        d = world.pop("diameter")
+        world.update(metal_diameter=d, shared_diameter=d)
+    return replace(cfg, scenes=replace(cfg.scenes, **world))
+
+
 def wall_eps_max(cfg: GenerateConfig) -> list[float]:
     """The largest wall eps_r of each configured non-metal material of the utilities world
     (the grid resolves them whichever pipe a scene holds)."""

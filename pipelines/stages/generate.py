@@ -45,6 +45,7 @@ from pipelines.scenes.spec import SceneSpec, spec_fields
 from pipelines.generate import shards
 from pipelines.generate.executors import EXECUTORS, run_tasks
 from pipelines.generate.resample import fade_out, resample_traces, stored_dt
+from pipelines.scenes.noise import with_receiver_noise
 
 #: Assumed sustained throughput of one modern GPU for the paper-preset estimate (cell updates/s).
 ASSUMED_GPU_CELLS_PER_SECOND = 20e9
@@ -124,9 +125,11 @@ def simulate_scene(spec: SceneSpec, cfg: GenerateConfig, device: str = "cpu",
     out: dict[str, Any] = {"traces": [], "truth": [], "dt_native": [], "iterations_native": [],
                            "dx_native": [], "cells_native": [], "cell_updates": [], "seconds": [],
                            "src_positions": [], "rx_positions": [], "window_native": []}
-    for f, model, r in zip(cfg.frequencies, models, results):
-        out["traces"].append(resample_traces(_faded(r.traces, r.dt, model.time_window, f, cfg), r.dt,
-                                             cfg.n_samples, cfg.time_window))
+    for k, (f, model, r) in enumerate(zip(cfg.frequencies, models, results)):
+        stored = resample_traces(_faded(r.traces, r.dt, model.time_window, f, cfg), r.dt, cfg.n_samples,
+                                 cfg.time_window)
+        out["traces"].append(with_receiver_noise(stored, stored_dt(cfg.time_window, cfg.n_samples), f,
+                                                 cfg.scenes.floor_db, spec.seed, k))
         out["window_native"].append(float(model.time_window))
         out["truth"].append(_truth_dict(sc.ground_truth(spec, cfg, f)))
         out["dt_native"].append(r.dt)

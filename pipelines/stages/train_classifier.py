@@ -60,6 +60,7 @@ from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, 
 from pipelines.config import ClassifierConfig, PipelineConfig, config_dict
 from pipelines.generate.dataset import Dataset, with_dataset_config
 from pipelines.roi.detector import RoiDetectorConfig
+from pipelines.scenes.world import stored_ranges
 
 from pipelines.classifier.baselines import baseline_metrics
 from pipelines.classifier.calibration import apply_temperature, calibration_report, fusion_report
@@ -283,8 +284,7 @@ def _selected_epoch(history: list[dict], has_val: bool) -> dict:
 
 def _generate_ranges(dataset: Dataset) -> tuple[tuple, tuple, tuple | None]:
     """(depth range, diameter range, media or None) of ``dataset``'s generate config."""
-    depth_range = tuple(dataset.config["generate"]["depth"])
-    diameter_range = tuple(dataset.config["generate"]["diameter"])
+    depth_range, diameter_range = stored_ranges(dataset.config["generate"])
     media = tuple(dataset.config["generate"].get("media", ())) or None
     return depth_range, diameter_range, media
 
