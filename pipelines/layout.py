@@ -8,7 +8,8 @@ layer: imports nothing of acgpr.
     data/<run>/
       scenes/      generate          manifest.json, shards.json, shard-*.npz, scenes.csv, card.md
       roi/         build-roi         roi.json, metrics.json, figures
-      classifier/  train-classifier  model.pt, classifier.json, history.csv, metrics.json, figures
+      classifier/  train-classifier  model.pt, classifier.json, history.csv, metrics.json, predictions.csv,
+                                     figures
       detector/    train-detector    model.npz, model_card.md, metrics.json, examples.png
       agent/       train-agent       <policy>-<reward>-<epsilon>/ (model.pt | q_table.npz | sb3.json,
                                      episodes.csv, checkpoints/), seeds/, convergence/, comparison.*
@@ -52,6 +53,7 @@ CONFUSION_PNG = "confusion.png"
 FIG9_PNG = "fig9_accuracy_vs_roi.png"
 LEARNING_CURVE_PNG = "learning_curve.png"
 RELIABILITY_PNG = "reliability.png"
+CLASSIFIER_PREDICTIONS = "predictions.csv"  # per crop of the evaluated split: scene, frequency, probabilities
 
 # --- train-detector (detector/) --------------------------------------------------------
 DETECTOR_MODEL = "model.npz"

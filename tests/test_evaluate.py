@@ -238,6 +238,8 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     assert all(f"figures/{name}" in md for name in FIGURES)
     assert "Table IV" in md and "Paper:" in md and "Learning curve" in md and "Where physics blurs" in md
     assert "Across training seeds" in md and "points needs 147 episodes per point" in md
+    assert "4b. Separability" in md and "Separability" in html and m["separability"]["available"]
+    assert m["separability"]["world"] == "paper" and m["separability"]["rows"]
     by_key = {mm["key"]: mm for mm in m["headline"]["methods"]}
     seed = preset("smoke").agent.seed
     for key in ("dqn", "qlearning"):  # the smoke preset trains each learned method with two seeds

@@ -222,6 +222,33 @@ def test_cli_writes_model_metrics_and_figures_then_skips(trained, smoke):
     assert model(torch.zeros(2, 1, 64, 64)).shape == (2, 3)
 
 
+def test_predictions_csv_feeds_the_separability_section(trained, smoke):
+    """predictions.csv: one row per evaluated crop with the model's probabilities on the detected
+    and on the truth-box crops; the separability section reads it with scenes.csv (the smoke
+    preset's 200 / 300 / 400 MHz: no ceiling measured, the nearest measured frequency shown)."""
+    from pipelines.evaluate.report import render_markdown
+    from pipelines.evaluate.separability import read_predictions, run_separability, separability_blocks
+
+    pred = read_predictions(trained / "predictions.csv")
+    assert pred["split"] == "val" and len(pred["label"]) == 9 and pred["crop_source"] == "detected"
+    assert pred["probs"]["main"].shape == pred["probs"]["truth"].shape == (9, 3)
+    np.testing.assert_allclose(pred["probs"]["main"].sum(1), 1.0, atol=1e-4)
+    m = json.loads((trained / "metrics.json").read_text())
+    assert np.mean(pred["probs"]["main"].argmax(1) == pred["label"]) == pytest.approx(m["accuracy"])
+    assert np.mean(pred["probs"]["truth"].argmax(1) == pred["label"]) == pytest.approx(m["on_truth_crops"]["accuracy"])
+    section = run_separability(smoke / "s")
+    assert section["available"] and section["world"] == "paper" and section["n"] == 9
+    assert set(section["sources"]) == {"detected", "truth"}
+    rows = section["rows"]
+    assert {r["frequency_mhz"] for r in rows} == {200.0, 300.0, 400.0}
+    assert not any(r["ceiling"]["measured"] or r["difference"] for r in rows)
+    overall = [r for r in rows if (r["task"], r["fill"], r["band"]) == ("three-class", "all", "all")]
+    assert sum(r["cnn"]["detected"]["n"] for r in overall) == 9
+    assert all(r["ceiling"]["nearest"]["frequency_mhz"] in (250.0, 500.0) for r in overall)
+    md = render_markdown(separability_blocks(section))
+    assert "Separability" in md and "no ceiling (nearest measured, 250 MHz: 0.75)" in md
+
+
 def test_missing_roi_json_names_build_roi(smoke, tmp_path):
     shutil.copytree(smoke / "s" / "scenes", tmp_path / "s" / "scenes")
     r = run_cli(*_train_args(tmp_path))

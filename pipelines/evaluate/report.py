@@ -79,6 +79,7 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
     b += _headline(metrics)
     b += _sweeps(metrics, cfg)
     b += _classification(metrics)
+    b += _separability(metrics)
     b += _convergence(metrics, cfg)
     b += _perception(metrics)
     b += _real_bscans(metrics)
@@ -232,6 +233,15 @@ def _classification(metrics: dict) -> list[Block]:
         b.append(("img", "reliability.png", "Reliability diagram of the classifier before and after temperature "
                                             "scaling (held-out split)."))
     return b
+
+
+def _separability(metrics: dict) -> list[Block]:
+    """Section 4b: the classifier per frequency, fill and contrast band beside the pipe-physics
+    probe's ceiling (:mod:`pipelines.evaluate.separability`); nothing for a metrics dict without it."""
+    from pipelines.evaluate.separability import SECTION_TITLE, separability_blocks
+
+    section = metrics.get("separability")
+    return separability_blocks(section, title=f"4b. {SECTION_TITLE}") if section else []
 
 
 def _convergence(metrics: dict, cfg: PipelineConfig) -> list[Block]:

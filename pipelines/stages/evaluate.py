@@ -264,6 +264,9 @@ def run_evaluate(cfg: PipelineConfig, run_dir: str | Path, report_dir: str | Pat
     headline = _headline(results.comparison)
     _draw_figures(cfg, run_dir, fig_dir, results, clf)
     metrics = _report_metrics(cfg, run_dir.name, config, headline, results, clf, roi, sweeps, jobs, timings)
+    from pipelines.evaluate.separability import run_separability
+
+    metrics["separability"] = run_separability(run_dir)  # the CNN per cell beside the probe's ceiling
     from pipelines.evaluate.report import write_report
 
     timings["total_s"] = time.perf_counter() - t0

@@ -31,6 +31,8 @@ Outputs (docs/design.md section 2 and 6):
   training crops, per split their window accuracy and the oracle / r_i x confidence success
   shares, and ``calibration``: the temperature fitted on the val windows (then the epoch is
   selected on the val windows and classifier.json's temperature is this one);
+- ``predictions.csv``: per crop of the evaluated split its scene, frequency and probabilities
+  (and the same model's on the truth-box crops), for the report's separability section;
 - ``confusion.png``, ``fig9_accuracy_vs_roi.png``, ``learning_curve.png``, ``reliability.png``
   (when a val split was there to fit T);
 - ``manifest.json``: config, inputs (dataset manifest sha256, roi.json sha256), outputs,
@@ -54,7 +56,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from pipelines.layout import CLASSIFIER_DIR, CLASSIFIER_HISTORY, CLASSIFIER_META, CLASSIFIER_MODEL, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG, METRICS, RELIABILITY_PNG
+from pipelines.layout import CLASSIFIER_DIR, CLASSIFIER_HISTORY, CLASSIFIER_META, CLASSIFIER_MODEL, CLASSIFIER_PREDICTIONS, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG, METRICS, RELIABILITY_PNG
 from pipelines.artefacts import (ArtefactError, read_stage_manifest, save_json, sha256_of, stage_is_current,
                                  write_stage_manifest)
 from pipelines.config import ClassifierConfig, PipelineConfig, config_dict
@@ -74,7 +76,8 @@ from pipelines.classifier.train import evaluate, train_classifier
 
 STAGE = "train-classifier"
 ROI_JSON = Path("roi") / "roi.json"
-OUTPUTS = (CLASSIFIER_MODEL, CLASSIFIER_META, CLASSIFIER_HISTORY, METRICS, CONFUSION_PNG, FIG9_PNG, LEARNING_CURVE_PNG)
+OUTPUTS = (CLASSIFIER_MODEL, CLASSIFIER_META, CLASSIFIER_HISTORY, METRICS, CLASSIFIER_PREDICTIONS, CONFUSION_PNG, FIG9_PNG,
+           LEARNING_CURVE_PNG)
 
 
 
@@ -403,6 +406,30 @@ def _classifier_meta(ccfg: ClassifierConfig, detector: RoiDetectorConfig, a: flo
     }
 
 
+def _write_predictions(stage_dir: Path, model: MaterialCNN, evaluation: tuple[str, CropSet, str],
+                       crop_source: str) -> None:
+    """``predictions.csv``: one row per crop of the evaluated split (split, scene_id, frequency,
+    material, fill, crop_source, box_source, the probabilities ``p_<class>``; with truth-box
+    crops beside detected ones also ``truth_p_<class>``, the same model on them), so the
+    separability section (:mod:`pipelines.evaluate.separability`) can join each crop's scene facts."""
+    split, eval_set, _ = evaluation
+    _, _, probs = evaluate(model, eval_set.crops, eval_set.labels)
+    truth = None if eval_set.truth_crops is None else evaluate(model, eval_set.truth_crops, eval_set.labels)[2]
+    meta = eval_set.meta
+    cols = ["split", "scene_id", "frequency", "material", "fill", "crop_source", "box_source"]
+    cols += [f"p_{c}" for c in CLASSES] + ([f"truth_p_{c}" for c in CLASSES] if truth is not None else [])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for i in range(len(eval_set)):
+        w.writerow([split, int(meta["scene_id"][i]), repr(float(meta["frequency"][i])), meta["material"][i],
+                    meta["fill"][i], crop_source, meta["box_source"][i]]
+                   + [f"{v:.6g}" for v in probs[i]] + ([f"{v:.6g}" for v in truth[i]] if truth is not None else []))
+    tmp = stage_dir / f".{CLASSIFIER_PREDICTIONS}.part"
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, stage_dir / CLASSIFIER_PREDICTIONS)
+
+
 def _write_model(stage_dir: Path, model: MaterialCNN) -> None:
     """``model.pt``: the state_dict, written atomically (``stage_dir`` is created)."""
     stage_dir.mkdir(parents=True, exist_ok=True)
@@ -476,6 +503,7 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
               _classifier_meta(ccfg, detector, a, b, roi_sha, config, dataset, best, metrics, calibration))
     _write_history(history, stage_dir / CLASSIFIER_HISTORY)
     save_json(stage_dir / METRICS, metrics)
+    _write_predictions(stage_dir, model, evaluation, ccfg.crop_source)
     _write_figures(stage_dir, run_dir.name, ccfg.crop_source, metrics, calibration)
     timings = {"crops_s": t_crops, "survey_windows_s": t_windows, "train_s": t_train,
                "total_s": time.perf_counter() - t_start}
