@@ -9,7 +9,10 @@ For each stored B-scan (``pipelines.generate.dataset.BScanRecord``, (n_traces, n
    instead and ``fallback`` is recorded; ``crop_source="truth"`` uses the ground-truth box
    (``truth["box_index"]`` = [trace0, trace1, sample0, sample1], inclusive, converted here
    to the (trace0, sample0, trace1, sample1) exclusive-end convention of the detector);
-3. cut and resize with :func:`pipelines.classifier.crops.roi_crop` -> float32 (64, 64) in [0, 1].
+3. cut and resize with :func:`pipelines.classifier.crops.roi_crop` -> float32 (64, 64) in [0, 1]
+   (or (n_planes, 64, 64) with several ``classifier.channels``; the planes and rows a
+   :class:`~pipelines.classifier.crops.CropSpec` says, the "amplitude" plane read against the
+   raw B-scan's direct wave).
 
 Labels are indices into :data:`CLASSES` = ("metal", "pvc", "concrete").
 
@@ -30,7 +33,7 @@ from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi
 from pipelines.roi.metrics import apex_hit, box_iou
 from pipelines.roi.preprocess import PreprocessConfig, preprocess
 
-from .crops import CROP_SIZE, roi_crop
+from .crops import CROP_SIZE, CropSpec, direct_wave_reference, roi_crop
 from .separability import BASELINE_FEATURES, FEATURES, crop_features
 from pipelines.vocabulary import CLASSES
 
@@ -86,25 +89,37 @@ def prepared_bscan(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig) ->
     return preprocess(b, dt, detector.preprocess) if detector.preprocess is not None else b
 
 
-def crops_from(prepared: np.ndarray, boxes, size: int = CROP_SIZE) -> np.ndarray:
+def crops_from(prepared: np.ndarray, boxes, size: int = CROP_SIZE, spec: CropSpec | None = None,
+               reference: float | None = None) -> np.ndarray:
     """The classifier's crops of boxes (exclusive ends) of a preprocessed B-scan
-    (:func:`prepared_bscan`): float32 (n, size, size) in [0, 1]. The one crop path: training
-    (:func:`build_crops`), the survey perceptor and ``acgpr detect`` all cut here."""
+    (:func:`prepared_bscan`): float32 (n, size, size) in [0, 1], or (n, n_planes, size, size)
+    with a several-plane ``spec`` (default: :class:`~pipelines.classifier.crops.CropSpec`'s).
+    ``reference``: the raw B-scan's :func:`~pipelines.classifier.crops.direct_wave_reference`,
+    which an "amplitude" plane needs. The one crop path: training (:func:`build_crops`), the
+    survey perceptor and ``acgpr detect`` all cut here."""
+    spec = spec if spec is not None else CropSpec()
     boxes = list(boxes)
     if not boxes:
-        return np.zeros((0, size, size), dtype=np.float32)
-    return np.stack([roi_crop(prepared, b, size) for b in boxes])
+        return np.zeros((0, *spec.shape(size)), dtype=np.float32)
+    return np.stack([roi_crop(prepared, b, size, spec, reference) for b in boxes])
+
+
+def crop_reference(bscan: np.ndarray, spec: CropSpec | None) -> float | None:
+    """The raw ``bscan``'s direct-wave reference when ``spec`` has an "amplitude" plane, else None."""
+    return direct_wave_reference(bscan) if spec is not None and spec.needs_reference else None
 
 
 def classifier_input(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig, box: Box | None = None,
-                     size: int = CROP_SIZE) -> tuple[np.ndarray, Box | None, RoiResult | None]:
+                     size: int = CROP_SIZE, spec: CropSpec | None = None
+                     ) -> tuple[np.ndarray, Box | None, RoiResult | None]:
     """What the classifier sees for one B-scan (n_traces, n_samples), sample interval dt (s).
 
     With ``box=None`` the detector is run and its box used; pass ``box`` (exclusive ends) to
-    crop a given one instead. Returns (crop float32 (size, size) in [0, 1], the box used or
-    None when the detector found none (then the crop is None too), the detector's result or
-    None when a box was given). Use this in every consumer (training, ``acgpr detect``, the
-    survey environment) so they all see the same crops.
+    crop a given one instead. Returns (crop float32 (size, size) in [0, 1] (``spec``'s shape:
+    (n_planes, size, size) for several planes), the box used or None when the detector found
+    none (then the crop is None too), the detector's result or None when a box was given). Use
+    this in every consumer (training, ``acgpr detect``, the survey environment) so they all see
+    the same crops; ``spec`` is the classifier's (``classifier.json``'s crop entry).
     """
     result = None
     if box is None:
@@ -112,13 +127,14 @@ def classifier_input(bscan: np.ndarray, dt: float, detector: RoiDetectorConfig, 
         box = result.box
         if box is None:
             return None, None, result
-    crop = crops_from(prepared_bscan(bscan, dt, detector), [box], size)[0]
+    crop = crops_from(prepared_bscan(bscan, dt, detector), [box], size, spec, crop_reference(bscan, spec))[0]
     return crop, box, result
 
 
 @dataclass
 class CropSet:
-    """Crops of one split: ``crops`` float32 (N, size, size) in [0, 1], ``labels`` int64 (N,)
+    """Crops of one split: ``crops`` float32 (N, size, size) in [0, 1] (or (N, n_planes,
+    size, size)), ``labels`` int64 (N,)
     indices into :data:`CLASSES`, ``meta`` a dict of (N,) arrays (:data:`META_COLUMNS`);
     ``truth_crops``: the same B-scans cut with the truth box (only when asked for);
     ``features``: float64 (N, F) :func:`pipelines.classifier.separability.crop_features` of
@@ -161,12 +177,12 @@ class _Builder:
         for k in META_COLUMNS:
             self.rows[k].append(row[k])
 
-    def finish(self, size: int) -> CropSet:
-        crops = np.stack(self.crops) if self.crops else np.zeros((0, size, size), np.float32)
+    def finish(self, shape: tuple[int, ...]) -> CropSet:
+        crops = np.stack(self.crops) if self.crops else np.zeros((0, *shape), np.float32)
         meta = {k: np.asarray(v) for k, v in self.rows.items()}
         truth = None
         if self.keep_truth:
-            truth = np.stack(self.truth_crops) if self.truth_crops else np.zeros((0, size, size), np.float32)
+            truth = np.stack(self.truth_crops) if self.truth_crops else np.zeros((0, *shape), np.float32)
         feats = np.stack(self.features) if self.features and len(self.features) == len(self.crops) else None
         return CropSet(crops, np.asarray(self.labels, dtype=np.int64), meta, truth, feats)
 
@@ -174,7 +190,8 @@ class _Builder:
 def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detected",
                 splits: Iterable[str] = ("train", "val", "test"), size: int = CROP_SIZE,
                 on_record: Callable[[], None] | None = None,
-                truth_crops_for: Iterable[str] = (), features: bool = False) -> dict[str, CropSet]:
+                truth_crops_for: Iterable[str] = (), features: bool = False,
+                spec: CropSpec | None = None) -> dict[str, CropSet]:
     """Crops of every B-scan of ``dataset`` (a :class:`pipelines.generate.dataset.Dataset`) in ``splits``,
     in one pass over the shards. Returns split -> :class:`CropSet` (empty ones included).
 
@@ -182,8 +199,10 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
     doc); on_record: called once per B-scan read (progress); truth_crops_for: splits whose
     :class:`CropSet` also keeps the truth-box crop of every B-scan (``truth_crops``), to tell
     the classifier's errors from the detector's; features: also compute
-    :func:`~pipelines.classifier.separability.crop_features` of every truth box.
+    :func:`~pipelines.classifier.separability.crop_features` of every truth box; spec: the
+    crops' planes and rows (default: one "shape" plane, rows resized).
     """
+    spec = spec if spec is not None else CropSpec()
     if crop_source not in CROP_SOURCES:
         raise ValueError(f"crop_source must be one of {', '.join(CROP_SOURCES)}, got {crop_source!r}")
     keep = set(truth_crops_for)
@@ -206,10 +225,11 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
         else:
             box, source = tbox, "truth"
         image = prepared_bscan(rec.bscan, rec.dt, detector)
-        crop = crops_from(image, [box], size)[0]
+        ref = crop_reference(rec.bscan, spec)
+        crop = crops_from(image, [box], size, spec, ref)[0]
         truth_crop = None
         if split in keep:
-            truth_crop = crop if box == tbox else crops_from(image, [tbox], size)[0]
+            truth_crop = crop if box == tbox else crops_from(image, [tbox], size, spec, ref)[0]
         t0, s0, t1, s1 = (int(v) for v in box)
         row = {
             "scene_id": int(rec.scene["scene_id"]), "split": split, "medium": str(rec.scene["medium"]),
@@ -230,7 +250,7 @@ def build_crops(dataset, detector: RoiDetectorConfig, crop_source: str = "detect
         row.update({f"crop_{name}": float(crop_feats[FEATURES.index(name)]) for name in BASELINE_FEATURES})
         feats = crop_features(rec.bscan, image, tbox) if features else None
         builders[split].add(crop, CLASSES.index(material), row, truth_crop, feats)
-    return {s: b.finish(size) for s, b in builders.items()}
+    return {s: b.finish(spec.shape(size)) for s, b in builders.items()}
 
 
 def detector_config_from_dict(d: dict) -> RoiDetectorConfig:
@@ -252,5 +272,5 @@ def detector_config_from_dict(d: dict) -> RoiDetectorConfig:
     return RoiDetectorConfig(**d, preprocess=pre_cfg)
 
 
-__all__ = ["CLASSES", "CROP_SOURCES", "META_COLUMNS", "CropSet", "build_crops", "classifier_input", "crops_from",
-           "detector_config_from_dict", "prepared_bscan", "soil_permittivity", "truth_box"]
+__all__ = ["CLASSES", "CROP_SOURCES", "META_COLUMNS", "CropSet", "build_crops", "classifier_input", "crop_reference",
+           "crops_from", "detector_config_from_dict", "prepared_bscan", "soil_permittivity", "truth_box"]

@@ -4,12 +4,13 @@
 :func:`detect_and_classify` runs the calibrated detector (:func:`~pipelines.roi.detector.detect_rois`,
 several hyperbolas) on one B-scan, cuts each RoI with the classifier's own crop path
 (:func:`pipelines.classifier.data.crops_from`, on the B-scan preprocessed as its training crops
-were: :func:`crop_image`) and gives the class probabilities, the confidence r_m
-(:func:`~pipelines.classifier.reward.confidence_reward`) and the RoI reward r_i;
+were, with their planes and rows: :func:`crop_image`, :func:`classifier_crops`) and gives the
+class probabilities, the confidence r_m (:func:`~pipelines.classifier.reward.confidence_reward`)
+and the RoI reward r_i;
 :func:`plot_detection` draws it like the paper's Fig. 5.
 
-The classifier is any ``torch.nn.Module`` mapping (batch, 1, 64, 64) crops in [0, 1] to logits
-over ``meta["classes"]`` (acgpr's: "metal", "pvc", "concrete").
+The classifier is any ``torch.nn.Module`` mapping (batch, n_planes, 64, 64) crops in [0, 1] to
+logits over ``meta["classes"]`` (acgpr's: "metal", "pvc", "concrete").
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ from pipelines.plotting import new_figure as _figure
 from pipelines.config import ConfigError
 from pipelines.roi.detector import RoiDetectorConfig, RoiResult, detect_roi, detect_rois, roi_reward
 from pipelines.roi.preprocess import preprocess
-from pipelines.classifier.data import crops_from
+from pipelines.classifier.data import crop_reference, crops_from
 
-__all__ = ["RoiFinding", "Findings", "nominal_dt", "crop_image", "class_probabilities", "detect_and_classify",
+__all__ = ["RoiFinding", "Findings", "nominal_dt", "crop_image", "classifier_crops", "class_probabilities",
+           "detect_and_classify",
            "plot_detection", "show_bscan", "draw_box", "PGPR_TIME_WINDOW"]
 
 Box = tuple[int, int, int, int]
@@ -68,9 +70,23 @@ def crop_image(bscan: np.ndarray, dt: float, detector_config: RoiDetectorConfig,
     return prepared_bscan(bscan, dt, det if isinstance(det, RoiDetectorConfig) else detector_config)
 
 
+def classifier_crops(bscan: np.ndarray, dt: float, detector_config: RoiDetectorConfig, meta: dict | None,
+                     boxes) -> np.ndarray:
+    """The classifier's crops of ``boxes`` of the raw ``bscan``: cut from :func:`crop_image`
+    with the planes and rows of ``meta["crop_spec"]`` (classifier.json's, which
+    ``load_classifier`` puts there; default one "shape" plane, rows resized), an "amplitude"
+    plane read against ``bscan``'s direct wave. float32 (n, 64, 64) or (n, n_planes, 64, 64)."""
+    from pipelines.classifier.crops import CropSpec
+
+    spec = (meta or {}).get("crop_spec")
+    spec = spec if isinstance(spec, CropSpec) else CropSpec()
+    return crops_from(crop_image(bscan, dt, detector_config, meta), boxes, spec=spec,
+                      reference=crop_reference(bscan, spec))
+
+
 def class_probabilities(classifier, crops: np.ndarray, batch: int = 256) -> np.ndarray:
-    """Softmax of ``classifier`` on crops (n, 64, 64) in [0, 1]; float64 (n, n_classes).
-    The module is run in eval mode and left in the mode it was in."""
+    """Softmax of ``classifier`` on crops (n, 64, 64) or (n, n_planes, 64, 64) in [0, 1];
+    float64 (n, n_classes). The module is run in eval mode and left in the mode it was in."""
     import torch
 
     x = np.asarray(crops, dtype=np.float32)
@@ -82,7 +98,8 @@ def class_probabilities(classifier, crops: np.ndarray, batch: int = 256) -> np.n
     try:
         with torch.no_grad():
             for i in range(0, x.shape[0], batch):
-                logits = classifier(torch.from_numpy(x[i : i + batch, None]))
+                xb = x[i : i + batch]
+                logits = classifier(torch.from_numpy(np.ascontiguousarray(xb[:, None] if xb.ndim == 3 else xb)))
                 out.append(torch.softmax(logits.float(), dim=1).cpu().numpy().astype(np.float64))
     finally:
         classifier.train(was)
@@ -151,8 +168,7 @@ def detect_and_classify(
     classes: tuple[str, ...] = tuple((meta or {}).get("classes", ()))
     probs = None
     if classifier is not None and results:
-        image = crop_image(x, dt, config, meta)
-        probs = class_probabilities(classifier, crops_from(image, [r.box for r in results]))
+        probs = class_probabilities(classifier, classifier_crops(x, dt, config, meta, [r.box for r in results]))
         if not classes:
             classes = tuple(f"class{i}" for i in range(probs.shape[1]))
         if probs.shape[1] != len(classes):

@@ -16,8 +16,8 @@ from torch import nn
 class MaterialCNN(nn.Module):
     """Input (batch, in_channels, 64, 64) float in [0, 1]; output logits (batch, n_classes).
 
-    in_channels: input planes (1 = the paper's grayscale crop; see
-    :data:`pipelines.classifier.crops.CROP_CHANNELS` for the multi-plane crops). A 5-D input
+    in_channels: input planes (1 = the paper's grayscale crop; the planes a crop can hold are
+    :data:`pipelines.classifier.crops.CROP_PLANES`, chosen by ``classifier.channels``). A 5-D input
     (batch, 1, in_channels, 64, 64), what ``crop[None, None]`` of a (in_channels, 64, 64) crop
     gives, is accepted and read as (batch, in_channels, 64, 64), so callers written for
     one-plane (64, 64) crops keep working with multi-plane ones.

@@ -36,10 +36,11 @@ def crop_features(bscan: np.ndarray, prepared: np.ndarray, box: tuple[int, int, 
     exclusive ends) of ``prepared`` (the preprocessed ``bscan``), see the module doc."""
     from pipelines.roi.detector import dominant_period
 
+    from .crops import direct_wave_reference
+
     raw = np.asarray(bscan, dtype=np.float64)
-    mean = (raw - raw.mean(axis=1, keepdims=True)).mean(axis=0)
-    i_ref = int(np.argmax(np.abs(mean)))
-    ref = float(abs(mean[i_ref])) or 1.0
+    ref_signed = direct_wave_reference(raw)  # the amplitude plane's reference too
+    ref = abs(ref_signed) or 1.0
     t0, s0, t1, s1 = (int(v) for v in box)
     x = np.asarray(prepared, dtype=np.float64)[t0:t1, s0:s1]
     n_s = prepared.shape[1]
@@ -54,7 +55,7 @@ def crop_features(bscan: np.ndarray, prepared: np.ndarray, box: tuple[int, int, 
     return np.array([
         np.log10(max(peak, tiny) / ref),
         np.log10(max(rms, tiny) / ref),
-        sign * float(np.sign(mean[i_ref]) or 1.0),
+        sign * float(np.sign(ref_signed) or 1.0),
         peak / max(rms, tiny),
         sign * peak / max(opposite, peak * 1e-3, tiny),
         s0 / n_s,

@@ -6,7 +6,8 @@ one readable function, every hyperparameter visible in :class:`pipelines.config.
 - augmentation (``augment``): each training crop is mirrored left-right with probability 1/2
   (the survey run in the other direction: traces are the columns) and shifted by up to
   ``shift_pixels`` pixels on each axis, the uncovered border filled with 0.5 (= no signal in
-  the grayscale mapping of :func:`pipelines.classifier.crops.to_grayscale`);
+  the grayscale mapping of :func:`pipelines.classifier.crops.to_grayscale` and in the
+  "amplitude" plane); every plane of a several-plane crop moves together;
 - early stopping on validation accuracy (ties broken by the lower validation loss): training
   stops after ``patience`` epochs without improvement, and the best epoch's weights are
   returned. Without a validation set the training accuracy is monitored instead;

@@ -18,7 +18,8 @@ from .evaluate import EvaluateConfig
 from .generate import (FAMILIES, STORE_DTYPES, WALL_TYPES, WINDOW_FIELDS, WINDOW_RULES, GenerateConfig, WallConfig,
                        dataset_fields)
 from .overrides import apply_overrides, config_dict, load_overrides, parse_sets, resolve_config
-from .perception import REFINE_KINDS, ROI_REFINE_FIELDS, ClassifierConfig, DetectorConfig, RoiConfig
+from .perception import (CROP_PLANES, CROP_ROWS, REFINE_KINDS, ROI_REFINE_FIELDS, ClassifierConfig, DetectorConfig,
+                         RoiConfig, check_crop_layout)
 from .pipeline import PipelineConfig
 from .presets import PRESETS, preset
 from .world import WORLDS, ScenesConfig

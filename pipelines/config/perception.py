@@ -9,6 +9,28 @@ from dataclasses import dataclass
 REFINE_KINDS: tuple[str, ...] = ("none", "energy")
 #: The refinement grid's fields of ``[roi]`` (each a list of values tried).
 ROI_REFINE_FIELDS: tuple[str, ...] = ("refine_mute", "refine_onset", "refine_before", "refine_after", "refine_lateral")
+#: The planes a classifier crop can hold (``classifier.channels``; :mod:`pipelines.classifier.crops`):
+#: "shape", the box scaled to its own peak; "amplitude", its amplitudes relative to the direct wave.
+CROP_PLANES: tuple[str, ...] = ("shape", "amplitude")
+#: How a crop's 64 rows are taken from the box (``classifier.crop_rows``): "resize", the box's
+#: samples resized into 64 rows; "stored", 64 consecutive stored samples from just above the box.
+CROP_ROWS: tuple[str, ...] = ("resize", "stored")
+
+
+def check_crop_layout(channels, crop_rows, where: str = "classifier") -> None:
+    """ValueError naming ``where``.channels / ``where``.crop_rows unless ``channels`` is a
+    non-empty tuple of distinct :data:`CROP_PLANES` names and ``crop_rows`` one of :data:`CROP_ROWS`."""
+    if isinstance(channels, str) or not isinstance(channels, (tuple, list)):
+        raise ValueError(f"{where}.channels: a list of plane names ({', '.join(CROP_PLANES)}), got {channels!r}")
+    if not channels:
+        raise ValueError(f"{where}.channels is empty: name at least one plane ({', '.join(CROP_PLANES)})")
+    for name in channels:
+        if name not in CROP_PLANES:
+            raise ValueError(f"{where}.channels: unknown plane {name!r} (known: {', '.join(CROP_PLANES)})")
+    if len(set(channels)) != len(channels):
+        raise ValueError(f"{where}.channels: a plane is named twice ({', '.join(channels)})")
+    if crop_rows not in CROP_ROWS:
+        raise ValueError(f"{where}.crop_rows: one of {', '.join(CROP_ROWS)} (got {crop_rows!r})")
 
 
 @dataclass(frozen=True)
@@ -183,6 +205,21 @@ class ClassifierConfig:
     """survey lines per site"""
     survey_stride: int = 16
     """traces between the ends of successive val and test windows on a line"""
+    channels: tuple[str, ...] = ("shape",)
+    """the planes of every crop, in this order (:data:`CROP_PLANES`; docs/design.md section 6):
+    "shape" = the crop scaled to its own peak, x / (2 max|x|) + 0.5 (the paper's grayscale:
+    polarity kept, strength lost); "amplitude" = the same crop's amplitudes a relative to the
+    B-scan's direct wave (a = x / r, r the signed largest sample of the raw B-scan's DC-removed
+    mean trace), 0.5 + 0.5 sign(a) max(0, 1 + 20 log10|a| / 100 dB): 1 = the direct wave's peak
+    with its polarity (stronger is clipped there), 0 = that peak reversed, 0.5 = -100 dB or less.
+    One plane gives (64, 64) crops, n planes (n, 64, 64); the survey observation's image shows
+    the same planes"""
+    crop_rows: str = "resize"
+    """the crop's 64 rows (time): "resize" = the box's samples resized into 64 rows (cv2
+    INTER_AREA); "stored" = 64 consecutive stored samples of the preprocessed B-scan, from 8
+    samples above the box's top (``pipelines.classifier.crops.STORED_LEAD``; samples past the
+    record's ends are no signal), so one row is one sample (0.18 ns at 5.6 samples per ns).
+    The columns are the box's traces resized to 64 either way"""
 
     def __post_init__(self):
         if self.crop_source not in ("detected", "truth"):
@@ -203,3 +240,4 @@ class ClassifierConfig:
                 raise ValueError(f"{name} must be at least 1 (got {getattr(self, name)})")
         if not 0 <= self.shift_pixels < 32:  # half the 64-pixel crop
             raise ValueError(f"shift_pixels must be in [0, 32) (got {self.shift_pixels})")
+        check_crop_layout(self.channels, self.crop_rows)

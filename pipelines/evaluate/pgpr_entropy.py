@@ -25,8 +25,8 @@ from ..readers.bscan import load_bscan
 from ..vocabulary import DETECTOR_CLASSES, IMAGE_SUFFIXES
 from ..roi.metrics import apex_hit, box_iou
 
-from ..classifier.data import crops_from
-from pipelines.classifier.entropy_inference import PGPR_TIME_WINDOW, class_probabilities, crop_image, draw_box, show_bscan
+from pipelines.classifier.entropy_inference import (PGPR_TIME_WINDOW, class_probabilities, classifier_crops, draw_box,
+                                                    show_bscan)
 
 __all__ = ["IOU_MATCH", "yolo_box", "read_yolo_labels", "pgpr_files", "evaluate_pgpr",
            "plot_pgpr_examples"]
@@ -173,7 +173,7 @@ def evaluate_pgpr(root: str | Path, detector_config: RoiDetectorConfig, classifi
     uniformly random positions in their images (mean of ``chance_draws`` seeded draws): what
     the box sizes alone would score.
 
-    Classification: every labelled box's crop (cut as in training, :func:`crop_image`)
+    Classification: every labelled box's crop (cut as in training, :func:`classifier_crops`)
     is classified; predicted "metal" = steel, any other material = pipe. Accuracy,
     balanced accuracy, per-class recall, the majority-class baseline, the AUC of p(metal)
     for steel against pipe (threshold-free), the 2 x 2 confusion matrix (rows true
@@ -241,8 +241,7 @@ def _scan_images(pairs: list[tuple[Path, Path]], detector_config: RoiDetectorCon
             rb = _random_boxes(boxes, width, height, rng)
             chance_records[k].append({"labels": labels, "boxes": rb, "stats": _match_stats(labels, rb, iou_threshold)})
         if classifier is not None and labels:
-            x = crop_image(bscan, dt, detector_config, meta)
-            crops.append(crops_from(x, [lb for _, lb, _ in labels]))
+            crops.append(classifier_crops(bscan, dt, detector_config, meta, [lb for _, lb, _ in labels]))
             crop_true += [c for c, _, _ in labels]
             crop_rec += [len(records) - 1] * len(labels)
     return records, chance_records, crops, crop_true, crop_rec

@@ -4,8 +4,9 @@ Outputs (docs/design.md section 2 and 6):
 
 - ``model.pt``: ``torch.save`` of the :class:`MaterialCNN` state_dict only (load it with
   :func:`load_classifier`, which uses ``torch.load(..., weights_only=True)``);
-- ``classifier.json``: class names, crop size, network sizes, the detector config used for
-  the crops, the training config, the dataset manifest's sha256, the selected epoch;
+- ``classifier.json``: class names, crop size, the crops' planes and rows (``crop``:
+  ``channels``, ``crop_rows``; an older file without them means one "shape" plane, rows
+  resized), network sizes, the detector config used for the crops, the training config, the dataset manifest's sha256, the selected epoch;
 - ``history.csv``: per epoch train/val loss and accuracy;
 - ``metrics.json``: on the test split (the val split when the dataset has no test scenes,
   said in ``evaluated_split`` and ``note``): accuracy, per-class precision/recall, confusion
@@ -65,7 +66,7 @@ from pipelines.classifier.baselines import baseline_metrics
 from pipelines.classifier.calibration import apply_temperature, calibration_report, fusion_report
 from pipelines.classifier.figures import plot_confusion, plot_fig9, plot_learning_curve, plot_reliability
 from pipelines.classifier.metrics import classification_metrics, metal_vs_nonmetal, physics_metrics, separability_metrics
-from pipelines.classifier.crops import CROP_SIZE
+from pipelines.classifier.crops import CROP_SIZE, CropSpec
 from pipelines.classifier.data import CropSet, build_crops, detector_config_from_dict
 from pipelines.vocabulary import CLASSES
 from pipelines.classifier.model import MaterialCNN
@@ -235,7 +236,8 @@ def _crop_sets(dataset: Dataset, detector: RoiDetectorConfig, ccfg: ClassifierCo
             say(f"crops: {seen[0]}/{n_bscans} B-scans")
 
     return build_crops(dataset, detector, ccfg.crop_source, on_record=tick,
-                       truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else (), features=True)
+                       truth_crops_for=("val", "test") if ccfg.crop_source == "detected" else (), features=True,
+                       spec=CropSpec.from_config(ccfg))
 
 
 def _evaluation_split(dataset: Dataset, sets: dict, say: Callable[[str], None]) -> tuple[str, CropSet, str]:
@@ -378,14 +380,20 @@ def _classifier_meta(ccfg: ClassifierConfig, detector: RoiDetectorConfig, a: flo
     """``classifier.json``: what :func:`load_classifier` and the agents' perceptor need (classes,
     crop, network, detector, temperature and fusion tempering) and what the model came from."""
     survey = metrics["survey_windows"]
+    spec = CropSpec.from_config(ccfg)
     return {
         "classes": list(CLASSES),
         "crop_size": CROP_SIZE,
         "model": {"architecture": "MaterialCNN (paper Table II)", "n_classes": len(CLASSES),
-                  "dropout": ccfg.dropout, "hidden": ccfg.hidden, "input": [1, CROP_SIZE, CROP_SIZE],
-                  "output": "logits (softmax for probabilities)"},
+                  "dropout": ccfg.dropout, "hidden": ccfg.hidden, "in_channels": spec.n_planes,
+                  "input": [spec.n_planes, CROP_SIZE, CROP_SIZE], "output": "logits (softmax for probabilities)"},
         "crop": {"source": ccfg.crop_source, "input": "pipelines.classifier.data.classifier_input",
+                 **spec.meta(),
                  "grayscale": "x / (2 max|x|) + 0.5 of the preprocessed box, resized with cv2 INTER_AREA",
+                 "planes": "pipelines.classifier.crops (module doc): shape = the grayscale above of the cut; "
+                           "amplitude = 0.5 + 0.5 sign(a) max(0, 1 + 20 log10|a| / amplitude_range_db), a = the "
+                           "cut over the raw B-scan's direct-wave reference; crop_rows stored = stored_lead "
+                           "samples above the box's top onwards, one stored sample a row",
                  "box": ("the calibrated detector's box (detect_roi with the detector below, including its "
                          f"refine = {detector.refine!r} step)") if ccfg.crop_source == "detected"
                         else "the ground-truth box"},
@@ -490,9 +498,12 @@ def run_train_classifier(cfg: PipelineConfig, run_dir: str | Path, force: bool =
 def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
     """(the trained :class:`MaterialCNN` in eval mode, the classifier.json dict) of ``run_dir``.
 
-    ``meta["detector_config"]`` is the :class:`RoiDetectorConfig` the crops were made with
-    (feed it to :func:`pipelines.classifier.data.classifier_input`). Raises ArtefactError for a
-    missing model, a corrupt file, or a state_dict that does not fit the recorded architecture.
+    ``meta["detector_config"]`` is the :class:`RoiDetectorConfig` the crops were made with and
+    ``meta["crop_spec"]`` the :class:`~pipelines.classifier.crops.CropSpec` of their planes and
+    rows (feed both to :func:`pipelines.classifier.data.classifier_input`; a classifier.json
+    without ``crop.channels`` / ``crop.crop_rows``, written before they existed, means the
+    defaults). Raises ArtefactError for a missing model, a corrupt file, a bad crop entry, or a
+    state_dict that does not fit the recorded architecture.
     """
     run_dir = Path(run_dir)
     stage_dir = run_dir / CLASSIFIER_DIR
@@ -510,6 +521,14 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
         crop_size = int(meta["crop_size"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ArtefactError(f"{meta_path}: unreadable or incomplete classifier metadata ({exc})") from exc
+    try:
+        crop_spec = CropSpec.from_meta(meta.get("crop"))
+        in_channels = int(meta["model"].get("in_channels", crop_spec.n_planes))  # older files: one plane
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise ArtefactError(f"{meta_path}: bad crop entry ({exc})") from exc
+    if in_channels != crop_spec.n_planes:
+        raise ArtefactError(f"{meta_path}: the model takes {in_channels} input planes but the crop entry "
+                            f"names {crop_spec.n_planes} ({', '.join(crop_spec.planes)})")
     if crop_size != CROP_SIZE or len(classes) != n_classes:
         raise ArtefactError(f"{meta_path}: crop size {crop_size} / {len(classes)} classes do not fit "
                             f"this acgpr's {CROP_SIZE} x {CROP_SIZE} MaterialCNN with {n_classes} outputs")
@@ -520,7 +539,7 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
                             f"{str(exc).splitlines()[0] if str(exc) else ''}); {hint} --force") from exc
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise ArtefactError(f"{model_path}: not a state_dict of tensors; {hint} --force")
-    model = MaterialCNN(n_classes=n_classes, dropout=dropout, hidden=hidden)
+    model = MaterialCNN(n_classes=n_classes, dropout=dropout, hidden=hidden, in_channels=crop_spec.n_planes)
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     got = {k: tuple(v.shape) for k, v in state.items()}
     if expected != got:
@@ -536,6 +555,7 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
         meta["detector_config"] = detector_config_from_dict(meta["detector"])
     except (KeyError, TypeError, ValueError) as exc:
         raise ArtefactError(f"{meta_path}: bad detector entry ({exc})") from exc
+    meta["crop_spec"] = crop_spec
     return model, meta
 
 

@@ -25,16 +25,17 @@ __all__ = ["load_perception", "make_survey_env", "survey_env", "method_policy", 
 def load_perception(run_dir: str | Path, device: str = "cpu", threads: int | None = 1,
                     calibrated: bool = True) -> Perception:
     """The calibrated detector (``roi/roi.json``) and the trained classifier (``classifier/``)
-    of ``run_dir``, with the classifier's temperature and the fusion's tempering from
-    ``classifier.json`` (``calibrated=False``: the raw softmax, T = 1, as the paper's
-    per-window test uses it); raises ArtefactError naming the missing stage."""
+    of ``run_dir``, with the crops' planes and rows (``crop_spec``), the classifier's
+    temperature and the fusion's tempering from ``classifier.json`` (``calibrated=False``: the
+    raw softmax, T = 1, as the paper's per-window test uses it); raises ArtefactError naming
+    the missing stage."""
     from pipelines.stages.build_roi import load_roi_detector
     from pipelines.stages.train_classifier import load_classifier
 
     detector, a, b = load_roi_detector(run_dir)
     model, meta = load_classifier(run_dir)
     return Perception(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
-                      device=device, threads=threads,
+                      crop_spec=meta.get("crop_spec"), device=device, threads=threads,
                       temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
                       tempering=float(meta.get("fusion_tempering", 1.0)))
 

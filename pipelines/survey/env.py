@@ -30,13 +30,20 @@ new frequency starts a new line, i.e. a new B-scan, whose first trace is recorde
 the platform stands. The observed B-scan is the last ``max_line_traces`` (W) traces of the
 line.
 
-Observation: ``Dict("bscan": Box(0, 1, (1, S, S)), "platform": Box(0, high, (5 + F + D,)))``:
+Observation: ``Dict("bscan": Box(0, 1, (C, S, S)), "platform": Box(0, high, (5 + F + D,)))``:
 
 * ``bscan``: the line's last W traces, preprocessed as the detector preprocesses them,
-  mapped to grey levels symmetrically about zero (0.5 = no signal; the classifier's
-  :func:`~pipelines.classifier.crops.to_grayscale`), placed in W columns with the newest
-  trace on the right (columns of traces not recorded yet stay 0.5, so one column is always
-  the same number of traces) and resized to S x S (``image_size``), time down the rows;
+  placed in W columns with the newest trace on the right (columns of traces not recorded yet
+  stay 0.5, no signal, so one column is always the same number of traces) and resized to
+  S x S (``image_size``), time down the rows, in one plane per plane of the classifier's
+  crops (the perceptor's ``crop_spec``, ``classifier.channels``; C = 1 by default): "shape"
+  maps the window to grey levels symmetrically about zero, scaled to its own peak (the
+  classifier's :func:`~pipelines.classifier.crops.to_grayscale`); "amplitude" shows the same
+  amplitudes relative to the window's direct wave (the raw window's
+  :func:`~pipelines.classifier.crops.direct_wave_reference`), compressed by
+  :func:`~pipelines.classifier.crops.amplitude_plane` after the resize, so how strong an echo
+  is survives. The image keeps the whole record's rows resized to S (``classifier.crop_rows``
+  is the RoI crop's rule, not the window's);
 * ``platform`` (:attr:`SurveyEnv.platform_fields`): x / A, y / A, remaining battery
   fraction, elapsed steps / max_steps, line length / A (at most sqrt 2), the frequency
   one-hot (F) and the current line's heading one-hot (D; all zero before the first move);
@@ -114,7 +121,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pipelines.classifier.crops import to_grayscale
+from pipelines.classifier.crops import amplitude_plane, direct_wave_reference, to_grayscale
 from pipelines.config import REWARD_KINDS, RM_FORMS, SurveyConfig
 from pipelines.classifier.reward import confidence_reward, entropy_reward_literal
 from .belief import Belief, View
@@ -200,8 +207,10 @@ class SurveyEnv(gym.Env):
             high[self._belief_at + 3] = np.float32(math.sqrt(2.0))
         self._platform_high = high
         s = int(c.image_size)
+        #: the observation image's planes (module doc): the classifier's crop planes
+        self.image_planes: tuple[str, ...] = tuple(self.perception.crop_spec.planes)
         self.observation_space = spaces.Dict({
-            "bscan": spaces.Box(0.0, 1.0, (1, s, s), np.float32),
+            "bscan": spaces.Box(0.0, 1.0, (len(self.image_planes), s, s), np.float32),
             "platform": spaces.Box(np.zeros_like(high), high, (len(high),), np.float32),
         })
         self._site: Site | None = None
@@ -477,18 +486,29 @@ class SurveyEnv(gym.Env):
     # --- observation and info ----------------------------------------------------------
 
     def _image(self) -> np.ndarray:
+        import cv2
+
         c = self.config
         W, S = int(c.max_line_traces), int(c.image_size)
         n_s = self._site.n_samples
-        canvas = np.full((n_s, W), 0.5, dtype=np.float32)
         n = len(self._line_traces)
-        if n:
-            grey = to_grayscale(self.perception.prepare(self.line_bscan(), self._site.dt))  # (n, n_samples)
-            canvas[:, W - n:] = grey.T
-        import cv2
-
-        img = cv2.resize(canvas, (S, S), interpolation=cv2.INTER_AREA)
-        return np.clip(img, 0.0, 1.0).astype(np.float32)[None]
+        raw = self.line_bscan() if n else None
+        prepared = self.perception.prepare(raw, self._site.dt) if n else None  # (n, n_samples)
+        planes = []
+        for name in self.image_planes:
+            if name == "shape":
+                canvas = np.full((n_s, W), 0.5, dtype=np.float32)
+                if n:
+                    canvas[:, W - n:] = to_grayscale(prepared).T
+                img = cv2.resize(canvas, (S, S), interpolation=cv2.INTER_AREA)
+            else:  # "amplitude": resize the amplitudes, then compress them against the direct wave
+                canvas = np.zeros((n_s, W), dtype=np.float32)
+                if n:
+                    canvas[:, W - n:] = np.asarray(prepared, dtype=np.float32).T
+                img = amplitude_plane(cv2.resize(canvas, (S, S), interpolation=cv2.INTER_AREA),
+                                      direct_wave_reference(raw) if n else 0.0)
+            planes.append(np.clip(img, 0.0, 1.0).astype(np.float32))
+        return np.stack(planes)
 
     def _platform(self) -> np.ndarray:
         A = self._site.area

@@ -5,8 +5,8 @@
 (``build-roi``: config and the r_i weights a, b), the trained :class:`MaterialCNN`
 (``train-classifier``) and the preprocessing both were built with. A run's perceptor is
 loaded by :func:`pipelines.stages.upstream.load_perception`; build one by hand or inject a
-stand-in (tests: :meth:`Perception.untrained`, or any ``classifier`` callable crop (64, 64) ->
-probabilities).
+stand-in (tests: :meth:`Perception.untrained`, or any ``classifier`` callable crop (64, 64)
+(or (n_planes, 64, 64), :attr:`Perception.crop_spec`) -> probabilities).
 """
 
 from __future__ import annotations
@@ -57,12 +57,16 @@ class Perception:
 
     detector: the :class:`RoiDetectorConfig` used to find the RoI (default: its defaults).
     a, b: the weights of r_i (default: ``detector.a``, ``detector.b``).
-    classifier: a :class:`torch.nn.Module` returning logits for (batch, 1, 64, 64) crops in
-    [0, 1] (e.g. a :class:`MaterialCNN`; it is put in eval mode), or any callable mapping one
-    crop (64, 64) float32 to N class probabilities; None: an untrained MaterialCNN (seed 0).
+    classifier: a :class:`torch.nn.Module` returning logits for (batch, n_planes, 64, 64) crops
+    in [0, 1] (e.g. a :class:`MaterialCNN`; it is put in eval mode), or any callable mapping one
+    crop (64, 64) float32 (several planes: (n_planes, 64, 64)) to N class probabilities; None:
+    an untrained MaterialCNN (seed 0) taking ``crop_spec``'s planes.
     classes: the class names in the classifier's output order.
     crop_detector: the detector config whose preprocessing the classifier's crops were made
     with (``classifier.json``'s; default: ``detector``).
+    crop_spec: the planes and rows of the classifier's crops
+    (:class:`~pipelines.classifier.crops.CropSpec`, ``classifier.json``'s; default: one "shape"
+    plane, rows resized); the survey environment's observation image shows the same planes.
     temperature: T of the classifier's temperature scaling (fitted on val by
     ``train-classifier``): the percept's probabilities are softmax(logits / T), calibrated.
     tempering: the independence correction tau of the episode's fused belief
@@ -75,7 +79,10 @@ class Perception:
 
     def __init__(self, detector: RoiDetectorConfig | None = None, a: float | None = None, b: float | None = None,
                  classifier=None, classes=CLASSES, crop_detector: RoiDetectorConfig | None = None,
-                 device: str = "cpu", threads: int | None = 1, temperature: float = 1.0, tempering: float = 1.0):
+                 device: str = "cpu", threads: int | None = 1, temperature: float = 1.0, tempering: float = 1.0,
+                 crop_spec=None):
+        from pipelines.classifier.crops import CropSpec
+
         if not temperature > 0:
             raise ValueError(f"temperature must be positive (got {temperature})")
         if not 0 <= tempering <= 1:
@@ -85,11 +92,16 @@ class Perception:
         self.a = float(self.detector.a if a is None else a)
         self.b = float(self.detector.b if b is None else b)
         self.crop_detector = crop_detector if crop_detector is not None else self.detector
+        self.crop_spec: CropSpec = crop_spec if crop_spec is not None else CropSpec()
         self.classes = tuple(str(c) for c in classes)
         self.device = device
         self.threads = threads
         if classifier is None:
-            classifier = _untrained_cnn(len(self.classes), 0)
+            classifier = _untrained_cnn(len(self.classes), 0, self.crop_spec.n_planes)
+        planes = getattr(classifier, "in_channels", None)
+        if planes is not None and int(planes) != self.crop_spec.n_planes:
+            raise ValueError(f"the classifier takes {planes} input plane(s) but crop_spec has "
+                             f"{self.crop_spec.n_planes} ({', '.join(self.crop_spec.planes)})")
         self.classifier = classifier
         self._is_module = _is_torch_module(classifier)
         if self._is_module:
@@ -98,10 +110,12 @@ class Perception:
     # --- construction ------------------------------------------------------------------
 
     @classmethod
-    def untrained(cls, seed: int = 0, detector: RoiDetectorConfig | None = None) -> "Perception":
+    def untrained(cls, seed: int = 0, detector: RoiDetectorConfig | None = None, crop_spec=None) -> "Perception":
         """Default detector and a randomly initialised MaterialCNN (seeded; the global torch
-        RNG is left as it was): for tests and demos without trained artefacts."""
-        return cls(detector, classifier=_untrained_cnn(len(CLASSES), seed))
+        RNG is left as it was) for ``crop_spec``'s crops: for tests and demos without trained
+        artefacts."""
+        n_planes = crop_spec.n_planes if crop_spec is not None else 1
+        return cls(detector, classifier=_untrained_cnn(len(CLASSES), seed, n_planes), crop_spec=crop_spec)
 
     # --- use ---------------------------------------------------------------------------
 
@@ -125,11 +139,12 @@ class Perception:
         softmax(logits / temperature))."""
         from pipelines.classifier.data import classifier_input
 
-        crop, _, _ = classifier_input(bscan, dt, self.crop_detector, box)
+        crop, _, _ = classifier_input(bscan, dt, self.crop_detector, box, spec=self.crop_spec)
         if self._is_module:
             import torch
 
-            x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.float32))[None, None].to(self.device)
+            x = torch.from_numpy(np.ascontiguousarray(crop, dtype=np.float32))
+            x = (x[None] if x.dim() == 3 else x[None, None]).to(self.device)  # (1, n_planes, 64, 64)
             old = torch.get_num_threads()
             switch = self.threads is not None and self.device == "cpu" and old != self.threads
             if switch:
@@ -168,13 +183,13 @@ def _is_torch_module(obj) -> bool:
     return isinstance(obj, nn.Module)
 
 
-def _untrained_cnn(n_classes: int, seed: int):
+def _untrained_cnn(n_classes: int, seed: int, in_channels: int = 1):
     import torch
 
     from pipelines.classifier.model import MaterialCNN
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        model = MaterialCNN(n_classes=n_classes)
+        model = MaterialCNN(n_classes=n_classes, in_channels=in_channels)
     return model.eval()
 

@@ -49,8 +49,8 @@ class SurveyLine:
 class WindowSet:
     """The windows of one or more sites that have an RoI (the others are counted only).
 
-    crops: float32 (M, 64, 64), the classifier's input of each window's RoI
-    (:func:`pipelines.classifier.data.classifier_input`). labels: int64 (M,), the site's
+    crops: float32 (M, 64, 64) (or (M, n_planes, 64, 64)), the classifier's input of each
+    window's RoI (:func:`pipelines.classifier.data.classifier_input`). labels: int64 (M,), the site's
     material as an index into ``classes``. r_i: float64 (M,), the RoI reward. apex_in: bool
     (M,), whether the RoI holds the window's true apex (the success test with the right
     material). crossed: bool (M,), whether the window crosses the pipe axis. site: int64 (M,),
@@ -80,10 +80,11 @@ class WindowSet:
                          self.traces[index], self.windows)
 
     @staticmethod
-    def concat(parts: list["WindowSet"], size: int = 64) -> "WindowSet":
+    def concat(parts: list["WindowSet"], crop_shape: tuple[int, ...] = (64, 64)) -> "WindowSet":
+        """The windows of ``parts`` in order; no parts: an empty set of ``crop_shape`` crops."""
         if not parts:
             z = lambda dtype: np.zeros(0, dtype)  # noqa: E731
-            return WindowSet(np.zeros((0, size, size), np.float32), z(np.int64), z(np.float64), z(bool), z(bool),
+            return WindowSet(np.zeros((0, *crop_shape), np.float32), z(np.int64), z(np.float64), z(bool), z(bool),
                              z(np.int64), z(np.int64), z(np.int64), z(np.int64), 0)
         cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
         return WindowSet(cat("crops"), cat("labels"), cat("r_i"), cat("apex_in"), cat("crossed"), cat("site"),
@@ -148,7 +149,7 @@ def crossing_lines(rng: np.random.Generator, area: float, n_lines: int, n_direct
 def site_windows(site: Site, lines: list[SurveyLine], detector: RoiDetectorConfig, crop_detector: RoiDetectorConfig,
                  classes, window: int = 64, stride: int = 16, min_traces: int = 4, spacing: float = 0.0,
                  a: float | None = None, b: float | None = None, detect_threshold: float = 0.5,
-                 site_index: int = 0) -> WindowSet:
+                 site_index: int = 0, crop_spec=None) -> WindowSet:
     """Every window (module doc) of ``lines`` over ``site``: the RoI detector (``detector``,
     r_i weights ``a``, ``b``; default the detector's) runs on each, and the windows with an
     RoI are kept with the classifier's crop (cut with ``crop_detector``'s preprocessing).
@@ -156,8 +157,13 @@ def site_windows(site: Site, lines: list[SurveyLine], detector: RoiDetectorConfi
     window: W, the most traces on a window. spacing: metres between traces (0: the site's
     bank spacing, the env's default). detect_threshold: the success test's threshold, for
     ``apex_in`` (judged with confidence 1). classes: the class names (``labels`` index them).
+    crop_spec: the classifier's :class:`~pipelines.classifier.crops.CropSpec` (planes and rows
+    of the crops; default one "shape" plane, rows resized).
     """
+    from pipelines.classifier.crops import CropSpec
     from pipelines.classifier.data import classifier_input
+
+    crop_spec = crop_spec if crop_spec is not None else CropSpec()
 
     a = float(detector.a if a is None else a)
     b = float(detector.b if b is None else b)
@@ -179,14 +185,14 @@ def site_windows(site: Site, lines: list[SurveyLine], detector: RoiDetectorConfi
             if result.box is None:
                 continue
             box = tuple(int(v) for v in result.box)
-            crops.append(classifier_input(win, site.dt, crop_detector, box)[0])
+            crops.append(classifier_input(win, site.dt, crop_detector, box, spec=crop_spec)[0])
             r_i.append(roi_reward(result, a=a, b=b))
             apex_in.append(judge_window(site, wpts, line.freq, box, site.material, 1.0, detect_threshold))
             crossed.append(window_apex(site, wpts, line.freq)[0])
             freqs.append(line.freq)
             traces.append(end - lo)
     m = len(crops)
-    return WindowSet(np.stack(crops).astype(np.float32) if m else np.zeros((0, 64, 64), np.float32),
+    return WindowSet(np.stack(crops).astype(np.float32) if m else np.zeros((0, *crop_spec.shape()), np.float32),
                      np.full(m, label, np.int64), np.asarray(r_i, np.float64), np.asarray(apex_in, bool),
                      np.asarray(crossed, bool), np.full(m, site_index, np.int64),
                      np.full(m, int(site.scene_id), np.int64), np.asarray(freqs, np.int64),

@@ -50,11 +50,13 @@ def window_config(cfg: PipelineConfig) -> dict:
 def _split_windows(job: tuple):
     """The windows of the sites ``i`` with i % n_workers == worker of one split (a
     :class:`WindowSet`, its ``site`` the index among all the split's sites) and the site count."""
+    from pipelines.classifier.crops import CropSpec
     from pipelines.survey.sites import stage_sites
     from pipelines.survey.views import WindowSet, crossing_lines, random_lines, site_windows
 
     dataset, cfg, split, detector, a, b, classes, worker, n_workers = job
     s, c = cfg.survey, cfg.classifier
+    spec = CropSpec.from_config(c)
     sites = stage_sites(s, dataset, split, c.survey_sites if split == "train" else None)
     parts = []
     w = s.max_line_traces
@@ -69,8 +71,8 @@ def _split_windows(job: tuple):
             stride, first = c.survey_stride, s.min_line_traces
         parts.append(site_windows(site, lines, detector, detector, classes, window=w, stride=stride,
                                   min_traces=first, spacing=s.trace_spacing, a=a, b=b,
-                                  detect_threshold=s.detect_threshold, site_index=i))
-    return WindowSet.concat(parts), len(sites)
+                                  detect_threshold=s.detect_threshold, site_index=i, crop_spec=spec))
+    return WindowSet.concat(parts, spec.shape()), len(sites)
 
 
 def build_window_sets(dataset, cfg: PipelineConfig, detector: RoiDetectorConfig, a: float, b: float,
@@ -80,8 +82,10 @@ def build_window_sets(dataset, cfg: PipelineConfig, detector: RoiDetectorConfig,
     lines are drawn from its own seed (the classifier's seed, the split, the site index), so
     ``workers`` (processes sharing the sites) does not change the result. ``dataset``: a
     :class:`pipelines.generate.dataset.Dataset`."""
+    from pipelines.classifier.crops import CropSpec
     from pipelines.survey.views import WindowSet
 
+    shape = CropSpec.from_config(cfg.classifier).shape()
     splits = [s for s in SPLITS if dataset.count(s) > 0]
     jobs = [(dataset, cfg, split, detector, a, b, tuple(classes), w, max(1, workers))
             for split in splits for w in range(max(1, workers))]
@@ -94,10 +98,10 @@ def build_window_sets(dataset, cfg: PipelineConfig, detector: RoiDetectorConfig,
 
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
             results = list(pool.map(_split_windows, jobs))
-    out = {split: WindowSet.concat([]) for split in SPLITS}
+    out = {split: WindowSet.concat([], shape) for split in SPLITS}
     for split in splits:
         mine = [r for j, r in zip(jobs, results) if j[2] == split]
-        merged = WindowSet.concat([ws for ws, _ in mine])
+        merged = WindowSet.concat([ws for ws, _ in mine], shape)
         out[split] = merged.take(np.argsort(merged.site, kind="stable"))
         say(f"survey windows ({split}): {mine[0][1]} sites, {merged.windows} windows, {len(merged)} with an RoI")
     say(f"survey windows cut in {time.perf_counter() - t:.1f} s ({max(1, workers)} process(es))")
