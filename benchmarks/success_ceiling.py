@@ -78,7 +78,8 @@ def site_windows(env, site: int, window: int, with_crops: bool = False) -> list[
                                               metal_only=True)})
                 if with_crops:
                     crop = (None if p.box is None else
-                            classifier_input(bscan[i:i + window], s.dt, per.crop_detector, p.box)[0])
+                            classifier_input(bscan[i:i + window], s.dt, per.crop_detector, p.box,
+                                             spec=per.crop_spec)[0])
                     apex_in = judge_window(s, pts, freq, p.box, s.material, 1.0, c.detect_threshold)
                     out[-1].update(crop=crop, material=s.material, apex_in=apex_in)
     return out

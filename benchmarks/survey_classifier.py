@@ -37,14 +37,15 @@ from success_ceiling import site_windows
 
 
 def crops_and_labels(windows: list[dict], classes) -> tuple[np.ndarray, np.ndarray]:
-    """(crops float32 (N, 1, 64, 64), labels int64 (N,)) of the windows with an RoI."""
+    """(crops float32 (N, n_planes, 64, 64), labels int64 (N,)) of the windows with an RoI."""
     kept = [w for w in windows if w["crop"] is not None]
-    x = np.stack([w["crop"] for w in kept]).astype(np.float32)[:, None]
+    x = np.stack([w["crop"] for w in kept]).astype(np.float32)
+    x = x[:, None] if x.ndim == 3 else x  # one-plane crops (N, 64, 64) get their plane axis
     return x, np.array([classes.index(w["material"]) for w in kept], np.int64)
 
 
 def class_probabilities(model, crops: np.ndarray) -> np.ndarray:
-    """Softmax (N, K) of ``model`` on crops (N, 1, 64, 64), in batches, eval mode."""
+    """Softmax (N, K) of ``model`` on crops (N, n_planes, 64, 64), in batches, eval mode."""
     import torch
 
     model.eval()
@@ -82,7 +83,8 @@ def train_on_windows(x, y, val_sites, classes, meta: dict, ccfg, epochs: int, se
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     spec = meta["model"]
-    model = MaterialCNN(n_classes=len(classes), dropout=float(spec["dropout"]), hidden=int(spec["hidden"]))
+    model = MaterialCNN(n_classes=len(classes), dropout=float(spec["dropout"]), hidden=int(spec["hidden"]),
+                        in_channels=int(x.shape[1]))
     opt = torch.optim.Adam(model.parameters(), lr=ccfg.learning_rate)
     best, best_acc = None, -1.0
     for epoch in range(epochs):

@@ -57,7 +57,7 @@ def site_apex_probabilities(run_dir: str, cfg, split: str, n_lines: int,
         lines = crossing_lines(rng, site.area, n_lines, s.n_directions, site.n_frequencies, s.central)
         ws = site_windows(site, lines, detector, crop_detector, classes, window=w, stride=max(1, w // 2),
                           min_traces=w, spacing=s.trace_spacing, a=a, b=b,
-                          detect_threshold=s.detect_threshold, site_index=i)
+                          detect_threshold=s.detect_threshold, site_index=i, crop_spec=meta["crop_spec"])
         ws = ws.take(np.flatnonzero(ws.apex_in))
         label = list(classes).index(site.material)
         probs = evaluate(model, ws.crops, ws.labels)[2] if len(ws) else np.zeros((0, len(classes)))
