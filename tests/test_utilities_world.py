@@ -389,6 +389,9 @@ def test_the_quick_and_standard_presets_plan_the_world_they_state():
     q, s = preset("quick").generate, preset("standard").generate
     assert q.frequencies == (250e6, 375e6, 500e6) and s.frequencies == (250e6, 500e6, 1000e6)
     assert q.window_rule == s.window_rule == "pipe" and q.scenes.floor_db == s.scenes.floor_db == -100.0
+    for name in ("quick", "standard"):  # the world's classifier sees amplitude and the stored rows
+        assert preset(name).classifier.channels == ("shape", "amplitude") and preset(name).classifier.crop_rows == "stored"
+    assert preset("smoke").classifier.channels == ("shape",) and preset("paper").classifier.crop_rows == "resize"
     for cfg in (q, s):
         specs = sample_scenes(cfg)
         assert len(specs) == 3 * cfg.scenes_per_material

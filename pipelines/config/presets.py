@@ -40,6 +40,11 @@ STANDARD_WORLD: dict[str, Any] = {
     "scenes_per_material": 200, "frequencies": (250e6, 500e6, 1000e6), "n_traces": 32, "line_length": 2.0,
     "trace_spacing": 2.0 / 31, "time_window": 100e-9, "n_samples": 640, "window_rule": "pipe", "shard_size": 8}
 
+#: What the utilities world's classifier sees (the probe's decision, docs/design.md sections 4
+#: and 6): the crop's shape and its amplitude relative to the direct wave, and 64 rows of stored
+#: samples from just above the box's top (wall echoes 1-2 ns apart keep their rows).
+WORLD_CROPS: dict[str, Any] = {"channels": ("shape", "amplitude"), "crop_rows": "stored"}
+
 CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "smoke": {
         "generate": {"scenes_per_material": 4, "n_traces": 12, "n_samples": 128,
@@ -61,12 +66,12 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     # comments")
     "quick": {
         "generate": QUICK_WORLD,
-        "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": ()},
+        "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": (), **WORLD_CROPS},
         "evaluate": QUICK_SWEEPS,
     },
     "standard": {
         "generate": STANDARD_WORLD,
-        "classifier": {"survey_sites": 1000, "patience": 10},
+        "classifier": {"survey_sites": 1000, "patience": 10, **WORLD_CROPS},
         "evaluate": {"clay_values": (0.1, 0.5, 0.9), "sand_values": (0.1, 0.5, 0.9),
                      "diameter_values": (0.1, 0.3, 0.45, 0.6), "depth_values": (0.3, 0.6, 1.0, 1.5),
                      "sweep_diameter": 0.3, "sweep_depth": 0.6},

@@ -258,7 +258,10 @@ def run_separability(run_dir: str | Path, noise_db: float | None = None, truth_p
     config = json.loads((run_dir / SCENES_DIR / MANIFEST).read_text()).get("config", {}).get("generate", {})
     if config.get("family", "soil") != "soil":
         return {"available": False, "reason": "the probe's ceiling is of buried soil pipes, not of this run's walls"}
-    world = (config.get("scenes") or {}).get("materials", "paper")
+    scenes = config.get("scenes") or {}
+    world = scenes.get("materials", "paper")
+    if noise_db is None and world == "utilities" and scenes.get("receiver_noise", False):
+        noise_db = float(scenes["noise_floor_db"])  # the world's own floor (datasets before it: noise-free)
     pred = read_predictions(pred_path)
     if not len(pred["label"]):
         return {"available": False, "reason": f"{pred_path} holds no crops"}
