@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "train-agent": ("train_agent", "train_agent", "Train the survey agents: data/RUN/agent."),
     "evaluate": ("evaluate", "evaluate", "The paper's experiments and the report: data/RUN/report."),
     "run": ("run", "run", "Every stage of a preset, each skipped when current."),
+    "make-site-bank": ("make_site_bank", "make_site_bank",
+                       "Pack a finished run's sites and perceptor into a site bank for acgpr/Survey-v0."),
 }
 
 

@@ -25,13 +25,14 @@ def _atomic_target(path: Path):
     return Path(tmp)
 
 
-def save_npz(path: str | Path, **arrays: Any) -> Path:
-    """Write arrays to ``path`` (.npz) atomically: a reader never sees a half-written file."""
+def save_npz(path: str | Path, compress: bool = False, **arrays: Any) -> Path:
+    """Write arrays to ``path`` (.npz; ``compress``: deflated) atomically: a reader never sees a
+    half-written file."""
     path = Path(path)
     tmp = _atomic_target(path)
     try:
         with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
+            (np.savez_compressed if compress else np.savez)(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

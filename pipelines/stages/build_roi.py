@@ -557,16 +557,6 @@ def load_roi_detector(run_dir: str | Path, dataset_sha256: str | None = None) ->
     redo = f"run `acgpr build-roi --run {run_dir.name}`"
     if not path.exists():
         raise ArtefactError(f"{path}: no calibrated RoI detector; {redo} first")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ArtefactError(f"{path}: not a readable roi.json ({exc}); {redo} --force") from None
-    fmt = data.get("format") if isinstance(data, dict) else None
-    if fmt != FORMAT:
-        raise ArtefactError(f"{path}: not an acgpr RoI detector file (format {fmt!r}); {redo} --force")
-    if data.get("format_version") != FORMAT_VERSION:
-        raise ArtefactError(f"{path}: format version {data.get('format_version')!r}, this acgpr reads "
-                            f"{FORMAT_VERSION}; {redo} --force")
     manifest_path = roi_dir / "manifest.json"
     if manifest_path.exists():
         m = read_stage_manifest(roi_dir, "build-roi", f"--run {run_dir.name}")
@@ -574,6 +564,30 @@ def load_roi_detector(run_dir: str | Path, dataset_sha256: str | None = None) ->
         if recorded is not None and recorded != sha256_of(path):
             raise ArtefactError(f"{path}: does not match the build-roi manifest (changed after it was written); "
                                 f"{redo} --force")
+    cfg, a, b, data = read_roi_file(path, f"{redo} --force")
+    if dataset_sha256 is not None:
+        made_from = data.get("dataset", {}).get("manifest_sha256")
+        if made_from != dataset_sha256:
+            raise ArtefactError(f"{path}: calibrated on another dataset (manifest {str(made_from)[:12]}, this one "
+                                f"{dataset_sha256[:12]}); {redo} --force")
+    return cfg, a, b
+
+
+def read_roi_file(path: str | Path, redo: str) -> tuple[RoiDetectorConfig, float, float, dict]:
+    """(detector, a, b, the whole file's dict) of one ``roi.json`` (a run's or a site bank's
+    copy); ArtefactError naming ``path`` and ending in ``redo`` (how to make it again) when it
+    is unreadable, of another format or ill-formed."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ArtefactError(f"{path}: not a readable roi.json ({exc}); {redo}") from None
+    fmt = data.get("format") if isinstance(data, dict) else None
+    if fmt != FORMAT:
+        raise ArtefactError(f"{path}: not an acgpr RoI detector file (format {fmt!r}); {redo}")
+    if data.get("format_version") != FORMAT_VERSION:
+        raise ArtefactError(f"{path}: format version {data.get('format_version')!r}, this acgpr reads "
+                            f"{FORMAT_VERSION}; {redo}")
     try:
         cfg = detector_config_from_dict(data.get("detector"))
         a, b = data["a"], data["b"]
@@ -583,10 +597,5 @@ def load_roi_detector(run_dir: str | Path, dataset_sha256: str | None = None) ->
         if (float(a), float(b)) != (cfg.a, cfg.b):
             raise ValueError(f"reward weights a, b = {a}, {b} differ from the detector's {cfg.a}, {cfg.b}")
     except (KeyError, ValueError, TypeError) as exc:
-        raise ArtefactError(f"{path}: ill-formed RoI detector ({exc}); {redo} --force") from None
-    if dataset_sha256 is not None:
-        made_from = data.get("dataset", {}).get("manifest_sha256")
-        if made_from != dataset_sha256:
-            raise ArtefactError(f"{path}: calibrated on another dataset (manifest {str(made_from)[:12]}, this one "
-                                f"{dataset_sha256[:12]}); {redo} --force")
-    return cfg, float(a), float(b)
+        raise ArtefactError(f"{path}: ill-formed RoI detector ({exc}); {redo}") from None
+    return cfg, float(a), float(b), data

@@ -541,10 +541,26 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
         raise ArtefactError(f"{model_path}: no trained classifier; {hint}")
     if not meta_path.exists():
         raise ArtefactError(f"{meta_path}: missing (the classifier stage did not finish); {hint}")
+    meta = read_classifier_meta(meta_path)
+    try:
+        state = torch.load(model_path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, pickle refused, garbage bytes
+        raise ArtefactError(f"{model_path}: corrupt or not a PyTorch state_dict ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0] if str(exc) else ''}); {hint} --force") from exc
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ArtefactError(f"{model_path}: not a state_dict of tensors; {hint} --force")
+    return classifier_from_state(state, meta, model_path, meta_path, f"{hint} --force"), meta
+
+
+def read_classifier_meta(meta_path: str | Path) -> dict:
+    """A ``classifier.json`` (a run's or a site bank's copy) checked against this acgpr's
+    MaterialCNN, with ``crop_spec`` (:class:`~pipelines.classifier.crops.CropSpec`) and
+    ``detector_config`` (:class:`RoiDetectorConfig`) added; ArtefactError naming the file."""
+    meta_path = Path(meta_path)
     try:
         meta = json.loads(meta_path.read_text())
         spec = meta["model"]
-        n_classes, dropout, hidden = int(spec["n_classes"]), float(spec["dropout"]), int(spec["hidden"])
+        int(spec["n_classes"]), float(spec["dropout"]), int(spec["hidden"])
         classes = list(meta["classes"])
         crop_size = int(meta["crop_size"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -557,17 +573,25 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
     if in_channels != crop_spec.n_planes:
         raise ArtefactError(f"{meta_path}: the model takes {in_channels} input planes but the crop entry "
                             f"names {crop_spec.n_planes} ({', '.join(crop_spec.planes)})")
-    if crop_size != CROP_SIZE or len(classes) != n_classes:
+    if crop_size != CROP_SIZE or len(classes) != int(spec["n_classes"]):
         raise ArtefactError(f"{meta_path}: crop size {crop_size} / {len(classes)} classes do not fit "
-                            f"this acgpr's {CROP_SIZE} x {CROP_SIZE} MaterialCNN with {n_classes} outputs")
+                            f"this acgpr's {CROP_SIZE} x {CROP_SIZE} MaterialCNN with {spec['n_classes']} outputs")
     try:
-        state = torch.load(model_path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, pickle refused, garbage bytes
-        raise ArtefactError(f"{model_path}: corrupt or not a PyTorch state_dict ({type(exc).__name__}: "
-                            f"{str(exc).splitlines()[0] if str(exc) else ''}); {hint} --force") from exc
-    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise ArtefactError(f"{model_path}: not a state_dict of tensors; {hint} --force")
-    model = MaterialCNN(n_classes=n_classes, dropout=dropout, hidden=hidden, in_channels=crop_spec.n_planes)
+        meta["detector_config"] = detector_config_from_dict(meta["detector"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ArtefactError(f"{meta_path}: bad detector entry ({exc})") from exc
+    meta["crop_spec"] = crop_spec
+    return meta
+
+
+def classifier_from_state(state: dict, meta: dict, model_path: str | Path, meta_path: str | Path,
+                          redo: str) -> MaterialCNN:
+    """The :class:`MaterialCNN` of ``meta`` (:func:`read_classifier_meta`) with the weights
+    ``state`` (name -> tensor), in eval mode; ArtefactError naming ``model_path`` (and ending in
+    ``redo``) when the weights do not fit the recorded architecture."""
+    spec = meta["model"]
+    model = MaterialCNN(n_classes=int(spec["n_classes"]), dropout=float(spec["dropout"]), hidden=int(spec["hidden"]),
+                        in_channels=meta["crop_spec"].n_planes)
     expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
     got = {k: tuple(v.shape) for k, v in state.items()}
     if expected != got:
@@ -576,15 +600,10 @@ def load_classifier(run_dir: str | Path) -> tuple[MaterialCNN, dict]:
         what = (f"shape of {bad[0]} is {got[bad[0]]}, expected {expected[bad[0]]}" if bad
                 else f"missing {missing[0]}" if missing else f"unexpected {sorted(set(got) - set(expected))[0]}")
         raise ArtefactError(f"{model_path}: checkpoint from another config (does not match the MaterialCNN "
-                            f"of {meta_path.name}: {what}); {hint} --force")
+                            f"of {Path(meta_path).name}: {what}); {redo}")
     model.load_state_dict(state)
     model.eval()
-    try:
-        meta["detector_config"] = detector_config_from_dict(meta["detector"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ArtefactError(f"{meta_path}: bad detector entry ({exc})") from exc
-    meta["crop_spec"] = crop_spec
-    return model, meta
+    return model
 
 
 __all__ = ["STAGE", "classification_metrics", "load_classifier", "load_detector", "run_train_classifier",

@@ -34,10 +34,7 @@ def load_perception(run_dir: str | Path, device: str = "cpu", threads: int | Non
 
     detector, a, b = load_roi_detector(run_dir)
     model, meta = load_classifier(run_dir)
-    return Perception(detector, a, b, model, classes=meta["classes"], crop_detector=meta.get("detector_config"),
-                      crop_spec=meta.get("crop_spec"), device=device, threads=threads,
-                      temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
-                      tempering=float(meta.get("fusion_tempering", 1.0)))
+    return Perception.of_classifier(detector, a, b, model, meta, device, threads, calibrated)
 
 
 def make_survey_env(run_dir: str | Path, split: str = "train", config: SurveyConfig | dict | None = None,
@@ -60,18 +57,30 @@ def make_survey_env(run_dir: str | Path, split: str = "train", config: SurveyCon
 def survey_env(sites: list[Site] | None = None, perception: Perception | str | None = None,
                config: SurveyConfig | dict | None = None, run_dir: str | Path | None = None,
                split: str = "train", n_sites: int | None = None, seed: int = 0,
-               render_mode: str | None = None) -> SurveyEnv:
+               render_mode: str | None = None, bank: str | Path | None = None,
+               config_hash: str | None = None) -> SurveyEnv:
     """The ``acgpr/Survey-v0`` entry point: a :class:`SurveyEnv` of ``sites`` and
-    ``perception``, or of ``run_dir`` (:func:`make_survey_env`; given ``sites`` or
-    ``perception`` replace the run's)."""
-    if run_dir is None:
-        if sites is None or perception is None:
-            raise ValueError("acgpr/Survey-v0 needs sites and a perception, or a run_dir to load them from")
+    ``perception``; or of ``run_dir`` (:func:`make_survey_env`); or, with neither, of a site
+    bank (:mod:`pipelines.stages.site_bank`): ``bank`` (a directory made by ``acgpr
+    make-site-bank``; None or "builtin": the one the package ships), its ``split`` scenes
+    ("train" or "test") and its perceptor, with its ``[survey]`` section (a dict ``config``
+    changes some of its fields). Given ``sites`` or ``perception`` replace the run's or the
+    bank's. ``config_hash``: the world (generate config hash, or a prefix of 8+ characters)
+    the bank must come from: another is refused, or only warned about for ``bank="builtin"``."""
+    if run_dir is not None:
+        if bank is not None:
+            raise ValueError("acgpr/Survey-v0 takes a run_dir or a bank, not both")
+        if sites is None:
+            return make_survey_env(run_dir, split, config, perception, n_sites, seed, render_mode)
+        return SurveyEnv(sites=sites, perception=perception if perception is not None else load_perception(run_dir),
+                         config=config, render_mode=render_mode)
+    if sites is not None and perception is not None and bank is None:
         return SurveyEnv(sites=sites, perception=perception, config=config, render_mode=render_mode)
-    if sites is None:
-        return make_survey_env(run_dir, split, config, perception, n_sites, seed, render_mode)
-    return SurveyEnv(sites=sites, perception=perception if perception is not None else load_perception(run_dir),
-                     config=config, render_mode=render_mode)
+    from pipelines.stages.site_bank import BUILTIN, check_world, load_site_bank
+
+    site_bank = load_site_bank(bank)
+    check_world(site_bank, config_hash, explicit_builtin=bank is not None and str(bank) == BUILTIN)
+    return site_bank.env(split, config, perception, n_sites, seed, render_mode, sites=sites)
 
 
 def method_policy(method: str, cfg: PipelineConfig, run_dir: str | Path, env, reward: str, epsilon: str):

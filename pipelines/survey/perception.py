@@ -117,6 +117,19 @@ class Perception:
         n_planes = crop_spec.n_planes if crop_spec is not None else 1
         return cls(detector, classifier=_untrained_cnn(len(CLASSES), seed, n_planes), crop_spec=crop_spec)
 
+    @classmethod
+    def of_classifier(cls, detector: RoiDetectorConfig, a: float, b: float, classifier, meta: dict,
+                      device: str = "cpu", threads: int | None = 1, calibrated: bool = True) -> "Perception":
+        """The perceptor of a calibrated detector (``roi.json``'s config and r_i weights a, b)
+        and a trained classifier with its ``classifier.json`` dict ``meta`` (with the
+        ``detector_config`` and ``crop_spec`` the stages' reader adds): the classes, the crops'
+        detector and planes, the temperature (``calibrated`` False: T = 1, the raw softmax) and
+        the fusion's tempering. One construction for a run's artefacts and a site bank's copies."""
+        return cls(detector, a, b, classifier, classes=meta["classes"], crop_detector=meta.get("detector_config"),
+                   crop_spec=meta.get("crop_spec"), device=device, threads=threads,
+                   temperature=float(meta.get("temperature", 1.0)) if calibrated else 1.0,
+                   tempering=float(meta.get("fusion_tempering", 1.0)))
+
     # --- use ---------------------------------------------------------------------------
 
     @property

@@ -275,7 +275,9 @@ def make_sites(dataset, split: str = "train", n_sites: int | None = None, area: 
     sites = []
     for sid in order[:n]:
         e = scenes[sid]
-        banks = np.stack([e["banks"][k] for k in range(f)])
+        if "stack" not in e:  # one (F, n_traces, n_samples) array per scene, shared by its sites (read only)
+            e["stack"] = np.stack([np.asarray(e["banks"][k], dtype=np.float32) for k in range(f)])
+        banks = e["stack"]
         n_tr = banks.shape[1]
         line_length = float(e["scene"]["line_length"])
         x = -line_length / 2.0 + np.arange(n_tr) * line_length / (n_tr - 1)
