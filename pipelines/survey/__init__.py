@@ -5,11 +5,14 @@ Importing ``pipelines`` registers ``acgpr/Survey-v0`` with Gymnasium::
     import gymnasium as gym
     import pipelines  # noqa: F401  (registers the id)
 
-    env = gym.make("acgpr/Survey-v0", run_dir="data/quick", split="train")
+    env = gym.make("acgpr/Survey-v0")                                   # the shipped site bank (bank/)
+    env = gym.make("acgpr/Survey-v0", run_dir="data/quick", split="train")  # a run's sites
 
 ``gym.make`` passes its keyword arguments to :func:`pipelines.stages.upstream.survey_env`
-(``run_dir``, ``split``, ``sites``, ``config``, ``perception``, ``n_sites``, ``seed``,
-``render_mode``), which opens the run and builds a :class:`SurveyEnv`. The env applies its own
+(``run_dir``, ``bank``, ``config_hash``, ``split``, ``sites``, ``config``, ``perception``,
+``n_sites``, ``seed``, ``render_mode``), which opens the run, or without one a site bank
+(:mod:`pipelines.stages.site_bank`; default: the one shipped in ``bank/`` beside this module), and
+builds a :class:`SurveyEnv`. The env applies its own
 step limit (``SurveyConfig.max_steps``), so the id has no ``max_episode_steps``.
 """
 
