@@ -110,6 +110,23 @@ off the area is the cheapest way to end an episode under a step cost, and a DQN 
 exactly that (measured: 278 of its last 300 training episodes ended so). The truncation
 still bootstraps (the penalty is in the reward, not in a terminal state).
 The environment applies its own step limit: register/make it without ``max_episode_steps``.
+
+Step budget (**beyond the paper**; issue #30, docs/design.md section 9; off by default, and
+then nothing above changes): ``SurveyEnv(..., step_budget=n)`` or ``reset(options={"step_budget":
+n})`` (the option wins; ``None`` lifts the constructor's budget for that episode) gives the
+episode a budget of n steps. When the n-th step ends without a declaration the budget
+*declares for the agent*: the episode ends ``truncated`` (reason "step budget") with
+``info["budget_declared"]`` True, ``info["declared"]`` True and ``info["success"]`` the judge's
+verdict on what a declaration would report then (the belief with ``evidence``, the current
+window without), with the declaration's bonus or penalty in the reward; a declaration on the
+n-th step is an ordinary one. With ``budget_obs`` (default: on when the constructor is given a
+``step_budget``) the platform vector ends with one more field, ``budget``: the remaining
+fraction of the episode's budget, (n - steps) / n (of ``max_steps`` when the episode has no
+budget), declared in the observation space from the start. Every step's info also carries
+``declare_success`` (whether a declaration now would succeed; ground truth, like
+``declare_reward``) and ``step_budget`` (the episode's budget or None), from which a
+budget-blind policy's success under every budget can be read off one unbudgeted episode
+(:mod:`pipelines.evaluate.budgets`).
 """
 
 from __future__ import annotations
@@ -137,6 +154,8 @@ R_I_HIGH = 2.0
 #: The platform fields ``evidence`` appends (module doc), and the view count that fills "views".
 BELIEF_FIELDS: tuple[str, ...] = ("belief_confidence", "belief_entropy", "views", "apex_distance")
 VIEWS_FULL = 4
+#: The platform field ``budget_obs`` appends (module doc: the remaining fraction of the step budget).
+BUDGET_FIELDS: tuple[str, ...] = ("budget",)
 _EPS = 1e-9
 
 
@@ -151,15 +170,21 @@ class SurveyEnv(gym.Env):
     render_mode: None or "rgb_array" (area map with pipe and path beside the observed B-scan).
     Episodes are seeded by ``reset(seed=...)``.
 
+    step_budget: the episodes' step budget (None: none; module doc, "Step budget").
+    budget_obs: show the remaining budget fraction in the platform vector (None: when
+    ``step_budget`` is given).
+
     reset(seed=..., options=...): options "site" (index into ``sites``; default: drawn with
     the env's seeded RNG), "position" ((x, y) start; default per ``config.start``),
-    "freq" (the configuration before the first move).
+    "freq" (the configuration before the first move), "step_budget" (this episode's budget
+    in steps, or None for none; default: the constructor's).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, sites: list[Site], config: SurveyConfig | dict | None = None,
-                 perception: Perception | str | None = None, render_mode: str | None = None):
+                 perception: Perception | str | None = None, render_mode: str | None = None,
+                 step_budget: int | None = None, budget_obs: bool | None = None):
         if config is None:
             config = SurveyConfig()
         elif isinstance(config, dict):
@@ -185,6 +210,8 @@ class SurveyEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
+        self.step_budget: int | None = _check_budget(step_budget)
+        self.budget_obs = bool(step_budget is not None if budget_obs is None else budget_obs)
 
         c = config
         self.n_directions, self.n_speeds = int(c.n_directions), len(c.speeds)
@@ -196,7 +223,8 @@ class SurveyEnv(gym.Env):
             + tuple(f"freq_{k}" for k in range(self.n_frequencies))
             + tuple(f"heading_{k}" for k in range(self.n_directions))
             + (PERCEPT_FIELDS if c.percept_obs else ())
-            + (BELIEF_FIELDS if c.evidence else ()))
+            + (BELIEF_FIELDS if c.evidence else ())
+            + (BUDGET_FIELDS if self.budget_obs else ()))
         high = np.ones(len(self.platform_fields), dtype=np.float32)
         high[4] = np.float32(math.sqrt(2.0))
         self._percept_at = 5 + self.n_frequencies + self.n_directions
@@ -294,7 +322,7 @@ class SurveyEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"site", "position", "freq"}
+        unknown = set(options) - {"site", "position", "freq", "step_budget"}
         if unknown:
             raise ValueError(f"unknown reset option(s): {', '.join(sorted(unknown))}")
         c = self.config
@@ -323,6 +351,7 @@ class SurveyEnv(gym.Env):
         self._heading: int | None = None
         self._spacing = float(c.trace_spacing) if c.trace_spacing > 0 else self._site.spacing
         self._battery = float(c.battery_capacity)
+        self._budget = _check_budget(options["step_budget"]) if "step_budget" in options else self.step_budget
         self._steps = 0
         self._traces = 0
         self._distance = 0.0
@@ -338,7 +367,7 @@ class SurveyEnv(gym.Env):
         self._phi = 0.0
         self._path = [self._pos.copy()]
         obs = self._observation()
-        return obs, self._info(declared=False, success=False, reason=None)
+        return obs, self._info(declared=False, success=False, reason=None, budget_declared=False)
 
     def step(self, action):
         if self._site is None:
@@ -366,12 +395,17 @@ class SurveyEnv(gym.Env):
                      (self._percept.confidence if self._percept.classified else 0.0)) >= c.detect_threshold
         declared = move is None or (c.auto_declare and confident)
         success = False
-        if declared:
+        budget_declared = not declared and self._budget is not None and self._steps >= self._budget
+        if declared or budget_declared:
             success = self._judge()
             reward += c.success_bonus if success else -c.failure_penalty
         reason = None
         if not declared:
-            if left:
+            if budget_declared:
+                reason = "step budget"
+                if left:
+                    reward -= c.exit_penalty
+            elif left:
                 reason = "left the area"
                 reward -= c.exit_penalty
             elif self._battery <= 0.0:
@@ -382,7 +416,8 @@ class SurveyEnv(gym.Env):
                 reason = "step limit"
         terminated, truncated = bool(declared), reason is not None
         obs = self._observation()
-        return obs, float(reward), terminated, truncated, self._info(declared, success, reason)
+        return obs, float(reward), terminated, truncated, self._info(declared or budget_declared, success, reason,
+                                                                     budget_declared)
 
     # --- mechanics ---------------------------------------------------------------------
 
@@ -478,10 +513,13 @@ class SurveyEnv(gym.Env):
         reward is a function of the state alone: the window, its percept and the site). Put in
         ``info["declare_reward"]``, like the other ground-truth entries of ``info`` (``crossed``,
         ``apex_trace``, ``true_material``) for training and analysis, never in the observation."""
+        return self._declare_reward(self._judge())
+
+    def _declare_reward(self, success: bool) -> float:
         c = self.config
         phi = c.eta * self._r_i + c.rho * self._r_m
         base = {"roi": self._r_i, "class": self._r_m, "combined": phi}.get(c.reward, -c.step_cost)
-        return float(base + (c.success_bonus if self._judge() else -c.failure_penalty))
+        return float(base + (c.success_bonus if success else -c.failure_penalty))
 
     # --- observation and info ----------------------------------------------------------
 
@@ -539,14 +577,28 @@ class SurveyEnv(gym.Env):
             v[k + 2] = min(bel.n_fused, VIEWS_FULL) / VIEWS_FULL
             if bel.declared_view is not None:
                 v[k + 3] = float(np.linalg.norm(bel.declared_view.apex_point - self._pos)) / A
+        if self.budget_obs:
+            v[-1] = self.budget_fraction()
         return np.clip(v, 0.0, self._platform_high)
+
+    def budget_fraction(self) -> float:
+        """The remaining fraction of the episode's step budget, (n - steps) / n, of
+        ``max_steps`` when it has none (the ``budget`` platform field)."""
+        n = self._budget if self._budget is not None else int(self.config.max_steps)
+        return float(max(n - self._steps, 0) / n)
+
+    @property
+    def episode_budget(self) -> int | None:
+        """The current episode's step budget (None: none)."""
+        return getattr(self, "_budget", self.step_budget)
 
     def _observation(self) -> dict:
         return {"bscan": self._image(), "platform": self._platform()}
 
-    def _info(self, declared: bool, success: bool, reason: str | None) -> dict:
+    def _info(self, declared: bool, success: bool, reason: str | None, budget_declared: bool = False) -> dict:
         p = self._percept
         crossed, apex_trace, apex_sample = self._apex()
+        success_now = self._judge()
         return {
             "detected_box": p.box,
             "predicted_material": None if p.predicted_index is None else self.perception.classes[p.predicted_index],
@@ -575,7 +627,10 @@ class SurveyEnv(gym.Env):
             "site": int(self._site_index),
             "scene_id": int(self._site.scene_id),
             "truncation_reason": reason,
-            "declare_reward": self.declare_reward(),
+            "declare_reward": self._declare_reward(success_now),
+            "declare_success": bool(success_now),
+            "budget_declared": bool(budget_declared),
+            "step_budget": self._budget,
         }
 
     # --- rendering ---------------------------------------------------------------------
@@ -602,3 +657,12 @@ class SurveyEnv(gym.Env):
         img = (self._image()[0] * 255).astype(np.uint8)
         img = cv2.resize(img, (size, size), interpolation=cv2.INTER_NEAREST)
         return np.concatenate([canvas, np.repeat(img[:, :, None], 3, axis=2)], axis=1)
+
+
+def _check_budget(budget) -> int | None:
+    """A step budget: None or an integer >= 1."""
+    if budget is None:
+        return None
+    if isinstance(budget, bool) or int(budget) != budget or int(budget) < 1:
+        raise ValueError(f"a step budget must be a whole number of steps >= 1 or None (got {budget!r})")
+    return int(budget)
