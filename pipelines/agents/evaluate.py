@@ -156,8 +156,8 @@ def by_views(rows: list[dict], top: int = 3) -> list[dict]:
     return out
 
 
-def _episode(env, policy, site: int, seed: int) -> dict:
-    obs, info = env.reset(seed=seed, options={"site": site})
+def _episode(env, policy, site: int, seed: int, options: dict | None = None) -> dict:
+    obs, info = env.reset(seed=seed, options={**(options or {}), "site": site})
     if hasattr(policy, "reset"):
         policy.reset(env, obs, info)
     act = policy.act if hasattr(policy, "act") else policy
@@ -185,12 +185,15 @@ def _episode(env, policy, site: int, seed: int) -> dict:
 
 
 def evaluate_policy(env_factory: Callable[[], Any] | Any, policy: Any, n_episodes: int, seed: int = 10_000,
-                    name: str | None = None, log: Callable[[str], None] | None = None) -> dict:
+                    name: str | None = None, log: Callable[[str], None] | None = None,
+                    options: dict | None = None) -> dict:
     """Run ``n_episodes`` episodes of ``policy`` (module doc) on the env ``env_factory()``
     (or an env instance) and return ``{"name", "summary", "episodes", "seconds"}``;
     ``summary`` has success_rate (w / (w + l), truncations are losses), material_accuracy,
     mean steps / distance_m / traces / battery_used and more (:func:`summarise`); each row of
-    ``episodes`` has :data:`ROW_FIELDS` (site id and scene factors included)."""
+    ``episodes`` has :data:`ROW_FIELDS` (site id and scene factors included). ``options``: more
+    reset options for every episode of an online policy (e.g. ``{"step_budget": n}``; the site
+    is always the protocol's)."""
     env = env_factory() if callable(env_factory) and not hasattr(env_factory, "step") else env_factory
     base = getattr(env, "unwrapped", env)
     if n_episodes < 1:
@@ -203,7 +206,7 @@ def evaluate_policy(env_factory: Callable[[], Any] | Any, policy: Any, n_episode
         if hasattr(policy, "run_episode"):
             row = policy.run_episode(base, site=site, seed=seed + i)
         else:
-            row = _episode(base, policy, site, seed + i)
+            row = _episode(base, policy, site, seed + i, options)
         rows.append({"episode": i, **row})
         if log is not None and ((i + 1) % max(1, n_episodes // 5) == 0 or i + 1 == n_episodes):
             wins = sum(r["success"] for r in rows)

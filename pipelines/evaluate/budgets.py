@@ -1,0 +1,194 @@
+"""Success against a step budget (docs/design.md section 9; issue #30).
+
+A reviewer asks what a survey method achieves in a given number of steps, beside the
+conventional raster that needs the whole area. A **budget** is a fraction of the raster's
+full-survey steps on the site (:func:`raster_full_steps`; default fractions
+:data:`DEFAULT_FRACTIONS` = 0.15, 0.30, 0.45, 0.60, 1.00), turned into whole steps by
+:func:`budget_steps` (floor, at least 1: a budget is never more than its fraction).
+
+Under a budget of n steps the survey env (:mod:`pipelines.survey.env`, "Step budget") ends an
+episode after step n with a declaration of what its judge's belief holds then. So a method's
+outcome under every budget comes either
+
+- from **one unbudgeted episode** of a policy that never reads the budget
+  (:func:`record_episode` keeps each step's ``info["declare_success"]``;
+  :func:`outcomes_from_record` scores it: under budget n the episode's own ending if it came
+  at or before step n, else what a declaration after step n would have been judged), or
+- from **one episode per budget** for a policy that reads it (the env's ``step_budget`` reset
+  option, :func:`outcomes_under_budgets`; an offline policy with ``with_budget(n)``, such as
+  :class:`pipelines.agents.surveyors.CutRaster`, makes its own budgeted survey).
+
+Either way the result is a success matrix (episodes x budgets), and :func:`success_curve`
+gives the success rate at every budget with its site-bootstrap interval
+(:mod:`pipelines.evaluate.statistics`; the same site draws for every budget, so the curve's
+replicates are whole curves), the area under the curve (trapezoid over the budget
+fractions; divided by the fractions' span it is the mean success over the range) with its
+interval, and :func:`budget_to_match` the smallest budget at which the method reaches a
+target rate, e.g. the raster's full-survey success.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .statistics import bootstrap_replicates, site_groups
+
+__all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "outcomes_from_record", "success_matrix",
+           "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match"]
+
+#: The budgets of the comparison, as fractions of the raster's full-survey steps.
+DEFAULT_FRACTIONS: tuple[float, ...] = (0.15, 0.30, 0.45, 0.60, 1.00)
+
+
+def budget_steps(full_steps: int, fractions=DEFAULT_FRACTIONS) -> np.ndarray:
+    """Whole-step budgets (int64, one per fraction): floor(fraction x ``full_steps``), at least 1."""
+    f = np.asarray(fractions, dtype=np.float64).reshape(-1)
+    if np.any(f <= 0):
+        raise ValueError(f"budget fractions must be positive (got {f.tolist()})")
+    if int(full_steps) < 1:
+        raise ValueError(f"full_steps must be at least 1 (got {full_steps})")
+    return np.maximum(1, np.floor(f * int(full_steps) + 1e-9)).astype(np.int64)
+
+
+def raster_full_steps(env, raster=None, site: int = 0) -> int:
+    """The steps of ``raster``'s (default: :class:`~pipelines.agents.baselines.RasterSurvey`)
+    full survey of ``env``'s site ``site``: its boustrophedon driven in its private env with the
+    perceptor switched off (the path does not depend on what it sees)."""
+    from pipelines.agents.baselines import RasterSurvey
+
+    raster = RasterSurvey() if raster is None else raster
+    renv = raster.survey_env(env, site)
+    renv.config = replace(renv.config, min_line_traces=10 ** 9)  # motion only: the perceptor never runs
+    freq = env.n_frequencies // 2 if raster.freq is None else int(raster.freq)
+    _, _, info = raster._drive_lines(renv, env.config, freq, None)
+    return int(info["steps"])
+
+
+def outcomes_from_record(declare_success, final_success: bool, declared: bool, budgets) -> np.ndarray:
+    """Success (bool, one per budget) of a budget-blind policy's unbudgeted episode under each
+    of ``budgets`` (steps), as the env's budget would have judged it (module doc).
+
+    declare_success: (T,) bool, entry t - 1 whether a declaration after step t would succeed
+    (``info["declare_success"]`` of step t); T = the episode's steps. final_success,
+    declared: the episode's own outcome and whether it ended by a declaration (on step T).
+
+    Budget n < T: ``declare_success[n - 1]``; n = T: the declaration's outcome if the episode
+    declared on step T, else the budget's declaration (``declare_success[T - 1]``: the env's
+    budget declares even when another limit ends that step); n > T: the episode ended on its
+    own first, with ``final_success`` (a truncation is a loss).
+    """
+    ds = np.asarray(declare_success, dtype=bool).reshape(-1)
+    T = ds.size
+    if T < 1:
+        raise ValueError("an episode has at least one step")
+    b = np.asarray(budgets, dtype=np.int64).reshape(-1)
+    if np.any(b < 1):
+        raise ValueError("budgets are whole numbers of steps >= 1")
+    out = np.empty(b.size, dtype=bool)
+    for i, n in enumerate(b):
+        if n < T:
+            out[i] = ds[n - 1]
+        elif n == T:
+            out[i] = bool(final_success) if declared else ds[T - 1]
+        else:
+            out[i] = bool(final_success)
+    return out
+
+
+def success_matrix(records: list[dict], budgets) -> np.ndarray:
+    """(episodes, budgets) bool: :func:`outcomes_from_record` of each of ``records``
+    (:func:`record_episode`'s dicts)."""
+    return np.array([outcomes_from_record(r["declare_success"], r["success"], r["declared"], budgets)
+                     for r in records], dtype=bool).reshape(len(records), -1)
+
+
+def record_episode(env, policy, site: int, seed: int, options: dict | None = None) -> dict:
+    """One episode of an online ``policy`` (``act(obs, info)``, optional ``reset(env, obs,
+    info)``) on ``env``'s site ``site`` reset with ``seed`` (evaluation protocol,
+    :mod:`pipelines.agents.evaluate`), keeping every step's ``declare_success``: ``{"site",
+    "seed", "steps", "declared", "success", "truncated", "truncation_reason",
+    "declare_success" (T,) bool}``."""
+    base = getattr(env, "unwrapped", env)
+    obs, info = base.reset(seed=seed, options={**(options or {}), "site": site})
+    if hasattr(policy, "reset"):
+        policy.reset(base, obs, info)
+    act = policy.act if hasattr(policy, "act") else policy
+    flags: list[bool] = []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = base.step(act(obs, info))
+        flags.append(bool(info["declare_success"]))
+    return {"site": int(site), "seed": int(seed), "steps": int(info["steps"]), "declared": bool(info["declared"]),
+            "success": bool(info["success"]), "truncated": bool(truncated and not terminated),
+            "truncation_reason": info["truncation_reason"], "declare_success": np.array(flags, dtype=bool)}
+
+
+def outcomes_under_budgets(env, policy, budgets, n_episodes: int, seed: int = 10_000) -> tuple[np.ndarray, np.ndarray]:
+    """(success (n_episodes, n_budgets) bool, sites (n_episodes,)): ``policy`` run once per
+    budget on the evaluation protocol's episodes (episode i on site i mod n_sites, seed + i).
+    An offline policy with ``with_budget(n)`` (returning one that surveys within n steps and
+    has ``run_episode(env, site, seed)``) runs that; an online policy runs in ``env`` reset
+    with the ``step_budget`` option."""
+    base = getattr(env, "unwrapped", env)
+    b = np.asarray(budgets, dtype=np.int64).reshape(-1)
+    out = np.zeros((int(n_episodes), b.size), dtype=bool)
+    sites = np.array([i % len(base.sites) for i in range(int(n_episodes))], dtype=np.int64)
+    for j, n in enumerate(b):
+        if hasattr(policy, "with_budget"):
+            p = policy.with_budget(int(n))
+            for i in range(int(n_episodes)):
+                out[i, j] = bool(p.run_episode(base, site=int(sites[i]), seed=seed + i)["success"])
+        elif hasattr(policy, "run_episode"):
+            raise ValueError(f"{getattr(policy, 'name', policy)!r} surveys offline and has no with_budget(n)")
+        else:
+            for i in range(int(n_episodes)):
+                out[i, j] = record_episode(base, policy, int(sites[i]), seed + i, {"step_budget": int(n)})["success"]
+    return out, sites
+
+
+def area_under_curve(rates, fractions) -> float:
+    """The trapezoid area under success ``rates`` against budget ``fractions`` (ascending)."""
+    r = np.asarray(rates, dtype=np.float64).reshape(-1)
+    f = np.asarray(fractions, dtype=np.float64).reshape(-1)
+    if r.shape != f.shape or r.size < 2:
+        raise ValueError("one rate per budget fraction, at least two of them")
+    if np.any(np.diff(f) <= 0):
+        raise ValueError("budget fractions must be strictly ascending")
+    return float(np.sum(0.5 * (r[1:] + r[:-1]) * np.diff(f)))
+
+
+def success_curve(success, sites, fractions=DEFAULT_FRACTIONS, n_boot: int = 2000, seed: int = 0,
+                  level: float = 0.95) -> dict:
+    """Success against budget (module doc) from ``success`` (episodes, budgets) bool on
+    ``sites`` (episodes,): ``{"fractions", "rates", "ci" (per budget, site bootstrap),
+    "area", "area_ci", "mean_rate" (area / the fractions' span), "mean_rate_ci", "n_episodes",
+    "n_sites", "n_boot", "level"}``."""
+    s = np.asarray(success, dtype=np.float64)
+    f = np.asarray(fractions, dtype=np.float64).reshape(-1)
+    if s.ndim != 2 or s.shape[1] != f.size:
+        raise ValueError(f"success must be (episodes, {f.size} budgets), got {s.shape}")
+    reps = np.stack([bootstrap_replicates(s[:, j], sites, n_boot, seed) for j in range(f.size)], axis=1)
+    lo, hi = (1 - level) / 2, (1 + level) / 2
+    rates = s.mean(axis=0)
+    area = area_under_curve(rates, f)
+    rep_area = np.array([area_under_curve(r, f) for r in reps])
+    span = float(f[-1] - f[0])
+    a_lo, a_hi = (float(v) for v in np.quantile(rep_area, [lo, hi]))
+    return {"fractions": f.tolist(), "rates": rates.tolist(),
+            "ci": [tuple(float(v) for v in np.quantile(reps[:, j], [lo, hi])) for j in range(f.size)],
+            "area": area, "area_ci": (a_lo, a_hi), "mean_rate": area / span, "mean_rate_ci": (a_lo / span, a_hi / span),
+            "n_episodes": int(s.shape[0]), "n_sites": int(site_groups(sites)[0].size), "n_boot": int(n_boot),
+            "level": float(level)}
+
+
+def budget_to_match(rates, fractions, target: float) -> float | None:
+    """The smallest budget fraction whose success rate reaches ``target`` (e.g. the raster's
+    full-survey success), or None when no budget does."""
+    r = np.asarray(rates, dtype=np.float64).reshape(-1)
+    f = np.asarray(fractions, dtype=np.float64).reshape(-1)
+    if r.shape != f.shape:
+        raise ValueError("one rate per budget fraction")
+    hit = np.flatnonzero(r >= float(target) - 1e-12)
+    return None if hit.size == 0 else float(f[hit].min())
