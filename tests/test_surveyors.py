@@ -210,3 +210,19 @@ def test_the_information_gain_policy_finds_and_declares_the_pipe():
     assert all(r["truncation_reason"] != "left the area" for r in rows)
     with pytest.raises(ValueError, match="confusion"):
         InfoGainSurveyor(np.ones((3, 3))).reset(env)
+
+
+def test_confusion_by_frequency_counts_arg_max_predictions_per_frequency():
+    from pipelines.agents.surveyors import confusion_by_frequency
+
+    freqs = [2e8, 2e8, 2e8, 4e8, 4e8]
+    true = ["metal", "metal", "pvc", "pvc", "concrete"]
+    probs = [[0.8, 0.1, 0.1], [0.2, 0.7, 0.1], [0.1, 0.8, 0.1], [0.1, 0.1, 0.8], [0.1, 0.1, 0.8]]
+    C = confusion_by_frequency(freqs, true, probs, [2e8, 4e8, 6e8], ["metal", "pvc", "concrete"], prior_count=0.0 + 1e-12)
+    np.testing.assert_allclose(C[0, 0], [0.5, 0.5, 0.0], atol=1e-9)  # metal at 200 MHz: one right, one as pvc
+    np.testing.assert_allclose(C[0, 1], [0.0, 1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(C[1, 1], [0.0, 0.0, 1.0], atol=1e-9)  # pvc at 400 MHz: called concrete
+    np.testing.assert_allclose(C[2], np.full((3, 3), 1 / 3))  # no crops at 600 MHz: uniform
+    laplace = confusion_by_frequency(freqs, true, probs, [2e8, 4e8, 6e8], ["metal", "pvc", "concrete"])
+    np.testing.assert_allclose(laplace[0, 0], [2 / 5, 2 / 5, 1 / 5])
+    np.testing.assert_allclose(laplace.sum(axis=2), 1.0)

@@ -61,7 +61,7 @@ from pipelines.survey.sites import Site, heading_vector, room_along
 from .baselines import RasterSurvey, _step_plan, battery_used, scene_factors
 
 __all__ = ["sprt_threshold", "posterior_odds", "settled_roi", "confident_look", "CutRaster", "SprtRaster", "CoarseToFine",
-           "InfoGainSurveyor", "entropy", "expected_position_drop", "material_information"]
+           "InfoGainSurveyor", "entropy", "expected_position_drop", "material_information", "confusion_by_frequency"]
 
 _EPS = 1e-9
 _TINY = 1e-300
@@ -488,6 +488,31 @@ def material_information(material: np.ndarray, confusion: np.ndarray) -> np.ndar
     post = joint / np.maximum(pk, _TINY)[:, None, :]  # P(m | k, f)
     h_post = entropy(np.moveaxis(post, 1, 2), axis=2)  # (F, k)
     return float(entropy(pm)) - (pk * h_post).sum(axis=1)
+
+
+def confusion_by_frequency(frequencies, true_labels, probabilities, frequency_values, classes,
+                           prior_count: float = 1.0) -> np.ndarray:
+    """The (F, K, K) per-frequency confusion matrices (row: true class, column: the arg-max
+    prediction; rows sum to 1) of classified crops: ``frequencies`` (n,) each crop's centre
+    frequency, ``true_labels`` (n,) its class name, ``probabilities`` (n, K) the classifier's,
+    ``frequency_values`` (F,) the site's frequencies in index order, ``classes`` (K,) the class
+    names in the probabilities' order. ``prior_count`` pseudo-counts per cell (Laplace) keep a
+    row with few crops from claiming certainty. Use crops of the val split (the classifier's
+    ``predictions.csv`` when it evaluated val), never the sites the policy is scored on."""
+    f = np.asarray(frequencies, dtype=np.float64).reshape(-1)
+    P = np.asarray(probabilities, dtype=np.float64).reshape(f.size, -1)
+    fv = np.asarray(frequency_values, dtype=np.float64).reshape(-1)
+    classes = [str(c) for c in classes]
+    K = len(classes)
+    if P.shape[1] != K:
+        raise ValueError(f"{P.shape[1]} probabilities per crop for {K} classes")
+    fi = np.argmin(np.abs(f[:, None] - fv[None, :]), axis=1)
+    ti = np.array([classes.index(str(t)) for t in true_labels], dtype=np.int64).reshape(-1)
+    if ti.size != f.size:
+        raise ValueError("one true label per crop")
+    counts = np.full((fv.size, K, K), float(prior_count))
+    np.add.at(counts, (fi, ti, np.argmax(P, axis=1)), 1.0)
+    return counts / counts.sum(axis=2, keepdims=True)
 
 
 class InfoGainSurveyor:
