@@ -392,6 +392,10 @@ def test_the_quick_and_standard_presets_plan_the_world_they_state():
     for name in ("quick", "standard"):  # the world's classifier sees amplitude and the stored rows
         assert preset(name).classifier.channels == ("shape", "amplitude") and preset(name).classifier.crop_rows == "stored"
     assert preset("smoke").classifier.channels == ("shape",) and preset("paper").classifier.crop_rows == "resize"
+    # the platform records traces closely enough that a 3 m line holds a full window of W traces
+    for name in ("quick", "standard"):
+        sv = preset(name).survey
+        assert sv.trace_spacing > 0 and 3.0 / sv.trace_spacing >= sv.max_line_traces
     for cfg in (q, s):
         specs = sample_scenes(cfg)
         assert len(specs) == 3 * cfg.scenes_per_material

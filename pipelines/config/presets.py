@@ -45,6 +45,10 @@ STANDARD_WORLD: dict[str, Any] = {
 #: samples from just above the box's top (wall echoes 1-2 ns apart keep their rows).
 WORLD_CROPS: dict[str, Any] = {"channels": ("shape", "amplitude"), "crop_rows": "stored"}
 
+#: The survey platform records a trace every 4 cm (the bank's traces, 6-8 cm apart, are
+#: interpolated), so that a 3 m line holds the W = 64 traces of a full window.
+WORLD_SURVEY: dict[str, Any] = {"trace_spacing": 0.04}
+
 CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "smoke": {
         "generate": {"scenes_per_material": 4, "n_traces": 12, "n_samples": 128,
@@ -67,11 +71,13 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "quick": {
         "generate": QUICK_WORLD,
         "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": (), **WORLD_CROPS},
+        "survey": WORLD_SURVEY,
         "evaluate": QUICK_SWEEPS,
     },
     "standard": {
         "generate": STANDARD_WORLD,
         "classifier": {"survey_sites": 1000, "patience": 10, **WORLD_CROPS},
+        "survey": WORLD_SURVEY,
         "evaluate": {"clay_values": (0.1, 0.5, 0.9), "sand_values": (0.1, 0.5, 0.9),
                      "diameter_values": (0.1, 0.3, 0.45, 0.6), "depth_values": (0.3, 0.6, 1.0, 1.5),
                      "sweep_diameter": 0.3, "sweep_depth": 0.6},
