@@ -407,3 +407,18 @@ def test_the_quick_and_standard_presets_plan_the_world_they_state():
     assert stored_ranges({"depth": [0.1, 0.5], "diameter": [0.03, 0.3]}) == ((0.1, 0.5), (0.03, 0.3))
     from pipelines.config import config_dict
     assert stored_ranges(config_dict(q)) == ((0.3, 0.6), (0.1, 0.45))
+
+
+def test_world_cost_prints_every_frequency_and_the_plans_total():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, str(root / "benchmarks" / "world_cost.py"), "smoke", "--set",
+                          "generate.scenes_per_material=2"], capture_output=True, text=True, check=True, cwd=root).stdout
+    cfg = resolve_config("smoke", sets=["generate.scenes_per_material=2"]).generate
+    specs = sample_scenes(cfg)
+    total = sum(scene_grid(s, cfg, f).cost for s in specs for f in cfg.frequencies)
+    assert f"total {total:.3g} cell updates" in out and "6 scenes" in out
+    assert all(f"| {f / 1e6:g} |" in out for f in cfg.frequencies)
