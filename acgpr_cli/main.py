@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 
-from typer.core import TyperGroup
+from typer.core import TyperCommand, TyperGroup
 
 #: name -> (module of acgpr_cli, function, the one line ``acgpr --help`` shows).
 COMMANDS: dict[str, tuple[str, str, str]] = {
@@ -30,10 +30,29 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
 }
 
 
+def _plain_help(option):
+    from .coercion import plain_param
+
+    if option is not None:
+        plain_param(option)
+    return option
+
+
+class PlainCommand(TyperCommand):
+    """Typer's command class, its ``--help`` flag given the plain coercion of coercion.py."""
+
+    def get_help_option(self, ctx):
+        return _plain_help(super().get_help_option(ctx))
+
+
 class LazyGroup(TyperGroup):
     """A Typer group whose commands are imported on first use (module docstring); Typer's own
     group class (Typer carries its own click), so ``typer.Exit`` and its error display behave as
-    in any Typer app."""
+    in any Typer app. The values of the commands' options are read without pydantic where
+    Typer's reading of them is plain (coercion.py)."""
+
+    def get_help_option(self, ctx):
+        return _plain_help(super().get_help_option(ctx))
 
     def list_commands(self, ctx) -> list[str]:
         return list(COMMANDS)
@@ -46,9 +65,13 @@ class LazyGroup(TyperGroup):
 
         module, function, _ = COMMANDS[name]
         fn = getattr(importlib.import_module(f"acgpr_cli.{module}"), function)
+        from .coercion import plain_coercion
+
         app = typer.Typer(add_completion=False)
-        app.command(name)(fn)
-        return typer.main.get_command(app)
+        app.command(name, cls=PlainCommand)(fn)
+        command = typer.main.get_command(app)
+        plain_coercion(command)  # str / int / float / Path values without pydantic (coercion.py)
+        return command
 
     def format_commands(self, ctx, formatter) -> None:
         with formatter.section("Commands"):

@@ -1,0 +1,144 @@
+"""What the command line imports: `acgpr simulate` the engine and Typer, nothing heavy; `acgpr
+--help` not even the engine. And acgpr_cli/coercion.py, which reads the options' values
+without pydantic, gives every value what Typer's own (pydantic) coercion gives it.
+
+Behavioural checks only (which modules a fresh interpreter loads; what a value becomes), no
+timings.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL = ROOT / "examples" / "cylinder_Bscan_2D.in"
+#: libraries `acgpr simulate` has no use for (pydantic: Typer's value coercion, coercion.py)
+HEAVY = ("torch", "matplotlib", "cv2", "scipy", "gymnasium", "pydantic", "rich", "sklearn", "skimage", "h5py")
+
+_PROBE = """
+import json, sys
+from acgpr_cli.main import app
+code = 0
+try:
+    app.main(args=sys.argv[1:], prog_name="acgpr")
+except SystemExit as exc:
+    code = exc.code
+sys.stdout.flush()
+print("\\nMODULES " + json.dumps({"code": code, "modules": sorted(sys.modules)}))
+"""
+
+
+def loaded_by(*args: str, cwd: Path) -> tuple[int, set[str], str]:
+    """(exit code, modules loaded, output) of ``acgpr ARGS`` in a fresh interpreter running this
+    checkout."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    p = subprocess.run([sys.executable, "-c", _PROBE, *args], capture_output=True, text=True, cwd=cwd,
+                       env=env, timeout=300)
+    assert "MODULES " in p.stdout, p.stderr
+    out, _, tail = p.stdout.rpartition("MODULES ")
+    report = json.loads(tail)
+    return report["code"], set(report["modules"]), out + p.stderr
+
+
+def top_level(modules: set[str]) -> set[str]:
+    return {m.split(".")[0] for m in modules}
+
+
+def test_simulate_imports_the_engine_and_nothing_heavy(tmp_path):
+    code, modules, out = loaded_by("simulate", str(MODEL), "-n", "2", "--out", str(tmp_path / "b.npz"),
+                                   cwd=tmp_path)
+    assert code == 0, out
+    assert (tmp_path / "b.npz").is_file() and "2 trace(s)" in out
+    assert "pipelines.physics.solver_native" in modules  # it did run the engine
+    assert not top_level(modules) & set(HEAVY), sorted(top_level(modules) & set(HEAVY))
+
+
+def test_simulate_errors_still_read_plainly_without_heavy_imports(tmp_path):
+    code, modules, out = loaded_by("simulate", str(tmp_path / "missing.in"), cwd=tmp_path)
+    assert code == 2 and "error: " in out and "model file not found" in out
+    code, modules, out = loaded_by("simulate", str(MODEL), "-n", "abc", cwd=tmp_path)
+    assert code == 2 and "Invalid value for '-n'" in out  # Typer's own message (pydantic's text)
+
+
+def test_help_imports_no_command(tmp_path):
+    code, modules, out = loaded_by("--help", cwd=tmp_path)
+    assert code == 0 and "simulate" in out
+    assert not top_level(modules) & {"numpy", "pipelines", *HEAVY}
+
+
+# ---- coercion.py against Typer's own coercion ------------------------------------------------
+
+SAMPLES = {
+    str: ["", "abc", " x ", "-", "1"],
+    int: ["0", "7", "-3", "007", "+3", " 4 ", "1_000", "1.0", "1e3", "abc", "", "-", "99999999999999999999",
+          "123456789012345678", 5, -2],
+    float: ["0", "0.5", ".5", "5.", "-1e-3", "1E5", "1e+5", "inf", "nan", " 1 ", "1_0", "abc", "", ".", "-",
+            2, 2.5],
+    bool: [True, False, "true", "0", "", "maybe"],
+}
+
+
+def _outcome(fn):
+    try:
+        value = fn()
+    except Exception as exc:  # noqa: BLE001 - the message is what is compared
+        return ("error", type(exc).__name__, str(exc))
+    if isinstance(value, float) and math.isnan(value):
+        return ("nan",)
+    return ("value", type(value).__name__, value)
+
+
+def _commands():
+    import typer._click as click
+
+    from acgpr_cli.main import COMMANDS, app
+
+    ctx = click.Context(app, info_name="acgpr")
+    for name in COMMANDS:
+        command = app.get_command(ctx, name)
+        yield name, command, click.Context(command, info_name=name, parent=ctx)
+
+
+def test_plain_coercion_gives_what_typer_gives(tmp_path):
+    coercion = pytest.importorskip("acgpr_cli.coercion")
+    if coercion.RuntimeParam is None:
+        pytest.skip("this Typer coerces without pydantic; coercion.py does nothing")
+    from typer._coercion import build_runtime_param
+
+    a_file = tmp_path / "f.txt"
+    a_file.write_text("x")
+    paths = ["", ".", "a/b", "-", "~/x", str(tmp_path), str(a_file), str(tmp_path / "missing")]
+    checked = 0
+    for name, command, ctx in _commands():
+        params = [*command.params, command.get_help_option(ctx)]
+        for param in params:
+            plain = param._runtime_param
+            if not isinstance(plain, coercion.PlainRuntimeParam):
+                continue
+            typer_own = build_runtime_param(param.type_descriptor)
+            samples = paths if plain.kind is Path else SAMPLES[plain.kind]
+            if plain.is_list:
+                samples = [tuple(samples[:3]), tuple(samples), (), samples[0]]
+            for value in samples:
+                ours = _outcome(lambda: plain.coerce(value, param=param, ctx=ctx))
+                theirs = _outcome(lambda: typer_own.coerce(value, param=param, ctx=ctx))
+                assert ours == theirs, (name, param.name, value)
+                checked += 1
+    assert checked > 300
+
+
+def test_every_simulate_value_is_read_plainly():
+    coercion = pytest.importorskip("acgpr_cli.coercion")
+    if coercion.RuntimeParam is None:
+        pytest.skip("this Typer coerces without pydantic; coercion.py does nothing")
+    for name, command, ctx in _commands():
+        if name == "simulate":
+            for param in [*command.params, command.get_help_option(ctx)]:
+                assert isinstance(param._runtime_param, coercion.PlainRuntimeParam), param.name
