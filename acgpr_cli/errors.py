@@ -1,4 +1,9 @@
-"""One clear line for a user mistake, never a traceback."""
+"""One clear line for a user mistake, never a traceback.
+
+The error classes are looked up when an error is being shown, not imported with this module:
+``pipelines.config`` (for ConfigError) loads every section's settings, a cost ``acgpr simulate``
+has no other use for.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,21 @@ import warnings
 
 import typer
 
-from pipelines.artefacts import ArtefactError
-from pipelines.config import ConfigError
-from pipelines.physics.model import ModelError
 
-USER_ERRORS = (ConfigError, ModelError, ArtefactError, FileNotFoundError, IsADirectoryError, PermissionError)
+def user_error_types() -> tuple[type[Exception], ...]:
+    """The errors a user can cause (also as ``USER_ERRORS``): a bad setting, model or artefact,
+    a missing or unreadable file."""
+    from pipelines.artefacts import ArtefactError
+    from pipelines.config import ConfigError
+    from pipelines.physics.model import ModelError
+
+    return (ConfigError, ModelError, ArtefactError, FileNotFoundError, IsADirectoryError, PermissionError)
+
+
+def __getattr__(name: str):
+    if name == "USER_ERRORS":  # imported when asked for (module docstring)
+        return user_error_types()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def user_errors(fn):
@@ -22,13 +37,15 @@ def user_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except USER_ERRORS as exc:
-            typer.echo(f"error: {exc}", err=True)
-            raise typer.Exit(2) from None
-        except OSError as exc:  # full disk, read-only directory, ...
-            name = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
-            typer.echo(f"error: cannot write or read{name}: {exc.strerror or exc}", err=True)
-            raise typer.Exit(2) from None
+        except Exception as exc:
+            if isinstance(exc, user_error_types()):
+                typer.echo(f"error: {exc}", err=True)
+                raise typer.Exit(2) from None
+            if isinstance(exc, OSError):  # full disk, read-only directory, ...
+                name = f" '{exc.filename}'" if getattr(exc, "filename", None) else ""
+                typer.echo(f"error: cannot write or read{name}: {exc.strerror or exc}", err=True)
+                raise typer.Exit(2) from None
+            raise
 
     return wrapper
 

@@ -58,6 +58,7 @@ def test_simulate_imports_the_engine_and_nothing_heavy(tmp_path):
     assert (tmp_path / "b.npz").is_file() and "2 trace(s)" in out
     assert "pipelines.physics.solver_native" in modules  # it did run the engine
     assert not top_level(modules) & set(HEAVY), sorted(top_level(modules) & set(HEAVY))
+    assert "pipelines.config" not in modules  # the settings of the other stages (errors.py)
 
 
 def test_simulate_errors_still_read_plainly_without_heavy_imports(tmp_path):
