@@ -73,7 +73,9 @@ def compile_model(model: Model, check_resolution: bool = True) -> CompiledModel:
 
 
 def _check_resolution(model: Model, cells) -> None:
-    used = {cells.materials[k].name for k in np.unique(cells.material)}
+    # the material indices present (bincount, not np.unique: NumPy 2's unique imports numpy.ma,
+    # ~15 ms of `acgpr simulate`'s start-up, for a set of small non-negative ints)
+    used = {cells.materials[k].name for k in np.flatnonzero(np.bincount(cells.material.ravel()))}
     eps_max = max([1.0] + [model.material(n).eps_r + sum(p.delta_eps for p in model.material(n).poles)
                            for n in used if not model.material(n).pec])
     for wave in model.waveforms.values():

@@ -78,7 +78,7 @@ def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int) -> int:
 def choose_kernel(traces: TraceSet) -> str:
     """"lanes" when the models average at least :data:`LANE_KERNEL_MIN_TRACES` traces each,
     else "trace" (each model's traces are consecutive, as :func:`trace_set` lays them out)."""
-    models = len(np.unique(traces.model_index))
+    models = len(set(traces.model_index.tolist()))  # not np.unique: NumPy 2's imports numpy.ma
     return "lanes" if len(traces.model_index) >= LANE_KERNEL_MIN_TRACES * models else "trace"
 
 
