@@ -18,12 +18,28 @@ from typing import Optional, Union
 from pipelines.physics.model import Model, ModelError
 
 from .gprmax_in import ModelFileWarning, parse_gprmax
-from .toml_model import parse_toml, write_toml
 
 __all__ = ["read_model", "parse_gprmax", "parse_toml", "write_toml", "ModelFileWarning",
            "SUPPORTED_SUFFIXES"]
 
-_READERS = {".in": parse_gprmax, ".toml": parse_toml}
+
+def __getattr__(name: str):
+    # the TOML reader and writer (and tomllib) load when first used: reading a gprMax .in file
+    # (`acgpr simulate`) has no use for them
+    if name in ("parse_toml", "write_toml"):
+        from . import toml_model
+
+        return getattr(toml_model, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _parse_toml(text: str, source: str, max_memory: Optional[int]) -> Model:
+    from .toml_model import parse_toml
+
+    return parse_toml(text, source, max_memory)
+
+
+_READERS = {".in": parse_gprmax, ".toml": _parse_toml}
 SUPPORTED_SUFFIXES = tuple(_READERS)
 
 
