@@ -6,9 +6,10 @@ from pathlib import Path
 
 import typer
 
-PRESET = typer.Option("quick", help="Preset: smoke (the whole pipeline in miniature, for tests), quick (the default; "
-                                    "its measured time is in docs/results.md), pgpr (the wall family) or paper "
-                                    "(GPU / cluster scale).")
+PRESET = typer.Option("quick", help="Preset: smoke (the whole pipeline in miniature, for tests), quick (the default: "
+                                    "the utilities world in about half an hour; docs/results.md), standard (the "
+                                    "utilities world as the pipe-physics probe decided: GPU scale), pgpr (the wall "
+                                    "family) or paper (the paper's world and dataset: GPU / cluster scale).")
 RUN = typer.Option(None, "--run", help="Run name: the run directory is DATA_DIR/RUN (default: the preset name).")
 DATA_DIR = typer.Option(Path("data"), help="Artefact root.")
 REPORT_DIR = typer.Option(None, help="Where the report goes (default DATA_DIR/RUN/report).")
