@@ -161,3 +161,12 @@ def test_the_section_compares_measured_cells_only():
     r = {(r["task"], r["fill"], r["band"]): r for r in elsewhere["rows"]}[("pvc vs concrete", "all", "all")]
     assert not r["ceiling"]["measured"] and r["ceiling"]["nearest"]["frequency_mhz"] == 500.0 and not r["difference"]
     assert "no ceiling (nearest measured, 500 MHz: 0.81)" in render_markdown(separability_blocks(elsewhere))
+
+
+def test_a_paper_world_cell_has_no_ceiling_only_the_utilities_figure_for_reference():
+    probs, labels, facts = _hand_made()
+    section = separability_section({"detected": probs}, labels, facts, world="paper", split="test")
+    r = {(r["task"], r["fill"], r["band"]): r for r in section["rows"]}[("pvc vs concrete", "all", "all")]
+    assert not r["ceiling"]["measured"] and r["difference"] == {}
+    assert r["ceiling"]["nearest"]["accuracy"] == 0.81  # the utilities probe's 500 MHz figure, for reference
+    assert "no ceiling (paper world; the utilities probe's 500 MHz: 0.81)" in render_markdown(separability_blocks(section))

@@ -135,10 +135,23 @@ def cell_rows(probs: np.ndarray, labels: np.ndarray, facts: dict[str, np.ndarray
     return rows
 
 
-def _ceiling_entry(task: str, f_mhz: float, fill: str, band: str, noise_db: float) -> dict:
+#: Why a paper-world cell has no ceiling: the probe simulated the utilities world's pipes only.
+PAPER_WORLD_NOTE = ("no ceiling for the paper world: the probe simulated the utilities world's pipes (PVC eps_r "
+                    "2.8-3.3, concrete 6-10, real walls), not the paper's (4.0 and 4.94, walls a tenth of the "
+                    "diameter); its figure for the cell is shown for reference only")
+
+
+def _ceiling_entry(task: str, f_mhz: float, fill: str, band: str, noise_db: float, world: str = "utilities") -> dict:
     """The cell's ceiling: {"measured", "note"} and, where measured, the entry's fields
-    (accuracy, model, echoes, ci95, n, ...); where only the nearest frequency was, "nearest"."""
+    (accuracy, model, echoes, ci95, n, ...); where only the nearest frequency was, "nearest".
+    Outside the utilities world nothing is measured: the probe's figure is "nearest", for reference."""
     found = probe_ceiling.lookup(task, f_mhz * 1e6, fill, band, noise_db, nearest=True)
+    if world != "utilities":
+        out = {"measured": False, "note": PAPER_WORLD_NOTE}
+        reference = found.ceiling or found.nearest
+        if reference:
+            out["nearest"] = reference.as_dict()
+        return out
     out = {"measured": found.measured, "note": found.note}
     if found.ceiling:
         out.update({k: v for k, v in found.ceiling.as_dict().items() if k not in ("task", "fill", "band")})
@@ -166,7 +179,7 @@ def separability_section(probs: dict[str, np.ndarray], labels: np.ndarray, facts
     rows = []
     for key in keys:
         task, f, fill, band = key
-        ceil = _ceiling_entry(task, f, fill, band, level)
+        ceil = _ceiling_entry(task, f, fill, band, level, world or "utilities")
         cnn = {s: {k: t[key][k] for k in ("n", "correct", "accuracy", "ci95", "balanced")}
                for s, t in per_source.items() if key in t}
         diff = {s: c["accuracy"] - ceil["accuracy"] for s, c in cnn.items() if ceil["measured"]}
@@ -302,6 +315,8 @@ def _ceiling_text(ceil: dict) -> str:
         extra += ", air + partial" if "measured over air and part-filled" in ceil["note"] else ""
         return f"{ceil['accuracy']:.2f}{ci} ({ceil['model']}{extra})"
     near = ceil.get("nearest")
+    if near and ceil.get("note") == PAPER_WORLD_NOTE:
+        return f"no ceiling (paper world; the utilities probe's {near['frequency_mhz']:g} MHz: {near['accuracy']:.2f})"
     if near:
         return f"no ceiling (nearest measured, {near['frequency_mhz']:g} MHz: {near['accuracy']:.2f})"
     return "no ceiling"
