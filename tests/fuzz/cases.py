@@ -232,7 +232,7 @@ def config_cases(seed: int, n: int, workdir: Path) -> Tally:
             doc: dict = {}
             for _ in range(rng.randint(1, 4)):
                 *tables, name = rng.choice(keys).split(".")
-                value = mutate.config_value(rng) if rng.random() < 0.5 else rng.choice(mutate.SPECIAL_VALUES)
+                value = mutate.config_value(rng) if rng.random() < 0.5 else mutate.special_value(rng)
                 at = doc
                 for t in tables:  # [agent.dqn.epsilon] tables as nested dicts
                     at = at.setdefault(t, {}) if isinstance(at.get(t, {}), dict) else at

@@ -176,6 +176,12 @@ def _parent(doc: Any, path: tuple) -> Any:
     return doc
 
 
+def special_value(rng: random.Random) -> Any:
+    """One of :data:`SPECIAL_VALUES`, a fresh copy (the tuple's lists and dicts are shared: a
+    document that nests into one would change every later case and can come to hold itself)."""
+    return _copy(rng.choice(SPECIAL_VALUES))
+
+
 def _copy(doc: Any) -> Any:
     if isinstance(doc, dict):
         return {k: _copy(v) for k, v in doc.items()}
@@ -191,7 +197,7 @@ def mutate_document(doc: dict, rng: random.Random, max_ops: int = 3,
     for _ in range(rng.randint(1, max_ops)):
         paths = _leaves(doc)
         if not paths:
-            doc[rng.choice(new_keys)] = rng.choice(SPECIAL_VALUES)
+            doc[rng.choice(new_keys)] = special_value(rng)
             continue
         path = rng.choice(paths)
         parent, key = _parent(doc, path), path[-1]
@@ -204,15 +210,15 @@ def mutate_document(doc: dict, rng: random.Random, max_ops: int = 3,
                 except OverflowError:
                     parent[key] = math.inf
             else:
-                parent[key] = _copy(rng.choice(SPECIAL_VALUES))
+                parent[key] = special_value(rng)
         elif op < 0.75:
             del parent[key]
         elif op < 0.85 and isinstance(parent, list):
             parent.insert(key, _copy(parent[key]))
         elif isinstance(parent, dict):
-            parent[rng.choice(new_keys)] = _copy(rng.choice(SPECIAL_VALUES))
+            parent[rng.choice(new_keys)] = special_value(rng)
         else:
-            parent.append(_copy(rng.choice(SPECIAL_VALUES)))
+            parent.append(special_value(rng))
     return doc
 
 
