@@ -246,7 +246,7 @@ def test_predictions_csv_feeds_the_separability_section(trained, smoke):
     assert sum(r["cnn"]["detected"]["n"] for r in overall) == 9
     assert all(r["ceiling"]["nearest"]["frequency_mhz"] in (250.0, 500.0) for r in overall)
     md = render_markdown(separability_blocks(section))
-    assert "Separability" in md and "no ceiling (nearest measured, 250 MHz: 0.75)" in md
+    assert "Separability" in md and "no ceiling (paper world; the utilities probe's 250 MHz: 0.75)" in md
 
 
 def test_missing_roi_json_names_build_roi(smoke, tmp_path):
