@@ -33,6 +33,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from pipelines.stats import wilson_interval
+
 from .baselines import battery_used, scene_factors
 
 __all__ = ["evaluate_policy", "summarise", "by_views", "AgentPolicy", "SB3Policy", "wilson_interval", "ROW_FIELDS"]
@@ -71,15 +73,6 @@ class SB3Policy:
         return int(np.asarray(action).reshape(-1)[0])
 
 
-def wilson_interval(wins: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
-    """95 % Wilson score interval of a success rate (None for n = 0)."""
-    if n <= 0:
-        return None
-    p = wins / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def widest_half_width(n: int, z: float = 1.96) -> float:

@@ -34,12 +34,12 @@ dataset's ``scenes.csv``).
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 
 import numpy as np
 
 from pipelines.probe import ceiling as probe_ceiling
+from pipelines.stats import wilson_interval
 from pipelines.vocabulary import CLASSES
 
 __all__ = ["CROP_SOURCES", "cell_rows", "contrast_bands", "crop_facts", "read_predictions", "run_separability",
@@ -51,15 +51,7 @@ TRUTH_PROB_COLUMNS: tuple[str, ...] = tuple(f"truth_p_{c}" for c in CLASSES)
 TWO_PLUS = "2+"
 
 
-def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
-    """95 % Wilson score interval of a proportion (None for n = 0)."""
-    if n <= 0:
-        return None
-    p = successes / n
-    den = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
+wilson = wilson_interval  # the 95 % Wilson interval of a cell's accuracy (None for no crops)
 
 
 def contrast_bands(eps_soil: np.ndarray, eps_wall: np.ndarray) -> np.ndarray:

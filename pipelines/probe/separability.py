@@ -30,6 +30,7 @@ import torch
 from torch import nn
 
 from pipelines.scenes.noise import band_noise
+from pipelines.stats import wilson_interval
 from pipelines.probe.scene import Pipe, soil_at, time_window
 
 NOISE_DB = -60.0
@@ -99,14 +100,9 @@ def cnn_segment(echo: np.ndarray, dt: float, frequency: float, length: int = SEG
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score 95 % interval of a proportion."""
-    if n == 0:
-        return (float("nan"), float("nan"))
-    p = successes / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (centre - half, centre + half)
+    """Wilson score 95 % interval of a proportion (:func:`pipelines.stats.wilson_interval`);
+    (nan, nan) for n = 0."""
+    return wilson_interval(successes, n, z) or (float("nan"), float("nan"))
 
 
 def logistic_oof(X: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int) -> np.ndarray:
