@@ -149,7 +149,12 @@ def by_views(rows: list[dict], top: int = 3) -> list[dict]:
     return out
 
 
-def _episode(env, policy, site: int, seed: int, options: dict | None = None) -> dict:
+def play_episode(env, policy, site: int, seed: int, options: dict | None = None,
+                 on_step: Callable[[dict], None] | None = None) -> tuple[dict, float, bool, bool]:
+    """One episode of the evaluation protocol: ``env`` reset on ``site`` with ``seed`` (and
+    ``options``), ``policy`` (``act(obs, info)`` or a callable; optional ``reset(env, obs,
+    info)``) acting to the end. ``on_step(info)`` sees every step's info. Returns (the last
+    info, the return, terminated, truncated)."""
     obs, info = env.reset(seed=seed, options={**(options or {}), "site": site})
     if hasattr(policy, "reset"):
         policy.reset(env, obs, info)
@@ -158,6 +163,13 @@ def _episode(env, policy, site: int, seed: int, options: dict | None = None) -> 
     while not (terminated or truncated):
         obs, r, terminated, truncated, info = env.step(act(obs, info))
         total += float(r)
+        if on_step is not None:
+            on_step(info)
+    return info, total, terminated, truncated
+
+
+def _episode(env, policy, site: int, seed: int, options: dict | None = None) -> dict:
+    info, total, terminated, truncated = play_episode(env, policy, site, seed, options)
     s = env.sites[site]
     c = env.config
     pred = info["declared_material"]

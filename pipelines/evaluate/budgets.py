@@ -33,6 +33,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from pipelines.agents.evaluate import play_episode
+
 from .statistics import bootstrap_replicates, site_groups
 
 __all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "outcomes_from_record", "success_matrix",
@@ -110,16 +112,9 @@ def record_episode(env, policy, site: int, seed: int, options: dict | None = Non
     :mod:`pipelines.agents.evaluate`), keeping every step's ``declare_success``: ``{"site",
     "seed", "steps", "declared", "success", "truncated", "truncation_reason",
     "declare_success" (T,) bool}``."""
-    base = getattr(env, "unwrapped", env)
-    obs, info = base.reset(seed=seed, options={**(options or {}), "site": site})
-    if hasattr(policy, "reset"):
-        policy.reset(base, obs, info)
-    act = policy.act if hasattr(policy, "act") else policy
     flags: list[bool] = []
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, _, terminated, truncated, info = base.step(act(obs, info))
-        flags.append(bool(info["declare_success"]))
+    info, _, terminated, truncated = play_episode(getattr(env, "unwrapped", env), policy, site, seed, options,
+                                                  on_step=lambda i: flags.append(bool(i["declare_success"])))
     return {"site": int(site), "seed": int(seed), "steps": int(info["steps"]), "declared": bool(info["declared"]),
             "success": bool(info["success"]), "truncated": bool(truncated and not terminated),
             "truncation_reason": info["truncation_reason"], "declare_success": np.array(flags, dtype=bool)}
