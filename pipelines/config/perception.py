@@ -78,8 +78,38 @@ class DetectorConfig:
     """torch CPU threads (0 = torch's default)"""
     seed: int = 0
     """seed of the pretraining; the fine-tuning uses seed + 1"""
+    box_head: str = "centre"
+    """"centre": CenterNet's size and offset at the centre cell; "dense": distances to the four
+    sides learnt over a Gaussian area with a GIoU loss (pipelines.detector.dense)"""
+    giou_weight: float = 5.0
+    """weight of the dense head's GIoU loss beside the heatmap's focal loss"""
+    ema_decay: float = 0.0
+    """decay of the exponential moving average of the weights that is scored and kept (0 = none;
+    the decay ramps up as min(decay, (1 + step) / (10 + step)))"""
+    background_plane: bool = False
+    """give the network a second input plane, each row minus its median along the line"""
+    capacity: float = 1.0
+    """multiplier of the encoder's channels (1 = 16-32-64-96-128)"""
+    width: int = 48
+    """decoder channels"""
+    mosaic_prob: float = 0.0
+    """probability that a training example is two or three crops of different images side by side"""
+    vertical_shift: float = 0.0
+    """largest random shift of a training example in time (rows, either way; 0 = none)"""
+    vertical_scale: tuple[float, float] = (1.0, 1.0)
+    """(min, max) range of its random stretch in time"""
+    augment_off_fraction: float = 0.0
+    """the last fraction of each run's steps trained without the mosaic and the vertical jitter"""
 
     def __post_init__(self):
+        if self.box_head not in ("centre", "dense"):
+            raise ValueError(f"detector.box_head must be 'centre' or 'dense' (got {self.box_head!r})")
+        if not 0 <= self.ema_decay < 1:
+            raise ValueError(f"detector.ema_decay must lie in [0, 1) (got {self.ema_decay})")
+        if not 0 <= self.mosaic_prob <= 1 or not 0 <= self.augment_off_fraction <= 1:
+            raise ValueError("detector.mosaic_prob and detector.augment_off_fraction must lie in [0, 1]")
+        if not 0 < self.vertical_scale[0] <= self.vertical_scale[1] or self.capacity <= 0 or self.width < 1:
+            raise ValueError("detector.vertical_scale must be 0 < min <= max; detector.capacity and width positive")
         for f in self.real_fractions:
             if not 0 < f < 1:
                 raise ValueError(f"detector.real_fractions must lie in (0, 1) (got {f})")

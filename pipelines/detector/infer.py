@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import IMAGE_ROWS, STRIDE_MAX, normalise_image
+from .layout import IMAGE_ROWS, STRIDE_MAX, input_planes, pad_planes
 from .model_file import DetectorModel
 from .numpy_net import forward
-from .targets import decode, merge_flipped
+from .targets import decode_heads, merge_flipped
 
 __all__ = ["Detections", "detect_image"]
 
@@ -48,16 +48,18 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     img = np.asarray(image)
     rows, cols = img.shape
     work = img if rows == IMAGE_ROWS else cv2.resize(img, (cols, IMAGE_ROWS), interpolation=cv2.INTER_AREA)
-    H, W = IMAGE_ROWS, -(-cols // STRIDE_MAX) * STRIDE_MAX
-    padded = np.full((H, W), np.median(work), dtype=np.uint8)
-    padded[:, :cols] = work
-    x = normalise_image(padded)
+    W = -(-cols // STRIDE_MAX) * STRIDE_MAX
+    if model.meta.get("background_plane", False):
+        x = pad_planes(input_planes(work, True), W)
+    else:  # padded before normalising, as the first models were trained and scored
+        padded = np.full((IMAGE_ROWS, W), np.median(work), dtype=np.uint8)
+        padded[:, :cols] = work
+        x = input_planes(padded)
     out = forward(model.weights, x)
     if flip_average if flip_average is not None else bool(model.meta.get("flip_average", False)):
-        out = merge_flipped(out, forward(model.weights, np.ascontiguousarray(x[:, ::-1])))
+        out = merge_flipped(out, forward(model.weights, np.ascontiguousarray(x[:, :, ::-1])))
     thr = model.score_threshold if score_threshold is None else float(score_threshold)
-    boxes, classes, scores = decode(out["heatmap"], out["size"], out["offset"], thr, max_boxes,
-                                    image_shape=(IMAGE_ROWS, cols))
+    boxes, classes, scores = decode_heads(out, thr, max_boxes, image_shape=(IMAGE_ROWS, cols))
     if rows != IMAGE_ROWS and len(boxes):
         boxes = boxes * np.array([1.0, rows / IMAGE_ROWS, 1.0, rows / IMAGE_ROWS])
     return Detections(boxes, classes, scores, model.classes)

@@ -2,7 +2,8 @@
 convolutions, :func:`pipelines.detector.numpy_net.export_weights`) plus ``meta``, a JSON
 string: ``format`` "acgpr-detector", ``version``, ``classes``, ``score_threshold`` (the
 default operating point, chosen on P-GPR val), ``width`` (decoder channels), ``stride``,
-``image_rows`` and the training summary. Loads with ``allow_pickle=False``; anything else
+``image_rows``, ``box_head`` ("centre" when absent, :mod:`.network`), ``background_plane``
+(the input's second plane, False when absent) and the training summary. Loads with ``allow_pickle=False``; anything else
 (another npz, a torch checkpoint, a truncated file) is refused with one sentence naming it.
 """
 
@@ -55,7 +56,8 @@ def save_detector(path: str | Path, weights: dict, meta: dict) -> Path:
 
 def load_detector(path: str | Path | None = None) -> DetectorModel:
     """Read a model file (default: the shipped one); ArtefactError naming the file otherwise."""
-    from .numpy_net import BLOCKS, HEADS, LATERALS
+    from .layout import BOX_HEADS
+    from .numpy_net import BLOCKS, LATERALS
 
     p = Path(path) if path is not None else shipped_model_path()
     if not p.is_file():
@@ -75,7 +77,11 @@ def load_detector(path: str | Path | None = None) -> DetectorModel:
     if meta.get("version") != VERSION:
         raise ArtefactError(f"{p}: detector model version {meta.get('version')}, this acgpr reads {VERSION}")
     weights = {k[2:]: v for k, v in data.items() if k.startswith("w:")}
-    need = [f"{n}.{s}" for n, _ in BLOCKS for s in "wb"] + [f"{n}.{s}" for n in LATERALS + HEADS for s in "wb"]
+    box_head = meta.get("box_head", "centre")
+    if box_head not in BOX_HEADS:
+        raise ArtefactError(f"{p}: unknown box head {box_head!r} (this acgpr reads {', '.join(BOX_HEADS)})")
+    heads = ("heatmap",) + BOX_HEADS[box_head]
+    need = [f"{n}.{s}" for n, _ in BLOCKS for s in "wb"] + [f"{n}.{s}" for n in LATERALS + heads for s in "wb"]
     missing = [k for k in need if k not in weights]
     if missing:
         raise ArtefactError(f"{p}: detector model lacks weights {', '.join(missing[:4])}")

@@ -18,7 +18,15 @@ BLOCKS: tuple[tuple[str, int], ...] = (
     ("stem", 2), ("enc2.0", 2), ("enc2.1", 1), ("enc3.0", 2), ("enc3.1", 1), ("enc4.0", 2), ("enc4.1", 1),
     ("enc5.0", 2), ("enc5.1", 1), ("fuse", 1), ("head", 1))
 LATERALS = ("lat5", "lat4", "lat3", "lat2")
+#: Output layers of the CenterNet box head (the dense head has ``heatmap`` and ``ltrb``).
 HEADS = ("heatmap", "size", "offset")
+#: Every output layer a model may have.
+ALL_HEADS = ("heatmap", "size", "offset", "ltrb")
+
+
+def heads_of(weights: dict) -> tuple[str, ...]:
+    """The output layers a model's weights hold, in :data:`ALL_HEADS` order."""
+    return tuple(h for h in ALL_HEADS if f"{h}.w" in weights)
 
 
 def export_weights(state_dict: dict) -> dict[str, np.ndarray]:
@@ -36,7 +44,7 @@ def export_weights(state_dict: dict) -> dict[str, np.ndarray]:
         scale = g / np.sqrt(var + 1e-5)
         out[f"{name}.w"] = (w * scale[:, None, None, None]).astype(np.float32)
         out[f"{name}.b"] = (beta - mean * scale).astype(np.float32)
-    for name in LATERALS + HEADS:
+    for name in LATERALS + tuple(h for h in ALL_HEADS if f"{h}.weight" in sd):
         out[f"{name}.w"] = sd[f"{name}.weight"].astype(np.float32)
         out[f"{name}.b"] = sd[f"{name}.bias"].astype(np.float32)
     return out
@@ -66,9 +74,11 @@ def _up2(x: np.ndarray) -> np.ndarray:
 
 
 def forward(weights: dict[str, np.ndarray], image: np.ndarray) -> dict[str, np.ndarray]:
-    """Head outputs for one normalised image (H, W) float32 (H, W multiples of 32):
-    ``heatmap`` logits (K, H/4, W/4), ``size`` and ``offset`` (2, H/4, W/4)."""
-    x = np.asarray(image, dtype=np.float32)[None]
+    """Head outputs for one normalised image (H, W) or its planes (C, H, W) float32 (H, W multiples
+    of 32; :func:`pipelines.detector.layout.input_planes`): ``heatmap`` logits (K, H/4, W/4) and
+    the box head's layers (``size`` and ``offset`` (2, H/4, W/4), or ``ltrb`` (4, H/4, W/4))."""
+    x = np.asarray(image, dtype=np.float32)
+    x = x[None] if x.ndim == 2 else x
 
     def block(name: str, t: np.ndarray, stride: int) -> np.ndarray:
         return np.maximum(_conv3(t, weights[f"{name}.w"], weights[f"{name}.b"], stride), 0.0)
@@ -85,4 +95,4 @@ def forward(weights: dict[str, np.ndarray], image: np.ndarray) -> dict[str, np.n
     p = _up2(p) + _conv1(s8, weights["lat3.w"], weights["lat3.b"])
     p = _up2(p) + _conv1(s4, weights["lat2.w"], weights["lat2.b"])
     h = block("head", block("fuse", p, 1), 1)
-    return {name: _conv1(h, weights[f"{name}.w"], weights[f"{name}.b"]) for name in HEADS}
+    return {name: _conv1(h, weights[f"{name}.w"], weights[f"{name}.b"]) for name in heads_of(weights)}

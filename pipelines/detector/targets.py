@@ -14,7 +14,7 @@ import numpy as np
 
 from .layout import STRIDE
 
-__all__ = ["encode_targets", "decode", "nms_peaks", "merge_flipped"]
+__all__ = ["encode_targets", "decode", "decode_heads", "nms_peaks", "merge_flipped"]
 
 
 def encode_targets(boxes: np.ndarray, classes: np.ndarray, n_classes: int, out_h: int, out_w: int) -> dict:
@@ -57,11 +57,16 @@ def merge_flipped(out: dict, out_flipped: dict) -> dict:
     """Head outputs of an image and of its left-right mirror (both (C, h, w), the mirror's as
     the network gave them) merged into one: heatmap probabilities averaged (returned as
     logits), box sizes averaged, centre offsets averaged with the mirror's x offset read as
-    1 - x (a centre at cell j + u in the mirror is at cell w - 1 - j + 1 - u here)."""
+    1 - x (a centre at cell j + u in the mirror is at cell w - 1 - j + 1 - u here). A dense
+    head's ``ltrb`` is merged by :func:`.dense.merge_flipped_ltrb`."""
     f = {k: np.asarray(v, dtype=np.float64)[..., ::-1] for k, v in out_flipped.items()}
     p = 0.5 * (1.0 / (1.0 + np.exp(-np.asarray(out["heatmap"], dtype=np.float64)))
                + 1.0 / (1.0 + np.exp(-f["heatmap"])))
     p = np.clip(p, 1e-9, 1 - 1e-9)
+    if "ltrb" in out:
+        from .dense import merge_flipped_ltrb
+
+        return {"heatmap": np.log(p / (1 - p)), "ltrb": merge_flipped_ltrb(out["ltrb"], out_flipped["ltrb"])}
     offset = np.asarray(out["offset"], dtype=np.float64).copy()
     offset[0] = 0.5 * (offset[0] + 1.0 - f["offset"][0])
     offset[1] = 0.5 * (offset[1] + f["offset"][1])
@@ -69,11 +74,22 @@ def merge_flipped(out: dict, out_flipped: dict) -> dict:
             "offset": offset}
 
 
-def decode(heatmap_logits: np.ndarray, size: np.ndarray, offset: np.ndarray, score_threshold: float = 0.05,
-           max_boxes: int = 100, image_shape: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decode_heads(out: dict, score_threshold: float = 0.05, max_boxes: int = 100,
+                 image_shape: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`decode` of one image's head outputs ``out`` (name -> (C, h, w) array) of either box
+    head: ``size`` + ``offset`` (CenterNet) or ``ltrb`` (dense, :mod:`.dense`)."""
+    if "ltrb" in out:
+        return decode(out["heatmap"], None, None, score_threshold, max_boxes, image_shape, ltrb=out["ltrb"])
+    return decode(out["heatmap"], out["size"], out["offset"], score_threshold, max_boxes, image_shape)
+
+
+def decode(heatmap_logits: np.ndarray, size: np.ndarray | None, offset: np.ndarray | None,
+           score_threshold: float = 0.05, max_boxes: int = 100, image_shape: tuple[int, int] | None = None,
+           ltrb: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One image's head outputs (K, h, w), (2, h, w), (2, h, w) -> (boxes (N, 4) in pixels,
     classes (N,), scores (N,)), sorted by score, at most ``max_boxes`` with score >= the
-    threshold; boxes clipped to ``image_shape`` (rows, columns) when given."""
+    threshold; boxes clipped to ``image_shape`` (rows, columns) when given. With ``ltrb`` (4, h, w)
+    (the dense head) the boxes are read from it at the peaks and ``size`` / ``offset`` are unused."""
     prob = 1.0 / (1.0 + np.exp(-np.asarray(heatmap_logits, dtype=np.float64)))
     peaks = nms_peaks(prob)
     flat = peaks.reshape(-1)
@@ -81,11 +97,16 @@ def decode(heatmap_logits: np.ndarray, size: np.ndarray, offset: np.ndarray, sco
     keep = keep[np.argsort(-flat[keep], kind="stable")][:max_boxes]
     k_, hw = np.divmod(keep, peaks.shape[1] * peaks.shape[2])
     iy, ix = np.divmod(hw, peaks.shape[2])
-    cx = (ix + offset[0, iy, ix]) * STRIDE
-    cy = (iy + offset[1, iy, ix]) * STRIDE
-    w = np.exp(np.clip(size[0, iy, ix], -5, 8)) * STRIDE
-    h = np.exp(np.clip(size[1, iy, ix], -5, 8)) * STRIDE
-    boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1) if len(keep) else np.zeros((0, 4))
+    if ltrb is not None:
+        from .dense import boxes_at
+
+        boxes = boxes_at(ltrb, iy, ix)
+    else:
+        cx = (ix + offset[0, iy, ix]) * STRIDE
+        cy = (iy + offset[1, iy, ix]) * STRIDE
+        w = np.exp(np.clip(size[0, iy, ix], -5, 8)) * STRIDE
+        h = np.exp(np.clip(size[1, iy, ix], -5, 8)) * STRIDE
+        boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1) if len(keep) else np.zeros((0, 4))
     if image_shape is not None and len(keep):
         rows, cols = image_shape
         boxes[:, [0, 2]] = np.clip(boxes[:, [0, 2]], 0, cols)

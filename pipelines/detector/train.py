@@ -7,11 +7,16 @@ A *source* yields training examples (uint8 image (256, W), boxes (N, 4) pixels, 
 (N,)) from an ``rng``: :class:`SimSource` renders a simulated wall line anew every time
 (:mod:`.render`), :class:`ImageSource` draws a real labelled image. Each example is rescaled
 in width, cropped to ``crop_width`` columns and photometrically augmented (:mod:`.augment`),
-then encoded as CenterNet targets (:mod:`.targets`). Losses: CenterNet's penalty-reduced
-focal loss on the centre heatmap (alpha 2, beta 4, normalised by the number of objects), L1
-on log box size and on the centre offset at the centre cells. Adam with a cosine learning
-rate; every ``eval_every`` steps the model is scored on the validation images (mAP@0.5,
-:mod:`.metrics`) and the best state kept.
+then encoded as CenterNet targets (:mod:`.targets`; the dense head's too, :mod:`.dense`).
+With ``mosaic_prob`` an example is two or three such crops side by side, and with
+``vertical_shift`` / ``vertical_scale`` it is moved and stretched in time; both are switched off
+for the last ``augment_off_fraction`` of the steps. Losses (:mod:`.losses`): CenterNet's
+penalty-reduced focal loss on the centre heatmap (alpha 2, beta 4, normalised by the number of
+objects), then either L1 on log box size and on the centre offset at the centre cells, or the
+dense head's GIoU over each box's Gaussian area. Adam with a cosine learning rate; with
+``ema_decay`` an exponential moving average of the weights is what is scored and kept; every
+``eval_every`` steps the model is scored on the validation images (mAP@0.5, :mod:`.metrics`)
+and the best state kept.
 """
 
 from __future__ import annotations
@@ -28,14 +33,16 @@ from torch.nn import functional as F
 
 from pipelines.config import DetectorConfig
 
-from .augment import photometric, random_crop, rescale_width
+from .augment import photometric, random_crop, rescale_width, side_by_side, vertical_jitter
+from .dense import encode_dense_targets
+from .losses import dense_boxes, focal_loss, giou_loss
 from .metrics import average_precision
-from .layout import STRIDE, STRIDE_MAX, normalise_image
+from .layout import STRIDE, STRIDE_MAX, input_planes, pad_planes
 from .network import CenterNet
 from .render import RenderRanges, render_record
-from .targets import decode, encode_targets
+from .targets import decode_heads, encode_targets
 
-__all__ = ["DetectorRun", "SimSource", "ImageSource", "train_detector", "predict",
+__all__ = ["DetectorRun", "SimSource", "ImageSource", "train_detector", "predict", "new_model",
            "pad_to_stride"]
 
 
@@ -93,35 +100,54 @@ def pad_to_stride(image: np.ndarray, fill: int | None = None) -> np.ndarray:
     return out
 
 
-def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: int):
+def new_model(cfg: DetectorConfig, n_classes: int = 2) -> CenterNet:
+    """A CenterNet from random weights shaped as the section says (box head, input planes,
+    capacity, decoder width)."""
+    return CenterNet(n_classes, width=cfg.width, box_head=cfg.box_head, in_channels=2 if cfg.background_plane else 1,
+                     capacity=cfg.capacity)
+
+
+def _crop(source, cfg: DetectorConfig, rng: np.random.Generator, width: int):
     img, boxes, classes = source.draw(rng)
     img, boxes = rescale_width(img, boxes, rng.uniform(*cfg.width_scale))
-    img, boxes, classes = random_crop(img, boxes, classes, cfg.crop_width, rng)
+    return random_crop(img, boxes, classes, width, rng)
+
+
+def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: int, strong: bool = True):
+    """One training example (planes (C, rows, crop_width), targets); ``strong``: the mosaic and
+    the vertical jitter are on."""
+    if strong and cfg.mosaic_prob and rng.random() < cfg.mosaic_prob:
+        k = int(rng.integers(2, 4))
+        cuts = np.sort(rng.choice(np.arange(1, cfg.crop_width // STRIDE), size=k - 1, replace=False)) * STRIDE
+        widths = np.diff(np.concatenate([[0], cuts, [cfg.crop_width]])).astype(int)
+        img, boxes, classes = side_by_side([_crop(source, cfg, rng, int(w)) for w in widths])
+    else:
+        img, boxes, classes = _crop(source, cfg, rng, cfg.crop_width)
+    if strong and (cfg.vertical_shift or cfg.vertical_scale != (1.0, 1.0)):
+        img, boxes = vertical_jitter(img, boxes, rng.uniform(-cfg.vertical_shift, cfg.vertical_shift),
+                                     rng.uniform(*cfg.vertical_scale))
     img, boxes = photometric(img, boxes, rng)
     img = pad_to_stride(img)
-    t = encode_targets(boxes, classes, n_classes, img.shape[0] // STRIDE, img.shape[1] // STRIDE)
-    return normalise_image(img), t
+    oh, ow = img.shape[0] // STRIDE, img.shape[1] // STRIDE
+    t = encode_targets(boxes, classes, n_classes, oh, ow)
+    if cfg.box_head == "dense":
+        t.update(encode_dense_targets(boxes, oh, ow))
+    return input_planes(img, cfg.background_plane), t
 
 
-def _batch(source, cfg, rng, n_classes):
-    xs, ts = zip(*[_example(source, cfg, rng, n_classes) for _ in range(cfg.batch_size)])
-    x = torch.from_numpy(np.stack(xs)[:, None])
+def _batch(source, cfg, rng, n_classes, strong: bool = True):
+    xs, ts = zip(*[_example(source, cfg, rng, n_classes, strong) for _ in range(cfg.batch_size)])
+    x = torch.from_numpy(np.stack(xs))
     t = {k: torch.from_numpy(np.stack([d[k] for d in ts])) for k in ts[0]}
     return x, t
 
 
-def _focal(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
-    pos = target.eq(1).float()
-    neg = 1.0 - pos
-    pos_loss = torch.log(p) * (1 - p) ** 2 * pos
-    neg_loss = torch.log(1 - p) * p ** 2 * (1 - target) ** 4 * neg
-    n = pos.sum().clamp(min=1.0)
-    return -(pos_loss.sum() + neg_loss.sum()) / n
-
-
 def _loss(out: dict, t: dict, cfg: DetectorConfig) -> tuple[torch.Tensor, dict]:
-    heat = _focal(out["heatmap"], t["heatmap"])
+    heat = focal_loss(out["heatmap"], t["heatmap"])
+    if "ltrb" in out:
+        box = giou_loss(dense_boxes(out["ltrb"]), t["box"], t["box_weight"])
+        total = heat + cfg.giou_weight * box
+        return total, {"heatmap": float(heat.detach()), "giou": float(box.detach())}
     m = t["mask"].unsqueeze(1).float()
     n = m.sum().clamp(min=1.0)
     size = (F.l1_loss(out["size"], t["size"], reduction="none") * m).sum() / n
@@ -131,13 +157,24 @@ def _loss(out: dict, t: dict, cfg: DetectorConfig) -> tuple[torch.Tensor, dict]:
 
 
 @torch.no_grad()
+def _ema_update(ema: CenterNet, model: CenterNet, decay: float) -> None:
+    for e, p in zip(ema.parameters(), model.parameters()):
+        e.mul_(decay).add_(p.detach(), alpha=1.0 - decay)
+    for e, b in zip(ema.buffers(), model.buffers()):
+        e.copy_(b)
+
+
+@torch.no_grad()
 def predict(model: CenterNet, image: np.ndarray, score_threshold: float = 0.05):
     """Boxes (N, 4) pixels, classes (N,), scores (N,) of one uint8 image (any width), torch."""
     model.eval()
-    padded = pad_to_stride(image)
-    out = model(torch.from_numpy(normalise_image(padded))[None, None])
-    return decode(out["heatmap"][0].numpy(), out["size"][0].numpy(), out["offset"][0].numpy(),
-                  score_threshold, image_shape=image.shape)
+    bg = model.stem[0].in_channels == 2
+    if bg:
+        x = pad_planes(input_planes(image, True), pad_to_stride(image).shape[1])
+    else:
+        x = input_planes(pad_to_stride(image))
+    out = model(torch.from_numpy(x)[None])
+    return decode_heads({k: v[0].numpy() for k, v in out.items()}, score_threshold, image_shape=image.shape)
 
 
 def evaluate_map(model: CenterNet, images: Sequence, n_classes: int = 2) -> float | None:
@@ -157,7 +194,9 @@ def train_detector(source, run: DetectorRun, val_images: Sequence = (), model: C
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(run.seed)
     rng = np.random.default_rng(run.seed)
-    model = model if model is not None else CenterNet(n_classes)
+    model = model if model is not None else new_model(cfg, n_classes)
+    ema = copy.deepcopy(model) if cfg.ema_decay else None
+    strong_steps = int(round(run.steps * (1.0 - cfg.augment_off_fraction)))
     opt = torch.optim.Adam(model.parameters(), lr=run.learning_rate, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(s, run.steps) / max(run.steps, 1))))
@@ -166,27 +205,30 @@ def train_detector(source, run: DetectorRun, val_images: Sequence = (), model: C
     running: dict[str, float] = {}
     for step in range(1, run.steps + 1):
         model.train()
-        x, t = _batch(source, cfg, rng, n_classes)
+        x, t = _batch(source, cfg, rng, n_classes, strong=step <= strong_steps)
         loss, parts = _loss(model(x), t, cfg)
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
+        if ema is not None:
+            _ema_update(ema, model, min(cfg.ema_decay, (1.0 + step) / (10.0 + step)))
+        scored = ema if ema is not None else model
         for k, v in parts.items():
             running[k] = 0.9 * running.get(k, v) + 0.1 * v
         out_of_time = cfg.max_seconds and time.perf_counter() - t0 > cfg.max_seconds
         if step % cfg.eval_every == 0 or step == run.steps or out_of_time:
-            val = evaluate_map(model, val_images, n_classes) if val_images else None
+            val = evaluate_map(scored, val_images, n_classes) if val_images else None
             rec = {"step": step, "seconds": round(time.perf_counter() - t0, 1), **{k: round(v, 4) for k, v in running.items()},
                    "val_map50": val}
             history.append(rec)
             if log:
-                log(f"step {step:5d}  {rec['seconds']:7.1f} s  heatmap {running['heatmap']:.3f}  size "
-                    f"{running['size']:.3f}  offset {running['offset']:.3f}  val mAP@0.5 "
+                losses = "  ".join(f"{k} {v:.3f}" for k, v in running.items())
+                log(f"step {step:5d}  {rec['seconds']:7.1f} s  {losses}  val mAP@0.5 "
                     f"{'-' if val is None else f'{val:.3f}'}")
             score = val if val is not None else step
             if score >= best_map:
-                best_map, best = score, copy.deepcopy(model.state_dict())
+                best_map, best = score, copy.deepcopy(scored.state_dict())
         if out_of_time:
             break
     model.load_state_dict(best)

@@ -88,12 +88,18 @@ def _predict_all(model, images, flip: bool = False):
     from pipelines.detector.model_file import DetectorModel
     from pipelines.detector.numpy_net import export_weights
 
-    m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01})
+    m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01,
+                                                           **_input_meta(model)})
     out = []
     for im in images:
         d = detect_image(m, im.image, 0.01, flip_average=flip)
         out.append((d.boxes, d.classes, d.scores))
     return out
+
+
+def _input_meta(model) -> dict:
+    """The model file's meta that says how to feed and decode ``model``: its box head and input planes."""
+    return {"box_head": model.box_head, "background_plane": model.stem[0].in_channels == 2}
 
 
 def _score(model, images) -> tuple[dict, float, bool]:
@@ -331,10 +337,9 @@ class _Trainings:
 
     def finetune(self, images, seed_offset: int = 0):
         """The pretrained network fine-tuned on ``images``: (model, history)."""
-        from pipelines.detector.network import CenterNet
-        from pipelines.detector.train import ImageSource, train_detector
+        from pipelines.detector.train import ImageSource, new_model, train_detector
 
-        m = CenterNet()
+        m = new_model(self.dcfg)
         m.load_state_dict(self.pre_state)
         return train_detector(ImageSource(images), replace(self.fine_cfg, seed=self.fine_cfg.seed + seed_offset),
                               self.data.real_val, model=m, log=self.say)
@@ -395,7 +400,7 @@ def _entropy_experiment(real_val) -> dict:
 def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: float) -> dict:
     """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time)."""
     return {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c,
-            "width": model_c.width, "stride": 4, "image_rows": 256,
+            "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
             "training": {"sim_records": len(runs.data.sim_train), "real_images": len(runs.data.real_train),
                          "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
                          "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,

@@ -1,0 +1,129 @@
+"""The detector's ablation arms (issue #31 item 2): each arm a set of ``[detector]`` overrides,
+trained on P-GPR train from random weights (real data only) for a short fixed schedule, its
+checkpoint and score threshold chosen on a held-out block of train, scored there and, once, on
+P-GPR val.
+
+    python benchmarks/detector_arms.py --arm base --arm dense=box_head=dense \\
+        --arm "ema=ema_decay=0.999;mosaic_prob=0.3" --steps 1500 --seeds 0 --folds 4 --fold 0 --out arms.json
+
+Folds are blocks of file index (train images sorted by name, cut into ``--folds`` contiguous
+blocks): neighbouring lines of a survey look alike, so a random split would leak. ``--fold``
+picks which blocks are held out (each one a separate training); the arm's fold figure is the
+mean over them and its seeds. ``--val`` also scores every training on P-GPR val. Printed: one
+row per arm (mean +- sd over seeds and folds of mAP@0.5 and mAP@[.5:.95] on the held-out block;
+val mAP@0.5 when asked) and the seconds of each training. An arm ``name=k=v,k=v`` sets
+``detector.k = v`` (the ``--set`` syntax, items separated by semicolons).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from pipelines.config import preset
+from pipelines.config.overrides import apply_overrides
+from pipelines.detector.metrics import detection_report
+from pipelines.detector.pgpr import load_split
+from pipelines.detector.train import DetectorRun, ImageSource, train_detector
+from pipelines.readers.pgpr import default_pgpr_root
+from pipelines.stages.train_detector import _predict_all, choose_threshold
+from pipelines.vocabulary import DETECTOR_CLASSES
+
+
+def parse_arm(text: str) -> tuple[str, dict[str, str]]:
+    """``name`` or ``name=key=value;key=value`` -> (name, {"detector.key": value})."""
+    name, _, rest = text.partition("=")
+    sets = {}
+    for item in filter(None, rest.split(";")):
+        k, _, v = item.partition("=")
+        if not v:
+            raise SystemExit(f"arm {text!r}: '{item}' is not key=value")
+        sets[f"detector.{k.strip()}"] = v.strip()
+    return name, sets
+
+
+def blocks(n: int, folds: int) -> list[np.ndarray]:
+    """Indices 0..n-1 cut into ``folds`` contiguous blocks."""
+    return [b for b in np.array_split(np.arange(n), folds)]
+
+
+def score(model, images) -> dict:
+    """P-GPR report at the best-F1 threshold (no mirror averaging)."""
+    preds = _predict_all(model, images)
+    truths = [(im.boxes, im.classes) for im in images]
+    thr = choose_threshold(preds, truths)
+    rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
+    return {"map50": rep["map50"], "map50_95": rep["map50_95"], "precision": rep["precision"],
+            "recall": rep["recall"], "threshold": thr}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--arm", action="append", required=True)
+    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--folds", type=int, default=4)
+    ap.add_argument("--fold", type=int, nargs="+", default=[0])
+    ap.add_argument("--val", action="store_true")
+    ap.add_argument("--root", default="")
+    ap.add_argument("--out", default="")
+    args = ap.parse_args()
+
+    root = Path(args.root) if args.root else default_pgpr_root()
+    train, val = load_split(root, "train"), load_split(root, "val")
+    cut = blocks(len(train), args.folds)
+    results = {}
+    if args.out and Path(args.out).exists():
+        results = json.loads(Path(args.out).read_text())
+    for text in args.arm:
+        name, sets = parse_arm(text)
+        cfg = apply_overrides(preset("pgpr"), sets).detector
+        runs = results.setdefault(name, {"sets": sets, "runs": []})["runs"]
+        for fold in args.fold:
+            held = set(cut[fold].tolist())
+            fit = [im for i, im in enumerate(train) if i not in held]
+            hold = [im for i, im in enumerate(train) if i in held]
+            for seed in args.seeds:
+                if any(r["fold"] == fold and r["seed"] == seed and r["steps"] == args.steps for r in runs):
+                    continue
+                run = DetectorRun(replace(cfg, eval_every=max(100, args.steps // 6)), steps=args.steps,
+                                  learning_rate=args.lr, seed=seed)
+                t = time.perf_counter()
+                model, hist = train_detector(ImageSource(fit), run, hold)
+                sec = time.perf_counter() - t
+                rec = {"fold": fold, "seed": seed, "steps": args.steps, "seconds": round(sec, 1),
+                       "fold_score": score(model, hold), "history": hist}
+                if args.val:
+                    rec["val"] = score(model, val)
+                runs.append(rec)
+                print(f"{name} fold {fold} seed {seed}: held-out mAP@0.5 {rec['fold_score']['map50']:.3f} "
+                      f"[.5:.95] {rec['fold_score']['map50_95']:.3f}"
+                      + (f"  val {rec['val']['map50']:.3f} / {rec['val']['map50_95']:.3f}" if args.val else "")
+                      + f"  ({sec:.0f} s)", flush=True)
+                if args.out:
+                    Path(args.out).write_text(json.dumps(results, indent=1))
+    print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in results.items():
+        rr = [x for x in r["runs"] if x["steps"] == args.steps]
+        if not rr:
+            continue
+        f50 = np.array([x["fold_score"]["map50"] for x in rr])
+        f95 = np.array([x["fold_score"]["map50_95"] for x in rr])
+        v50 = np.array([x["val"]["map50"] for x in rr if "val" in x])
+        v95 = np.array([x["val"]["map50_95"] for x in rr if "val" in x])
+
+        def ms(a):
+            return "-" if not a.size else f"{a.mean():.3f} +- {a.std(ddof=1) if a.size > 1 else 0:.3f}"
+        print(f"| {name} | {len(rr)} | {ms(f50)} | {ms(f95)} | {ms(v50)} | {ms(v95)} | "
+              f"{np.mean([x['seconds'] for x in rr]):.0f} |")
+
+
+if __name__ == "__main__":
+    main()
