@@ -231,6 +231,22 @@ BAD = [
     ("#plate: 0.01 0.01 0 0.05 0.05 0.002 pec", ["flat in exactly one of x or y"]),
     ("#add_surface_water: 0 0.04 0 0.1 0.04 0.002 0.044", ["expected 8 values"]),
     ("#add_surface_water: 0 0.04 0 0.1 0.04 0.002 deep fb", ["water depth: expected a number"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 5", ["expected 11 or 12 values"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 tall 5 fb", ["upper height limit: expected a number"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 many fb", ["number of blades: expected an integer"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 5 fb x", ["seed: expected an integer"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 5 lawn", ["no fractal box with id 'lawn'",
+                                                                      "fractal boxes: fb"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 -1 0.046 0.052 5 fb", ["fractal dimension must be zero or positive"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.052 0.046 5 fb", ["lower height limit 0.052 m must lie below"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.2 5 fb", ["upper height limit 0.2 m lies outside"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.03 0.052 5 fb", ["lies below the grass surface"]),
+    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 -3 fb", ["number of blades must lie in [0"]),
+    ("#add_grass: 0 0.03 0 0.1 0.03 0.002 1.5 0.046 0.052 5 fb", ["outer face of fractal box 'fb'"]),
+    ("#add_grass: 0 0 0 0.1 0 0.002 1.5 0.046 0.052 5 fb", ["positive axis direction", "y- face"]),
+    ("#add_grass: 0 0 0.002 0.1 0.04 0.002 1.5 0.046 0.052 5 fb", ["grass must span the one cell in z"]),
+    ("#add_grass: 0 0.04 0 0.12 0.04 0.002 1.5 0.046 0.052 5 fb", ["grass surface end is outside"]),
+    ("#add_grass: 0.1 0 0 0.1 0.08 0.002 1.5 0.11 0.12 5 fb", ["extends beyond fractal box 'fb' in y"]),
     # materials
     ("#add_dispersion_lorentz: 1 3 1e9 other", ["expected a positive number of poles"]),
     ("#add_dispersion_lorentz: 1 3 1e9 1e8 nope", ["unknown material 'nope'"]),
@@ -293,6 +309,8 @@ def _expect(tmp_path, text: str, lineno: int, words) -> str:
 def test_bad_input_is_one_clear_error(tmp_path, cmd, words):
     extra = ("#hertzian_dipole: z 0.05 0.06 0 w\n#rx: 0.07 0.06 0\n" + FRACTAL
              if cmd.startswith("#add_surface_water") else
+             "#hertzian_dipole: z 0.05 0.06 0 w\n#rx: 0.07 0.06 0\n" + FRACTAL.splitlines()[0] + "\n"
+             if cmd.startswith("#add_grass") else
              "#hertzian_dipole: z 0.05 0.06 0 w\n#rx: 0.07 0.06 0\n")
     _expect(tmp_path, SMALL + cmd + "\n" + extra, 6, words)
 
@@ -337,7 +355,6 @@ def test_excitation_file_beyond_its_times_is_a_model_error(tmp_path):
 
 @pytest.mark.parametrize("cmd, words", [
     ("#transmission_line: z 0.05 0.04 0 50 w", ["refuses it in 2-D", "#voltage_source"]),
-    ("#add_grass: 0 0.04 0 0.1 0.04 0.002 1.5 0.046 0.052 5 fb 11", ["random draws"]),
     ("#eigenmode_port: 1 0.02 0.005 0 0.02 0.075 inf + 1,2 auto", ["eigenmode (waveguide) ports"]),
     ("#geometry_objects_read: 0 0 0 a.h5 m.txt", ["HDF5"]),
     ("#material_from_database: water", ["material database"]),
@@ -513,3 +530,146 @@ def test_study_sets_the_trace_count(tmp_path):
         assert simulate(m).traces.shape == (2 * 2, 213)  # 2 cases x 2 receivers
         with pytest.raises(ModelError, match="its #study defines 2 traces; -n must be 1 or 2, got 5"):
             simulate(m, n_traces=5)
+
+
+# --------------------------------------------------------------------------- #add_grass against gprMax
+# gprMax 4.0.1 places blades by its own random draws, which acgpr does not reproduce
+# (docs/gprmax_commands.md, "#add_grass"); so its soil and its grass material are compared
+# exactly, its blades by their statistics over seeds and by the energy they scatter.
+
+GRASS_HEAD = """#domain_mode: TM
+#domain: {w} {h} inf
+#dx_dy_dz: 0.002 0.002 0.002
+#time_window: 1.5e-9
+#pml_cells: 10 10 0 10 10 0
+#waveform: ricker 1 2e9 pulse
+"""
+#: soil of a 5-bin material range under grass: the box's field must be cell for cell gprMax's
+GRASS_SOIL = GRASS_HEAD.format(w=0.080, h=0.080) + """#material_range: 2 6 0 0.01 1 1 0 0 rr
+#fractal_box: 0 0 0 0.060 0.040 0.002 1.5 1 1 1 5 rr fb 3
+#add_grass: 0 0.040 0 0.060 0.040 0.002 1.5 0.050 0.060 10 fb 5
+#geometry_view: 0 0 0 0.080 0.080 0.002 0.002 0.002 0.002 geo n
+"""
+#: 50 blades on 200 columns, tips 0.050 .. 0.060 m (cells 25 .. 29), seeds 0 .. 23
+GRASS_SEEDS = 24
+GRASS_STATS = GRASS_HEAD.format(w=0.400, h=0.080) + """#material: 4 0 1 0 mat
+#fractal_box: 0 0 0 0.400 0.040 0.002 1.5 1 1 1 1 mat fb 3
+#add_grass: 0 0.040 0 0.400 0.040 0.002 1.5 0.050 0.060 50 fb {seed}
+#geometry_view: 0 0 0 0.400 0.080 0.002 0.002 0.002 0.002 geo n
+"""
+#: a trace over 15 blades on a lossy half-space, and the same half-space bare
+GRASS_TRACES = 8
+GRASS_TRACE = GRASS_HEAD.format(w=0.080, h=0.100) + """#hertzian_dipole: z 0.024 0.068 0 pulse
+#rx: 0.056 0.068 0
+#material: 6 0.005 1 0 mat
+{body}"""
+GRASS_BODY = ("#fractal_box: 0 0 0 0.080 0.040 0.002 1.5 1 1 1 1 mat fb 3\n"
+              "#add_grass: 0 0.040 0 0.080 0.040 0.002 1.5 0.044 0.056 15 fb {seed}\n")
+BARE_BODY = "#box: 0 0 0 0.080 0.040 0.002 mat n\n"
+
+GRASS_DRIVER = ("import sys, gprMax\n"
+                "for arg in sys.argv[1:]:\n"
+                "    p, geo = arg.split('::')\n"
+                "    gprMax.run(inputfile=p, geometry_only=geo == '1', log_level=50)\n")
+
+
+def _grass_cells(path: Path) -> tuple[np.ndarray, list[str]]:
+    from pipelines.physics.grid import rasterise
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cells = rasterise(read_model(path))
+    return cells.material, [m.name for m in cells.materials]
+
+
+@pytest.fixture(scope="module")
+def grass_oracle(tmp_path_factory):
+    """gprMax 4.0.1's geometry views and traces of the grass models (one process)."""
+    pytest.importorskip("gprMax")
+    h5py = pytest.importorskip("h5py")
+    root = tmp_path_factory.mktemp("grass401")
+    jobs = {"soil": (GRASS_SOIL, "1")}
+    jobs.update({f"stats{s}": (GRASS_STATS.format(seed=s), "1") for s in range(GRASS_SEEDS)})
+    jobs.update({f"trace{s}": (GRASS_TRACE.format(body=GRASS_BODY.format(seed=s)), "0")
+                 for s in range(1, GRASS_TRACES + 1)})
+    jobs["bare"] = (GRASS_TRACE.format(body=BARE_BODY), "0")
+    args = []
+    for name, (text, geo) in jobs.items():
+        (root / name).mkdir()
+        (root / name / "m.in").write_text(text)
+        args.append(f"{root / name / 'm.in'}::{geo}")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    done = subprocess.run([sys.executable, "-c", GRASS_DRIVER, *args], env=env, timeout=600,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    out = {}
+    for name, (_, geo) in jobs.items():
+        if geo == "1":
+            with h5py.File(root / name / "geo.vtkhdf") as h:
+                ids = [x.decode() if isinstance(x, bytes) else x
+                       for x in h["VTKHDF/FieldData/material_ids"][:]]
+                out[name] = (h["VTKHDF/CellData/Material"][0].T, ids, root / name / "m.in")
+        else:
+            with h5py.File(root / name / "m.h5") as h:
+                out[name] = (h["rxs/rx1/Ez"][:], root / name / "m.in")
+    return out
+
+
+def test_grass_soil_and_material_are_gprmax_s(grass_oracle):
+    """The soil under grass is drawn over the box widened to the upper height limit, as for
+    a rough surface: outside the blades every cell of the view is gprMax's (the field drawn
+    over the box alone matches 28 % of them)."""
+    ref, ids, path = grass_oracle["soil"]
+    ours, names = _grass_cells(path)
+    g_ref, g_ours = ref == ids.index("grass"), ours == names.index("grass")
+    soil = ~g_ref & ~g_ours
+    ref_names = np.array(ids)[ref[soil]]
+    ours_names = np.array(names)[ours[soil]]
+    # gprMax names a range's materials by their values, acgpr by bin: compare by bin order
+    order = {n: k for k, n in enumerate(sorted(set(ref_names), key=lambda n: ids.index(n)))}
+    mine = {n: k for k, n in enumerate(sorted(set(ours_names), key=lambda n: names.index(n)))}
+    assert [order[n] for n in ref_names] == [mine[n] for n in ours_names]
+    from pipelines.physics.model_io.builder import GRASS
+    assert (GRASS.eps_r, GRASS.eps_r + GRASS.poles[0].delta_eps, GRASS.poles[0].tau) == \
+        pytest.approx((12.7174, 18.5087, 1.0793e-11))
+    # blades stand on the box's top (row 20) and below the upper limit (row 30)
+    assert g_ours[:, 30:].sum() == 0 and g_ours[:, 20].sum() > 0
+
+
+def test_grass_blade_statistics_match_gprmax(grass_oracle):
+    """Fraction of grass cells per row over 24 seeds (blades 50 on 200 columns).
+
+    Why 0.03: gprMax against itself on two halves of 20 seeds differs by up to 0.009 and
+    acgpr against gprMax on 40 seeds by 0.012 (the rows hold ~0.22 of the columns);
+    leaving out the roots moves row 19 by 0.11, tips reaching the upper limit move row 29
+    (cell 30) by 0.04; the bar sits between."""
+    ref = np.mean([grass_oracle[f"stats{s}"][0] == grass_oracle[f"stats{s}"][1].index("grass")
+                   for s in range(GRASS_SEEDS)], axis=(0, 1))
+    ours = []
+    for s in range(GRASS_SEEDS):
+        m, names = _grass_cells(grass_oracle[f"stats{s}"][2])
+        ours.append(m == names.index("grass"))
+    ours = np.mean(ours, axis=(0, 1))
+    diff = np.abs(ours - ref).max()
+    assert diff < 0.03, f"max |row fraction difference| = {diff:.3f}\n{ref.round(3)}\n{ours.round(3)}"
+
+
+def test_grass_scatters_the_energy_gprmax_s_does(grass_oracle):
+    """The bare half-space's trace is gprMax's to 3e-6 of its peak; the grass adds a
+    scattered part whose energy ||Ez - Ez_bare|| / ||Ez_bare||, averaged over 8 seeds, is
+    0.327 in gprMax (seed to seed 0.24 .. 0.41) and 0.377 in acgpr (0.34 .. 0.46).
+
+    Why 0.3 (relative): one seed's value scatters by 17 % in gprMax, so means of 8 seeds
+    differ by ~8 % by chance alone; acgpr's blades (uniform tips, no out-of-plane curve)
+    measure 15 % above gprMax's. No grass would be 100 % off, the grass's eps taken as
+    free space likewise; the bar catches those, not the draws."""
+    bare_ref, bare_path = grass_oracle["bare"]
+    bare = _ours(bare_path)[0, 0, 0]
+    assert np.abs(bare - bare_ref).max() / np.abs(bare_ref).max() < BAR
+    r_ref, r_ours = [], []
+    for s in range(1, GRASS_TRACES + 1):
+        ref, path = grass_oracle[f"trace{s}"]
+        ours = _ours(path)[0, 0, 0]
+        r_ref.append(np.linalg.norm(ref - bare_ref) / np.linalg.norm(bare_ref))
+        r_ours.append(np.linalg.norm(ours - bare) / np.linalg.norm(bare))
+    rel = abs(np.mean(r_ours) - np.mean(r_ref)) / np.mean(r_ref)
+    assert rel < 0.3, f"scattered energy: acgpr {np.mean(r_ours):.3f}, gprMax {np.mean(r_ref):.3f} ({rel:.1%})"

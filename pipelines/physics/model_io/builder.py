@@ -99,6 +99,7 @@ class _FractalBox:
     where: Where
     surfaces: list[_Surface] = field(default_factory=list)
     water: list["_Water"] = field(default_factory=list)
+    grass: list["_Grass"] = field(default_factory=list)
     slot: int = -1  # index in model.geometry
 
 
@@ -112,6 +113,30 @@ class _Water:
     level: float
     box_id: str
     where: Where
+
+
+@dataclass
+class _Grass:
+    """A pending #add_grass: ``blades`` blades on an x+ or y+ face of a fractal box, their
+    heights within ``limits`` (metres along the face's normal)."""
+
+    p0: tuple[int, int]  # cells (x, y)
+    p1: tuple[int, int]
+    dimension: float
+    limits: tuple[float, float]
+    blades: int
+    box_id: str
+    seed: Optional[int]
+    where: Where
+
+
+#: The grass #add_grass uses unless the model defines a material named ``grass``: gprMax
+#: 4.0.1's built-in grass, a single-pole Debye material (eps_s 18.5087, eps_inf 12.7174,
+#: tau 10.793 ps, no conductivity), as its documentation and its material table give it.
+GRASS = Material("grass", 12.7174, 0.0, (DebyePole(18.5087 - 12.7174, 1.0793e-11),))
+
+#: Largest number of blades one #add_grass may ask for (each blade is a few numbers).
+MAX_GRASS_BLADES = 10**7
 
 
 def _water_at(celsius: float) -> Material:
@@ -184,6 +209,7 @@ class ModelBuilder:
         self.fractal_boxes: dict[str, _FractalBox] = {}
         self.surfaces: list[_Surface] = []
         self.waters: list[_Water] = []
+        self.grasses: list[_Grass] = []
         self.dz = 0.0  # the z cell of a .in file (the TOML form is purely 2-D)
         self.material_sets: dict[str, tuple[str, ...]] = {}  # #material_list id -> names
         self.material_ranges: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {}
@@ -592,7 +618,44 @@ class ModelBuilder:
                               "along x or y (exactly one of x0 == x1 or y0 == y1, start <= end)")
         self.waters.append(_Water(c0, c1, float(level), box_id, where))
 
+    def add_grass(self, x0: float, y0: float, x1: float, y1: float, dimension: float,
+                  limits: tuple[float, float], blades: int, box_id: str, seed: Optional[int],
+                  where: Where) -> None:
+        c0 = self.check_point(x0, y0, "grass surface start", where)
+        c1 = self.check_point(x1, y1, "grass surface end", where)
+        finite_value(dimension, "fractal dimension", where)
+        if dimension < 0:
+            raise where.error(f"fractal dimension must be zero or positive, got {dimension:g}")
+        _in_range(dimension, 0, MAX_FRACTAL_DIMENSION, "fractal dimension", where)
+        for k, v in zip(("lower", "upper"), limits):
+            finite_value(v, f"{k} height limit", where)
+        if limits[0] >= limits[1]:
+            raise where.error(f"the lower height limit {limits[0]:g} m must lie below the upper "
+                              f"limit {limits[1]:g} m")
+        if blades < 0 or blades > MAX_GRASS_BLADES:
+            raise where.error(f"the number of blades must lie in [0, {MAX_GRASS_BLADES:,}], "
+                              f"got {blades:,}")
+        _seed(seed, where)
+        flat = [a == b for a, b in zip(c0, c1)]
+        if flat.count(True) != 1:
+            raise where.error("grass must lie on an x+ or y+ face of its fractal box: a line "
+                              "along x or y, exactly one of x0 == x1 or y0 == y1 (in cells); "
+                              "on a z face of a 2-D TMz model the blades would grow out of the plane")
+        if any(b < a for a, b in zip(c0, c1)):
+            raise where.error("the grass surface's start must not lie above its end")
+        self.grasses.append(_Grass(c0, c1, float(dimension), (float(limits[0]), float(limits[1])),
+                                   int(blades), box_id, seed, where))
+
     # ---- finish
+
+    def _attach_grass(self) -> None:
+        for g in self.grasses:
+            if g.box_id not in self.fractal_boxes:
+                known = ", ".join(sorted(self.fractal_boxes)) or "none"
+                raise g.where.error(f"no fractal box with id '{g.box_id}' (fractal boxes: {known})")
+            self.fractal_boxes[g.box_id].grass.append(g)
+        if self.grasses and "grass" not in self.model.materials:
+            self.model.materials["grass"] = GRASS
 
     def _attach_water(self) -> None:
         for w in self.waters:
@@ -631,6 +694,7 @@ class ModelBuilder:
 
     def finish(self) -> Model:
         self._attach_water()
+        self._attach_grass()
         for s in self.surfaces:
             if s.box_id not in self.fractal_boxes:
                 known = ", ".join(sorted(self.fractal_boxes)) or "none"
@@ -719,7 +783,7 @@ class ModelBuilder:
     def _bins(self, fb: _FractalBox, shape: tuple[int, int]) -> np.ndarray:
         """Material index of every cell of the (widened) box: the binned fractal field."""
         if fb.use_material:
-            if not fb.surfaces:
+            if not fb.surfaces and not fb.grass:
                 raise fb.where.error("a fractal box of one plain material without a rough "
                                      "surface is just a box: use #box")
             return np.zeros(shape, dtype=np.int64)
@@ -753,17 +817,89 @@ class ModelBuilder:
         start, stop = list(fb.start), list(fb.stop)
         faces: dict[str, _Surface] = {}
         plans = [self._plan_surface(fb, s, faces, kept, start, stop) for s in fb.surfaces]
+        lawns = [self._plan_grass(fb, g, faces, kept, stop) for g in fb.grass]
         shape = (stop[0] - start[0], stop[1] - start[1])
         self._check_fractal_memory(fb, shape, kept)
         bins = self._bins(fb, shape)
         inside = self._carve(fb, plans, start, shape)
         index = np.where(inside, bins, -1).astype(np.int64)
         dx, dy = self.model.cell
-        soil = MaterialMap(start[0] * dx, start[1] * dy, stop[0] * dx, stop[1] * dy,
-                           index, fb.materials, fb.smoothing)
-        if not fb.water:
-            return soil
-        water = self._flood(fb, plans, start, index)
-        index = np.where(water >= 0, len(fb.materials), index)
-        return MaterialMap(soil.x0, soil.y0, soil.x1, soil.y1, index, fb.materials + ("water",),
-                           fb.smoothing)
+        materials = fb.materials
+        if fb.water:
+            water = self._flood(fb, plans, start, index)
+            index = np.where(water >= 0, len(materials), index)
+            materials = materials + ("water",)
+        if lawns:
+            index = np.where(self._blades(lawns, start, shape), len(materials), index)
+            materials = materials + ("grass",)
+        return MaterialMap(start[0] * dx, start[1] * dy, stop[0] * dx, stop[1] * dy,
+                           index, materials, fb.smoothing)
+
+    def _plan_grass(self, fb: _FractalBox, g: _Grass, faces: dict, kept: int,
+                    stop: list[int]) -> tuple:
+        """Check one #add_grass against its box and draw its blades; widens ``stop`` to the
+        upper height limit (gprMax then draws the box's soil over the widened box)."""
+        axis = 0 if g.p0[0] == g.p1[0] else 1  # the face's normal
+        along = 1 - axis
+        k = "xy"[axis]
+        cell = self.model.cell[axis]
+        if g.p0[axis] == fb.stop[axis]:
+            face = f"{k}plus"
+        elif g.p0[axis] == fb.start[axis]:
+            raise g.where.error(f"grass must lie on a face of fractal box '{fb.box_id}' in the "
+                                f"positive axis direction (its {k}+ face at {k} = "
+                                f"{fb.stop[axis] * cell:g} m), not its {k}- face")
+        else:
+            raise g.where.error(f"grass must lie on an outer face of fractal box '{fb.box_id}' "
+                                f"({k} = {fb.stop[axis] * cell:g} m)")
+        if face in faces:
+            what = "grass" if isinstance(faces[face], _Grass) else "a rough surface"
+            raise g.where.error(f"fractal box '{fb.box_id}' already has {what} on its {face} "
+                                f"face (acgpr supports one surface command per face)")
+        faces[face] = g
+        if g.p0[along] < fb.start[along] or g.p1[along] > fb.stop[along]:
+            raise g.where.error(f"the grass extends beyond fractal box '{fb.box_id}' in "
+                                f"{'xy'[along]} ({fb.start[along] * self.model.cell[along]:g} .. "
+                                f"{fb.stop[along] * self.model.cell[along]:g} m)")
+        if g.p1[along] <= g.p0[along]:
+            raise g.where.error("the grass surface must be at least one cell long")
+        lo, hi = self.cell_of(g.limits[0], axis), self.cell_of(g.limits[1], axis)
+        top = fb.stop[axis]
+        if lo < top:
+            raise g.where.error(f"the lower height limit {g.limits[0]:g} m lies below the grass "
+                                f"surface ({k} = {top * cell:g} m): the limits are the heights "
+                                f"the blades' tips reach, in metres along {k}")
+        if hi > self.n[axis]:
+            raise g.where.error(f"the upper height limit {g.limits[1]:g} m lies outside the "
+                                f"domain in {k} ({self.n[axis] * cell:g} m)")
+        if hi <= lo:
+            raise g.where.error(f"the height limits {g.limits[0]:g} and {g.limits[1]:g} m lie "
+                                f"in the same cell of {cell:g} m")
+        self._check_fractal_memory(fb, (g.blades, 3), kept)
+        try:
+            rng = np.random.default_rng(g.seed)
+        except (TypeError, ValueError) as e:
+            raise g.where.error(f"seed: {e}") from None
+        # acgpr's own draws, with gprMax 4.0.1's measured distributions (docs/gprmax_commands.md):
+        # a uniform column of the face, a tip uniform in [lo, hi) cells, a root depth d with
+        # P(d >= k) = 2**-k cells, cut at the box's far face.
+        cols = rng.integers(g.p0[along], g.p1[along], size=g.blades)
+        tips = rng.integers(lo, hi, size=g.blades)
+        roots = np.minimum(rng.geometric(0.5, size=g.blades) - 1, top - fb.start[axis])
+        stop[axis] = max(stop[axis], hi)
+        return (axis, top, cols, tips, roots)
+
+    @staticmethod
+    def _blades(lawns: list, start: list[int], shape: tuple[int, int]) -> np.ndarray:
+        """Boolean over the widened box: the cells the blades and their roots fill."""
+        out = np.zeros(shape, dtype=bool)
+        for axis, top, cols, tips, roots in lawns:
+            along = 1 - axis
+            # +1 where a blade's cells begin (the root's tip), -1 past its tip, summed along
+            # the normal: the cells with a positive count lie in at least one blade.
+            count = np.zeros((shape[along], shape[axis] + 1), dtype=np.int64)
+            np.add.at(count, (cols - start[along], top - roots - start[axis]), 1)
+            np.add.at(count, (cols - start[along], tips - start[axis]), -1)
+            filled = np.cumsum(count, axis=1)[:, :-1] > 0
+            out |= filled if axis == 1 else filled.T
+        return out

@@ -35,9 +35,6 @@ from . import gprmax_values as gv
 #: Commands gprMax 4.0.1 has that acgpr refuses, and why (one line each).
 _OUT_OF_SCOPE = "out of acgpr's scope (a 2-D GPR trace simulator)"
 REFUSED_COMMANDS = {
-    "#add_grass": "gprMax places its blades and roots by its own random draws, which also "
-                  "change the soil around them; acgpr cannot reproduce them and refuses rather "
-                  "than build a different model",
     "#transmission_line": "gprMax 4.0.1 itself refuses it in 2-D models (its line model needs the "
                           "3-D Courant time step); use #voltage_source",
     "#geometry_objects_read": "reads geometry from HDF5 and text files, which acgpr does not read",
@@ -477,6 +474,22 @@ def surface_water(b: ModelBuilder, c: gv.Cmd) -> None:
     b.add_surface_water(x0, y0, x1, y1, c.finite(v[6], "water depth"), v[7], c.where)
 
 
+def grass(b: ModelBuilder, c: gv.Cmd) -> None:
+    """``#add_grass: x0 y0 z0 x1 y1 z1 D lower upper blades fractal_box_id [seed]``: blades
+    of grass on the x+ or y+ face of a fractal box, their tips between the ``lower`` and
+    ``upper`` heights (coordinates along the face's normal, m), roots into the box. acgpr
+    draws its own blades with gprMax 4.0.1's measured distributions (the builder's
+    ``_plan_grass``; docs/gprmax_commands.md says what matches)."""
+    v = c.count((11, 12), "x0 y0 z0 x1 y1 z1 D lower upper n_blades fractal_box_id [seed]")
+    x0, y0, z0, x1, y1, z1 = gv.surface_range(b, c, v[:6])
+    gv.check_z_span(b, c, z0, z1, "grass")
+    dim, lo, hi = (c.finite(t, w) for t, w in zip(v[6:9], ("fractal dimension", "lower height limit",
+                                                           "upper height limit")))
+    blades = c.integer(v[9], "number of blades")
+    seed = c.integer(v[11], "seed") if len(v) == 12 else None
+    b.add_grass(x0, y0, x1, y1, dim, (lo, hi), blades, v[10], seed, c.where)
+
+
 SINGLE_HANDLERS = {"#time_step_stability_factor": stability_factor,
                    "#pml_formulation": pml_formulation}
 MULTI_HANDLERS = {"#add_dispersion_lorentz": lorentz, "#add_dispersion_drude": drude,
@@ -484,4 +497,5 @@ MULTI_HANDLERS = {"#add_dispersion_lorentz": lorentz, "#add_dispersion_drude": d
                   "#excitation_file": excitation_file, "#magnetic_dipole": magnetic_dipole,
                   "#voltage_source": voltage_source, "#rx_array": rx_array, "#pml_cfs": pml_cfs}
 GEOMETRY_HANDLERS = {"#triangle": triangle, "#cylindrical_sector": cylindrical_sector,
-                     "#edge": edge, "#plate": plate, "#add_surface_water": surface_water}
+                     "#edge": edge, "#plate": plate, "#add_surface_water": surface_water,
+                     "#add_grass": grass}

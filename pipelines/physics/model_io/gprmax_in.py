@@ -72,7 +72,7 @@ MULTI_COMMANDS = ("#material", "#add_dispersion_debye", "#soil_peplinski", "#wav
                   "#material_range", "#material_list", "#excitation_file", "#magnetic_dipole",
                   "#voltage_source", "#rx_array", "#pml_cfs")
 GEOMETRY_COMMANDS = ("#box", "#cylinder", "#fractal_box", "#add_surface_roughness", "#triangle",
-                     "#cylindrical_sector", "#edge", "#plate", "#add_surface_water")
+                     "#cylindrical_sector", "#edge", "#plate", "#add_surface_water", "#add_grass")
 SUPPORTED_COMMANDS = SINGLE_COMMANDS + MULTI_COMMANDS + GEOMETRY_COMMANDS
 REQUIRED_COMMANDS = ("#domain", "#dx_dy_dz", "#time_window")
 
