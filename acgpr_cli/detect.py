@@ -41,6 +41,12 @@ def detect(
     index: Optional[int] = typer.Option(None, "--index", "-i", help="Scene index, for a generated dataset."),
     freq: Optional[int] = typer.Option(None, "--freq", "-f", help="Frequency index, for a generated dataset."),
     max_rois: int = typer.Option(5, "--max-rois", help="--detector entropy: most RoIs per B-scan."),
+    column_scale: Optional[str] = typer.Option(None, "--column-scale",
+                                               help="Resample along the line by this factor before detecting, or "
+                                                    "'auto' (the factor whose detections score highest, 1/4 to 4; "
+                                                    "9 detections' cost: for a picture of unknown trace spacing). "
+                                                    "Default 1: pictures as they are, files resampled from their "
+                                                    "header."),
 ) -> None:
     """Find hyperbolas (steel rebar or pipe) in each file; print boxes, classes and scores (or
     JSON) and draw an overlay. A file that cannot be read gets one error line; the others still
@@ -56,6 +62,13 @@ def detect(
         raise ConfigError(f"--channel must be >= 0 (got {channel})")
     if max_rois < 1:
         raise ConfigError(f"--max-rois must be at least 1 (got {max_rois})")
+    if column_scale is not None and column_scale != "auto":
+        try:
+            factor = float(column_scale)
+        except ValueError:
+            factor = float("nan")
+        if not 0.05 <= factor <= 20:
+            raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
     from pipelines.detector.inputs import expand_inputs
 
     paths = expand_inputs(list(files))
@@ -71,7 +84,8 @@ def detect(
         results, errors = [], []
         for p in paths:
             try:
-                results.append(_learned_one(mdl, p, channel, index, freq, score_threshold, out, overlay, many))
+                results.append(_learned_one(mdl, p, channel, index, freq, score_threshold, out, overlay, many,
+                                            column_scale))
             except USER_ERRORS as exc:
                 errors.append({"file": str(p), "error": str(exc)})
         if not results and errors and len(paths) == 1:
@@ -92,8 +106,9 @@ def _print_text(results: list, errors: list) -> None:
     """The text report of ``acgpr detect``: each file's boxes (in the file's traces and samples),
     its radargram crop and overlay, then the errors on stderr."""
     for r in results:
+        scale = r.get("column_scale", 1.0)
         typer.echo(f"{r['file']} ({r['kind']}, {r['shape'][0]} traces x {r['shape'][1]} samples): "
-                   f"{len(r['boxes'])} box(es)")
+                   f"{len(r['boxes'])} box(es)" + ("" if scale == 1.0 else f" (detected at {scale:g} x the columns)"))
         rg = r.get("radargram")
         if rg is not None and rg != [0, 0, r["shape"][0], r["shape"][1]]:
             typer.echo(f"  radargram: columns {rg[0]}-{rg[2]}, rows {rg[1]}-{rg[3]} of the picture (axes, labels "
@@ -117,12 +132,15 @@ def _target(p: Path, out: Optional[Path], many: bool) -> Path:
     return out
 
 
-def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: bool, many: bool) -> dict:
-    from pipelines.detector.infer import detect_image
+def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: bool, many: bool,
+                 column_scale: Optional[str] = None) -> dict:
+    from pipelines.detector.infer import choose_column_scale, detect_image
     from pipelines.detector.inputs import read_for_detector
 
     inp = read_for_detector(p, channel=channel, index=index, freq=freq)
-    det = detect_image(mdl, inp.image, thr)
+    scale = column_scale if column_scale is not None else "1"
+    factor = choose_column_scale(mdl, inp.image) if scale == "auto" else float(scale)
+    det = detect_image(mdl, inp.image, thr, column_scale=factor)
     in_file = inp.mapping.to_file(det.boxes)
     boxes = []
     for d, f in zip(det.as_list(), in_file):
@@ -130,7 +148,8 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
                       "sample1": float(f[3])})
     res = {"file": str(p), "kind": inp.kind, "shape": list(inp.shape), "image_shape": list(inp.image.shape),
            "dt": inp.dt, "trace_spacing": inp.spacing, "frequency": inp.frequency, "boxes": boxes,
-           "score_threshold": mdl.score_threshold if thr is None else thr, "warnings": list(inp.warnings)}
+           "score_threshold": mdl.score_threshold if thr is None else thr, "column_scale": factor,
+           "warnings": list(inp.warnings)}
     if inp.radargram is not None:
         res["radargram"] = list(inp.radargram)
     for w in inp.warnings:

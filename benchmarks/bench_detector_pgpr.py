@@ -4,6 +4,9 @@ published baselines (its README: test split, COCO-pretrained detectors).
     python benchmarks/bench_detector_pgpr.py                      # the shipped model on val
     python benchmarks/bench_detector_pgpr.py --split train --model data/pgpr/detector/model.npz
     python benchmarks/bench_detector_pgpr.py --json               # one JSON object
+    python benchmarks/bench_detector_pgpr.py --resample 0.25 0.5 1 2 4             # val resampled along the line
+    python benchmarks/bench_detector_pgpr.py --resample 0.25 4 --tta-scales 0.5 1 2  # with multi-scale inference
+    python benchmarks/bench_detector_pgpr.py --resample 0.25 0.5 1 2 4 --column-scale auto  # the scale search
 
 Prints precision and recall at the model's score threshold and IoU 0.5, mAP@0.5 and
 mAP@[0.5:0.95] (all-points, and by COCO's definition beside them), per class, the one-to-one match at IoU 0.3 with steel-vs-pipe accuracy on
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import numpy as np
 import sys
 import time
 from pathlib import Path
@@ -33,12 +38,31 @@ PGPR_PUBLISHED = {"YOLOv8n": (0.880, 0.875, 0.919), "Faster R-CNN": (0.752, 0.96
                   "RetinaNet": (0.745, 0.947, 0.889)}
 
 
-def score_split(model, images) -> dict:
+def resampled(images, factor: float):
+    """``images`` (PgprImage) resampled along the line by ``factor`` (columns x factor), boxes following:
+    the same lines as a radar with another trace spacing would record them."""
+    import cv2
+
+    from pipelines.detector.pgpr import PgprImage
+
+    out = []
+    for im in images:
+        cols = max(8, int(round(im.image.shape[1] * factor)))
+        img = cv2.resize(im.image, (cols, im.image.shape[0]),
+                         interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
+        b = np.asarray(im.boxes, dtype=np.float64).copy()
+        b[:, [0, 2]] *= cols / im.image.shape[1]
+        out.append(PgprImage(img, b, im.classes, im.name, im.device))
+    return out
+
+
+def score_split(model, images, column_scales=(1.0,), column_scale="1") -> dict:
     """detection_report of ``model`` on ``images`` (PgprImage list), with seconds per image."""
     t0 = time.perf_counter()
     preds = []
     for im in images:
-        d = detect_image(model, im.image, 0.01)
+        d = detect_image(model, im.image, 0.01, column_scales=column_scales,
+                         column_scale=column_scale if column_scale == "auto" else float(column_scale))
         preds.append((d.boxes, d.classes, d.scores))
     seconds = time.perf_counter() - t0
     rep = detection_report(preds, [(im.boxes, im.classes) for im in images], DETECTOR_CLASSES, model.score_threshold)
@@ -56,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", type=Path, default=None, help="detector model file (default: the shipped one)")
     ap.add_argument("--root", type=Path, default=None, help="P-GPR root")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--resample", type=float, nargs="+", default=None,
+                    help="score the split resampled along the line by each factor (e.g. 0.25 0.5 1 2 4)")
+    ap.add_argument("--tta-scales", type=float, nargs="+", default=[1.0],
+                    help="the detector's own column scales, fused (detect_image's column_scales)")
+    ap.add_argument("--column-scale", default="1",
+                    help="resample each image along the line by this factor first, or 'auto' (the detector's "
+                         "own choice, detect_image's column_scale)")
     args = ap.parse_args(argv)
     try:
         model = load_detector(args.model)
@@ -63,7 +94,21 @@ def main(argv: list[str] | None = None) -> int:
     except ArtefactError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rep = score_split(model, images)
+    if args.resample:
+        rows = {}
+        print(f"P-GPR {args.split} resampled along the line; model {model.path}; detector scales {args.tta_scales}; "
+              f"column scale {args.column_scale}")
+        print(f"{'factor':>7} {'mAP@0.5':>8} {'mAP@.5:.95':>10} {'precision':>9} {'recall':>7} {'s / image':>9}")
+        for f in args.resample:
+            r = score_split(model, resampled(images, f), tuple(args.tta_scales), args.column_scale)
+            rows[f] = {k: r[k] for k in ("map50", "map50_95", "precision", "recall", "seconds_per_image")}
+            print(f"{f:>7g} {_fmt(r['map50']):>8} {_fmt(r['map50_95']):>10} {_fmt(r['precision']):>9} "
+                  f"{_fmt(r['recall']):>7} {r['seconds_per_image']:>9.3f}")
+        if args.json:
+            print(json.dumps({"split": args.split, "model": str(model.path), "tta_scales": args.tta_scales,
+                              "resampled": rows}, indent=1))
+        return 0
+    rep = score_split(model, images, tuple(args.tta_scales), args.column_scale)
     if args.json:
         print(json.dumps({"split": args.split, "model": str(model.path), **rep}, indent=1))
         return 0

@@ -212,3 +212,55 @@ def test_a_short_dense_training_with_every_augmentation_learns(tmp_path):
     model, hist = train_detector(src, DetectorRun(cfg, steps=30, learning_rate=3e-3, seed=0))
     assert hist[-1]["giou"] < hist[0]["giou"] or hist[-1]["heatmap"] < hist[0]["heatmap"]
     assert model.stem[0].in_channels == 2 and model.box_head == "dense"
+
+
+def test_box_fusion_averages_what_the_runs_agree_on_and_discounts_the_rest():
+    from pipelines.detector.boxes import fuse_boxes
+
+    boxes = np.array([[10, 10, 50, 50], [12, 10, 52, 50], [100, 0, 120, 30], [11, 11, 49, 49]], float)
+    classes = np.array([0, 0, 0, 1])
+    scores = np.array([0.8, 0.4, 0.6, 0.9])
+    b, c, s = fuse_boxes(boxes, classes, scores, n_runs=2)
+    assert len(b) == 3  # the two steel boxes fuse; the pipe box of the same place stays apart
+    k = int(np.flatnonzero((c == 0) & (b[:, 0] < 20))[0])
+    assert np.allclose(b[k], (0.8 * boxes[0] + 0.4 * boxes[1]) / 1.2) and s[k] == pytest.approx(0.6)
+    lone = int(np.flatnonzero(b[:, 0] == 100)[0])
+    assert s[lone] == pytest.approx(0.3)
+    assert list(s) == sorted(s, reverse=True)
+    e = fuse_boxes(np.zeros((0, 4)), np.zeros(0, int), np.zeros(0), 3)
+    assert e[0].shape == (0, 4)
+
+
+PGPR_IMAGE = __import__("pathlib").Path(__file__).parent / "data" / "pgpr" / "IECAS_0090.png"
+
+
+def test_one_real_b_scan_at_three_column_scales_is_found_at_each(tmp_path):
+    """IECAS_0090 squeezed to 0.4 x and stretched to 2.5 x its columns, as a picture with no header:
+    `acgpr detect --column-scale auto` picks the scale itself and finds
+    at least half the labelled hyperbolas at each, boxes in the picture's own pixels."""
+    import cv2
+    import json
+
+    from cli import run_cli
+    from pipelines.detector.boxes import iou_matrix
+    from pipelines.detector.pgpr import read_labels
+
+    gray = cv2.imread(str(PGPR_IMAGE), cv2.IMREAD_GRAYSCALE)
+    truth, _ = read_labels(PGPR_IMAGE.with_suffix(".txt"), gray.shape[1], gray.shape[0])
+    found_at = {}
+    for factor in (0.4, 1.0, 2.5):
+        cols = int(round(gray.shape[1] * factor))
+        path = tmp_path / f"x{factor}.png"
+        cv2.imwrite(str(path), cv2.resize(gray, (cols, gray.shape[0]), interpolation=cv2.INTER_LINEAR))
+        r = run_cli("detect", str(path), "--json", "--no-overlay", "--column-scale", "auto")
+        assert r.returncode == 0, r.stderr
+        (res,) = json.loads(r.stdout)["results"]
+        boxes = np.array([[b["x0"], b["y0"], b["x1"], b["y1"]] for b in res["boxes"]]).reshape(-1, 4)
+        t = truth * [factor, 1, factor, 1]
+        found_at[factor] = ((iou_matrix(t, boxes) >= 0.3).any(axis=1).mean() if len(boxes) else 0.0,
+                            res["column_scale"])
+    for factor, (found, chosen) in found_at.items():
+        assert found >= 0.5, found_at
+        assert abs(np.log(chosen * factor)) < np.log(1.8), found_at  # the search undid the resampling
+    r = run_cli("detect", str(PGPR_IMAGE), "--column-scale", "fast", "--no-overlay")
+    assert r.returncode == 2 and "--column-scale must be 'auto' or a factor" in r.stderr

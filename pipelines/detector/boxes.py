@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["iou_matrix", "from_yolo", "to_yolo", "box_areas"]
+__all__ = ["iou_matrix", "from_yolo", "to_yolo", "box_areas", "fuse_boxes"]
 
 
 def box_areas(boxes: np.ndarray) -> np.ndarray:
@@ -42,3 +42,42 @@ def to_yolo(boxes: np.ndarray, classes: np.ndarray, width: int, height: int) -> 
     return np.column_stack([np.asarray(classes, dtype=np.float64), (b[:, 0] + b[:, 2]) / 2 / width,
                             (b[:, 1] + b[:, 3]) / 2 / height, (b[:, 2] - b[:, 0]) / width,
                             (b[:, 3] - b[:, 1]) / height])
+
+
+def fuse_boxes(boxes: np.ndarray, classes: np.ndarray, scores: np.ndarray, n_runs: int,
+               iou: float = 0.55) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted box fusion of the detections of ``n_runs`` runs of a detector on one image (e.g.
+    at several column scales), concatenated: boxes (N, 4), classes (N,), scores (N,). Per class,
+    in falling score, a box joins the first cluster whose fused box it overlaps by IoU >= ``iou``,
+    else starts one; a cluster's box is the score-weighted mean of its members, its score the sum
+    of their scores / ``n_runs`` (a box every run found keeps its mean score, one run's alone is
+    divided by the runs). Returns the fused (boxes, classes, scores), sorted by score."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    c = np.asarray(classes).reshape(-1)
+    s = np.asarray(scores, dtype=np.float64).reshape(-1)
+    out_b, out_c, out_s = [], [], []
+    for k in np.unique(c):
+        idx = np.flatnonzero(c == k)
+        idx = idx[np.argsort(-s[idx], kind="stable")]
+        fused: list[np.ndarray] = []
+        weights: list[float] = []
+        sums: list[np.ndarray] = []
+        for i in idx:
+            if fused:
+                o = iou_matrix(b[i][None], np.array(fused))[0]
+                j = int(np.argmax(o))
+                if o[j] >= iou:
+                    sums[j] += s[i] * b[i]
+                    weights[j] += s[i]
+                    fused[j] = sums[j] / max(weights[j], 1e-12)
+                    continue
+            fused.append(b[i].copy())
+            sums.append(s[i] * b[i])
+            weights.append(float(s[i]))
+        out_b += fused
+        out_c += [int(k)] * len(fused)
+        out_s += [w / n_runs for w in weights]
+    if not out_b:
+        return np.zeros((0, 4)), np.zeros(0, dtype=np.int64), np.zeros(0)
+    order = np.argsort(-np.array(out_s), kind="stable")
+    return np.array(out_b)[order], np.array(out_c, dtype=np.int64)[order], np.minimum(np.array(out_s)[order], 1.0)

@@ -18,7 +18,7 @@ from .model_file import DetectorModel
 from .numpy_net import forward
 from .targets import decode_heads, merge_flipped
 
-__all__ = ["Detections", "detect_image"]
+__all__ = ["Detections", "detect_image", "choose_column_scale", "AUTO_SCALES"]
 
 
 @dataclass(frozen=True)
@@ -38,11 +38,29 @@ class Detections:
 
 
 def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float | None = None,
-                 max_boxes: int = 100, flip_average: bool | None = None) -> Detections:
+                 max_boxes: int = 100, flip_average: bool | None = None,
+                 column_scales: tuple[float, ...] = (1.0,), column_scale: float | str = 1.0) -> Detections:
     """Boxes of one uint8 image (rows, columns) scoring >= ``score_threshold`` (default: the
     model's). Images of another height are resized to 256 rows and the boxes mapped back.
     ``flip_average``: also run the left-right mirror and merge the two (:func:`.targets.merge_flipped`;
-    a hyperbola is symmetric); default: the model's ``meta["flip_average"]`` (chosen on val)."""
+    a hyperbola is symmetric); default: the model's ``meta["flip_average"]`` (chosen on val).
+    ``column_scales``: run the detector on the image resampled along the line by each factor and
+    fuse the boxes (:func:`.boxes.fuse_boxes`); the cost grows with the sum of the factors.
+    ``column_scale``: resample the image along the line by this factor first (boxes come back in
+    the input's pixels), or ``"auto"``: the factor of :data:`AUTO_SCALES` whose detections score
+    highest (:func:`choose_column_scale`), for a picture whose column spacing is unknown."""
+    if column_scale == "auto":
+        column_scale = choose_column_scale(model, image, flip_average)
+    if isinstance(column_scale, str) or not 0.05 <= float(column_scale) <= 20:
+        raise ValueError(f"column_scale must be 'auto' or a factor in [0.05, 20] (got {column_scale!r})")
+    if float(column_scale) != 1.0:
+        scaled = _resample_columns(np.asarray(image), float(column_scale))
+        d = detect_image(model, scaled, score_threshold, max_boxes, flip_average, column_scales)
+        b = d.boxes.copy()
+        b[:, [0, 2]] *= np.asarray(image).shape[1] / scaled.shape[1]
+        return Detections(b, d.classes, d.scores, d.class_names)
+    if tuple(column_scales) != (1.0,):
+        return _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, tuple(column_scales))
     import cv2
 
     img = np.asarray(image)
@@ -63,3 +81,63 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     if rows != IMAGE_ROWS and len(boxes):
         boxes = boxes * np.array([1.0, rows / IMAGE_ROWS, 1.0, rows / IMAGE_ROWS])
     return Detections(boxes, classes, scores, model.classes)
+
+
+#: Column factors tried by ``column_scale="auto"`` (a geometric grid over 1/4 .. 4, so a picture
+#: recorded at 1/4 to 4 times the trained column spacing is brought within about 20 % of it).
+AUTO_SCALES: tuple[float, ...] = tuple(float(f) for f in np.round(np.geomspace(0.25, 4.0, 9), 3))
+#: How much better (mean of the top three scores) another factor must score than 1 to be chosen.
+AUTO_MARGIN = 0.05
+
+
+def _resample_columns(img: np.ndarray, factor: float) -> np.ndarray:
+    import cv2
+
+    cols = max(8, int(round(img.shape[1] * factor)))
+    if cols == img.shape[1]:
+        return img
+    return cv2.resize(img, (cols, img.shape[0]), interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
+
+
+def choose_column_scale(model: DetectorModel, image: np.ndarray, flip_average: bool | None = None,
+                        scales: tuple[float, ...] = AUTO_SCALES, margin: float = AUTO_MARGIN) -> float:
+    """The factor of ``scales`` to resample ``image`` along the line by before detecting: the one
+    whose three best detections have the highest mean score; 1 unless another beats it by
+    ``margin``. A hyperbola scores highest at the column spacing the model was trained on, so
+    this finds the spacing of a picture that has no header (cost: one detection per factor)."""
+    img = np.asarray(image)
+    best, best_score, at_one = 1.0, -1.0, None
+    for f in scales:
+        d = detect_image(model, _resample_columns(img, f), 0.01, 20, flip_average)
+        top = float(np.sort(d.scores)[::-1][:3].mean()) if len(d.scores) else 0.0
+        if f == 1.0:
+            at_one = top
+        if top > best_score:
+            best, best_score = float(f), top
+    if at_one is not None and best_score < at_one + margin:
+        return 1.0
+    return best
+
+
+def _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, scales) -> Detections:
+    import cv2
+
+    from .boxes import fuse_boxes
+
+    if not scales or any(not (0.05 <= f <= 20) for f in scales):
+        raise ValueError(f"column scales must lie in [0.05, 20] (got {scales})")
+    img = np.asarray(image)
+    parts = []
+    for f in scales:
+        cols = max(8, int(round(img.shape[1] * f)))
+        work = img if cols == img.shape[1] else cv2.resize(img, (cols, img.shape[0]), interpolation=cv2.INTER_AREA
+                                                           if f < 1 else cv2.INTER_LINEAR)
+        d = detect_image(model, work, 0.01, max_boxes, flip_average)
+        b = d.boxes.copy()
+        b[:, [0, 2]] *= img.shape[1] / cols
+        parts.append((b, d.classes, d.scores))
+    boxes, classes, scores = fuse_boxes(np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                                        np.concatenate([p[2] for p in parts]), len(scales))
+    thr = model.score_threshold if score_threshold is None else float(score_threshold)
+    keep = np.flatnonzero(scores >= thr)[:max_boxes]
+    return Detections(boxes[keep], classes[keep], scores[keep], model.classes)
