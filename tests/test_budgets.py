@@ -104,3 +104,44 @@ def test_the_raster_full_steps_are_the_raster_episode_steps():
     env = crossing_env()
     row = RasterSurvey(spacing=1.0).run_episode(env, site=0, seed=0)
     assert raster_full_steps(env, RasterSurvey(spacing=1.0)) == row["steps"] == 3 * 12 + 2 * 4
+
+
+# --- several methods side by side (the evaluate stage's budgeted comparison) ------------------
+
+def test_compare_methods_curves_match_target_and_holm_over_the_family():
+    from pipelines.evaluate.budgets import compare_methods
+    from pipelines.evaluate.statistics import discordant_counts, holm, mcnemar_exact
+
+    rng = np.random.default_rng(3)
+    sites = np.repeat(np.arange(10), 4)
+    f = (0.25, 0.5, 1.0)
+    ref = np.zeros((40, 3), dtype=bool)
+    ref[:, 2] = rng.random(40) < 0.5  # the full raster: only at the whole survey
+    dqn = np.tile(rng.random((40, 1)) < 0.6, (1, 3))  # decides early, keeps it
+    oracle = np.ones((40, 3), dtype=bool)
+    out = compare_methods({"dqn": dqn, "raster": ref, "oracle": oracle}, sites, f, reference="raster",
+                          subject="dqn", exclude=("oracle",), n_boot=200, seed=1)
+    assert out["target"] == pytest.approx(ref[:, 2].mean())
+    assert out["n_episodes"] == 40 and out["n_sites"] == 10
+    assert out["methods"]["raster"]["budget_to_match"] == 1.0
+    assert out["methods"]["oracle"]["budget_to_match"] == 0.25
+    assert out["methods"]["dqn"]["budget_to_match"] == (0.25 if dqn[:, 0].mean() >= ref[:, 2].mean() else None)
+    assert out["methods"]["oracle"]["ci"] == [(1.0, 1.0)] * 3
+    # the family: the DQN against the raster at each budget (the oracle left out), Holm over the three
+    assert [(t["method"], t["fraction"]) for t in out["mcnemar"]] == [("raster", x) for x in f]
+    ps = [mcnemar_exact(*discordant_counts(dqn[:, j], ref[:, j])) for j in range(3)]
+    assert [t["p"] for t in out["mcnemar"]] == pytest.approx(ps)
+    assert [t["p_holm"] for t in out["mcnemar"]] == pytest.approx(holm(ps).tolist())
+    assert 0 <= out["half_width"]["median"] <= out["half_width"]["max"] < 0.5 and out["half_width"]["max"] > 0
+    with pytest.raises(ValueError):
+        compare_methods({"a": dqn[:, :2]}, sites, f)
+
+
+def test_evaluate_budgets_config_is_checked():
+    from pipelines.config.evaluate import EvaluateConfig
+
+    assert EvaluateConfig().budgets == DEFAULT_FRACTIONS
+    assert EvaluateConfig(budgets=()).budgets == ()  # off
+    for bad in ((0.5, 0.3), (0.0, 1.0), (0.5,)):
+        with pytest.raises(ValueError):
+            EvaluateConfig(budgets=bad)

@@ -217,9 +217,12 @@ class CutRaster(RasterSurvey):
         best, best_points, best_freq, success, success_metal, pred, confidence, views = _declare_offline(
             s, per, c, pieces, percepts)
         hits = [False] * len(lines)
+        oracle = False  # some classified window would win a declaration (the best any choice of window does)
         for (k, _, pts, f), p in zip(pieces, percepts):
             crossed, at, asmp = window_apex(s, pts, f)
             hits[k] = hits[k] or bool(crossed and p.box is not None and apex_hit(p.box, at, asmp))
+            oracle = oracle or bool(p.classified and p.box is not None and judge_window(
+                s, pts, f, p.box, per.classes[p.predicted_index], p.confidence, c.detect_threshold))
         steps, dist, traces = int(info.get("steps", 0)), float(info.get("distance_m", 0.0)), int(info.get("traces", 0))
         return {
             "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
@@ -231,7 +234,7 @@ class CutRaster(RasterSurvey):
             "frequency_index": int(best_freq),
             "budget": None if budget is None else int(budget), "lines": len(lines),
             "line_frequencies": [int(ln["freq"]) for ln in lines], "lines_apex_hit": int(sum(hits)),
-            "declared_line": best, "pieces": len(pieces),
+            "declared_line": best, "pieces": len(pieces), "oracle_success": oracle,
             "declared_line_crosses": bool(best_points is not None and window_apex(s, best_points, best_freq)[0]),
         }
 

@@ -71,7 +71,21 @@ class EvaluateConfig:
     ``agent.seed``, ``agent.seed + 1``, ...; the extra runs go to ``agent/seeds/`` and the
     headline reports each seed and their mean and spread"""
 
+    budgets: tuple[float, ...] = (0.15, 0.30, 0.45, 0.60, 1.00)
+    """the budgeted comparison (docs/design.md section 9, issue #30): step budgets as fractions of
+    the raster's full-survey steps, strictly ascending; each method's success under each on the
+    headline's test episodes, report section "Success against a step budget" (empty: off)"""
+    budget_bootstrap: int = 2000
+    """site-bootstrap replicates of the budgeted comparison's intervals"""
+
     def __post_init__(self):
+        b = tuple(float(v) for v in self.budgets)
+        if b and (any(v <= 0 for v in b) or any(y <= x for x, y in zip(b, b[1:]))):
+            raise ValueError(f"evaluate.budgets must be positive and strictly ascending (got {list(b)})")
+        if b and len(b) < 2:
+            raise ValueError(f"evaluate.budgets needs at least two fractions for a curve, or none (got {list(b)})")
+        if self.budget_bootstrap < 1:
+            raise ValueError(f"evaluate.budget_bootstrap must be at least 1 (got {self.budget_bootstrap})")
         if self.headline_seeds < 1:
             raise ValueError(f"headline_seeds must be at least 1 (got {self.headline_seeds})")
         if self.pgpr_images < 0:

@@ -35,10 +35,12 @@ import numpy as np
 
 from pipelines.agents.evaluate import play_episode
 
-from .statistics import bootstrap_replicates, site_groups
+from .statistics import (bootstrap_replicates, discordant_counts, holm, mcnemar_exact, site_bootstrap_difference,
+                         site_groups)
 
 __all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "outcomes_from_record", "success_matrix",
-           "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match"]
+           "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
+           "compare_methods"]
 
 #: The budgets of the comparison, as fractions of the raster's full-survey steps.
 DEFAULT_FRACTIONS: tuple[float, ...] = (0.15, 0.30, 0.45, 0.60, 1.00)
@@ -187,3 +189,45 @@ def budget_to_match(rates, fractions, target: float) -> float | None:
         raise ValueError("one rate per budget fraction")
     hit = np.flatnonzero(r >= float(target) - 1e-12)
     return None if hit.size == 0 else float(f[hit].min())
+
+
+def compare_methods(matrices: dict, sites, fractions=DEFAULT_FRACTIONS, reference: str | None = None,
+                    subject: str | None = None, exclude=(), n_boot: int = 2000, seed: int = 0,
+                    level: float = 0.95) -> dict:
+    """Several methods' success matrices ``matrices`` (name -> (episodes, budgets) bool, the
+    same episodes on ``sites``) side by side: each one's :func:`success_curve` (the same site
+    draws for every method) with ``budget_to_match`` the smallest budget reaching the
+    ``reference``'s rate at the largest budget (``target``; the full raster's success when the
+    largest fraction is 1), and the exact McNemar test of ``subject`` against every other method
+    not in ``exclude`` at every budget, Holm-adjusted over that whole family, beside the paired
+    site-bootstrap interval of the difference of their rates (McNemar counts episodes as
+    independent; the bootstrap resamples sites). Returns ``{"fractions", "reference", "subject",
+    "target", "methods": {name: curve}, "mcnemar": [{"method", "fraction", "b" (subject won, the
+    other lost), "c", "p", "p_holm", "difference" (subject - other), "difference_ci"}], "n_episodes", "n_sites",
+    "half_width": {"max", "median"} of the intervals over every method and budget}``."""
+    f = [float(v) for v in np.asarray(fractions, dtype=np.float64).reshape(-1)]
+    mats = {k: np.asarray(v, dtype=bool) for k, v in matrices.items()}
+    for k, v in mats.items():
+        if v.shape != (np.asarray(sites).size, len(f)):
+            raise ValueError(f"{k}: success must be (episodes, {len(f)} budgets), got {v.shape}")
+    curves = {k: success_curve(v, sites, f, n_boot=n_boot, seed=seed, level=level) for k, v in mats.items()}
+    target = None if reference is None else float(curves[reference]["rates"][-1])
+    for c in curves.values():
+        c["budget_to_match"] = None if target is None else budget_to_match(c["rates"], f, target)
+    tests = []
+    if subject is not None:
+        for k, v in mats.items():
+            if k == subject or k in exclude:
+                continue
+            for j, frac in enumerate(f):
+                b, c = discordant_counts(mats[subject][:, j], v[:, j])
+                d = site_bootstrap_difference(mats[subject][:, j], v[:, j], sites, n_boot, seed, level)
+                tests.append({"method": k, "fraction": frac, "b": b, "c": c, "p": mcnemar_exact(b, c),
+                              "difference": d["difference"], "difference_ci": d["ci"]})
+        for t, adj in zip(tests, holm([t["p"] for t in tests])):
+            t["p_holm"] = float(adj)
+    halves = [0.5 * (hi - lo) for c in curves.values() for lo, hi in c["ci"]]
+    return {"fractions": f, "reference": reference, "subject": subject, "target": target, "methods": curves,
+            "mcnemar": tests, "n_episodes": int(np.asarray(sites).size), "n_sites": int(site_groups(sites)[0].size),
+            "half_width": {"max": float(max(halves)) if halves else None,
+                           "median": float(np.median(halves)) if halves else None}}
