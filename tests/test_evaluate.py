@@ -19,7 +19,7 @@ from pipelines.config import ConfigError, EvaluateConfig, preset, resolve_config
 from pipelines.evaluate import (SweepPoint, compare_trend, convergence_index, moving_average, steps_to_convergence,
                                 sweep_generate_config, sweep_points, trend)
 from pipelines.stages.agent_trainings import training_jobs
-from pipelines.stages.evaluate import FIGURES
+from pipelines.stages.evaluate import BUDGET_FIGURE, FIGURES
 from pipelines.scenes.sampler import sample_scenes
 
 
@@ -190,7 +190,7 @@ def test_sweep_resolution_follows_the_wilson_interval():
 # --- the whole smoke pipeline -----------------------------------------------------------------
 
 NULLABLE = {"ours", "steps_to_convergence", "material_accuracy", "mean_steps_success", "training_steps",
-            "training_seconds", "success_rate_ci95", "train_s", "reason"}
+            "training_seconds", "success_rate_ci95", "train_s", "reason", "budget_to_match"}
 
 
 def _walk(obj, path=""):
@@ -268,6 +268,45 @@ def test_run_smoke_end_to_end(smoke_pipeline):
     names = re.findall(r"^  sweep (\S+): \d+ scenes in", r.stderr, flags=re.M)  # each made once
     assert sorted(names) == sorted(p["name"] for p in m["sweep_datasets"]), r.stderr[-3000:]
     assert f"sweeps: {n_points} points (0 generated, {n_points} cached)" in r.stderr, r.stderr[-3000:]
+
+
+def test_run_smoke_budgeted_comparison(smoke_pipeline):
+    """The budgeted comparison (evaluate.budgets, on by default): every method's curve over the
+    headline's test episodes, the DQN against the others with Holm, the figure and the section."""
+    data, _ = smoke_pipeline
+    report = data / "smoke" / "report"
+    cfg = preset("smoke")
+    m = json.loads((report / "metrics.json").read_text())
+    bd = m["budgets"]
+    fr = list(cfg.evaluate.budgets)
+    assert bd["fractions"] == fr and len(bd["budgets"]) == len(fr) and bd["budgets"] == sorted(bd["budgets"])
+    assert bd["budgets"][-1] == bd["raster_full_steps"]  # the largest fraction is the whole survey
+    assert bd["n_episodes"] == cfg.agent.eval_episodes and bd["n_sites"] == m["headline"]["test_sites"]
+    n_freq = len(bd["frequencies_mhz"])
+    keys = {"dqn", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain", "heuristic", "random", "oracle"}
+    assert set(bd["methods"]) == keys | {f"cut_raster_f{k}" for k in range(n_freq)}
+    for key, c in bd["methods"].items():
+        assert len(c["rates"]) == len(fr) and all(0 <= r <= 1 for r in c["rates"]), key
+        assert all(lo <= r <= hi for r, (lo, hi) in zip(c["rates"], c["ci"])), key
+        assert 0 <= c["area"] <= fr[-1] - fr[0] and c["area_ci"][0] <= c["area"] <= c["area_ci"][1], key
+        assert c["n_sites"] == bd["n_sites"] and c["label"]
+    oracle, mid = bd["methods"]["oracle"], bd["methods"][f"cut_raster_f{n_freq // 2}"]
+    assert all(o >= r for o, r in zip(oracle["rates"], mid["rates"]))  # the best window bounds the declared one
+    assert all(x <= y for x, y in zip(oracle["rates"], oracle["rates"][1:]))  # more windows never hurt it
+    # the full raster: the headline's raster, row for row
+    raster = next(mm for mm in m["headline"]["methods"] if mm["key"] == "raster")
+    assert bd["target"] == pytest.approx(raster["success_rate"]) == pytest.approx(mid["rates"][-1])
+    dqn = next(mm for mm in m["headline"]["methods"] if mm["key"] == "dqn")
+    assert bd["methods"]["dqn"]["success_unbudgeted"] == pytest.approx(dqn["success_rate"])
+    tests = bd["mcnemar"]
+    assert len(tests) == (len(keys) + n_freq - 2) * len(fr) and all("oracle" != t["method"] for t in tests)
+    assert all(0 <= t["p"] <= t["p_holm"] <= 1 and t["b"] + t["c"] <= bd["n_episodes"] for t in tests)
+    assert m["timings"]["budgets_s"] > 0 and bd["info_gain_sensor_model"]["bscans"] > 0
+    png = report / "figures" / BUDGET_FIGURE
+    assert png.exists() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (report / "report.md").read_text()
+    assert "1b. Success against a step budget" in md and f"figures/{BUDGET_FIGURE}" in md
+    assert "What this resolves" in md and "unbudgeted episode" in md
 
 
 def _status(stdout: str) -> dict[str, str]:

@@ -226,3 +226,20 @@ def test_confusion_by_frequency_counts_arg_max_predictions_per_frequency():
     laplace = confusion_by_frequency(freqs, true, probs, [2e8, 4e8, 6e8], ["metal", "pvc", "concrete"])
     np.testing.assert_allclose(laplace[0, 0], [2 / 5, 2 / 5, 1 / 5])
     np.testing.assert_allclose(laplace.sum(axis=2), 1.0)
+
+
+def test_the_cut_raster_oracle_bounds_its_declaration_and_a_percept_memo_changes_nothing():
+    from pipelines.stages.budget_comparison import memo_perception
+
+    env = oblique_env()
+    full = CutRaster(spacing=0.5).run_episode(env, site=0, seed=1)
+    per = env.perception
+    env.perception = memo_perception(per)
+    for n in (full["steps"], 30, 12):
+        row = CutRaster(spacing=0.5, budget=n).run_episode(env, site=0, seed=2)
+        env.perception = per
+        plain = CutRaster(spacing=0.5, budget=n).run_episode(env, site=0, seed=5)
+        env.perception = memo_perception(per)
+        assert row == plain  # the memo's percepts are the perceptor's; the reset seed does not matter
+        assert row["oracle_success"] >= row["success"]  # the best window is at least the declared one's
+    assert full["success"] and full["oracle_success"]

@@ -228,6 +228,7 @@ def compare_methods(matrices: dict, sites, fractions=DEFAULT_FRACTIONS, referenc
             t["p_holm"] = float(adj)
     halves = [0.5 * (hi - lo) for c in curves.values() for lo, hi in c["ci"]]
     return {"fractions": f, "reference": reference, "subject": subject, "target": target, "methods": curves,
+            "order": list(curves),
             "mcnemar": tests, "n_episodes": int(np.asarray(sites).size), "n_sites": int(site_groups(sites)[0].size),
             "half_width": {"max": float(max(halves)) if halves else None,
                            "median": float(np.median(halves)) if halves else None}}

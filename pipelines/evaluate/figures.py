@@ -10,7 +10,7 @@ import numpy as np
 
 from pipelines.artefacts import save_png
 
-__all__ = ["plot_fig7", "plot_fig8", "plot_fig10", "plot_comparison", "METHOD_STYLE"]
+__all__ = ["plot_fig7", "plot_fig8", "plot_fig10", "plot_comparison", "plot_budget_curves", "METHOD_STYLE"]
 
 METHOD_STYLE = {"dqn": ("AC-GPR DQN", "-", "o"), "raster": ("conventional raster", "--", "s"),
                 "random": ("random", ":", "x"), "heuristic": ("sweep heuristic", "-.", "^")}
@@ -144,3 +144,36 @@ def plot_comparison(methods: list[dict], path: Path, title: str) -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_budget_curves(budgets: dict, path: Path, title: str) -> Path:
+    """Success rate against the step budget (fraction of the raster's full-survey steps) per
+    method of the budgeted comparison (``metrics.json`` ``budgets``), bars: the 95 %
+    site-bootstrap interval; methods side by side at each budget (a small x offset)."""
+    plt = _pyplot()
+    methods = budgets["methods"]
+    fig, ax = plt.subplots(figsize=(9.5, 5.2))
+    n = len(methods)
+    span = float(budgets["fractions"][-1] - budgets["fractions"][0]) or 1.0
+    width = 0.018 * span
+    for i, key in enumerate(budgets.get("order") or list(methods)):
+        m = methods[key]
+        x = np.asarray(m["fractions"], dtype=float) + (i - (n - 1) / 2) * width
+        y = 100 * np.asarray(m["rates"], dtype=float)
+        ci = 100 * np.asarray(m["ci"], dtype=float).reshape(-1, 2)
+        dqn, oracle = key == "dqn", key == "oracle"
+        ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y], marker="o" if dqn else ("*" if oracle else "."),
+                    ls="--" if oracle else "-", lw=2.2 if dqn else 1.0, capsize=2, color="black" if dqn else None,
+                    alpha=1.0 if dqn else 0.75, label=m.get("label", key))
+    if budgets.get("target") is not None:
+        ax.axhline(100 * budgets["target"], color="grey", lw=0.8, ls=":", label="full raster's success")
+    ax.set_xlabel("step budget (fraction of the raster's full-survey steps)")
+    ax.set_ylabel("success rate (%)")
+    ax.set_xticks(budgets["fractions"])
+    ax.set_xticklabels([f"{f:g}\n({b})" for f, b in zip(budgets["fractions"], budgets.get("budgets", budgets["fractions"]))],
+                       fontsize=8)
+    ax.set_ylim(-3, 103)
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7, loc="upper left", ncol=2)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -77,6 +77,7 @@ def build_blocks(metrics: dict, cfg: PipelineConfig) -> list[Block]:
                    "is in metrics.json beside this file. Reproduce with `acgpr run --preset "
                    f"{metrics['preset']}`."))
     b += _headline(metrics)
+    b += _budgets(metrics)
     b += _sweeps(metrics, cfg)
     b += _classification(metrics)
     b += _separability(metrics)
@@ -134,6 +135,87 @@ def _headline(metrics: dict) -> list[Block]:
                    + ". Where a claim reads 'no', this run does not reproduce it."))
     for n in h.get("notes", []):
         b.append(("p", f"Note: {n}."))
+    return b
+
+
+def _budgets(metrics: dict) -> list[Block]:
+    """Section 1b: success against a step budget (the budgeted comparison; absent when
+    ``evaluate.budgets`` is empty)."""
+    bd = metrics.get("budgets")
+    if not bd:
+        return []
+    fr, steps = bd["fractions"], bd["budgets"]
+    b: list[Block] = [("h2", "1b. Success against a step budget (held-out test sites)")]
+    sm = bd["info_gain_sensor_model"]
+    b.append(("p", f"A budget is a fraction of the raster's full-survey steps on a site ({bd['raster_full_steps']} "
+                   f"steps): {', '.join(f'{f:g} = {n}' for f, n in zip(fr, steps))} steps. The same "
+                   f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
+                   "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
+                   + ("the fused belief" if bd.get("judge", "").endswith("(belief)") else "the last window's test")
+                   + "). The online methods never read a budget (the trained DQN was trained without the budget in "
+                   "its observation; the SPRT raster, coarse-to-fine, the info-gain surveyor, the sweep heuristic "
+                   "and random do not look at it): each runs one unbudgeted episode under the env's limits, scored "
+                   "under budget n by what the env's budget would have declared after step n "
+                   "(`budgets.outcomes_from_record`), or by its own ending if that came first. The cut rasters "
+                   "(the headline raster's lines, stopped after n steps, offline perception, no battery limit) "
+                   "run once per budget; the oracle is the best of the middle-frequency cut raster's windows "
+                   "(some window it recorded within the budget would win a declaration). The info-gain "
+                   f"surveyor's sensor model: {sm['source']} ({sm['classified']} of {sm['bscans']} B-scans "
+                   "classified, Laplace pseudo-count "
+                   f"{sm['prior_count']:g}; mean diagonal per frequency "
+                   + ", ".join(f"{d:.2f}" for d in sm["mean_diagonal_per_frequency"]) + "). Intervals: 95 % "
+                   f"site bootstrap ({bd['methods'][next(iter(bd['methods']))]['n_boot']} replicates, the same "
+                   "site draws for every method and budget)."))
+    header = (["method"] + [f"{f:g} ({n} steps)" for f, n in zip(fr, steps)]
+              + ["area [95 % CI]", "mean rate", f"budget to match the full raster ({_pct(bd['target'])})"])
+    rows = []
+    for key in bd.get("order") or list(bd["methods"]):
+        m = bd["methods"][key]
+        rows.append([m.get("label", key)]
+                    + [f"{_pct(r)} [{_ci(ci)}]" for r, ci in zip(m["rates"], m["ci"])]
+                    + [f"{m['area']:.3f} [{m['area_ci'][0]:.3f}-{m['area_ci'][1]:.3f}]", _pct(m["mean_rate"], 1),
+                       "not reached" if m["budget_to_match"] is None else f"{m['budget_to_match']:g}"])
+    b.append(("table", header, rows))
+    b.append(("img", "budget_curves.png", "Success rate against the step budget per method (bars: 95 % site-bootstrap "
+                                          "interval; methods offset sideways at each budget)."))
+    tests = bd.get("mcnemar") or []
+    if tests:
+        by: dict[str, dict] = {}
+        order = list(bd.get("order") or bd["methods"])
+        for t in tests:
+            by.setdefault(t["method"], {})[t["fraction"]] = t
+        b.append(("p", f"AC-GPR DQN against each non-oracle method at each budget: exact McNemar test on the "
+                       "discordant episodes (b: the DQN won and the other lost, c: the reverse), p-values Holm-adjusted "
+                       f"over all {len(tests)} tests, and the difference of the rates (DQN minus the other) with its "
+                       "paired 95 % site-bootstrap interval. Cells: b/c, adjusted p; difference [interval] in points."))
+        b.append(("table", ["against"] + [f"{f:g}" for f in fr],
+                  [[bd["methods"][k].get("label", k)]
+                   + [f"{v[f]['b']}/{v[f]['c']}, {v[f]['p_holm']:.2g}; {100 * v[f]['difference']:+.0f} "
+                      f"[{100 * v[f]['difference_ci'][0]:+.0f}, {100 * v[f]['difference_ci'][1]:+.0f}]"
+                      if f in v else "-" for f in fr] for k, v in sorted(by.items(), key=lambda kv: order.index(kv[0])
+                                                                          if kv[0] in order else len(order))]))
+    ends = [f"{m.get('label', k)}: " + ", ".join(f"{r} {n}" for r, n in m["truncations_unbudgeted"].items())
+            for k, m in bd["methods"].items() if m.get("truncations_unbudgeted")]
+    if ends:
+        b.append(("p", "The online methods' unbudgeted episodes ended on the env's limits (of "
+                       f"{bd['n_episodes']}; an ending before a budget's step is a loss under that budget): "
+                       + "; ".join(ends) + ". The cut rasters and the oracle run without the battery limit, as the "
+                       "headline raster does. A cut raster's rate need not grow with the budget: it declares its "
+                       "best-scoring window (r_i x confidence), and a later window can outscore a winning one; the "
+                       "oracle's never falls."))
+    hw = bd["half_width"]
+    per_site = bd["n_episodes"] / max(1, bd["n_sites"])
+    sig = [t for t in tests if t["p_holm"] <= 0.05]
+    b.append(("p", f"What this resolves: {bd['n_sites']} test sites ({per_site:.1f} episodes each, and episodes on a "
+                   "site mostly agree: a cut raster's are identical) make the site-bootstrap half-widths up to "
+                   f"{100 * hw['max']:.0f} points (median {100 * hw['median']:.0f}), so curves closer than about that "
+                   "are not told apart, and the ranking of methods whose rates are near zero at a budget is "
+                   "noise. The McNemar tests count episodes as independent, which episodes on one site are not: "
+                   "their p-values are optimistic by up to the number of episodes per site, so read them with the "
+                   f"intervals. {len(sig)} of {len(tests)} comparisons are significant at 0.05 after Holm"
+                   + (": " + "; ".join(f"{bd['methods'][t['method']].get('label', t['method'])} at {t['fraction']:g} "
+                                      f"({'DQN better' if t['b'] > t['c'] else 'DQN worse'})" for t in sig)
+                      if sig else "") + "."))
     return b
 
 

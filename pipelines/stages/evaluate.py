@@ -10,7 +10,8 @@ own artefacts, in one report (docs/design.md section 9).
 3. skips everything else when the report's manifest matches this config and these inputs;
 4. otherwise runs the headline comparison on the test sites (AC-GPR DQN, SB3 DQN, Q-learning,
    random, heuristic, conventional raster), the controlled sweeps, reads the convergence
-   runs, runs the detector and classifier on P-GPR, draws the figures and writes
+   runs, runs the detector and classifier on P-GPR, with ``evaluate.budgets`` the budgeted
+   comparison (:mod:`.budget_comparison`: success against a step budget), draws the figures and writes
    ``report/index.html`` (self-contained), ``report/report.md``, ``report/figures/*.png`` and
    ``report/metrics.json`` (every number of the report).
 """
@@ -38,12 +39,14 @@ from pipelines.stages.sweep_datasets import generate_sweeps, sweep_keys
 from pipelines.evaluate.paper import PAPER, TABLE_IV, compare_trend
 from pipelines.stages.agent_trainings import HEADLINE_EPSILON, run_training
 
-__all__ = ["run_evaluate", "check_upstream", "REPORT_DIR", "STAGE", "FIGURES"]
+__all__ = ["run_evaluate", "check_upstream", "REPORT_DIR", "STAGE", "FIGURES", "BUDGET_FIGURE"]
 
 STAGE = "evaluate"
 #: the figures every report has (P-GPR example figures are added when the dataset is there)
 FIGURES = ("comparison.png", "fig5_roi_examples.png", "roi_hit_rate.png", "confusion.png", "learning_curve.png",
            "fig7_clay_sand.png", "fig8_diameter_depth.png", "fig9_accuracy_vs_roi.png", "fig10_convergence.png")
+#: the budgeted comparison's figure (with ``evaluate.budgets``)
+BUDGET_FIGURE = "budget_curves.png"
 
 def check_upstream(run_dir: Path) -> dict[str, str]:
     """sha256 of the upstream artefacts; ArtefactError naming the first stage not run yet."""
@@ -319,13 +322,15 @@ class _Experiments:
     points: list[dict]  # the sweep points of Figs. 7 and 8, :func:`evaluate_sweeps`
     curves: list[dict]  # the convergence runs of Fig. 10, :func:`convergence_curves`
     pgpr: dict  # the detector and classifier on P-GPR, :func:`run_pgpr`
+    budgets: dict | None = None  # the budgeted comparison, :func:`run_budget_comparison` (None: evaluate.budgets off)
 
 
 def _run_experiments(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, workers: int | None,
                      say: Callable[[str], None], scheduler: Scheduler | None,
                      timings: dict[str, float]) -> _Experiments:
     """The headline comparison, the sweeps, the convergence curves and the P-GPR runs (its
-    figures into ``fig_dir``). Adds ``comparison_s``, ``sweep_evaluate_s`` and ``pgpr_s`` to ``timings``."""
+    figures into ``fig_dir``) and, with ``evaluate.budgets``, the budgeted comparison. Adds
+    ``comparison_s``, ``sweep_evaluate_s``, ``pgpr_s`` and ``budgets_s`` to ``timings``."""
     from pipelines.stages.comparison import run_comparison
 
     t = time.perf_counter()
@@ -340,7 +345,15 @@ def _run_experiments(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, workers:
     t = time.perf_counter()
     pgpr = run_pgpr(cfg, run_dir, fig_dir, log=say)
     timings["pgpr_s"] = time.perf_counter() - t
-    return _Experiments(comparison, points, curves, pgpr)
+    budgets = None
+    if cfg.evaluate.budgets:
+        from pipelines.stages.budget_comparison import run_budget_comparison
+
+        t = time.perf_counter()
+        say("success against a step budget on the test sites ...")
+        budgets = run_budget_comparison(cfg, run_dir, log=say, scheduler=scheduler, workers=workers)
+        timings["budgets_s"] = time.perf_counter() - t
+    return _Experiments(comparison, points, curves, pgpr, budgets)
 
 
 def _draw_figures(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, results: _Experiments, clf: dict) -> None:
@@ -364,6 +377,11 @@ def _draw_figures(cfg: PipelineConfig, run_dir: Path, fig_dir: Path, results: _E
     figures.plot_fig10(curves, fig_dir / "fig10_convergence.png",
                        f"{name}: episode return vs time steps ({cfg.evaluate.convergence_steps} steps per run, "
                        f"moving average over {cfg.evaluate.convergence_window} episodes)")
+    if results.budgets is not None:
+        bd = results.budgets
+        figures.plot_budget_curves(bd, fig_dir / BUDGET_FIGURE,
+                                   f"{name}: success vs step budget, {bd['n_episodes']} episodes on {bd['n_sites']} "
+                                   "test sites (bars: 95 % site-bootstrap interval)")
     lay = RunLayout(run_dir)
     _copy_figure(lay.roi / ROI_FIG5, fig_dir / "fig5_roi_examples.png")
     _copy_figure(lay.roi / ROI_BARS_PNG, fig_dir / "roi_hit_rate.png")
@@ -392,6 +410,7 @@ def _report_metrics(cfg: PipelineConfig, name: str, config: dict, headline: dict
                        "classifier_accuracy": clf.get("accuracy"),
                        "metal_vs_nonmetal_accuracy": clf.get("metal_vs_nonmetal_accuracy")},
         "pgpr": results.pgpr,
+        **({"budgets": results.budgets} if results.budgets is not None else {}),
         "sweep_datasets": [{k: s[k] for k in ("name", "factor", "value", "medium", "scenes")} for s in sweeps],
         "training_runs": [{k: j[k] for k in ("job", "group", "stage_dir", "steps", "episodes", "train_s")}
                           for j in jobs],
