@@ -151,7 +151,7 @@ def _budgets(metrics: dict) -> list[Block]:
                    f"steps): {', '.join(f'{f:g} = {n}' for f, n in zip(fr, steps))} steps. The same "
                    f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
                    "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
-                   + ("the fused belief" if bd.get("judge", "").endswith("(belief)") else "the last window's test")
+                   + ("the fused belief" if bd.get("judge") == "fused belief" else "the last window's test")
                    + "). The online methods never read a budget (the trained DQN was trained without the budget in "
                    "its observation; the SPRT raster, coarse-to-fine, the info-gain surveyor, the sweep heuristic "
                    "and random do not look at it): each runs one unbudgeted episode under the env's limits, scored "

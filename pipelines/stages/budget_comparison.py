@@ -233,7 +233,7 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
         d.update(extra.get(m, {}))
     out.update({"budgets": budgets, "raster_full_steps": full, "frequencies_mhz": freq_mhz,
                 "test_sites": len(env.sites), "reference_label": labels[reference],
-                "info_gain_sensor_model": confusion_note, "judge": "window" + (" (belief)" if env.config.evidence else ""),
+                "info_gain_sensor_model": confusion_note, "judge": "fused belief" if env.config.evidence else "last window",
                 "seconds": time.perf_counter() - t0, "task_cpu_s": cpu, "processes": min(n, len(tasks))})
     say(f"budgeted comparison done ({out['seconds']:.0f} s)")
     return out
