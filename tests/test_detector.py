@@ -367,3 +367,35 @@ def test_train_detector_is_a_stage_like_the_others(tmp_path):
     assert r.returncode == 2 and "wall" in r.stderr and "Traceback" not in r.stderr
     names = [s.name for s in STAGES]
     assert "train-detector" in names and "train-detector" not in [s.name for s in RUN_STAGES]
+
+
+def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_path):
+    """``acgpr train-detector --preset pgpr-long`` (a miniature of it): no ``generate`` first, the
+    dense head with every augmentation, the model file says its head and its card names the
+    schedule; real-only fractions when experiments are on."""
+    import shutil
+
+    from pipelines.detector.infer import detect_image
+    from pipelines.detector.model_file import load_detector
+
+    fixture = Path(__file__).parent / "data" / "pgpr"
+    for split in ("train", "val"):
+        for sub, suffix in (("images", ".png"), ("labels", ".txt")):
+            (tmp_path / "pgpr" / split / sub).mkdir(parents=True)
+            shutil.copy(fixture / f"IECAS_0090{suffix}", tmp_path / "pgpr" / split / sub)
+    data = tmp_path / "data"
+    r = run_cli("train-detector", "--preset", "pgpr-long", "--run", "long", "--data-dir", str(data), "--no-progress",
+                "--set", "detector.finetune_steps=4", "--set", "detector.eval_every=2", "--set",
+                "detector.batch_size=2", "--set", "detector.experiments=true", "--set", "detector.real_fractions=[0.5]",
+                "--set", f"detector.pgpr_root={tmp_path / 'pgpr'}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = data / "long" / "detector"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["shipped"] == "real_only" and set(metrics["experiments"]) == {"real_only", "real_only_0.5", "entropy"}
+    model = load_detector(out / "model.npz")
+    assert model.meta["box_head"] == "dense" and "ltrb.w" in model.weights and "size.w" not in model.weights
+    det = detect_image(model, np.full((256, 320), 128, dtype=np.uint8), score_threshold=0.0, max_boxes=3)
+    assert det.boxes.shape == (3, 4)
+    card = (out / "model_card.md").read_text()
+    assert "No simulation" in card and "4 steps" in card and "EMA 0.999" in card
+    assert not (data / "long" / "scenes").exists()

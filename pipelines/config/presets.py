@@ -1,4 +1,4 @@
-"""The named presets (smoke, quick, standard, pgpr, paper) as data: what each changes from the
+"""The named presets (smoke, quick, standard, pgpr, pgpr-long, paper) as data: what each changes from the
 dataclass defaults, in the tables of a TOML file (``section -> field -> value``; an embedded
 config's changes as a nested table, or a whole config value). The dataclass defaults are the
 paper world at the quick preset's scale before the utilities world (what ``--preset quick
@@ -48,6 +48,13 @@ WORLD_CROPS: dict[str, Any] = {"channels": ("shape", "amplitude"), "crop_rows": 
 #: The survey platform records a trace every 4 cm (the bank's traces, 6-8 cm apart, are
 #: interpolated), so that a 3 m line holds the W = 64 traces of a full window.
 WORLD_SURVEY: dict[str, Any] = {"trace_spacing": 0.04}
+#: The shipped detector's long schedule (``acgpr train-detector --preset pgpr-long``, issue #31):
+#: real labels only (no wall dataset needed), the dense box head, a weight average, the 1-D mosaic
+#: and vertical jitter off for the last 15 % of the steps, a wider column rescaling; at most 3 h.
+PGPR_LONG_DETECTOR: dict[str, Any] = {
+    "pretrain_steps": 0, "finetune_steps": 9000, "finetune_lr": 2e-3, "box_head": "dense", "ema_decay": 0.999,
+    "mosaic_prob": 0.3, "vertical_shift": 12.0, "vertical_scale": (0.9, 1.1), "augment_off_fraction": 0.15,
+    "width_scale": (0.7, 1.4), "eval_every": 500, "experiments": False, "max_seconds": 10_800.0}
 
 CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "smoke": {
@@ -84,6 +91,10 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     },
     "pgpr": {
         "generate": {"family": "wall"},
+    },
+    "pgpr-long": {
+        "generate": {"family": "wall"},
+        "detector": PGPR_LONG_DETECTOR,
     },
     "paper": {
         "generate": {"scenes_per_material": 4480, "n_traces": 64, "n_samples": 512,

@@ -23,6 +23,10 @@ Experiments, all scored on P-GPR val (the test split is never read):
 
 Every learned model's checkpoint (fine-tuning phases) and score threshold (the maximum F1 at
 IoU 0.5) are chosen on P-GPR val, so its val numbers are a selection's, not a held-out test's.
+
+With ``detector.pretrain_steps = 0`` (the ``pgpr-long`` preset) there is no simulation: no wall
+dataset is read, the shipped model is (b) ``real_only`` trained for ``finetune_steps`` at
+``finetune_lr``, and the fewer-labels experiments are real-only too.
 """
 
 from __future__ import annotations
@@ -144,23 +148,32 @@ def _f(v) -> str:
 
 
 def _card(meta: dict, metrics: dict, cmd: str) -> str:
-    c = metrics["experiments"]["sim_then_real"]["val"]
+    c = metrics["experiments"][metrics["shipped"]]["val"]
     o = c["one_to_one_iou30"]
-    lines = ["# acgpr B-scan detector (CenterNet, P-GPR fine-tuned)", "",
+    real_only = meta["training"]["pretrain_steps"] == 0
+    t = meta["training"]
+    head = ("dense box head (distances to the four sides, GIoU loss)" if meta.get("box_head") == "dense"
+            else "CenterNet size and offset head")
+    lines = ["# acgpr B-scan detector (CenterNet, P-GPR " + ("trained" if real_only else "fine-tuned") + ")", "",
              "What: boxes around hyperbolas in 8-bit GPR B-scan images (256 rows over 8 ns, columns along the "
-             "line), class steel (rebar) or pipe, with a score.", "",
+             "line), class steel (rebar) or pipe, with a score. Network: a compact CenterNet heatmap with a "
+             f"{head}{', a background-removed second input plane' if meta.get('background_plane') else ''}.", "",
              "## Training data", "",
-             f"- Pretraining: {meta['training']['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
-             "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
-             "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
-             "column spacing, gain, polarity, noise, banding, blur and gray mapping.",
-             f"- Fine-tuning: P-GPR train split ({meta['training']['real_images']} images). P-GPR: Yue, Qin, Zhu, Ye, "
+             ("- No simulation: trained on real labels only (simulation pretraining gave nothing at the short "
+              "schedule with all 191 images, docs/experiments.md)." if real_only else
+              f"- Pretraining: {t['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
+              "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
+              "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
+              "column spacing, gain, polarity, noise, banding, blur and gray mapping."),
+             f"- {'Training' if real_only else 'Fine-tuning'}: P-GPR train split ({meta['training']['real_images']} images). P-GPR: Yue, Qin, Zhu, Ye, "
              "Wang, 'P-GPR: a Ground Penetrating Radar Dataset for Pipeline Detection', CIKM '26; licensed CC BY 4.0 "
              "(https://creativecommons.org/licenses/by/4.0/). These weights are derived from it.",
              "- No downloaded weights: the network starts from random initialisation.", "",
              "## Made by", "", f"`{cmd}`", "",
-             f"acgpr commit {meta['training'].get('commit', 'unknown')}, {meta['training']['written']}; "
-             f"{meta['training']['seconds']:.0f} s of training on {meta['training']['machine']}.", "",
+             f"acgpr commit {t.get('commit', 'unknown')}, {t['written']}; {t['seconds']:.0f} s of training on "
+             f"{t['machine']} ({'' if real_only else str(t['pretrain_steps']) + ' pretraining + '}"
+             f"{t['finetune_steps']} {'' if real_only else 'fine-tuning '}steps"
+             f"{', weights averaged (EMA ' + str(t['ema_decay']) + ')' if t.get('ema_decay') else ''}).", "",
              "## P-GPR val (56 images; checkpoint and threshold chosen on it)", "",
              f"Score threshold {meta['score_threshold']:.3f}"
              f"{' (the image and its left-right mirror averaged)' if meta.get('flip_average') else ''}: "
@@ -224,10 +237,12 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     run_dir = Path(run_dir)
     scenes = RunLayout(run_dir).scenes
     root = _check_sources(cfg, run_dir, scenes)
+    real_only = dcfg.pretrain_steps == 0
     stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
-    inputs = {f"{SCENES_DIR}/{MANIFEST}": sha256_of(scenes / MANIFEST),
-              "pgpr_train_val": _pgpr_digest(root)}
+    inputs = {"pgpr_train_val": _pgpr_digest(root)}
+    if not real_only:
+        inputs[f"{SCENES_DIR}/{MANIFEST}"] = sha256_of(scenes / MANIFEST)
     if not force and stage_is_current(stage_dir, stage_cfg, inputs):
         say(f"{stage_dir}: current for this dataset and config; nothing to do (--force retrains)")
         return {"stage_dir": stage_dir, "skipped": True,
@@ -235,23 +250,27 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     if dcfg.threads:
         torch.set_num_threads(dcfg.threads)
     t_start = time.perf_counter()
-    data = _load_images(scenes, root, say)
+    data = _load_images(None if real_only else scenes, root, say)
     runs = _Trainings(dcfg, data, say)
-    t_pre = runs.pretrain()
-    stage_dir.mkdir(parents=True, exist_ok=True)
-    torch.save(runs.pre_state, stage_dir / "pretrained.pt")  # the sim-only model, for further fine-tuning runs
-    model_c, t_c, thr_c, flip_c = runs.finetune_all(t_pre)
+    if real_only:
+        t_pre, shipped = 0.0, "real_only"
+        model_c, t_c, thr_c, flip_c = runs.real_only_all()
+    else:
+        t_pre, shipped = runs.pretrain(), "sim_then_real"
+        stage_dir.mkdir(parents=True, exist_ok=True)
+        torch.save(runs.pre_state, stage_dir / "pretrained.pt")  # the sim-only model, for further fine-tuning runs
+        model_c, t_c, thr_c, flip_c = runs.finetune_all(t_pre)
     if dcfg.experiments:
         runs.label_experiments(t_pre)
     runs.experiments["entropy"] = _entropy_experiment(data.real_val)
     total = time.perf_counter() - t_start
     metrics = {"split": "val", "pgpr_root": str(root), "images": len(data.real_val), "experiments": runs.experiments,
-               "shipped": "sim_then_real", "score_threshold": thr_c,
+               "shipped": shipped, "score_threshold": thr_c,
                "note": "checkpoints (fine-tuning) and score thresholds were chosen on this split",
                "seconds": round(total, 1)}
     stage_dir.mkdir(parents=True, exist_ok=True)
     (stage_dir / "manifest.json").unlink(missing_ok=True)
-    meta = _model_meta(runs, model_c, thr_c, flip_c, t_pre + t_c)
+    meta = _model_meta(runs, model_c, thr_c, flip_c, t_pre + t_c, shipped)
     save_detector(stage_dir / "model.npz", export_weights(model_c.state_dict()), meta)
     (stage_dir / "model_card.md").write_text(_card(meta, metrics, command))
     save_json(stage_dir / "metrics.json", metrics)
@@ -266,7 +285,7 @@ def _check_sources(cfg: PipelineConfig, run_dir: Path, scenes: Path) -> Path:
     dataset ``scenes`` and P-GPR are there (ConfigError, ArtefactError otherwise)."""
     if cfg.generate.family != "wall":
         raise ConfigError("train-detector trains on the wall family: use --preset pgpr (generate.family = wall)")
-    if not (scenes / "manifest.json").exists():
+    if cfg.detector.pretrain_steps and not (scenes / "manifest.json").exists():
         raise ArtefactError(f"{scenes}: no complete wall dataset; run `acgpr generate --preset {cfg.preset} "
                             f"--run {run_dir.name}` first")
     dcfg = cfg.detector
@@ -286,12 +305,13 @@ class _TrainingData:
     real_val: list  # P-GPR val images
 
 
-def _load_images(scenes: Path, root: Path, say: Callable[[str], None]) -> _TrainingData:
-    """The simulated walls of ``scenes`` and P-GPR's train and val images under ``root``, saying how many."""
+def _load_images(scenes: Path | None, root: Path, say: Callable[[str], None]) -> _TrainingData:
+    """The simulated walls of ``scenes`` (none when None) and P-GPR's train and val images under
+    ``root``, saying how many."""
     from pipelines.generate.walls import wall_records
 
-    sim_train = wall_records(scenes, "train")
-    sim_val = wall_records(scenes, "val") or sim_train[-4:]
+    sim_train = wall_records(scenes, "train") if scenes is not None else []
+    sim_val = (wall_records(scenes, "val") or sim_train[-4:]) if scenes is not None else []
     real_train, real_val = load_split(root, "train"), load_split(root, "val")
     say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
         f"{len(real_val)} val images")
@@ -364,9 +384,36 @@ class _Trainings:
                                                                                 "fine-tuned on all P-GPR train images")
         return model_c, t_c, thr_c, flip_c
 
+    def real_only_all(self) -> tuple[Any, float, float, bool]:
+        """(b) without simulation (``pretrain_steps`` = 0): random weights trained on all P-GPR train
+        images for ``finetune_steps`` at ``finetune_lr``, recorded as ``real_only`` (the shipped
+        model). Returns (model, seconds, score threshold, flip_average)."""
+        from pipelines.detector.train import ImageSource, train_detector
+
+        self.say(f"(b) real only, from random weights, {self.fine_cfg.steps} steps")
+        t = time.perf_counter()
+        model, hist = train_detector(ImageSource(self.data.real_train), self.fine_cfg, self.data.real_val, log=self.say)
+        sec = time.perf_counter() - t
+        thr, flip = self.record("real_only", model, hist, sec, "random weights, trained on all P-GPR train images "
+                                                               "(no simulation)")
+        return model, sec, thr, flip
+
     def label_experiments(self, t_pre: float) -> None:
-        """(b) real only on all P-GPR train images, then (c) and (b) on each of ``real_fractions`` of them."""
+        """(b) real only on all P-GPR train images, then (c) and (b) on each of ``real_fractions`` of
+        them; without simulation (``pretrain_steps`` = 0) only (b) on the fractions."""
         real_train = self.data.real_train
+        if not self.dcfg.pretrain_steps:
+            from pipelines.detector.train import ImageSource, train_detector
+
+            for frac in self.dcfg.real_fractions:
+                sub = _subset(real_train, frac, self.dcfg.seed + int(frac * 1000))
+                self.say(f"(b) real only on {len(sub)} P-GPR train images ({frac:g})")
+                t = time.perf_counter()
+                run = replace(self.fine_cfg, seed=self.fine_cfg.seed + int(frac * 1000))
+                mb, hb = train_detector(ImageSource(sub), run, self.data.real_val, log=self.say)
+                self.record(f"real_only_{frac:g}", mb, hb, time.perf_counter() - t,
+                            f"random weights, trained on {len(sub)} of {len(real_train)} P-GPR train images")
+            return
         self.say(f"(b) real only, from random weights, {self.pre_cfg.steps + self.fine_cfg.steps} steps")
         t = time.perf_counter()
         model_b, h_b = self.real_only(real_train)
@@ -397,15 +444,17 @@ def _entropy_experiment(real_val) -> dict:
             "val": detection_report(preds_d, truths, DETECTOR_CLASSES, thr_d)}
 
 
-def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: float) -> dict:
-    """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time)."""
+def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: float,
+                shipped: str = "sim_then_real") -> dict:
+    """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time;
+    ``shipped``: its experiment's name)."""
     return {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c,
             "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
             "training": {"sim_records": len(runs.data.sim_train), "real_images": len(runs.data.real_train),
                          "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
                          "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,
-                         "finetune_steps": runs.fine_cfg.steps,
-                         "val_map50": runs.experiments["sim_then_real"]["val"]["map50"]}}
+                         "finetune_steps": runs.fine_cfg.steps, "ema_decay": runs.dcfg.ema_decay,
+                         "val_map50": runs.experiments[shipped]["val"]["map50"]}}
 
 
 def ship_model(stage_dir: str | Path) -> Path:
