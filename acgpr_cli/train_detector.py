@@ -19,9 +19,11 @@ def _f(v) -> str:
 
 @user_errors
 def train_detector(
-    preset: str = typer.Option("pgpr", help="Preset (the wall family: pgpr)."),
+    preset: str = typer.Option("pgpr", help="Preset: pgpr (simulation pretraining, ~20 min) or pgpr-long (the "
+                                            "shipped model: real labels only, the dense head, ~1 h)."),
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes (acgpr generate --preset "
-                                                 "pgpr), writes DATA_DIR/RUN/detector (default: the preset name)."),
+                                                 "pgpr; not needed by pgpr-long), writes DATA_DIR/RUN/detector "
+                                                 "(default: the preset name)."),
     data_dir: Path = options.DATA_DIR,
     config: List[Path] = options.CONFIG,
     set_: List[str] = options.SET,
@@ -30,7 +32,8 @@ def train_detector(
                                                     "(pipelines/detector/models/)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print training progress."),
 ) -> None:
-    """Pretrain on simulated walls, fine-tune on P-GPR train, score every experiment on P-GPR val."""
+    """Train the learned detector on P-GPR train (after pretraining on simulated walls unless
+    detector.pretrain_steps = 0) and score every experiment on P-GPR val."""
     from pipelines.config import resolve_config
     from pipelines.layout import RunLayout
     from pipelines.stages import StageContext, stage

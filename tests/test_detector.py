@@ -327,22 +327,28 @@ def test_pgpr_benchmark_script_scores_a_split(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith("error: ") and "Traceback" not in r.stderr
 
 
+def _one_image_pgpr_root(root: Path) -> Path:
+    """A P-GPR root whose train and val splits each hold the one labelled fixture image."""
+    import shutil
+
+    fixture = Path(__file__).parent / "data" / "pgpr"
+    for split in ("train", "val"):
+        for sub, suffix in (("images", ".png"), ("labels", ".txt")):
+            (root / split / sub).mkdir(parents=True)
+            shutil.copy(fixture / f"IECAS_0090{suffix}", root / split / sub)
+    return root
+
+
 def test_train_detector_is_a_stage_like_the_others(tmp_path):
     """``acgpr train-detector`` through its real entry point on a miniature: two simulated wall
     lines and a P-GPR root of one labelled fixture image in train and val. The stage writes a
     model the shipped loader reads and runs, its metrics name every experiment, and a second
     call is current; the soil family is refused naming the wall family."""
-    import shutil
-
     from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import load_detector
     from pipelines.stages import STAGES, RUN_STAGES
 
-    fixture = Path(__file__).parent / "data" / "pgpr"
-    for split in ("train", "val"):
-        for sub, suffix in (("images", ".png"), ("labels", ".txt")):
-            (tmp_path / "pgpr" / split / sub).mkdir(parents=True)
-            shutil.copy(fixture / f"IECAS_0090{suffix}", tmp_path / "pgpr" / split / sub)
+    _one_image_pgpr_root(tmp_path / "pgpr")
     data = tmp_path / "data"
     base = ("--preset", "pgpr", "--run", "p", "--data-dir", str(data), "--no-progress")
     r = run_cli("generate", *base, "--set", "walls.n_scenes=2", "--set", "walls.line_length=(0.5,0.6)")
@@ -373,16 +379,10 @@ def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_
     """``acgpr train-detector --preset pgpr-long`` (a miniature of it): no ``generate`` first, the
     dense head with every augmentation, the model file says its head and its card names the
     schedule; real-only fractions when experiments are on."""
-    import shutil
-
     from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import load_detector
 
-    fixture = Path(__file__).parent / "data" / "pgpr"
-    for split in ("train", "val"):
-        for sub, suffix in (("images", ".png"), ("labels", ".txt")):
-            (tmp_path / "pgpr" / split / sub).mkdir(parents=True)
-            shutil.copy(fixture / f"IECAS_0090{suffix}", tmp_path / "pgpr" / split / sub)
+    _one_image_pgpr_root(tmp_path / "pgpr")
     data = tmp_path / "data"
     r = run_cli("train-detector", "--preset", "pgpr-long", "--run", "long", "--data-dir", str(data), "--no-progress",
                 "--set", "detector.finetune_steps=4", "--set", "detector.eval_every=2", "--set",
