@@ -22,7 +22,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "build-roi": ("build_roi", "build_roi", "Calibrate and score the entropy RoI detector: data/RUN/roi."),
     "train-classifier": ("train_classifier", "train_classifier", "Train the material CNN: data/RUN/classifier."),
     "train-detector": ("train_detector", "train_detector",
-                       "Train the learned B-scan detector (sim-pretrained, P-GPR fine-tuned): data/RUN/detector."),
+                       "Train the learned B-scan detector on P-GPR (pgpr: sim-pretrained; pgpr-long: the shipped "
+                       "model): data/RUN/detector."),
     "detect": ("detect", "detect", "Find hyperbolas (steel / pipe) in B-scan files with the learned detector."),
     "train-agent": ("train_agent", "train_agent", "Train the survey agents: data/RUN/agent."),
     "evaluate": ("evaluate", "evaluate", "The paper's experiments and the report: data/RUN/report."),
@@ -82,8 +83,10 @@ class LazyGroup(TyperGroup):
 
 def _main() -> None:
     from .errors import show_warnings_plainly
+    from .signals import stop_children_on_sigterm
 
     show_warnings_plainly()
+    stop_children_on_sigterm()
 
 
 # rich_markup_mode=None: the plain help layout, which lists the commands from COMMANDS (Typer's

@@ -143,3 +143,47 @@ def test_every_simulate_value_is_read_plainly():
         if name == "simulate":
             for param in [*command.params, command.get_help_option(ctx)]:
                 assert isinstance(param._runtime_param, coercion.PlainRuntimeParam), param.name
+
+
+def test_a_terminated_command_stops_its_worker_processes(tmp_path):
+    """SIGTERM to `acgpr generate --workers 2` while its pool runs: the workers are gone within a
+    few seconds of the command's exit (143), and a second call resumes what was written."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cmd = [sys.executable, "-c", "from acgpr_cli.main import app; app()", "generate", "--preset", "smoke", "--run", "s",
+           "--data-dir", str(tmp_path), "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def children() -> set[int]:
+        out = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout
+        return {int(x) for x in out.split()}
+
+    deadline, kids = time.time() + 60, set()
+    while time.time() < deadline and len(kids) < 2 and proc.poll() is None:
+        kids |= children()
+        time.sleep(0.2)
+    assert proc.poll() is None and len(kids) >= 2, "the pool never started"
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143 and "Traceback" not in err, err[-2000:]
+    def running(pid: int) -> str:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                state = fh.read().rsplit(")", 1)[1].split()[0]
+            with open(f"/proc/{pid}/cmdline") as fh:
+                return "" if state == "Z" else fh.read().replace("\0", " ")[:120]
+        except OSError:
+            return ""
+
+    deadline = time.time() + 10
+    while time.time() < deadline and any(running(p) for p in kids):
+        time.sleep(0.2)
+    alive = {p: running(p) for p in kids if running(p)}
+    assert not alive, f"orphaned workers {alive}"
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
