@@ -62,13 +62,7 @@ def detect(
         raise ConfigError(f"--channel must be >= 0 (got {channel})")
     if max_rois < 1:
         raise ConfigError(f"--max-rois must be at least 1 (got {max_rois})")
-    if column_scale is not None and column_scale != "auto":
-        try:
-            factor = float(column_scale)
-        except ValueError:
-            factor = float("nan")
-        if not 0.05 <= factor <= 20:
-            raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
+    _check_column_scale(column_scale)
     from pipelines.detector.inputs import expand_inputs
 
     paths = expand_inputs(list(files))
@@ -100,6 +94,20 @@ def detect(
         _print_text(results, errors)
     if errors:
         raise typer.Exit(2)
+
+
+def _check_column_scale(column_scale: Optional[str]) -> None:
+    """ConfigError unless ``column_scale`` is None, 'auto' or a factor in [0.05, 20]."""
+    from pipelines.config import ConfigError
+
+    if column_scale is None or column_scale == "auto":
+        return
+    try:
+        factor = float(column_scale)
+    except ValueError:
+        factor = float("nan")
+    if not 0.05 <= factor <= 20:
+        raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
 
 
 def _print_text(results: list, errors: list) -> None:
