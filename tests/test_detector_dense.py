@@ -264,3 +264,18 @@ def test_one_real_b_scan_at_three_column_scales_is_found_at_each(tmp_path):
         assert abs(np.log(chosen * factor)) < np.log(1.8), found_at  # the search undid the resampling
     r = run_cli("detect", str(PGPR_IMAGE), "--column-scale", "fast", "--no-overlay")
     assert r.returncode == 2 and "--column-scale must be 'auto' or a factor" in r.stderr
+
+
+def test_fusing_a_scale_with_itself_gives_the_single_detection_back():
+    import cv2
+
+    from pipelines.detector.infer import detect_image
+    from pipelines.detector.model_file import load_detector
+
+    model = load_detector()
+    gray = cv2.imread(str(PGPR_IMAGE), cv2.IMREAD_GRAYSCALE)
+    one = detect_image(model, gray)
+    two = detect_image(model, gray, column_scales=(1.0, 1.0))
+    assert len(one.boxes) and np.allclose(two.boxes, one.boxes) and np.allclose(two.scores, one.scores)
+    wide = detect_image(model, gray, column_scales=(0.8, 1.25))  # boxes come back in the input's columns
+    assert len(wide.boxes) and wide.boxes[:, 2].max() <= gray.shape[1] + 1e-6

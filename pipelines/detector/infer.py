@@ -54,11 +54,8 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     if isinstance(column_scale, str) or not 0.05 <= float(column_scale) <= 20:
         raise ValueError(f"column_scale must be 'auto' or a factor in [0.05, 20] (got {column_scale!r})")
     if float(column_scale) != 1.0:
-        scaled = _resample_columns(np.asarray(image), float(column_scale))
-        d = detect_image(model, scaled, score_threshold, max_boxes, flip_average, column_scales)
-        b = d.boxes.copy()
-        b[:, [0, 2]] *= np.asarray(image).shape[1] / scaled.shape[1]
-        return Detections(b, d.classes, d.scores, d.class_names)
+        return _detect_resampled(model, np.asarray(image), float(column_scale), score_threshold, max_boxes,
+                                 flip_average, column_scales)
     if tuple(column_scales) != (1.0,):
         return _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, tuple(column_scales))
     import cv2
@@ -99,6 +96,17 @@ def _resample_columns(img: np.ndarray, factor: float) -> np.ndarray:
     return cv2.resize(img, (cols, img.shape[0]), interpolation=cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR)
 
 
+def _detect_resampled(model, img: np.ndarray, factor: float, score_threshold, max_boxes, flip_average,
+                      column_scales=(1.0,)) -> Detections:
+    """:func:`detect_image` on ``img`` resampled along the line by ``factor``, boxes mapped back to
+    ``img``'s columns."""
+    scaled = _resample_columns(img, factor)
+    d = detect_image(model, scaled, score_threshold, max_boxes, flip_average, column_scales)
+    b = d.boxes.copy()
+    b[:, [0, 2]] *= img.shape[1] / scaled.shape[1]
+    return Detections(b, d.classes, d.scores, d.class_names)
+
+
 def choose_column_scale(model: DetectorModel, image: np.ndarray, flip_average: bool | None = None,
                         scales: tuple[float, ...] = AUTO_SCALES, margin: float = AUTO_MARGIN) -> float:
     """The factor of ``scales`` to resample ``image`` along the line by before detecting: the one
@@ -120,24 +128,16 @@ def choose_column_scale(model: DetectorModel, image: np.ndarray, flip_average: b
 
 
 def _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, scales) -> Detections:
-    import cv2
-
     from .boxes import fuse_boxes
 
     if not scales or any(not (0.05 <= f <= 20) for f in scales):
         raise ValueError(f"column scales must lie in [0.05, 20] (got {scales})")
     img = np.asarray(image)
-    parts = []
-    for f in scales:
-        cols = max(8, int(round(img.shape[1] * f)))
-        work = img if cols == img.shape[1] else cv2.resize(img, (cols, img.shape[0]), interpolation=cv2.INTER_AREA
-                                                           if f < 1 else cv2.INTER_LINEAR)
-        d = detect_image(model, work, 0.01, max_boxes, flip_average)
-        b = d.boxes.copy()
-        b[:, [0, 2]] *= img.shape[1] / cols
-        parts.append((b, d.classes, d.scores))
-    boxes, classes, scores = fuse_boxes(np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-                                        np.concatenate([p[2] for p in parts]), len(scales))
+    parts = [_detect_resampled(model, img, f, 0.01, max_boxes, flip_average) if f != 1.0
+             else detect_image(model, img, 0.01, max_boxes, flip_average) for f in scales]
+    boxes, classes, scores = fuse_boxes(np.concatenate([p.boxes for p in parts]),
+                                        np.concatenate([p.classes for p in parts]),
+                                        np.concatenate([p.scores for p in parts]), len(scales))
     thr = model.score_threshold if score_threshold is None else float(score_threshold)
     keep = np.flatnonzero(scores >= thr)[:max_boxes]
     return Detections(boxes[keep], classes[keep], scores[keep], model.classes)
