@@ -6,10 +6,16 @@ P-GPR val.
     python benchmarks/detector_arms.py --arm base --arm dense=box_head=dense \\
         --arm "ema=ema_decay=0.999;mosaic_prob=0.3" --steps 1500 --seeds 0 --folds 4 --fold 0 --out arms.json
 
-Folds are blocks of file index (train images sorted by name, cut into ``--folds`` contiguous
-blocks): neighbouring lines of a survey look alike, so a random split would leak. ``--fold``
-picks which blocks are held out (each one a separate training); the arm's fold figure is the
-mean over them and its seeds. ``--val`` also scores every training on P-GPR val. Printed: one
+Folds are blocks of file index within each device (train images sorted by name, each device's
+images, named by their prefix ``AIR_`` / ``IECAS_``, cut into ``--folds`` contiguous blocks; fold
+j holds out block j of every device): neighbouring lines of a survey look alike, so a random
+split would leak, and whole-name blocks would hold out one device at a time (names sort by
+device). ``--fold`` picks which folds are held out (each one a separate training, with every
+``--seeds``); ``--pair F:S`` instead runs fold F with seed S (repeatable: ``--pair 0:0 --pair
+1:1 --pair 2:2`` gives three trainings that differ in both). The arm's fold figure is the
+mean over its runs. ``--threads`` sets torch's threads (two arms side by side on the 2 cores
+at one thread each are faster in all than one at a time on both: torch's two threads lose
+much of their gain on small convolutions). ``--val`` also scores every training on P-GPR val. Printed: one
 row per arm (mean +- sd over seeds and folds of mAP@0.5 and mAP@[.5:.95] on the held-out block;
 val mAP@0.5 when asked) and the seconds of each training. An arm ``name=k=v,k=v`` sets
 ``detector.k = v`` (the ``--set`` syntax, items separated by semicolons).
@@ -47,9 +53,22 @@ def parse_arm(text: str) -> tuple[str, dict[str, str]]:
     return name, sets
 
 
-def blocks(n: int, folds: int) -> list[np.ndarray]:
-    """Indices 0..n-1 cut into ``folds`` contiguous blocks."""
-    return [b for b in np.array_split(np.arange(n), folds)]
+def device_of(name: str) -> str:
+    """The acquiring device of a P-GPR image, its name's prefix (``AIR_0925`` -> ``AIR``)."""
+    return name.split("_", 1)[0]
+
+
+def blocks(names: list[str], folds: int) -> list[np.ndarray]:
+    """Indices of ``names`` (sorted) in ``folds`` folds: fold j is block j of every device's
+    contiguous run of indices (module doc)."""
+    order = np.argsort(names, kind="stable")
+    devices = sorted({device_of(n) for n in names})
+    out = [[] for _ in range(folds)]
+    for d in devices:
+        idx = np.array([i for i in order if device_of(names[i]) == d])
+        for j, b in enumerate(np.array_split(idx, folds)):
+            out[j].extend(b.tolist())
+    return [np.array(sorted(b), dtype=np.int64) for b in out]
 
 
 def score(model, images) -> dict:
@@ -70,6 +89,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--folds", type=int, default=4)
     ap.add_argument("--fold", type=int, nargs="+", default=[0])
+    ap.add_argument("--pair", action="append", default=[], help="F:S, fold F with seed S (repeatable)")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--val", action="store_true")
     ap.add_argument("--root", default="")
     ap.add_argument("--out", default="")
@@ -77,7 +98,12 @@ def main() -> None:
 
     root = Path(args.root) if args.root else default_pgpr_root()
     train, val = load_split(root, "train"), load_split(root, "val")
-    cut = blocks(len(train), args.folds)
+    cut = blocks([im.name for im in train], args.folds)
+    pairs = [tuple(int(v) for v in p.split(":")) for p in args.pair] or \
+        [(f, s) for f in args.fold for s in args.seeds]
+    if args.threads:
+        import torch
+        torch.set_num_threads(args.threads)
     results = {}
     if args.out and Path(args.out).exists():
         results = json.loads(Path(args.out).read_text())
@@ -85,29 +111,28 @@ def main() -> None:
         name, sets = parse_arm(text)
         cfg = apply_overrides(preset("pgpr"), sets).detector
         runs = results.setdefault(name, {"sets": sets, "runs": []})["runs"]
-        for fold in args.fold:
+        for fold, seed in pairs:
             held = set(cut[fold].tolist())
             fit = [im for i, im in enumerate(train) if i not in held]
             hold = [im for i, im in enumerate(train) if i in held]
-            for seed in args.seeds:
-                if any(r["fold"] == fold and r["seed"] == seed and r["steps"] == args.steps for r in runs):
-                    continue
-                run = DetectorRun(replace(cfg, eval_every=max(100, args.steps // 6)), steps=args.steps,
-                                  learning_rate=args.lr, seed=seed)
-                t = time.perf_counter()
-                model, hist = train_detector(ImageSource(fit), run, hold)
-                sec = time.perf_counter() - t
-                rec = {"fold": fold, "seed": seed, "steps": args.steps, "seconds": round(sec, 1),
-                       "fold_score": score(model, hold), "history": hist}
-                if args.val:
-                    rec["val"] = score(model, val)
-                runs.append(rec)
-                print(f"{name} fold {fold} seed {seed}: held-out mAP@0.5 {rec['fold_score']['map50']:.3f} "
-                      f"[.5:.95] {rec['fold_score']['map50_95']:.3f}"
-                      + (f"  val {rec['val']['map50']:.3f} / {rec['val']['map50_95']:.3f}" if args.val else "")
-                      + f"  ({sec:.0f} s)", flush=True)
-                if args.out:
-                    Path(args.out).write_text(json.dumps(results, indent=1))
+            if any(r["fold"] == fold and r["seed"] == seed and r["steps"] == args.steps for r in runs):
+                continue
+            run = DetectorRun(replace(cfg, eval_every=max(100, args.steps // 6)), steps=args.steps,
+                              learning_rate=args.lr, seed=seed)
+            t = time.perf_counter()
+            model, hist = train_detector(ImageSource(fit), run, hold)
+            sec = time.perf_counter() - t
+            rec = {"fold": fold, "seed": seed, "steps": args.steps, "seconds": round(sec, 1),
+                   "fold_score": score(model, hold), "history": hist}
+            if args.val:
+                rec["val"] = score(model, val)
+            runs.append(rec)
+            print(f"{name} fold {fold} seed {seed}: held-out mAP@0.5 {rec['fold_score']['map50']:.3f} "
+                  f"[.5:.95] {rec['fold_score']['map50_95']:.3f}"
+                  + (f"  val {rec['val']['map50']:.3f} / {rec['val']['map50_95']:.3f}" if args.val else "")
+                  + f"  ({sec:.0f} s)", flush=True)
+            if args.out:
+                Path(args.out).write_text(json.dumps(results, indent=1))
     print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run |")
     print("|---|---|---|---|---|---|---|")
     for name, r in results.items():

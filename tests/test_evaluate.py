@@ -145,6 +145,11 @@ def test_training_plan():
     assert len({j.stage_dir for j in jobs}) == len(jobs)
     assert "sb3-gain-decay" not in [j.label for j in training_jobs(cfg, include_sb3=False)]
     from dataclasses import replace
+    told = [j for j in jobs if j.group == "budget"]  # the DQN told its budget (evaluate.budget_agent)
+    assert [(j.policy, j.stage_dir, j.steps, j.budgeted) for j in told] == [
+        ("dqn", "agent/budget/dqn-gain-decay", 0, True)] and not any(j.budgeted for j in jobs if j not in told)
+    assert not [j for j in training_jobs(replace(cfg, evaluate=replace(e, budget_agent=False))) if j.group == "budget"]
+    assert not [j for j in training_jobs(replace(cfg, evaluate=replace(e, budgets=()))) if j.group == "budget"]
     with pytest.raises(ConfigError, match="convergence_rewards"):
         training_jobs(replace(cfg, evaluate=replace(e, convergence_rewards=("fast",))))
     from pipelines.config import apply_overrides
@@ -283,7 +288,8 @@ def test_run_smoke_budgeted_comparison(smoke_pipeline):
     assert bd["budgets"][-1] == bd["raster_full_steps"]  # the largest fraction is the whole survey
     assert bd["n_episodes"] == cfg.agent.eval_episodes and bd["n_sites"] == m["headline"]["test_sites"]
     n_freq = len(bd["frequencies_mhz"])
-    keys = {"dqn", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain", "heuristic", "random", "oracle"}
+    keys = {"dqn_budget", "dqn", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain", "heuristic", "random",
+            "oracle"}
     assert set(bd["methods"]) == keys | {f"cut_raster_f{k}" for k in range(n_freq)}
     for key, c in bd["methods"].items():
         assert len(c["rates"]) == len(fr) and all(0 <= r <= 1 for r in c["rates"]), key
@@ -298,6 +304,12 @@ def test_run_smoke_budgeted_comparison(smoke_pipeline):
     assert bd["target"] == pytest.approx(raster["success_rate"]) == pytest.approx(mid["rates"][-1])
     dqn = next(mm for mm in m["headline"]["methods"] if mm["key"] == "dqn")
     assert bd["methods"]["dqn"]["success_unbudgeted"] == pytest.approx(dqn["success_rate"])
+    # the subject: the DQN told its budget, trained on budgets drawn from these, run once per budget
+    assert bd["subject"] == "dqn_budget"
+    told = json.loads((data / "smoke" / "agent" / "budget" / "dqn-gain-decay" / "manifest.json").read_text())
+    assert told["config"]["step_budget_fractions"] == fr
+    steps = bd["methods"]["dqn_budget"]["mean_steps_per_budget"]
+    assert all(0 < s <= n for s, n in zip(steps, bd["budgets"]))  # the budget ends every episode by its step
     tests = bd["mcnemar"]
     assert len(tests) == (len(keys) + n_freq - 2) * len(fr) and all("oracle" != t["method"] for t in tests)
     assert all(0 <= t["p"] <= t["p_holm"] <= 1 and t["b"] + t["c"] <= bd["n_episodes"] for t in tests)

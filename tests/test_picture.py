@@ -16,6 +16,7 @@ import pytest
 
 from cli import run_cli
 from pipelines.artefacts import ArtefactError
+from pipelines.detector.exports import ExportLayout, render_export
 from pipelines.readers.picture import LUMINANCE, read_picture, to_gray
 from pipelines.readers.radargram import (DECORATION, RADARGRAM, SILENT, RadargramRule, Rect, classify_lines,
                                          find_radargram, longest_group)
@@ -43,32 +44,9 @@ def synthetic_bscan(rows: int = 256, cols: int = 720, seed: int = 0) -> np.ndarr
     return np.clip(np.rint(135 + 127 * amp / 0.35), 0, 255).astype(np.uint8)
 
 
-def export_frame(bscan: np.ndarray, top=44, left=78, right=26, bottom=70, bar=22, paper=255):
-    """The B-scan as vendor software shows it: a ``paper``-gray window with a title, a time axis
-    (line, tick marks every 32 rows, labels, unit), a distance axis (ticks, labels) and a status
-    bar with text, as gray RGBA (R = G = B, opaque). Returns (rgba (H, W, 4), radargram box
-    (x0, y0, x1, y1) in the frame's pixels)."""
-    rows, cols = bscan.shape
-    H, W = top + rows + bottom, left + cols + right
-    f = np.full((H, W), paper, np.uint8)
-    f[top:top + rows, left:left + cols] = bscan
-    font, ink = cv2.FONT_HERSHEY_SIMPLEX, 0 if paper > 128 else 230
-    cv2.putText(f, "LINE07.DT1  -  B-scan view", (left, 24), font, 0.6, ink, 1, cv2.LINE_AA)
-    cv2.line(f, (left - 3, top), (left - 3, top + rows - 1), ink, 1)
-    for k, r in enumerate(range(top, top + rows, 32)):
-        cv2.line(f, (left - 9, r), (left - 3, r), ink, 1)
-        cv2.putText(f, f"{k:d}", (left - 30, r + 5), font, 0.4, ink, 1, cv2.LINE_AA)
-    cv2.putText(f, "ns", (6, top + rows // 2), font, 0.45, ink, 1, cv2.LINE_AA)
-    y = top + rows + 2
-    cv2.line(f, (left, y), (left + cols - 1, y), ink, 1)
-    for k, c in enumerate(range(left, left + cols, 100)):
-        cv2.line(f, (c, y), (c, y + 6), ink, 1)
-        cv2.putText(f, f"{k * 0.1:.1f}", (c - 8, y + 20), font, 0.4, ink, 1, cv2.LINE_AA)
-    f[H - bar:] = 212
-    cv2.line(f, (0, H - bar), (W - 1, H - bar), 160, 1)
-    cv2.putText(f, "X: 0.42 m   T: 3.1 ns   Gain: 12 dB   Stacks: 4   Ready", (6, H - 6), font, 0.42, 30, 1,
-                cv2.LINE_AA)
-    return np.dstack([f, f, f, np.full_like(f, 255)]), (left, top, left + cols, top + rows)
+def export_frame(bscan: np.ndarray, **layout):
+    """The B-scan as vendor software shows it (:func:`pipelines.detector.exports.render_export`)."""
+    return render_export(bscan, ExportLayout(**layout))
 
 
 @pytest.fixture(scope="module")

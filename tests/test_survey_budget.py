@@ -98,3 +98,26 @@ def test_the_reset_option_overrides_the_constructor_budget():
             env.reset(seed=0, options={"step_budget": bad})
     with pytest.raises(ValueError, match="budget"):
         crossing_env(step_budget=0)
+
+
+def test_a_sequence_of_budgets_is_drawn_per_episode_after_every_other_draw():
+    sites = [synthetic_site(material=m, axis_point=(1.0 + 0.3 * k, 1.5), axis_angle=math.pi / 2, seed=k)
+             for k, m in enumerate(("metal", "pvc", "concrete"))]
+    drawn = SurveyEnv(sites=sites, perception=stub((0.9, 0.05, 0.05)), step_budget=(3, 7, None))
+    plain = SurveyEnv(sites=sites, perception=stub((0.9, 0.05, 0.05)))
+    assert drawn.budget_obs and drawn.platform_fields[-1] == "budget" and drawn.step_budget is None
+    seen = []
+    for seed in range(40):
+        obs, info = drawn.reset(seed=seed)
+        obs0, info0 = plain.reset(seed=seed)
+        assert info["true_material"] == info0["true_material"]  # the site and start drawn as without budgets
+        np.testing.assert_array_equal(obs["platform"][:-1], obs0["platform"])
+        seen.append(drawn.episode_budget)
+        assert info["step_budget"] == drawn.episode_budget and obs["platform"][-1] == 1.0
+    assert set(seen) == {3, 7, None}  # each choice comes up in 40 draws (p of missing one < 1e-6)
+    again = [drawn.reset(seed=s)[1]["step_budget"] for s in range(40)]
+    assert again == seen  # reset(seed=) decides the draw
+    assert drawn.reset(seed=0, options={"step_budget": 5})[1]["step_budget"] == 5  # the option wins
+    for bad in ((), (3, 0), (2.5,)):
+        with pytest.raises(ValueError, match="budget"):
+            SurveyEnv(sites=sites, perception=stub((0.9, 0.05, 0.05)), step_budget=bad)

@@ -106,16 +106,21 @@ def agent_dir(run_dir: str | Path, policy: str, reward: str, epsilon: str) -> Pa
 EVIDENCE_ONLY_FIELDS = ("belief_gate", "belief_probabilities")
 
 
-def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str) -> dict:
+def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str,
+                 budget_fractions: tuple[float, ...] | None = None) -> dict:
     """What identifies a train-agent run (its manifest's config): the policy, reward and
-    exploration, the survey and the agent sections; a setting that cannot act (a belief's
-    gate without ``evidence``) is left out, so it does not retrain a run it would not change."""
+    exploration, the survey and the agent sections, the step budgets its episodes draw from
+    (fractions of the raster's survey; None: unbudgeted, and no key); a setting that cannot
+    act (a belief's gate without ``evidence``) is left out, so it does not retrain a run it
+    would not change."""
     survey = config_dict(cfg.survey)
     if not cfg.survey.evidence:
         for k in EVIDENCE_ONLY_FIELDS:
             survey.pop(k, None)
-    return {"policy": policy, "reward": reward, "epsilon": epsilon, "survey": survey,
-            "agent": config_dict(cfg.agent)}
+    out = {"policy": policy, "reward": reward, "epsilon": epsilon, "survey": survey, "agent": config_dict(cfg.agent)}
+    if budget_fractions:
+        out["step_budget_fractions"] = [float(f) for f in budget_fractions]
+    return out
 
 
 def resume_key(config: dict) -> dict:

@@ -77,6 +77,11 @@ class EvaluateConfig:
     headline's test episodes, report section "Success against a step budget" (empty: off)"""
     budget_bootstrap: int = 2000
     """site-bootstrap replicates of the budgeted comparison's intervals"""
+    budget_agent: bool = True
+    """also train the headline DQN told its budget: each training episode draws its budget from
+    ``budgets`` (as steps) and sees the remaining fraction in its observation
+    (``agent/budget/dqn-<reward>-decay/``); the budgeted comparison's subject, run once per
+    budget (False: the DQN is scored from its unbudgeted episode)"""
 
     def __post_init__(self):
         b = tuple(float(v) for v in self.budgets)

@@ -4,7 +4,10 @@ The shipped model saw P-GPR's geometry: 256 rows over 8 ns at 1.6 GHz, ~1.4 mm o
 column (:mod:`.layout`). A B-scan from another file (n_traces, n_samples, with its dt, trace
 spacing and antenna frequency where the header gives them) is resampled so that it looks
 the same in wavelengths: the rows span 8 ns x 1.6 GHz / f of the record (8 ns when f is not
-known, the whole record when dt is not known), the columns 1.4 mm x 1.6 GHz / f of the line
+known, the whole record when dt is not known) from where the direct wave lands on P-GPR's row
+for it (``direct_wave_row``: the record's strongest mean |amplitude| in its first half of the
+window is taken as the direct wave; a pre-trigger longer or shorter than P-GPR's is cut or
+padded with each trace's first sample), the columns 1.4 mm x 1.6 GHz / f of the line
 (one trace per column when the spacing is not known); amplitudes become gray levels with
 the simulation renderer's mapping (:func:`pipelines.detector.render.gray_map`, mid-gray 128,
 the 99th percentile of |amplitude| below the direct wave at full scale). An 8-bit image is
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .layout import IMAGE_ROWS, TRAINED_COLUMN_SPACING, TRAINED_FREQUENCY, TRAINED_WINDOW
+from .layout import IMAGE_ROWS, TRAINED_COLUMN_SPACING, TRAINED_DIRECT_WAVE_ROW, TRAINED_FREQUENCY, TRAINED_WINDOW
 from .render import DIRECT_WAVE_ROWS, gray_map
 
 __all__ = ["ImageMapping", "bscan_image", "image_identity", "image_crop"]
@@ -62,18 +65,32 @@ def image_crop(shape: tuple[int, int], col0: int, row0: int) -> ImageMapping:
 
 
 def bscan_image(bscan: np.ndarray, dt: float | None = None, spacing: float | None = None,
-                frequency: float | None = None) -> tuple[np.ndarray, ImageMapping]:
-    """A float B-scan (n_traces, n_samples) as a (256, W) uint8 image (module doc) and its mapping."""
+                frequency: float | None = None, direct_wave_row: float | None = None
+                ) -> tuple[np.ndarray, ImageMapping]:
+    """A float B-scan (n_traces, n_samples) as a (256, W) uint8 image (module doc) and its mapping.
+    ``direct_wave_row``: the image row the direct wave is moved to (None: the record's first
+    sample is the first row; :data:`~.layout.TRAINED_DIRECT_WAVE_ROW` is P-GPR's)."""
     import cv2
 
     b = np.asarray(bscan, dtype=np.float64)
     n_tr, n_s = b.shape
+    n_file = n_s
     scale_f = TRAINED_FREQUENCY / frequency if frequency and frequency > 0 else 1.0
     if dt and dt > 0:
         window = TRAINED_WINDOW * scale_f
         samples_per_row = window / dt / IMAGE_ROWS
     else:
         samples_per_row = n_s / IMAGE_ROWS
+    start = 0
+    if direct_wave_row is not None:
+        head = max(2, min(n_s, int(round(samples_per_row * IMAGE_ROWS / 2))))
+        direct = int(np.argmax(np.abs(b[:, :head]).mean(axis=0)))
+        start = int(round(direct - direct_wave_row * samples_per_row))
+        if start > 0:
+            b = b[:, start:]
+        elif start < 0:
+            b = np.concatenate([np.repeat(b[:, :1], -start, axis=1), b], axis=1)
+        n_s = b.shape[1]
     traces_per_column = (TRAINED_COLUMN_SPACING * scale_f / spacing) if spacing and spacing > 0 else 1.0
     n_cols = max(8, int(round(n_tr / traces_per_column)))
     traces_per_column = n_tr / n_cols
@@ -87,4 +104,5 @@ def bscan_image(bscan: np.ndarray, dt: float | None = None, spacing: float | Non
     below = int(np.argmax(np.abs(img).mean(axis=1))) + DIRECT_WAVE_ROWS
     ref = np.abs(img[below:]) if below < IMAGE_ROWS - 8 else np.abs(img)
     scale = float(np.percentile(ref, 99.0)) or float(np.abs(img).max()) or 1.0
-    return gray_map(img, scale, 128.0), ImageMapping(traces_per_column, samples_per_row, n_tr, n_s)
+    return gray_map(img, scale, 128.0), ImageMapping(traces_per_column, samples_per_row, n_tr, n_file,
+                                                     sample_offset=float(start))

@@ -11,7 +11,8 @@
   :func:`pipelines.formats.read_field_file`) and any B-scan file of
   :func:`pipelines.readers.bscan.load_bscan` (``acgpr simulate`` npz, dataset shards, gprMax
   outputs) are resampled to the model's geometry from their dt, trace spacing and antenna
-  frequency (:func:`pipelines.detector.geometry.bscan_image`). GSSI's two scan-header samples
+  frequency, the direct wave brought to P-GPR's row for it
+  (:func:`pipelines.detector.geometry.bscan_image`). GSSI's two scan-header samples
   at the start of every trace are replaced by the first radar sample.
 """
 
@@ -25,6 +26,7 @@ import numpy as np
 from pipelines.artefacts import ArtefactError
 
 from .geometry import ImageMapping, bscan_image, image_crop
+from .layout import TRAINED_DIRECT_WAVE_ROW
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
 from pipelines.readers.picture import read_picture
@@ -77,7 +79,7 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
         skip = int(f.metadata.get("scan_header_samples", 0) or 0)
         if 0 < skip < traces.shape[1]:
             traces[:, :skip] = traces[:, skip:skip + 1]
-        img, mapping = bscan_image(traces, f.dt, f.trace_spacing, f.frequency)
+        img, mapping = bscan_image(traces, f.dt, f.trace_spacing, f.frequency, TRAINED_DIRECT_WAVE_ROW)
         return DetectorInput(img, mapping, f"field:{f.format}", traces.shape, f.dt, f.trace_spacing, f.frequency,
                              traces)
     from pipelines.readers.bscan import load_bscan
@@ -85,7 +87,7 @@ def read_for_detector(path: str | Path, channel: int = 0, index: int | None = No
     bscan, dt, kind = load_bscan(path, index=index, freq=freq)
     if bscan.shape[0] < 2:
         raise ArtefactError(f"{path}: holds {bscan.shape[0]} trace (an A-scan); detection needs a B-scan")
-    img, mapping = bscan_image(bscan, dt)
+    img, mapping = bscan_image(bscan, dt, direct_wave_row=TRAINED_DIRECT_WAVE_ROW)
     return DetectorInput(img, mapping, kind, bscan.shape, dt, None, None, bscan)
 
 

@@ -13,6 +13,9 @@ IMAGE_ROWS = 256
 TRAINED_FREQUENCY = 1.6e9
 TRAINED_WINDOW = 8e-9
 TRAINED_COLUMN_SPACING = 0.0014
+#: The row where P-GPR's direct wave lies (its strongest row, the median over its images: 28.5 and
+#: 30 for train's two devices, 29 for val's), where a B-scan file's direct wave is brought.
+TRAINED_DIRECT_WAVE_ROW = 29
 #: The box heads' output layers, by the network's ``box_head`` (:mod:`.network`).
 BOX_HEADS = {"centre": ("size", "offset"), "dense": ("ltrb",)}
 

@@ -39,7 +39,7 @@ from typing import Literal
 
 from .boxes import iou_matrix
 
-__all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "detection_report"]
+__all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "apex_coverage", "detection_report"]
 
 IOU_THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2))
 #: COCOeval's IoU thresholds, recall sampling points and detections per image and class.
@@ -161,6 +161,21 @@ def one_to_one(preds, truths, score_threshold: float, iou_t: float = 0.3) -> dic
             "precision": matched / n_det if n_det else None,
             "class_accuracy": right / matched if matched else None, "matched": matched,
             "detections": n_det, "truths": n_true}
+
+
+def apex_coverage(pred_boxes, apexes, slack: float = 0.0) -> dict:
+    """Class-agnostic cover of hyperbolas by boxes, for lines whose apexes are known: a
+    hyperbola is *found* when some box holds its apex (x, y), a box is *on a hyperbola* when it
+    holds some apex (``slack`` pixels either way on each side). ``pred_boxes`` (N, 4) (x0, y0,
+    x1, y1), ``apexes`` (M, 2). Returns {"found": (M,) bool, "on": (N,) bool, "found_fraction",
+    "on_fraction"} (fractions None for no apex / no box)."""
+    b = np.asarray(pred_boxes, dtype=np.float64).reshape(-1, 4)
+    a = np.asarray(apexes, dtype=np.float64).reshape(-1, 2)
+    inside = ((b[:, None, 0] - slack <= a[None, :, 0]) & (a[None, :, 0] <= b[:, None, 2] + slack)
+              & (b[:, None, 1] - slack <= a[None, :, 1]) & (a[None, :, 1] <= b[:, None, 3] + slack))  # (N, M)
+    found, on = inside.any(axis=0), inside.any(axis=1)
+    return {"found": found, "on": on, "found_fraction": float(found.mean()) if len(a) else None,
+            "on_fraction": float(on.mean()) if len(b) else None}
 
 
 def coco_map(preds, truths, n_classes: int) -> tuple[float | None, float | None]:

@@ -38,7 +38,7 @@ from pipelines.agents.evaluate import play_episode
 from .statistics import (bootstrap_replicates, discordant_counts, holm, mcnemar_exact, site_bootstrap_difference,
                          site_groups)
 
-__all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "outcomes_from_record", "success_matrix",
+__all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "comparison_budgets", "outcomes_from_record", "success_matrix",
            "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
            "compare_methods"]
 
@@ -68,6 +68,18 @@ def raster_full_steps(env, raster=None, site: int = 0) -> int:
     freq = env.n_frequencies // 2 if raster.freq is None else int(raster.freq)
     _, _, info = raster._drive_lines(renv, env.config, freq, None)
     return int(info["steps"])
+
+
+def comparison_budgets(cfg, env, fractions=None) -> tuple[int, list[int]]:
+    """(the raster's full-survey steps on ``env``'s first site, the budgets of ``fractions``
+    (default ``cfg.evaluate.budgets``) in steps): the raster of the headline
+    (``agent.raster_spacing``, ``agent.raster_window``)."""
+    from pipelines.agents.baselines import RasterSurvey
+
+    a = cfg.agent
+    fractions = cfg.evaluate.budgets if fractions is None else fractions
+    full = raster_full_steps(env, RasterSurvey(spacing=a.raster_spacing, window=a.raster_window))
+    return full, [int(b) for b in budget_steps(full, tuple(float(f) for f in fractions))]
 
 
 def outcomes_from_record(declare_success, final_success: bool, declared: bool, budgets) -> np.ndarray:

@@ -161,7 +161,7 @@ def plot_budget_curves(budgets: dict, path: Path, title: str) -> Path:
         x = np.asarray(m["fractions"], dtype=float) + (i - (n - 1) / 2) * width
         y = 100 * np.asarray(m["rates"], dtype=float)
         ci = 100 * np.asarray(m["ci"], dtype=float).reshape(-1, 2)
-        dqn, oracle = key == "dqn", key == "oracle"
+        dqn, oracle = key == budgets.get("subject", "dqn"), key == "oracle"
         ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y], marker="o" if dqn else ("*" if oracle else "."),
                     ls="--" if oracle else "-", lw=2.2 if dqn else 1.0, capsize=2, color="black" if dqn else None,
                     alpha=1.0 if dqn else 0.75, label=m.get("label", key))

@@ -152,7 +152,12 @@ def _budgets(metrics: dict) -> list[Block]:
                    f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
                    "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
                    + ("the fused belief" if bd.get("judge") == "fused belief" else "the last window's test")
-                   + "). The online methods never read a budget (the trained DQN was trained without the budget in "
+                   + "). " + ("The subject, AC-GPR's DQN told its budget, was trained with a budget drawn per "
+                              "episode from these and the remaining fraction in its observation; it runs once per "
+                              "budget, and when the budget runs out the env declares what the judge holds then. "
+                              "The other online methods never read a budget (the headline DQN"
+                              if "dqn_budget" in bd["methods"] else "The online methods never read a budget (the "
+                              "trained DQN") + " was trained without the budget in "
                    "its observation; the SPRT raster, coarse-to-fine, the info-gain surveyor, the sweep heuristic "
                    "and random do not look at it): each runs one unbudgeted episode under the env's limits, scored "
                    "under budget n by what the env's budget would have declared after step n "
@@ -184,7 +189,8 @@ def _budgets(metrics: dict) -> list[Block]:
         order = list(bd.get("order") or bd["methods"])
         for t in tests:
             by.setdefault(t["method"], {})[t["fraction"]] = t
-        b.append(("p", f"AC-GPR DQN against each non-oracle method at each budget: exact McNemar test on the "
+        subject = bd["methods"].get(bd.get("subject", "dqn"), {}).get("label", "AC-GPR DQN")
+        b.append(("p", f"{subject} against each non-oracle method at each budget: exact McNemar test on the "
                        "discordant episodes (b: the DQN won and the other lost, c: the reverse), p-values Holm-adjusted "
                        f"over all {len(tests)} tests, and the difference of the rates (DQN minus the other) with its "
                        "paired 95 % site-bootstrap interval. Cells: b/c, adjusted p; difference [interval] in points."))

@@ -4,6 +4,9 @@
   installed), reward ``gain``, epsilon ``decay``, ``agent.total_steps`` each, in
   ``agent/<policy>-gain-decay/``; with ``evaluate.headline_seeds`` > 1 the same runs again
   with agent seeds ``agent.seed + 1``, ... in ``agent/seeds/<policy>-gain-decay-seed<k>/``;
+- with ``evaluate.budget_agent`` and ``evaluate.budgets``: the headline DQN again, each episode
+  with a step budget drawn from the budgets and the remaining fraction in its observation, in
+  ``agent/budget/dqn-gain-decay/`` (the budgeted comparison's subject, issue #30);
 - the convergence grid of Fig. 10 / Table IV: the DQN under each epsilon policy of
   ``evaluate.convergence_epsilons`` and Q-learning (epsilon decay), each with each reward of
   ``evaluate.convergence_rewards``, ``evaluate.convergence_steps`` env steps each, in
@@ -30,12 +33,15 @@ from pipelines.config import ConfigError, PipelineConfig
 
 from pipelines.stages.scheduler import Scheduler, Task, run_tasks
 
-__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "HEADLINE_EPSILON", "TRAINING_PRIORITY"]
+__all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "HEADLINE_EPSILON", "BUDGET_AGENT_DIR",
+           "TRAINING_PRIORITY"]
 
 #: The trainings go ahead of the sweep datasets in a shared scheduler (their results are needed first).
 TRAINING_PRIORITY = 0
 
-HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
+HEADLINE_EPSILON = "decay"
+#: where the budget-aware DQN trains (relative to the run directory)
+BUDGET_AGENT_DIR = "agent/budget"  # the headline runs' reward is the [survey] section's ``reward``
 
 
 @dataclass(frozen=True)
@@ -49,8 +55,13 @@ class TrainJob:
     epsilon: str
     steps: int
     stage_dir: str
-    group: str  # "headline", "seed" or "convergence"
+    group: str  # "headline", "seed", "budget" or "convergence"
     seed: int | None = None
+
+    @property
+    def budgeted(self) -> bool:
+        """Whether the job trains with drawn step budgets (the "budget" group)."""
+        return self.group == "budget"
 
     @property
     def label(self) -> str:
@@ -78,6 +89,9 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
     for seed in extra_seeds(cfg):
         jobs += [TrainJob(p, reward, HEADLINE_EPSILON, 0, seed_stage_dir(p, reward, HEADLINE_EPSILON, seed), "seed",
                           seed) for p in peers]
+    if e.budget_agent and e.budgets:
+        jobs.append(TrainJob("dqn", reward, HEADLINE_EPSILON, 0, f"{BUDGET_AGENT_DIR}/dqn-{reward}-{HEADLINE_EPSILON}",
+                             "budget"))
     for eps in e.convergence_epsilons:
         for r in e.convergence_rewards:
             jobs.append(TrainJob("dqn", r, eps, e.convergence_steps, f"agent/{CONVERGENCE_DIR}/dqn-{r}-{eps}",
@@ -123,7 +137,8 @@ def _stage_state(cfg: PipelineConfig, run_dir: Path, job: TrainJob, inputs: dict
     stage_dir = run_dir / job.stage_dir
     if not (stage_dir / "manifest.json").exists():
         return "none"
-    current = stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon), inputs)
+    fractions = tuple(cfg.evaluate.budgets) if job.budgeted else None
+    current = stage_is_current(stage_dir, stage_config(cfg, job.policy, job.reward, job.epsilon, fractions), inputs)
     return "current" if current else "other"
 
 
@@ -135,7 +150,8 @@ def run_job(cfg: PipelineConfig, run_dir: str, job: TrainJob, force: bool) -> di
     jcfg = job_config(cfg, job)
     force = force or _stage_state(jcfg, Path(run_dir), job, upstream_inputs(run_dir)) == "other"
     s = run_train_agent(jcfg, run_dir, job.policy, job.reward, job.epsilon, force=force,
-                        stage_dir=Path(run_dir) / job.stage_dir)
+                        stage_dir=Path(run_dir) / job.stage_dir,
+                        budget_fractions=tuple(cfg.evaluate.budgets) if job.budgeted else None)
     return {"job": job.label, "group": job.group, "stage_dir": job.stage_dir, "skipped": bool(s["skipped"]),
             "steps": s.get("steps"), "episodes": s.get("episodes"), "seconds": time.perf_counter() - t0,
             "train_s": s.get("timings", {}).get("train_s")}

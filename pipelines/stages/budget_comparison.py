@@ -20,6 +20,11 @@ test sites, every method with the run's perceptor and judge (docs/design.md sect
   without the budget in its observation): one unbudgeted episode each, scored under every
   budget by :func:`~pipelines.evaluate.budgets.outcomes_from_record` (what the env's budget
   would have declared at step n).
+- Online, told its budget: the budget-aware DQN (``evaluate.budget_agent``; trained with a budget
+  drawn per episode from the same budgets, the remaining fraction in its observation): one
+  episode per budget, the env's ``step_budget`` reset option (when the budget runs out the env
+  declares what the judge holds then). It is the comparison's subject when trained; the
+  headline DQN is then one more budget-blind row.
 - The info-gain surveyor's sensor model: the per-frequency confusion of the run's perceptor
   (calibrated detector + classifier, the env's) on the val split's B-scans, whole survey
   lines (the run stores no per-frequency val confusion: the classifier's predictions.csv is
@@ -45,9 +50,10 @@ __all__ = ["run_budget_comparison", "val_confusion", "memo_perception", "BUDGET_
 #: the order their tasks are queued: the longest first (the cut rasters go between)
 ONLINE = ("info_gain", "heuristic", "sprt_raster", "coarse_to_fine", "dqn", "random")
 #: every method of the comparison in the report's order (cut_raster_f<k>: one per frequency)
-BUDGET_METHODS = ("dqn", "cut_raster", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain",
+BUDGET_METHODS = ("dqn_budget", "dqn", "cut_raster", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain",
                   "heuristic", "random", "oracle")
 BUDGET_LABELS = {
+    "dqn_budget": "AC-GPR DQN told its budget (ours)",
     "dqn": "AC-GPR DQN (ours; scored from its unbudgeted episode)", "cut_raster_cycle": "cut raster, cycling frequencies",
     "sprt_raster": "SPRT raster (A = 19)", "coarse_to_fine": "coarse-to-fine", "info_gain": "info-gain surveyor",
     "heuristic": "sweep heuristic", "random": "random", "oracle": "oracle: best window of the cut raster",
@@ -102,7 +108,7 @@ def val_confusion(run_dir: Path, perception, frequencies, prior_count: float = 1
                "mean_diagonal_per_frequency": diag}
 
 
-def _env(cfg: PipelineConfig, run_dir: str):
+def _env(cfg: PipelineConfig, run_dir: str, step_budget=None):
     import torch
 
     from pipelines.stages.train_agent import make_env
@@ -110,7 +116,7 @@ def _env(cfg: PipelineConfig, run_dir: str):
 
     torch.set_num_threads(1)
     perception = load_perception(run_dir, calibrated=cfg.survey.calibrated_perception)
-    return make_env(cfg, run_dir, "test", cfg.survey.reward, perception=perception)
+    return make_env(cfg, run_dir, "test", cfg.survey.reward, perception=perception, step_budget=step_budget)
 
 
 def _episodes(cfg: PipelineConfig, n_sites: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,12 +184,33 @@ def _online_task(cfg: PipelineConfig, run_dir: str, method: str, budgets: list[i
             "seconds": time.perf_counter() - t, "cpu_s": time.process_time() - cpu}
 
 
+def _budgeted_task(cfg: PipelineConfig, run_dir: str, budgets: list[int]) -> dict:
+    """The budget-aware DQN once per budget on the headline's episodes (the ``step_budget`` reset
+    option): ``{"success" (episodes, budgets), "steps" (mean per budget), "seconds"}``."""
+    from pipelines.agents.policies import load_policy
+    from pipelines.evaluate.budgets import record_episode
+    from pipelines.stages.agent_trainings import BUDGET_AGENT_DIR, HEADLINE_EPSILON
+
+    t, cpu = time.perf_counter(), time.process_time()
+    env = _env(cfg, run_dir, step_budget=tuple(budgets))
+    policy = load_policy(Path(run_dir) / BUDGET_AGENT_DIR / f"dqn-{cfg.survey.reward}-{HEADLINE_EPSILON}", env, cfg)
+    sites, seeds = _episodes(cfg, len(env.sites))
+    ok = np.zeros((len(sites), len(budgets)), dtype=bool)
+    steps = np.zeros(len(budgets))
+    for j, n in enumerate(budgets):
+        for i, (s, sd) in enumerate(zip(sites, seeds)):
+            r = record_episode(env, policy, int(s), int(sd), {"step_budget": int(n)})
+            ok[i, j] = bool(r["success"])
+            steps[j] += r["steps"] / len(sites)
+    return {"success": ok, "steps": steps.tolist(), "seconds": time.perf_counter() - t,
+            "cpu_s": time.process_time() - cpu}
+
+
 def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callable[[str], None] | None = None,
                           scheduler: Scheduler | None = None, workers: int | None = None) -> dict:
     """The budgeted comparison (module doc) on ``workers`` processes (default
     ``evaluate.workers``; ``scheduler``'s when given)."""
-    from pipelines.evaluate.budgets import budget_steps, compare_methods, raster_full_steps
-    from pipelines.agents.baselines import RasterSurvey
+    from pipelines.evaluate.budgets import compare_methods, comparison_budgets
 
     say = log or (lambda msg: None)
     t0 = time.perf_counter()
@@ -191,8 +218,7 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
     e, a = cfg.evaluate, cfg.agent
     fractions = tuple(float(f) for f in e.budgets)
     env = _env(cfg, str(run_dir))
-    full = raster_full_steps(env, RasterSurvey(spacing=a.raster_spacing, window=a.raster_window))
-    budgets = [int(b) for b in budget_steps(full, fractions)]
+    full, budgets = comparison_budgets(cfg, env)
     F = env.n_frequencies
     sites, _ = _episodes(cfg, len(env.sites))
     t = time.perf_counter()
@@ -206,6 +232,9 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
     tasks += [Task(f"budget:{key}", _cut_task, (cfg, str(run_dir), k, cyc, budgets, k == mid and not cyc))
               for key, k, cyc in cut]
     tasks += [Task(f"budget:{m}", _online_task, (cfg, str(run_dir), m, budgets, confusion)) for m in ONLINE[4:]]
+    budget_agent = bool(e.budget_agent)
+    if budget_agent:
+        tasks.insert(0, Task("budget:dqn_budget", _budgeted_task, (cfg, str(run_dir), budgets)))
     n = max(1, int(e.workers if workers is None else workers))
     results = run_tasks(tasks, min(n, len(tasks)), scheduler)
     by = {t.key.split(":", 1)[1]: r for t, r in zip(tasks, results)}
@@ -216,6 +245,10 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
         seconds[m] = by[m]["seconds"]
         extra[m] = {"mean_steps_unbudgeted": by[m]["steps"], "truncations_unbudgeted": by[m]["truncations"],
                     "success_unbudgeted": float(np.mean(by[m]["full_success"]))}
+    if budget_agent:
+        matrices["dqn_budget"] = by["dqn_budget"]["success"]
+        seconds["dqn_budget"] = by["dqn_budget"]["seconds"]
+        extra["dqn_budget"] = {"mean_steps_per_budget": by["dqn_budget"]["steps"]}
     for key, k, cyc in cut:
         matrices[key] = by[key]["success"][sites]
         seconds[key] = by[key]["seconds"]
@@ -223,9 +256,11 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
             matrices["oracle"] = by[key]["oracle"][sites]
     freq_mhz = [float(v) / 1e6 for v in env.sites[0].frequencies]
     labels = {**BUDGET_LABELS, **{f"cut_raster_f{k}": f"cut raster, {freq_mhz[k]:g} MHz" for k in range(F)}}
-    order = ["dqn"] + [f"cut_raster_f{k}" for k in range(F)] + [m for m in BUDGET_METHODS[2:]]
+    order = (["dqn_budget"] if budget_agent else []) + ["dqn"] + [f"cut_raster_f{k}" for k in range(F)] + \
+        [m for m in BUDGET_METHODS[3:]]
     reference = f"cut_raster_f{mid}"
-    out = compare_methods({m: matrices[m] for m in order}, sites, fractions, reference=reference, subject="dqn",
+    subject = "dqn_budget" if budget_agent else "dqn"
+    out = compare_methods({m: matrices[m] for m in order}, sites, fractions, reference=reference, subject=subject,
                           exclude=("oracle",), n_boot=e.budget_bootstrap, seed=e.seed)
     for m, d in out["methods"].items():
         d["label"] = labels[m]

@@ -77,9 +77,11 @@ def upstream_inputs(run_dir: str | Path) -> dict[str, str]:
     return out
 
 
-def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str = "gain", perception=None):
+def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str = "gain", perception=None,
+             step_budget=None):
     """A :class:`SurveyEnv` over the ``split`` sites ("train" or "test") of ``run_dir`` with
-    the run's perception (or ``perception``)."""
+    the run's perception (or ``perception``) and ``step_budget`` (the env's: None, a number of
+    steps or a sequence each episode draws from; with the budget in the observation)."""
     from pipelines.stages.upstream import load_perception
     from pipelines.survey import SurveyEnv
     from pipelines.stages.upstream import run_sites
@@ -88,7 +90,7 @@ def make_env(cfg: PipelineConfig, run_dir: str | Path, split: str, reward: str =
     sites = run_sites(cfg.survey, run_dir, split)
     if perception is None:
         perception = load_perception(run_dir, calibrated=scfg.calibrated_perception)
-    return SurveyEnv(sites=sites, config=scfg, perception=perception)
+    return SurveyEnv(sites=sites, config=scfg, perception=perception, step_budget=step_budget)
 
 
 def test_split_name(run_dir: Path) -> str:
@@ -107,11 +109,14 @@ def test_split_name(run_dir: Path) -> str:
 def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn", reward: str = "gain",
                     epsilon: str = "decay", force: bool = False, resume: bool = True,
                     log: Callable[[str], None] | None = None, callback: Callable | None = None,
-                    stage_dir: str | Path | None = None) -> dict:
+                    stage_dir: str | Path | None = None, budget_fractions: tuple[float, ...] | None = None) -> dict:
     """Train ``policy`` with reward ``reward`` and exploration ``epsilon`` on the train sites
     of ``run_dir`` (module doc), into ``stage_dir`` (default ``agent/<policy>-<reward>-<epsilon>``;
     the evaluate stage keeps its shorter convergence runs apart). ``callback(record, info, agent)`` is called after every
     training episode (progress, tests; it may raise StopTraining or KeyboardInterrupt).
+    ``budget_fractions``: each training episode draws its step budget from these fractions of
+    the raster's full survey (:func:`pipelines.evaluate.budgets.comparison_budgets`) and sees
+    the remaining fraction in its observation (issue #30; None: no budget).
     Returns a summary dict (stage_dir, skipped, steps, episodes, timings, ...)."""
     import torch
 
@@ -122,7 +127,7 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     cfg = with_dataset_config(cfg, run_dir)
     say = log or (lambda msg: None)
     inputs = upstream_inputs(run_dir)
-    config = stage_config(cfg, policy, reward, epsilon)
+    config = stage_config(cfg, policy, reward, epsilon, budget_fractions)
     stage_dir = Path(stage_dir) if stage_dir is not None else agent_dir(run_dir, policy, reward, epsilon)
     if policy == "sb3" and not sb3_available():
         raise ArtefactError(f"policy 'sb3': {SB3_MISSING}")
@@ -147,6 +152,12 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
 
     t0 = time.perf_counter()
     env = make_env(cfg, run_dir, "train", reward)
+    if budget_fractions:
+        from pipelines.evaluate.budgets import comparison_budgets
+
+        budgets = comparison_budgets(cfg, env, budget_fractions)[1]
+        env = make_env(cfg, run_dir, "train", reward, perception=env.perception, step_budget=tuple(budgets))
+        say(f"train-agent: each episode draws its step budget from {budgets}")
     say(f"train-agent {policy}-{reward}-{epsilon}: {len(env.sites)} train sites, budget "
         f"{cfg.agent.total_steps or '-'} steps / {cfg.agent.total_episodes or '-'} episodes")
     old_threads = torch.get_num_threads()

@@ -126,12 +126,15 @@ budget), declared in the observation space from the start. Every step's info als
 ``declare_success`` (whether a declaration now would succeed; ground truth, like
 ``declare_reward``) and ``step_budget`` (the episode's budget or None), from which a
 budget-blind policy's success under every budget can be read off one unbudgeted episode
-(:mod:`pipelines.evaluate.budgets`).
+(:mod:`pipelines.evaluate.budgets`). A sequence ``step_budget=(n1, n2, ..., None)`` draws each
+episode's budget from it at reset (uniformly, with the env's seeded RNG, after every other
+draw of the reset; None: no budget), as a budget-aware agent is trained.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from collections import deque
 
 import gymnasium as gym
@@ -170,7 +173,8 @@ class SurveyEnv(gym.Env):
     render_mode: None or "rgb_array" (area map with pipe and path beside the observed B-scan).
     Episodes are seeded by ``reset(seed=...)``.
 
-    step_budget: the episodes' step budget (None: none; module doc, "Step budget").
+    step_budget: the episodes' step budget (None: none; module doc, "Step budget"), or a
+    sequence of budgets (ints or None) each episode draws its own from.
     budget_obs: show the remaining budget fraction in the platform vector (None: when
     ``step_budget`` is given).
 
@@ -184,7 +188,7 @@ class SurveyEnv(gym.Env):
 
     def __init__(self, sites: list[Site], config: SurveyConfig | dict | None = None,
                  perception: Perception | str | None = None, render_mode: str | None = None,
-                 step_budget: int | None = None, budget_obs: bool | None = None):
+                 step_budget: int | Sequence[int | None] | None = None, budget_obs: bool | None = None):
         if config is None:
             config = SurveyConfig()
         elif isinstance(config, dict):
@@ -210,7 +214,14 @@ class SurveyEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.step_budget: int | None = _check_budget(step_budget)
+        if isinstance(step_budget, (list, tuple)):
+            if not step_budget:
+                raise ValueError("step_budget: an empty sequence of budgets to draw from")
+            self.budget_choices: tuple[int | None, ...] | None = tuple(_check_budget(b) for b in step_budget)
+            self.step_budget: int | None = None
+        else:
+            self.budget_choices = None
+            self.step_budget = _check_budget(step_budget)
         self.budget_obs = bool(step_budget is not None if budget_obs is None else budget_obs)
 
         c = config
@@ -351,7 +362,12 @@ class SurveyEnv(gym.Env):
         self._heading: int | None = None
         self._spacing = float(c.trace_spacing) if c.trace_spacing > 0 else self._site.spacing
         self._battery = float(c.battery_capacity)
-        self._budget = _check_budget(options["step_budget"]) if "step_budget" in options else self.step_budget
+        if "step_budget" in options:
+            self._budget = _check_budget(options["step_budget"])
+        elif self.budget_choices is not None:
+            self._budget = self.budget_choices[int(self.np_random.integers(len(self.budget_choices)))]
+        else:
+            self._budget = self.step_budget
         self._steps = 0
         self._traces = 0
         self._distance = 0.0
