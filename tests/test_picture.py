@@ -85,6 +85,16 @@ def test_radargram_rule_on_other_frames():
     assert find_radargram(flat) == Rect(0, 40, 0, 60)
 
 
+def test_a_status_bars_text_across_a_narrow_radargram_is_not_radargram():
+    # anti-aliased text over more than half of a narrow radargram's width takes many grays in a
+    # few rows: short runs, read as decoration, not bridged onto the radargram
+    bscan = synthetic_bscan(rows=256, cols=307, seed=5)
+    rgba, box = export_frame(bscan, top=11, left=10, right=26, bottom=22, bar=22, paper=40, bar_gray=190)
+    assert np.abs(np.subtract(find_radargram(rgba[..., 0].copy()).box, box)).max() <= 2
+    codes = np.array([2] * 50 + [0] * 10 + [2] + [0] * 3 + [2, 2] + [0] * 2)
+    assert longest_group(codes, 15) == (0, 66) and longest_group(codes, 15, min_run=3) == (0, 50)
+
+
 def test_radargram_rule_pieces():
     lines = np.array([[9] * 10, [5, 5, 5, 5, 5, 5, 1, 2, 3, 4], list(range(10)), [130] * 10], np.uint8)
     codes, median = classify_lines(lines, RadargramRule(silence=100))

@@ -16,8 +16,10 @@ the current rectangle) is classed by the share of its pixels that take its most 
   line, a column through tick labels, a status bar with its text, a saturated band).
 
 Along each direction the radargram is the longest group of radargram and silent lines, where
-groups separated by no more than ``bridge`` (15 %) of the frame's size in decoration lines
-count as one (saturated bands, marker lines drawn across the radargram), and the group with the
+runs shorter than ``min_run`` (1.5 %) of the frame's size are read as decoration (the rows through
+a status bar's or an axis label's text: anti-aliased glyphs over part of a narrow line can take
+many grays) and groups separated by no more than ``bridge`` (15 %) of the frame's size in
+decoration lines count as one (saturated bands, marker lines drawn across the radargram), and the group with the
 most radargram lines wins. Columns are classed over the current rows, then rows over the new
 columns, and so again until the rectangle stops changing (at most ``iterations`` times). A
 picture that is all radargram (P-GPR's images, ``acgpr convert``'s PNGs) comes back whole; one
@@ -68,12 +70,13 @@ class Rect:
 @dataclass(frozen=True)
 class RadargramRule:
     """The thresholds of the module doc: ``dominant`` (share of a line in one gray, 0-1),
-    ``silence`` (gray levels from the radargram's median), ``bridge`` (share of the frame's
-    size), ``iterations`` (passes over columns and rows)."""
+    ``silence`` (gray levels from the radargram's median), ``bridge`` and ``min_run`` (shares
+    of the frame's size), ``iterations`` (passes over columns and rows)."""
 
     dominant: float = 0.5
     silence: float = 24.0
     bridge: float = 0.15
+    min_run: float = 0.015
     iterations: int = 4
 
 
@@ -98,13 +101,17 @@ def classify_lines(lines: np.ndarray, rule: RadargramRule) -> tuple[np.ndarray, 
     return codes, median
 
 
-def longest_group(codes: np.ndarray, bridge: int) -> tuple[int, int] | None:
+def longest_group(codes: np.ndarray, bridge: int, min_run: int = 1) -> tuple[int, int] | None:
     """(start, stop) of the group of non-decoration lines in ``codes`` (n,) with the most
     RADARGRAM lines, runs whose gaps of decoration lines are at most ``bridge`` long counting
-    as one group; None when there is no radargram line."""
+    as one group and runs shorter than ``min_run`` lines left out; None when there is no
+    radargram line."""
     keep = np.asarray(codes) != DECORATION
     edges = np.diff(np.concatenate([[0], keep.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    long_enough = stops - starts >= min_run
+    if long_enough.any():
+        starts, stops = starts[long_enough], stops[long_enough]
     groups: list[list[int]] = []
     for a, b in zip(starts, stops):
         if groups and a - groups[-1][1] <= bridge:
@@ -127,11 +134,13 @@ def find_radargram(gray: np.ndarray, rule: RadargramRule = RadargramRule()) -> R
     rows, cols = g.shape
     rect = Rect(0, rows, 0, cols)
     for _ in range(max(1, rule.iterations)):
-        span = longest_group(classify_lines(rect.crop(g).T, rule)[0], int(rule.bridge * cols))
+        span = longest_group(classify_lines(rect.crop(g).T, rule)[0], int(rule.bridge * cols),
+                             max(2, int(rule.min_run * cols)))
         if span is None:
             return rect
         inner = Rect(rect.row0, rect.row1, rect.col0 + span[0], rect.col0 + span[1])
-        span = longest_group(classify_lines(inner.crop(g), rule)[0], int(rule.bridge * rows))
+        span = longest_group(classify_lines(inner.crop(g), rule)[0], int(rule.bridge * rows),
+                             max(2, int(rule.min_run * rows)))
         if span is None:
             return rect
         new = Rect(inner.row0 + span[0], inner.row0 + span[1], inner.col0, inner.col1)
