@@ -57,7 +57,7 @@ def rebar_rows(model, lines: int, seed: int, column_scale, workdir: Path, only=N
             spec = rebar_row_spec(ins.frequency, rng, scene_id=k)
             cfg = slab_config(ins)
             t = time.perf_counter()
-            cached = workdir / f"row_{i}_{k}-sim.npz"
+            cached = workdir / f"row_s{seed}_{i}_{k}-sim.npz"
             if keep and cached.exists():  # a kept simulation of the same draw
                 z = np.load(cached)
                 sim = {"traces": z["traces"], "truth": wall_truth(spec, cfg), "cell_updates": int(z["cell_updates"])}
@@ -68,7 +68,7 @@ def rebar_rows(model, lines: int, seed: int, column_scale, workdir: Path, only=N
             sim_s = time.perf_counter() - t
             rec = record_line(sim["traces"], cfg.time_window / cfg.n_samples, spec.trace_spacing, sim["truth"], ins,
                               rng)
-            path = workdir / f"row_{i}_{k}.sgy"
+            path = workdir / f"row_s{seed}_{i}_{k}.sgy"
             write_segy(path, rec.traces, rec.dt, trace_spacing=rec.trace_spacing, frequency=rec.frequency,
                        time_zero=rec.time_zero, sample_format=3)
             inp = read_for_detector(path)
@@ -77,7 +77,7 @@ def rebar_rows(model, lines: int, seed: int, column_scale, workdir: Path, only=N
             if keep:
                 from pipelines.detector.overlay import draw_overlay
 
-                draw_overlay(inp.image, det, workdir / f"row_{i}_{k}-detect.png", scale=1)
+                draw_overlay(inp.image, det, workdir / f"row_s{seed}_{i}_{k}-detect.png", scale=1)
             cov = apex_coverage(boxes, rec.apexes)
             o2o = one_to_one([(boxes, det.classes, det.scores)], [(rec.boxes, rec.classes)], -np.inf, 0.3)
             rows.append({"bars": int(len(rec.apexes)), "found": int(cov["found"].sum()), "boxes": int(len(boxes)),

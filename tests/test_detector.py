@@ -256,19 +256,19 @@ def test_detect_cli_bad_inputs(tmp_path):
 def test_bscan_image_resamples_to_the_trained_geometry_and_maps_back():
     from pipelines.detector.geometry import bscan_image
 
-    # a 400 MHz record: 8 ns x 1.6 GHz / 400 MHz = 32 ns of it fill the 256 rows, and
-    # 1.4 mm x 4 = 5.6 mm of line one column
+    # a 400 MHz record: 8 ns x sqrt(1.6 GHz / 400 MHz) = 16 ns of it fill the 256 rows, and
+    # 1.4 mm x 2 = 2.8 mm of line one column
     dt, spacing, f = 0.1e-9, 0.02, 400e6
     b = np.random.default_rng(0).normal(size=(500, 512)).astype(np.float32)
     img, m = bscan_image(b, dt, spacing, f)
-    assert img.dtype == np.uint8 and img.shape == (256, round(500 * 0.02 / 0.0056))
-    assert m.samples_per_row == pytest.approx(32e-9 / dt / 256)
+    assert img.dtype == np.uint8 and img.shape == (256, round(500 * 0.02 / 0.0028))
+    assert m.samples_per_row == pytest.approx(16e-9 / dt / 256)
     assert m.traces_per_column == pytest.approx(500 / img.shape[1])
     back = m.to_file(np.array([[10.0, 20.0, 30.0, 40.0]]))
     np.testing.assert_allclose(back[0], [10 * m.traces_per_column, 20 * m.samples_per_row,
                                          30 * m.traces_per_column, 40 * m.samples_per_row])
     short, m2 = bscan_image(b[:, :100], dt, spacing, f)  # a record shorter than the window
-    assert short.shape[0] == 256 and np.all(short[int(256 * 100 / 320) + 2:] == 128)
+    assert short.shape[0] == 256 and np.all(short[int(256 * 100 / 160) + 2:] == 128)
 
 
 FIELD = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "field"

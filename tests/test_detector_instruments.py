@@ -109,14 +109,14 @@ def test_a_records_direct_wave_is_brought_to_pgpr_row_and_boxes_map_back(pretrig
     from pipelines.detector.geometry import bscan_image
     from pipelines.detector.layout import TRAINED_DIRECT_WAVE_ROW
 
-    f, dt = 1.0e9, 25e-12  # a 1 GHz record: 12.8 ns fill the 256 rows, 2 samples a row
+    f, dt = 1.0e9, 25e-12  # a 1 GHz record: 8 ns x sqrt(1.6) = 10.1 ns fill the 256 rows
     tr, apex_t, t_w = hyperbola_line(n_traces=161, spacing=0.005, n_samples=900, dt=dt, x0=0.4, depth=0.08, f=f)
     shift = int(round(pretrigger_ns * 1e-9 / dt))
     rec = np.concatenate([np.zeros((tr.shape[0], shift)), tr], axis=1)[:, :900]
     img, m = bscan_image(rec, dt, 0.005, f, TRAINED_DIRECT_WAVE_ROW)
     level = np.abs(img.astype(float) - 128).mean(axis=1)  # the direct wave saturates a band of rows
     band = np.flatnonzero(level >= 0.9 * level.max())
-    assert abs((band[0] + band[-1]) / 2 - TRAINED_DIRECT_WAVE_ROW) <= 1.5 and band[-1] - band[0] < 25, band
+    assert abs((band[0] + band[-1]) / 2 - TRAINED_DIRECT_WAVE_ROW) <= 1.5 and band[-1] - band[0] < 30, band
     direct = shift + t_w / dt  # the direct wave's sample in the file
     assert m.sample_offset == pytest.approx(direct - TRAINED_DIRECT_WAVE_ROW * m.samples_per_row, abs=1.0)
     assert m.n_samples == 900

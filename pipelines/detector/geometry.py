@@ -2,13 +2,19 @@
 
 The shipped model saw P-GPR's geometry: 256 rows over 8 ns at 1.6 GHz, ~1.4 mm of line per
 column (:mod:`.layout`). A B-scan from another file (n_traces, n_samples, with its dt, trace
-spacing and antenna frequency where the header gives them) is resampled so that it looks
-the same in wavelengths: the rows span 8 ns x 1.6 GHz / f of the record (8 ns when f is not
-known, the whole record when dt is not known) from where the direct wave lands on P-GPR's row
-for it (``direct_wave_row``: the record's strongest mean |amplitude| in its first half of the
-window is taken as the direct wave; a pre-trigger longer or shorter than P-GPR's is cut or
-padded with each trace's first sample), the columns 1.4 mm x 1.6 GHz / f of the line
-(one trace per column when the spacing is not known); amplitudes become gray levels with
+spacing and antenna frequency where the header gives them) is resampled halfway, in log
+scale, between P-GPR's seconds and metres and P-GPR's wavelengths: the rows span
+8 ns x sqrt(1.6 GHz / f) of the record (8 ns when f is not known, the whole record when dt is
+not known), the columns 1.4 mm x sqrt(1.6 GHz / f) of the line (one trace per column when the
+spacing is not known). A target's hyperbola keeps its shape in seconds and metres, whatever the
+antenna, while the wavelet's length goes as 1 / f: scaling by 1.6 GHz / f (the wavelet as
+P-GPR's) makes a bar at a given cover look deeper and flatter at 2.6 GHz and shallower at 1 GHz
+than P-GPR's, no scaling makes the wavelet 1.6x longer or shorter; the square root splits the
+error (docs/results.md section 5, "Other instruments": measured on simulated rebar rows at
+1-2.6 GHz, the three rules side by side). The rows start where the direct wave lands on
+P-GPR's row for it (``direct_wave_row``: the record's strongest mean |amplitude| in its first
+half of the window is taken as the direct wave; a pre-trigger longer or shorter than P-GPR's is
+cut or padded with each trace's first sample); amplitudes become gray levels with
 the simulation renderer's mapping (:func:`pipelines.detector.render.gray_map`, mid-gray 128,
 the 99th percentile of |amplitude| below the direct wave at full scale). An 8-bit image is
 taken as it is, or its radargram cropped out of a screenshot's frame
@@ -18,6 +24,7 @@ of the file, for a picture its own pixels (column, row).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,7 +82,7 @@ def bscan_image(bscan: np.ndarray, dt: float | None = None, spacing: float | Non
     b = np.asarray(bscan, dtype=np.float64)
     n_tr, n_s = b.shape
     n_file = n_s
-    scale_f = TRAINED_FREQUENCY / frequency if frequency and frequency > 0 else 1.0
+    scale_f = math.sqrt(TRAINED_FREQUENCY / frequency) if frequency and frequency > 0 else 1.0
     if dt and dt > 0:
         window = TRAINED_WINDOW * scale_f
         samples_per_row = window / dt / IMAGE_ROWS
