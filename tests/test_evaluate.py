@@ -145,11 +145,14 @@ def test_training_plan():
     assert len({j.stage_dir for j in jobs}) == len(jobs)
     assert "sb3-gain-decay" not in [j.label for j in training_jobs(cfg, include_sb3=False)]
     from dataclasses import replace
-    told = [j for j in jobs if j.group == "budget"]  # the DQN told its budget (evaluate.budget_agent)
+    assert not e.budget_agent and not [j for j in jobs if j.group == "budget"]  # quick: over its 30 minutes
+    on = training_jobs(replace(cfg, evaluate=replace(e, budget_agent=True)))
+    told = [j for j in on if j.group == "budget"]  # the DQN told its budget (evaluate.budget_agent)
     assert [(j.policy, j.stage_dir, j.steps, j.budgeted) for j in told] == [
-        ("dqn", "agent/budget/dqn-gain-decay", 0, True)] and not any(j.budgeted for j in jobs if j not in told)
-    assert not [j for j in training_jobs(replace(cfg, evaluate=replace(e, budget_agent=False))) if j.group == "budget"]
-    assert not [j for j in training_jobs(replace(cfg, evaluate=replace(e, budgets=()))) if j.group == "budget"]
+        ("dqn", "agent/budget/dqn-gain-decay", 0, True)] and not any(j.budgeted for j in on if j not in told)
+    assert preset("standard").evaluate.budget_agent and preset("smoke").evaluate.budget_agent
+    assert not [j for j in training_jobs(replace(cfg, evaluate=replace(e, budget_agent=True, budgets=())))
+                if j.group == "budget"]
     with pytest.raises(ConfigError, match="convergence_rewards"):
         training_jobs(replace(cfg, evaluate=replace(e, convergence_rewards=("fast",))))
     from pipelines.config import apply_overrides

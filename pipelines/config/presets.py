@@ -80,7 +80,9 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
         "generate": QUICK_WORLD,
         "classifier": {"survey_sites": 400, "patience": 10, "learning_curve": (), **WORLD_CROPS},
         "survey": WORLD_SURVEY,
-        "evaluate": QUICK_SWEEPS,
+        # the DQN told its budget is a fourth 60,000-step training (843 s beside other jobs, 2026-12-24
+        # night): over the quick run's 30 minutes, so it is the standard preset's (and --set's)
+        "evaluate": {**QUICK_SWEEPS, "budget_agent": False},
     },
     "standard": {
         "generate": STANDARD_WORLD,
