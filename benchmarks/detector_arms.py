@@ -13,7 +13,10 @@ split would leak, and whole-name blocks would hold out one device at a time (nam
 device). ``--fold`` picks which folds are held out (each one a separate training, with every
 ``--seeds``); ``--pair F:S`` instead runs fold F with seed S (repeatable: ``--pair 0:0 --pair
 1:1 --pair 2:2`` gives three trainings that differ in both). The arm's fold figure is the
-mean over its runs. ``--threads`` sets torch's threads (two arms side by side on the 2 cores
+mean over its runs. An arm with ``instrument_lines=N`` mixes N simulated lines of other instruments
+(seed 1000, apart from ``benchmarks/detector_instruments.py``'s seeds 0-2; kept under ``--cache``)
+into the real draws at ``instrument_fraction``; ``--save-models DIR`` writes each training's
+model file (for ``detector_instruments.py --model``). ``--threads`` sets torch's threads (two arms side by side on the 2 cores
 at one thread each are faster in all than one at a time on both: torch's two threads lose
 much of their gain on small convolutions). ``--val`` also scores every training on P-GPR val. Printed: one
 row per arm (mean +- sd over seeds and folds of mAP@0.5 and mAP@[.5:.95] on the held-out block;
@@ -92,6 +95,8 @@ def main() -> None:
     ap.add_argument("--pair", action="append", default=[], help="F:S, fold F with seed S (repeatable)")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--val", action="store_true")
+    ap.add_argument("--cache", default="data/arms", help="where an arm's simulated instrument lines are kept")
+    ap.add_argument("--save-models", default="", help="write each training's model file here")
     ap.add_argument("--root", default="")
     ap.add_argument("--out", default="")
     args = ap.parse_args()
@@ -120,13 +125,29 @@ def main() -> None:
             run = DetectorRun(replace(cfg, eval_every=max(100, args.steps // 6)), steps=args.steps,
                               learning_rate=args.lr, seed=seed)
             t = time.perf_counter()
-            model, hist = train_detector(ImageSource(fit), run, hold)
+            source = ImageSource(fit)
+            if cfg.instrument_lines:  # simulated lines of other instruments beside the real images
+                from pipelines.detector.train import MixedSource
+                from pipelines.stages.train_detector import instrument_lines
+
+                sim = instrument_lines(replace(cfg, seed=1000), Path(args.cache), print)
+                source = MixedSource([source, ImageSource(sim)], [1 - cfg.instrument_fraction, cfg.instrument_fraction])
+            model, hist = train_detector(source, run, hold)
             sec = time.perf_counter() - t
             rec = {"fold": fold, "seed": seed, "steps": args.steps, "seconds": round(sec, 1),
                    "fold_score": score(model, hold), "history": hist}
             if args.val:
                 rec["val"] = score(model, val)
             runs.append(rec)
+            if args.save_models:  # the arm's model as a model file (threshold from the held-out block)
+                from pipelines.detector.model_file import save_detector
+                from pipelines.detector.numpy_net import export_weights
+                from pipelines.stages.train_detector import _input_meta
+
+                Path(args.save_models).mkdir(parents=True, exist_ok=True)
+                save_detector(Path(args.save_models) / f"{name}-f{fold}-s{seed}.npz", export_weights(model.state_dict()),
+                              {"classes": list(DETECTOR_CLASSES), "score_threshold": rec["fold_score"]["threshold"],
+                               "flip_average": False, **_input_meta(model)})
             print(f"{name} fold {fold} seed {seed}: held-out mAP@0.5 {rec['fold_score']['map50']:.3f} "
                   f"[.5:.95] {rec['fold_score']['map50_95']:.3f}"
                   + (f"  val {rec['val']['map50']:.3f} / {rec['val']['map50_95']:.3f}" if args.val else "")

@@ -124,3 +124,39 @@ def test_a_records_direct_wave_is_brought_to_pgpr_row_and_boxes_map_back(pretrig
     assert back[1] == pytest.approx(direct, abs=1.0)  # the row goes back to the direct wave's sample
     plain, m0 = bscan_image(rec, dt, 0.005, f)  # without alignment: the record from its first sample
     assert m0.sample_offset == 0.0
+
+
+def test_instrument_lines_are_labelled_in_the_detectors_pixels_and_kept_without_pickle(tmp_path):
+    from pipelines.detector.instruments import instrument_examples, load_examples, save_examples
+    from pipelines.detector.train import ImageSource, MixedSource
+
+    ins = Instrument("2.3 GHz test", 2.3e9, 5e-9, 200, 0.004, noise=(0.0, 0.0))
+    (line,) = instrument_examples(1, seed=3, instruments=(ins,), n_bars=(2, 2))
+    assert line.image.dtype == np.uint8 and line.image.shape[0] == 256 and line.device == "SIM"
+    assert len(line.boxes) == 2 and np.all(line.classes == 0)
+    b = line.boxes
+    assert np.all((b[:, 0] >= 0) & (b[:, 2] <= line.image.shape[1]) & (b[:, 0] < b[:, 2]) & (b[:, 1] < b[:, 3]))
+    # each box holds its bar's echo: the strongest column-contrast below the direct wave lies inside
+    img = line.image.astype(float) - np.median(line.image, axis=1, keepdims=True)
+    for x0, y0, x1, y1 in b:
+        inside = np.abs(img[int(y0):int(y1), int(x0):int(x1)]).mean()
+        outside = np.abs(img[int(y0):int(y1), :]).mean()
+        assert inside > outside
+    save_examples(tmp_path / "lines.npz", [line, line])
+    back = load_examples(tmp_path / "lines.npz")
+    assert len(back) == 2 and np.array_equal(back[1].image, line.image) and np.array_equal(back[0].boxes, line.boxes)
+    # a mixed source draws from each source in proportion
+    class Tag:
+        def __init__(self, k):
+            self.k = k
+
+        def draw(self, rng):
+            return self.k
+
+    rng = np.random.default_rng(0)
+    mix = MixedSource([Tag(0), Tag(1)], [0.75, 0.25])
+    share = np.mean([mix.draw(rng) for _ in range(4000)])
+    assert 0.22 < share < 0.28
+    assert ImageSource(back).draw(rng)[0].shape[0] == 256
+    with pytest.raises(ValueError, match="weight"):
+        MixedSource([Tag(0)], [0.0])

@@ -100,12 +100,20 @@ class DetectorConfig:
     """(min, max) range of its random stretch in time"""
     augment_off_fraction: float = 0.0
     """the last fraction of each run's steps trained without the mosaic and the vertical jitter"""
+    instrument_lines: int = 0
+    """simulated rebar rows recorded by other instruments' profiles (1-2.6 GHz,
+    pipelines.detector.instruments) mixed into the real training images (0: none); simulated
+    once per stage directory and kept there"""
+    instrument_fraction: float = 0.25
+    """the share of training draws taken from those lines"""
 
     def __post_init__(self):
         if self.box_head not in ("centre", "dense"):
             raise ValueError(f"detector.box_head must be 'centre' or 'dense' (got {self.box_head!r})")
         if not 0 <= self.ema_decay < 1:
             raise ValueError(f"detector.ema_decay must lie in [0, 1) (got {self.ema_decay})")
+        if self.instrument_lines < 0 or not 0 <= self.instrument_fraction < 1:
+            raise ValueError("detector.instrument_lines must be >= 0 and instrument_fraction in [0, 1)")
         if not 0 <= self.mosaic_prob <= 1 or not 0 <= self.augment_off_fraction <= 1:
             raise ValueError("detector.mosaic_prob and detector.augment_off_fraction must lie in [0, 1]")
         if not 0 < self.vertical_scale[0] <= self.vertical_scale[1] or self.capacity <= 0 or self.width < 1:

@@ -60,6 +60,15 @@ class ImageMapping:
         return b
 
 
+    def to_image(self, boxes: np.ndarray) -> np.ndarray:
+        """Boxes (N, 4) of the file (trace0, sample0, trace1, sample1) -> the image's pixels (x0, y0,
+        x1, y1): :meth:`to_file` undone (not clipped)."""
+        b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4) - np.array(
+            [self.trace_offset, self.sample_offset, self.trace_offset, self.sample_offset])
+        return b / np.array([self.traces_per_column, self.samples_per_row, self.traces_per_column,
+                             self.samples_per_row])
+
+
 def image_identity(image: np.ndarray) -> ImageMapping:
     """The mapping of an image taken as it is (one column per trace, one row per sample)."""
     return ImageMapping(1.0, 1.0, int(image.shape[1]), int(image.shape[0]))

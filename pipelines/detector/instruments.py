@@ -31,7 +31,8 @@ import numpy as np
 
 from pipelines.scenes.walls import WallObject, WallSpec, WallTruth
 
-__all__ = ["Instrument", "INSTRUMENTS", "RecordedLine", "rebar_row_spec", "record_line", "slab_config"]
+__all__ = ["Instrument", "INSTRUMENTS", "RecordedLine", "rebar_row_spec", "record_line", "slab_config",
+           "instrument_examples", "save_examples", "load_examples"]
 
 
 @dataclass(frozen=True)
@@ -169,3 +170,58 @@ def record_line(traces: np.ndarray, dt: float, spacing: float, truth: list[WallT
                         np.array([tr.label for tr in truth], dtype=np.int64),
                         {"pretrigger_s": pre, "ringing": ring_a, "ringing_decay_s": decay, "gain_db": gain_db,
                          "noise": noise})
+
+
+def instrument_examples(n_lines: int, seed: int, instruments: tuple[Instrument, ...] = INSTRUMENTS,
+                        n_bars: tuple[int, int] = (4, 9), log=None) -> list:
+    """``n_lines`` labelled detector images of simulated rebar rows, line k recorded by
+    ``instruments[k % len]`` (:func:`record_line`) and read the way ``acgpr detect`` reads a field
+    file (:func:`pipelines.detector.geometry.bscan_image`, the direct wave on P-GPR's row), the
+    labels mapped into its pixels: training lines for other instruments (``n_bars`` bars a row,
+    drawn per line; seeds of their own, apart from the benchmark's). Returns
+    :class:`pipelines.detector.pgpr.PgprImage` objects (device "SIM")."""
+    from pipelines.generate.walls import simulate_wall
+
+    from .geometry import bscan_image
+    from .layout import TRAINED_DIRECT_WAVE_ROW
+    from .pgpr import PgprImage
+
+    out = []
+    for k in range(n_lines):
+        ins = instruments[k % len(instruments)]
+        rng = np.random.default_rng([seed, 7919, k])
+        spec = rebar_row_spec(ins.frequency, rng, n_bars=int(rng.integers(n_bars[0], n_bars[1] + 1)), scene_id=k)
+        cfg = slab_config(ins)
+        sim = simulate_wall(spec, cfg)
+        rec = record_line(sim["traces"], cfg.time_window / cfg.n_samples, spec.trace_spacing, sim["truth"], ins, rng)
+        img, mapping = bscan_image(rec.traces, rec.dt, rec.trace_spacing, rec.frequency, TRAINED_DIRECT_WAVE_ROW)
+        boxes = mapping.to_image(rec.boxes)
+        boxes[:, [0, 2]] = np.clip(boxes[:, [0, 2]], 0, img.shape[1])
+        boxes[:, [1, 3]] = np.clip(boxes[:, [1, 3]], 0, img.shape[0])
+        keep = (boxes[:, 2] - boxes[:, 0] > 1) & (boxes[:, 3] - boxes[:, 1] > 1)
+        out.append(PgprImage(img, boxes[keep], rec.classes[keep], f"sim_{k:04d}", "SIM"))
+        if log:
+            log(f"instrument line {k + 1}/{n_lines}: {ins.name}, {int(keep.sum())} bars, image {img.shape}")
+    return out
+
+
+def save_examples(path, examples) -> None:
+    """Labelled images (``image``, ``boxes``, ``classes``, ``name``) as one npz (no pickle)."""
+    from pathlib import Path
+
+    widths = np.array([e.image.shape[1] for e in examples], dtype=np.int64)
+    counts = np.array([len(e.boxes) for e in examples], dtype=np.int64)
+    np.savez_compressed(Path(path), images=np.concatenate([e.image for e in examples], axis=1), widths=widths,
+                        boxes=np.concatenate([np.asarray(e.boxes, np.float64).reshape(-1, 4) for e in examples]),
+                        classes=np.concatenate([np.asarray(e.classes, np.int64) for e in examples]), counts=counts,
+                        names=np.array([e.name for e in examples]))
+
+
+def load_examples(path) -> list:
+    """The images :func:`save_examples` wrote."""
+    from .pgpr import PgprImage
+
+    z = np.load(path, allow_pickle=False)
+    cols, rows = np.concatenate([[0], np.cumsum(z["widths"])]), np.concatenate([[0], np.cumsum(z["counts"])])
+    return [PgprImage(np.ascontiguousarray(z["images"][:, cols[i]:cols[i + 1]]), z["boxes"][rows[i]:rows[i + 1]],
+                      z["classes"][rows[i]:rows[i + 1]], str(z["names"][i]), "SIM") for i in range(len(z["widths"]))]

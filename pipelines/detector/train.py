@@ -89,6 +89,20 @@ class SimSource:
                              self.max_columns)
 
 
+class MixedSource:
+    """Draws from several sources (each with a ``draw(rng)``), source k with probability
+    ``weights[k] / sum(weights)``: e.g. P-GPR's images beside simulated lines of other instruments."""
+
+    def __init__(self, sources: Sequence, weights: Sequence[float]):
+        w = np.asarray(weights, dtype=np.float64)
+        if len(sources) != len(w) or not len(w) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError("a mixed source needs one non-negative weight per source, not all zero")
+        self.sources, self.p = list(sources), w / w.sum()
+
+    def draw(self, rng: np.random.Generator):
+        return self.sources[int(rng.choice(len(self.sources), p=self.p))].draw(rng)
+
+
 def pad_to_stride(image: np.ndarray, fill: int | None = None) -> np.ndarray:
     """Pad an image (rows, columns) at the bottom and right to multiples of STRIDE_MAX."""
     h, w = image.shape

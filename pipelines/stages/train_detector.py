@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -252,6 +252,7 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
         torch.set_num_threads(dcfg.threads)
     t_start = time.perf_counter()
     data = _load_images(None if real_only else scenes, root, say)
+    data.instrument_lines = instrument_lines(dcfg, stage_dir, say)
     runs = _Trainings(dcfg, data, say)
     if real_only:
         t_pre, shipped = 0.0, "real_only"
@@ -304,6 +305,7 @@ class _TrainingData:
     sim_val: list  # the same, val split (the last 4 train walls when it is empty)
     real_train: list  # P-GPR train images, :func:`~pipelines.detector.pgpr.load_split`
     real_val: list  # P-GPR val images
+    instrument_lines: list = field(default_factory=list)  # :func:`~pipelines.detector.instruments.instrument_examples`
 
 
 def _load_images(scenes: Path | None, root: Path, say: Callable[[str], None]) -> _TrainingData:
@@ -317,6 +319,27 @@ def _load_images(scenes: Path | None, root: Path, say: Callable[[str], None]) ->
     say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
         f"{len(real_val)} val images")
     return _TrainingData(sim_train, sim_val, real_train, real_val)
+
+
+def instrument_lines(dcfg, stage_dir: Path, say: Callable[[str], None]) -> list:
+    """The ``detector.instrument_lines`` simulated lines of other instruments
+    (:func:`pipelines.detector.instruments.instrument_examples`, seed ``detector.seed``), read from
+    ``stage_dir`` when a file of the same count and seed is there, else simulated and kept there."""
+    from pipelines.detector.instruments import instrument_examples, load_examples, save_examples
+
+    if not dcfg.instrument_lines:
+        return []
+    path = stage_dir / f"instrument_lines_{dcfg.instrument_lines}_seed{dcfg.seed}.npz"
+    if path.exists():
+        lines = load_examples(path)
+        say(f"{path}: {len(lines)} simulated instrument lines")
+        return lines
+    t = time.perf_counter()
+    lines = instrument_examples(dcfg.instrument_lines, dcfg.seed, log=say)
+    stage_dir.mkdir(parents=True, exist_ok=True)
+    save_examples(path, lines)
+    say(f"simulated {len(lines)} instrument lines in {time.perf_counter() - t:.0f} s -> {path}")
+    return lines
 
 
 class _Trainings:
@@ -356,20 +379,30 @@ class _Trainings:
         self.pre_state = {k: v.clone() for k, v in sim_model.state_dict().items()}
         return t_pre
 
+    def source(self, images):
+        """``images`` as a training source, with the simulated instrument lines mixed in at
+        ``instrument_fraction`` when there are any."""
+        from pipelines.detector.train import ImageSource, MixedSource
+
+        if not self.data.instrument_lines:
+            return ImageSource(images)
+        f = self.dcfg.instrument_fraction
+        return MixedSource([ImageSource(images), ImageSource(self.data.instrument_lines)], [1.0 - f, f])
+
     def finetune(self, images, seed_offset: int = 0):
         """The pretrained network fine-tuned on ``images``: (model, history)."""
-        from pipelines.detector.train import ImageSource, new_model, train_detector
+        from pipelines.detector.train import new_model, train_detector
 
         m = new_model(self.dcfg)
         m.load_state_dict(self.pre_state)
-        return train_detector(ImageSource(images), replace(self.fine_cfg, seed=self.fine_cfg.seed + seed_offset),
+        return train_detector(self.source(images), replace(self.fine_cfg, seed=self.fine_cfg.seed + seed_offset),
                               self.data.real_val, model=m, log=self.say)
 
     def real_only(self, images, seed_offset: int = 0):
         """The network from random weights trained on ``images`` for the steps of both phases: (model, history)."""
-        from pipelines.detector.train import ImageSource, train_detector
+        from pipelines.detector.train import train_detector
 
-        source = ImageSource(images)
+        source = self.source(images)
         run = replace(self.fine_cfg, steps=self.pre_cfg.steps + self.fine_cfg.steps,
                       learning_rate=self.dcfg.pretrain_lr, seed=self.fine_cfg.seed + seed_offset)
         return train_detector(source, run, self.data.real_val, log=self.say)
@@ -389,11 +422,11 @@ class _Trainings:
         """(b) without simulation (``pretrain_steps`` = 0): random weights trained on all P-GPR train
         images for ``finetune_steps`` at ``finetune_lr``, recorded as ``real_only`` (the shipped
         model). Returns (model, seconds, score threshold, flip_average)."""
-        from pipelines.detector.train import ImageSource, train_detector
+        from pipelines.detector.train import train_detector
 
         self.say(f"(b) real only, from random weights, {self.fine_cfg.steps} steps")
         t = time.perf_counter()
-        model, hist = train_detector(ImageSource(self.data.real_train), self.fine_cfg, self.data.real_val, log=self.say)
+        model, hist = train_detector(self.source(self.data.real_train), self.fine_cfg, self.data.real_val, log=self.say)
         sec = time.perf_counter() - t
         thr, flip = self.record("real_only", model, hist, sec, "random weights, trained on all P-GPR train images "
                                                                "(no simulation)")
