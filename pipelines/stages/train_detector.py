@@ -168,6 +168,9 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
              f"- {'Training' if real_only else 'Fine-tuning'}: P-GPR train split ({meta['training']['real_images']} images). P-GPR: Yue, Qin, Zhu, Ye, "
              "Wang, 'P-GPR: a Ground Penetrating Radar Dataset for Pipeline Detection', CIKM '26; licensed CC BY 4.0 "
              "(https://creativecommons.org/licenses/by/4.0/). These weights are derived from it.",
+             *([f"- Other instruments: {t['instrument_lines']} simulated lab-slab rebar rows recorded by 1-2.6 GHz "
+                f"instrument profiles and read as field files (pipelines.detector.instruments), "
+                f"{t.get('instrument_fraction', 0):.0%} of the training draws."] if t.get("instrument_lines") else []),
              "- No downloaded weights: the network starts from random initialisation.", "",
              "## Made by", "", f"`{cmd}`", "",
              f"acgpr commit {t.get('commit', 'unknown')}, {t['written']}; {t['seconds']:.0f} s of training on "
@@ -184,7 +187,8 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
              "| class | precision | recall | AP@0.5 | AP@[0.5:0.95] |", "|---|---|---|---|---|"]
     for name, v in c["per_class"].items():
         lines.append(f"| {name} | {_f(v['precision'])} | {_f(v['recall'])} | {_f(v['ap50'])} | {_f(v['ap50_95'])} |")
-    lines += ["", f"Limits: trained on one indoor site's two 1.6 GHz devices{'' if real_only else ' and on simulated walls'}; "
+    lines += ["", f"Limits: trained on one indoor site's two 1.6 GHz devices{'' if real_only else ' and on simulated walls'}"
+              f"{' and simulated rebar rows' if t.get('instrument_lines') else ''}; "
               "other "
               "antennas, media and time windows need a B-scan resampled to 256 rows over 8 ns "
               "(acgpr detect does that from a file's header) and may need fine-tuning.", ""]
@@ -488,6 +492,8 @@ def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: 
                          "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
                          "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,
                          "finetune_steps": runs.fine_cfg.steps, "ema_decay": runs.dcfg.ema_decay,
+                         "instrument_lines": len(runs.data.instrument_lines),
+                         "instrument_fraction": runs.dcfg.instrument_fraction,
                          "val_map50": runs.experiments[shipped]["val"]["map50"]}}
 
 
