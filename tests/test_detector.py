@@ -387,6 +387,7 @@ def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_
     r = run_cli("train-detector", "--preset", "pgpr-long", "--run", "long", "--data-dir", str(data), "--no-progress",
                 "--set", "detector.finetune_steps=4", "--set", "detector.eval_every=2", "--set",
                 "detector.batch_size=2", "--set", "detector.experiments=true", "--set", "detector.real_fractions=[0.5]",
+                "--set", "detector.instrument_lines=1",
                 "--set", f"detector.pgpr_root={tmp_path / 'pgpr'}")
     assert r.returncode == 0, r.stderr[-2000:]
     out = data / "long" / "detector"
@@ -398,4 +399,6 @@ def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_
     assert det.boxes.shape == (3, 4)
     card = (out / "model_card.md").read_text()
     assert "No simulation" in card and "4 steps" in card and "EMA 0.999" in card
+    assert "1 simulated lab-slab rebar rows" in card and model.meta["training"]["instrument_lines"] == 1
+    assert (out / "instrument_lines_1_seed0.npz").exists()  # kept for the next training in this directory
     assert not (data / "long" / "scenes").exists()

@@ -50,10 +50,12 @@ WORLD_CROPS: dict[str, Any] = {"channels": ("shape", "amplitude"), "crop_rows": 
 WORLD_SURVEY: dict[str, Any] = {"trace_spacing": 0.04}
 #: The shipped detector's long schedule (``acgpr train-detector --preset pgpr-long``, issue #31):
 #: real labels only (no wall dataset needed), the dense box head, a weight average, the 1-D mosaic
-#: and vertical jitter off for the last 15 % of the steps, a wider column rescaling; 7,000 steps
-#: (about 1 h on the 2 idle cores), capped at 3 h.
+#: and vertical jitter off for the last 15 % of the steps, a wider column rescaling, 60 simulated
+#: rebar rows of other instruments in a quarter of the draws; 6,000 steps (2,851 s on the 2
+#: cores, 2026-12-24 night, plus 324 s simulating the rows), capped at 3 h.
 PGPR_LONG_DETECTOR: dict[str, Any] = {
-    "pretrain_steps": 0, "finetune_steps": 7000, "finetune_lr": 2e-3, "box_head": "dense", "ema_decay": 0.999,
+    "pretrain_steps": 0, "finetune_steps": 6000, "finetune_lr": 2e-3, "box_head": "dense", "ema_decay": 0.999,
+    "instrument_lines": 60, "instrument_fraction": 0.25,
     "mosaic_prob": 0.3, "vertical_shift": 12.0, "vertical_scale": (0.9, 1.1), "augment_off_fraction": 0.15,
     "width_scale": (0.7, 1.4), "eval_every": 500, "experiments": False, "max_seconds": 10_800.0}
 

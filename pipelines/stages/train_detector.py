@@ -159,8 +159,8 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
              "line), class steel (rebar) or pipe, with a score. Network: a compact CenterNet heatmap with a "
              f"{head}{', a background-removed second input plane' if meta.get('background_plane') else ''}.", "",
              "## Training data", "",
-             ("- No simulation: trained on real labels only (simulation pretraining gave nothing at the short "
-              "schedule with all 191 images, docs/experiments.md)." if real_only else
+             ("- No simulation pretraining: trained from random weights (simulation pretraining gave nothing at "
+              "the short schedule with all 191 images, docs/experiments.md)." if real_only else
               f"- Pretraining: {t['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
               "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
               "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
