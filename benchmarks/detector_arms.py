@@ -154,10 +154,15 @@ def main() -> None:
                   + f"  ({sec:.0f} s)", flush=True)
             if args.out:
                 Path(args.out).write_text(json.dumps(results, indent=1))
+    print_table(results, args.steps)
+
+
+def print_table(results: dict, steps: int) -> None:
+    """One row per arm: mean +- sd over its runs of ``steps`` steps."""
     print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run |")
     print("|---|---|---|---|---|---|---|")
     for name, r in results.items():
-        rr = [x for x in r["runs"] if x["steps"] == args.steps]
+        rr = [x for x in r["runs"] if x["steps"] == steps]
         if not rr:
             continue
         f50 = np.array([x["fold_score"]["map50"] for x in rr])

@@ -138,16 +138,11 @@ def _headline(metrics: dict) -> list[Block]:
     return b
 
 
-def _budgets(metrics: dict) -> list[Block]:
-    """Section 1b: success against a step budget (the budgeted comparison; absent when
-    ``evaluate.budgets`` is empty)."""
-    bd = metrics.get("budgets")
-    if not bd:
-        return []
+def _budget_intro(bd: dict) -> str:
+    """Section 1b's first paragraph: the budgets, episodes, perceptor, judge and how each method is run."""
     fr, steps = bd["fractions"], bd["budgets"]
-    b: list[Block] = [("h2", "1b. Success against a step budget (held-out test sites)")]
     sm = bd["info_gain_sensor_model"]
-    b.append(("p", f"A budget is a fraction of the raster's full-survey steps on a site ({bd['raster_full_steps']} "
+    return (f"A budget is a fraction of the raster's full-survey steps on a site ({bd['raster_full_steps']} "
                    f"steps): {', '.join(f'{f:g} = {n}' for f, n in zip(fr, steps))} steps. The same "
                    f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
                    "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
@@ -170,7 +165,18 @@ def _budgets(metrics: dict) -> list[Block]:
                    f"{sm['prior_count']:g}; mean diagonal per frequency "
                    + ", ".join(f"{d:.2f}" for d in sm["mean_diagonal_per_frequency"]) + "). Intervals: 95 % "
                    f"site bootstrap ({bd['methods'][next(iter(bd['methods']))]['n_boot']} replicates, the same "
-                   "site draws for every method and budget)."))
+                   "site draws for every method and budget).")
+
+
+def _budgets(metrics: dict) -> list[Block]:
+    """Section 1b: success against a step budget (the budgeted comparison; absent when
+    ``evaluate.budgets`` is empty)."""
+    bd = metrics.get("budgets")
+    if not bd:
+        return []
+    fr, steps = bd["fractions"], bd["budgets"]
+    b: list[Block] = [("h2", "1b. Success against a step budget (held-out test sites)")]
+    b.append(("p", _budget_intro(bd)))
     header = (["method"] + [f"{f:g} ({n} steps)" for f, n in zip(fr, steps)]
               + ["area [95 % CI]", "mean rate", f"budget to match the full raster ({_pct(bd['target'])})"])
     rows = []
