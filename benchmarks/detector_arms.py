@@ -56,19 +56,13 @@ def parse_arm(text: str) -> tuple[str, dict[str, str]]:
     return name, sets
 
 
-def device_of(name: str) -> str:
-    """The acquiring device of a P-GPR image, its name's prefix (``AIR_0925`` -> ``AIR``)."""
-    return name.split("_", 1)[0]
-
-
-def blocks(names: list[str], folds: int) -> list[np.ndarray]:
-    """Indices of ``names`` (sorted) in ``folds`` folds: fold j is block j of every device's
-    contiguous run of indices (module doc)."""
-    order = np.argsort(names, kind="stable")
-    devices = sorted({device_of(n) for n in names})
+def blocks(images: list, folds: int) -> list[np.ndarray]:
+    """Indices of ``images`` (:class:`~pipelines.detector.pgpr.PgprImage`, sorted by name) in
+    ``folds`` folds: fold j is block j of every device's contiguous run of indices (module doc)."""
+    order = np.argsort([im.name for im in images], kind="stable")
     out = [[] for _ in range(folds)]
-    for d in devices:
-        idx = np.array([i for i in order if device_of(names[i]) == d])
+    for d in sorted({im.device for im in images}):
+        idx = np.array([i for i in order if images[i].device == d])
         for j, b in enumerate(np.array_split(idx, folds)):
             out[j].extend(b.tolist())
     return [np.array(sorted(b), dtype=np.int64) for b in out]
@@ -103,7 +97,7 @@ def main() -> None:
 
     root = Path(args.root) if args.root else default_pgpr_root()
     train, val = load_split(root, "train"), load_split(root, "val")
-    cut = blocks([im.name for im in train], args.folds)
+    cut = blocks(train, args.folds)
     pairs = [tuple(int(v) for v in p.split(":")) for p in args.pair] or \
         [(f, s) for f in args.fold for s in args.seeds]
     if args.threads:

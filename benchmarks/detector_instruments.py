@@ -36,7 +36,7 @@ import numpy as np
 from pipelines.detector.exports import random_layout, render_export
 from pipelines.detector.infer import detect_image
 from pipelines.detector.inputs import read_for_detector
-from pipelines.detector.instruments import INSTRUMENTS, rebar_row_spec, record_line, slab_config
+from pipelines.detector.instruments import INSTRUMENTS, recorded_row
 from pipelines.detector.metrics import apex_coverage, detection_report, one_to_one
 from pipelines.detector.model_file import load_detector
 from pipelines.formats.segy import write_segy
@@ -53,21 +53,20 @@ def rebar_rows(model, lines: int, seed: int, column_scale, workdir: Path, only=N
             continue
         rows = []
         for k in range(lines):
-            rng = np.random.default_rng([seed, i, k])
-            spec = rebar_row_spec(ins.frequency, rng, scene_id=k)
-            cfg = slab_config(ins)
-            t = time.perf_counter()
             cached = workdir / f"row_s{seed}_{i}_{k}-sim.npz"
-            if keep and cached.exists():  # a kept simulation of the same draw
-                z = np.load(cached)
-                sim = {"traces": z["traces"], "truth": wall_truth(spec, cfg), "cell_updates": int(z["cell_updates"])}
-            else:
+
+            def simulate(spec, cfg, cached=cached):
+                if keep and cached.exists():  # a kept simulation of the same draw
+                    z = np.load(cached)
+                    return {"traces": z["traces"], "truth": wall_truth(spec, cfg), "cell_updates": int(z["cell_updates"])}
                 sim = simulate_wall(spec, cfg)
                 if keep:
                     np.savez(cached, traces=sim["traces"], cell_updates=sim["cell_updates"])
+                return sim
+
+            t = time.perf_counter()
+            rec, spec, sim = recorded_row(ins, np.random.default_rng([seed, i, k]), scene_id=k, simulate=simulate)
             sim_s = time.perf_counter() - t
-            rec = record_line(sim["traces"], cfg.time_window / cfg.n_samples, spec.trace_spacing, sim["truth"], ins,
-                              rng)
             path = workdir / f"row_s{seed}_{i}_{k}.sgy"
             write_segy(path, rec.traces, rec.dt, trace_spacing=rec.trace_spacing, frequency=rec.frequency,
                        time_zero=rec.time_zero, sample_format=3)

@@ -59,7 +59,6 @@ class ImageMapping:
         b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, self.n_samples)
         return b
 
-
     def to_image(self, boxes: np.ndarray) -> np.ndarray:
         """Boxes (N, 4) of the file (trace0, sample0, trace1, sample1) -> the image's pixels (x0, y0,
         x1, y1): :meth:`to_file` undone (not clipped)."""

@@ -32,7 +32,7 @@ import numpy as np
 from pipelines.scenes.walls import WallObject, WallSpec, WallTruth
 
 __all__ = ["Instrument", "INSTRUMENTS", "RecordedLine", "rebar_row_spec", "record_line", "slab_config",
-           "instrument_examples", "save_examples", "load_examples"]
+           "recorded_row", "instrument_examples", "save_examples", "load_examples"]
 
 
 @dataclass(frozen=True)
@@ -172,6 +172,21 @@ def record_line(traces: np.ndarray, dt: float, spacing: float, truth: list[WallT
                          "noise": noise})
 
 
+def recorded_row(instrument: Instrument, rng: np.random.Generator, n_bars: int = 14, scene_id: int = 0,
+                 simulate=None) -> tuple[RecordedLine, WallSpec, dict]:
+    """A row of ``n_bars`` rebar (:func:`rebar_row_spec`) simulated at ``instrument``'s frequency
+    (``simulate(spec, cfg)``, default :func:`pipelines.generate.walls.simulate_wall`) and recorded
+    by it (:func:`record_line`): (the recorded line, the scene, the simulation's dict)."""
+    from pipelines.generate.walls import simulate_wall
+
+    spec = rebar_row_spec(instrument.frequency, rng, n_bars=n_bars, scene_id=scene_id)
+    cfg = slab_config(instrument)
+    sim = (simulate or simulate_wall)(spec, cfg)
+    rec = record_line(sim["traces"], cfg.time_window / cfg.n_samples, spec.trace_spacing, sim["truth"], instrument,
+                      rng)
+    return rec, spec, sim
+
+
 def instrument_examples(n_lines: int, seed: int, instruments: tuple[Instrument, ...] = INSTRUMENTS,
                         n_bars: tuple[int, int] = (4, 9), log=None) -> list:
     """``n_lines`` labelled detector images of simulated rebar rows, line k recorded by
@@ -180,8 +195,6 @@ def instrument_examples(n_lines: int, seed: int, instruments: tuple[Instrument, 
     labels mapped into its pixels: training lines for other instruments (``n_bars`` bars a row,
     drawn per line; seeds of their own, apart from the benchmark's). Returns
     :class:`pipelines.detector.pgpr.PgprImage` objects (device "SIM")."""
-    from pipelines.generate.walls import simulate_wall
-
     from .geometry import bscan_image
     from .layout import TRAINED_DIRECT_WAVE_ROW
     from .pgpr import PgprImage
@@ -190,10 +203,7 @@ def instrument_examples(n_lines: int, seed: int, instruments: tuple[Instrument, 
     for k in range(n_lines):
         ins = instruments[k % len(instruments)]
         rng = np.random.default_rng([seed, 7919, k])
-        spec = rebar_row_spec(ins.frequency, rng, n_bars=int(rng.integers(n_bars[0], n_bars[1] + 1)), scene_id=k)
-        cfg = slab_config(ins)
-        sim = simulate_wall(spec, cfg)
-        rec = record_line(sim["traces"], cfg.time_window / cfg.n_samples, spec.trace_spacing, sim["truth"], ins, rng)
+        rec = recorded_row(ins, rng, n_bars=int(rng.integers(n_bars[0], n_bars[1] + 1)), scene_id=k)[0]
         img, mapping = bscan_image(rec.traces, rec.dt, rec.trace_spacing, rec.frequency, TRAINED_DIRECT_WAVE_ROW)
         boxes = mapping.to_image(rec.boxes)
         boxes[:, [0, 2]] = np.clip(boxes[:, [0, 2]], 0, img.shape[1])

@@ -38,8 +38,8 @@ from pipelines.agents.evaluate import play_episode
 from .statistics import (bootstrap_replicates, discordant_counts, holm, mcnemar_exact, site_bootstrap_difference,
                          site_groups)
 
-__all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "comparison_budgets", "outcomes_from_record", "success_matrix",
-           "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
+__all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "comparison_budgets", "outcomes_from_record",
+           "success_matrix", "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
            "compare_methods"]
 
 #: The budgets of the comparison, as fractions of the raster's full-survey steps.

@@ -143,29 +143,29 @@ def _budget_intro(bd: dict) -> str:
     fr, steps = bd["fractions"], bd["budgets"]
     sm = bd["info_gain_sensor_model"]
     return (f"A budget is a fraction of the raster's full-survey steps on a site ({bd['raster_full_steps']} "
-                   f"steps): {', '.join(f'{f:g} = {n}' for f, n in zip(fr, steps))} steps. The same "
-                   f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
-                   "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
-                   + ("the fused belief" if bd.get("judge") == "fused belief" else "the last window's test")
-                   + "). " + ("The subject, AC-GPR's DQN told its budget, was trained with a budget drawn per "
-                              "episode from these and the remaining fraction in its observation; it runs once per "
-                              "budget, and when the budget runs out the env declares what the judge holds then. "
-                              "The other online methods never read a budget (the headline DQN"
-                              if "dqn_budget" in bd["methods"] else "The online methods never read a budget (the "
-                              "trained DQN") + " was trained without the budget in "
-                   "its observation; the SPRT raster, coarse-to-fine, the info-gain surveyor, the sweep heuristic "
-                   "and random do not look at it): each runs one unbudgeted episode under the env's limits, scored "
-                   "under budget n by what the env's budget would have declared after step n "
-                   "(`budgets.outcomes_from_record`), or by its own ending if that came first. The cut rasters "
-                   "(the headline raster's lines, stopped after n steps, offline perception, no battery limit) "
-                   "run once per budget; the oracle is the best of the middle-frequency cut raster's windows "
-                   "(some window it recorded within the budget would win a declaration). The info-gain "
-                   f"surveyor's sensor model: {sm['source']} ({sm['classified']} of {sm['bscans']} B-scans "
-                   "classified, Laplace pseudo-count "
-                   f"{sm['prior_count']:g}; mean diagonal per frequency "
-                   + ", ".join(f"{d:.2f}" for d in sm["mean_diagonal_per_frequency"]) + "). Intervals: 95 % "
-                   f"site bootstrap ({bd['methods'][next(iter(bd['methods']))]['n_boot']} replicates, the same "
-                   "site draws for every method and budget).")
+            f"steps): {', '.join(f'{f:g} = {n}' for f, n in zip(fr, steps))} steps. The same "
+            f"{bd['n_episodes']} episodes on {bd['n_sites']} test sites as the headline, the run's perceptor "
+            "(calibrated RoI detector and trained classifier) and the same judge as the agent ("
+            + ("the fused belief" if bd.get("judge") == "fused belief" else "the last window's test")
+            + "). " + ("The subject, AC-GPR's DQN told its budget, was trained with a budget drawn per "
+                       "episode from these and the remaining fraction in its observation; it runs once per "
+                       "budget, and when the budget runs out the env declares what the judge holds then. "
+                       "The other online methods never read a budget (the headline DQN"
+                       if "dqn_budget" in bd["methods"] else "The online methods never read a budget (the "
+                       "trained DQN") + " was trained without the budget in "
+            "its observation; the SPRT raster, coarse-to-fine, the info-gain surveyor, the sweep heuristic "
+            "and random do not look at it): each runs one unbudgeted episode under the env's limits, scored "
+            "under budget n by what the env's budget would have declared after step n "
+            "(`budgets.outcomes_from_record`), or by its own ending if that came first. The cut rasters "
+            "(the headline raster's lines, stopped after n steps, offline perception, no battery limit) "
+            "run once per budget; the oracle is the best of the middle-frequency cut raster's windows "
+            "(some window it recorded within the budget would win a declaration). The info-gain "
+            f"surveyor's sensor model: {sm['source']} ({sm['classified']} of {sm['bscans']} B-scans "
+            "classified, Laplace pseudo-count "
+            f"{sm['prior_count']:g}; mean diagonal per frequency "
+            + ", ".join(f"{d:.2f}" for d in sm["mean_diagonal_per_frequency"]) + "). Intervals: 95 % "
+            f"site bootstrap ({bd['methods'][next(iter(bd['methods']))]['n_boot']} replicates, the same "
+            "site draws for every method and budget).")
 
 
 def _budgets(metrics: dict) -> list[Block]:

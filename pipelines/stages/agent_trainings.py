@@ -34,14 +34,19 @@ from pipelines.config import ConfigError, PipelineConfig
 from pipelines.stages.scheduler import Scheduler, Task, run_tasks
 
 __all__ = ["TrainJob", "training_jobs", "run_training", "run_job", "HEADLINE_EPSILON", "BUDGET_AGENT_DIR",
-           "TRAINING_PRIORITY"]
+           "budget_agent_dir", "TRAINING_PRIORITY"]
 
 #: The trainings go ahead of the sweep datasets in a shared scheduler (their results are needed first).
 TRAINING_PRIORITY = 0
 
-HEADLINE_EPSILON = "decay"
+HEADLINE_EPSILON = "decay"  # the headline runs' reward is the [survey] section's ``reward``
 #: where the budget-aware DQN trains (relative to the run directory)
-BUDGET_AGENT_DIR = "agent/budget"  # the headline runs' reward is the [survey] section's ``reward``
+BUDGET_AGENT_DIR = "agent/budget"
+
+
+def budget_agent_dir(reward: str) -> str:
+    """The budget-aware DQN's stage directory, relative to the run directory."""
+    return f"{BUDGET_AGENT_DIR}/dqn-{reward}-{HEADLINE_EPSILON}"
 
 
 @dataclass(frozen=True)
@@ -90,8 +95,7 @@ def training_jobs(cfg: PipelineConfig, include_sb3: bool = True) -> list[TrainJo
         jobs += [TrainJob(p, reward, HEADLINE_EPSILON, 0, seed_stage_dir(p, reward, HEADLINE_EPSILON, seed), "seed",
                           seed) for p in peers]
     if e.budget_agent and e.budgets:
-        jobs.append(TrainJob("dqn", reward, HEADLINE_EPSILON, 0, f"{BUDGET_AGENT_DIR}/dqn-{reward}-{HEADLINE_EPSILON}",
-                             "budget"))
+        jobs.append(TrainJob("dqn", reward, HEADLINE_EPSILON, 0, budget_agent_dir(reward), "budget"))
     for eps in e.convergence_epsilons:
         for r in e.convergence_rewards:
             jobs.append(TrainJob("dqn", r, eps, e.convergence_steps, f"agent/{CONVERGENCE_DIR}/dqn-{r}-{eps}",

@@ -50,8 +50,8 @@ __all__ = ["run_budget_comparison", "val_confusion", "memo_perception", "BUDGET_
 #: the order their tasks are queued: the longest first (the cut rasters go between)
 ONLINE = ("info_gain", "heuristic", "sprt_raster", "coarse_to_fine", "dqn", "random")
 #: every method of the comparison in the report's order (cut_raster_f<k>: one per frequency)
-BUDGET_METHODS = ("dqn_budget", "dqn", "cut_raster", "cut_raster_cycle", "sprt_raster", "coarse_to_fine", "info_gain",
-                  "heuristic", "random", "oracle")
+BUDGET_METHODS = ("dqn_budget", "dqn", "cut_raster", "cut_raster_cycle", "sprt_raster", "coarse_to_fine",
+                  "info_gain", "heuristic", "random", "oracle")
 BUDGET_LABELS = {
     "dqn_budget": "AC-GPR DQN told its budget (ours)",
     "dqn": "AC-GPR DQN (ours; scored from its unbudgeted episode)", "cut_raster_cycle": "cut raster, cycling frequencies",
@@ -189,11 +189,11 @@ def _budgeted_task(cfg: PipelineConfig, run_dir: str, budgets: list[int]) -> dic
     option): ``{"success" (episodes, budgets), "steps" (mean per budget), "seconds"}``."""
     from pipelines.agents.policies import load_policy
     from pipelines.evaluate.budgets import record_episode
-    from pipelines.stages.agent_trainings import BUDGET_AGENT_DIR, HEADLINE_EPSILON
+    from pipelines.stages.agent_trainings import budget_agent_dir
 
     t, cpu = time.perf_counter(), time.process_time()
     env = _env(cfg, run_dir, step_budget=tuple(budgets))
-    policy = load_policy(Path(run_dir) / BUDGET_AGENT_DIR / f"dqn-{cfg.survey.reward}-{HEADLINE_EPSILON}", env, cfg)
+    policy = load_policy(Path(run_dir) / budget_agent_dir(cfg.survey.reward), env, cfg)
     sites, seeds = _episodes(cfg, len(env.sites))
     ok = np.zeros((len(sites), len(budgets)), dtype=bool)
     steps = np.zeros(len(budgets))
@@ -215,7 +215,7 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
     say = log or (lambda msg: None)
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
-    e, a = cfg.evaluate, cfg.agent
+    e = cfg.evaluate
     fractions = tuple(float(f) for f in e.budgets)
     env = _env(cfg, str(run_dir))
     full, budgets = comparison_budgets(cfg, env)

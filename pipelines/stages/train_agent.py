@@ -155,8 +155,10 @@ def run_train_agent(cfg: PipelineConfig, run_dir: str | Path, policy: str = "dqn
     if budget_fractions:
         from pipelines.evaluate.budgets import comparison_budgets
 
+        from pipelines.survey import SurveyEnv
+
         budgets = comparison_budgets(cfg, env, budget_fractions)[1]
-        env = make_env(cfg, run_dir, "train", reward, perception=env.perception, step_budget=tuple(budgets))
+        env = SurveyEnv(sites=env.sites, config=env.config, perception=env.perception, step_budget=tuple(budgets))
         say(f"train-agent: each episode draws its step budget from {budgets}")
     say(f"train-agent {policy}-{reward}-{epsilon}: {len(env.sites)} train sites, budget "
         f"{cfg.agent.total_steps or '-'} steps / {cfg.agent.total_episodes or '-'} episodes")

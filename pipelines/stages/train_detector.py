@@ -188,9 +188,7 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
     for name, v in c["per_class"].items():
         lines.append(f"| {name} | {_f(v['precision'])} | {_f(v['recall'])} | {_f(v['ap50'])} | {_f(v['ap50_95'])} |")
     lines += ["", f"Limits: trained on one indoor site's two 1.6 GHz devices{'' if real_only else ' and on simulated walls'}"
-              f"{' and simulated rebar rows' if t.get('instrument_lines') else ''}; "
-              "other "
-              "antennas, media and time windows need a B-scan resampled to 256 rows over 8 ns "
+              f"{' and simulated rebar rows' if t.get('instrument_lines') else ''}; other antennas, media and time windows need a B-scan resampled to 256 rows over 8 ns "
               "(acgpr detect does that from a file's header) and may need fine-tuning.", ""]
     return "\n".join(lines)
 
