@@ -47,6 +47,10 @@ def detect(
                                                     "9 detections' cost: for a picture of unknown trace spacing). "
                                                     "Default 1: pictures as they are, files resampled from their "
                                                     "header."),
+    tta_scales: Optional[str] = typer.Option(None, "--tta-scales",
+                                             help="Test-time augmentation: detect at each of these column "
+                                                  "factors (e.g. 0.8,1,1.25) and fuse the boxes (one detection's "
+                                                  "cost per factor; P-GPR val: docs/results.md section 5)."),
 ) -> None:
     """Find hyperbolas (steel rebar or pipe) in each file; print boxes, classes and scores (or
     JSON) and draw an overlay. A file that cannot be read gets one error line; the others still
@@ -54,15 +58,7 @@ def detect(
     from pipelines.artefacts import ArtefactError
     from pipelines.config import ConfigError
 
-    if detector not in ("learned", "entropy"):
-        raise ConfigError(f"--detector must be learned or entropy (got '{detector}')")
-    if score_threshold is not None and not 0 <= score_threshold <= 1:
-        raise ConfigError(f"--score-threshold must lie in [0, 1] (got {score_threshold})")
-    if channel < 0:
-        raise ConfigError(f"--channel must be >= 0 (got {channel})")
-    if max_rois < 1:
-        raise ConfigError(f"--max-rois must be at least 1 (got {max_rois})")
-    _check_column_scale(column_scale)
+    scales = _checked_options(detector, score_threshold, channel, max_rois, column_scale, tta_scales)
     from pipelines.detector.inputs import expand_inputs
 
     paths = expand_inputs(list(files))
@@ -79,7 +75,7 @@ def detect(
         for p in paths:
             try:
                 results.append(_learned_one(mdl, p, channel, index, freq, score_threshold, out, overlay, many,
-                                            column_scale))
+                                            column_scale, scales))
             except USER_ERRORS as exc:
                 errors.append({"file": str(p), "error": str(exc)})
         if not results and errors and len(paths) == 1:
@@ -96,6 +92,22 @@ def detect(
         raise typer.Exit(2)
 
 
+def _checked_options(detector: str, score_threshold, channel: int, max_rois: int, column_scale, tta_scales):
+    """ConfigError naming the first bad option of ``acgpr detect``; else the test-time scales."""
+    from pipelines.config import ConfigError
+
+    if detector not in ("learned", "entropy"):
+        raise ConfigError(f"--detector must be learned or entropy (got '{detector}')")
+    if score_threshold is not None and not 0 <= score_threshold <= 1:
+        raise ConfigError(f"--score-threshold must lie in [0, 1] (got {score_threshold})")
+    if channel < 0:
+        raise ConfigError(f"--channel must be >= 0 (got {channel})")
+    if max_rois < 1:
+        raise ConfigError(f"--max-rois must be at least 1 (got {max_rois})")
+    _check_column_scale(column_scale)
+    return _parse_tta_scales(tta_scales)
+
+
 def _check_column_scale(column_scale: Optional[str]) -> None:
     """ConfigError unless ``column_scale`` is None, 'auto' or a factor in [0.05, 20]."""
     from pipelines.config import ConfigError
@@ -108,6 +120,22 @@ def _check_column_scale(column_scale: Optional[str]) -> None:
         factor = float("nan")
     if not 0.05 <= factor <= 20:
         raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
+
+
+def _parse_tta_scales(text: Optional[str]) -> tuple[float, ...]:
+    """``--tta-scales`` "0.8,1,1.25" -> (0.8, 1.0, 1.25); (1.0,) when not given; ConfigError
+    naming the option unless every item is a factor in [0.05, 20]."""
+    from pipelines.config import ConfigError
+
+    if text is None:
+        return (1.0,)
+    try:
+        scales = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        scales = ()
+    if not scales or not all(0.05 <= f <= 20 for f in scales):
+        raise ConfigError(f"--tta-scales must be comma-separated factors in [0.05, 20] (got '{text}')")
+    return scales
 
 
 def _print_text(results: list, errors: list) -> None:
@@ -141,14 +169,14 @@ def _target(p: Path, out: Optional[Path], many: bool) -> Path:
 
 
 def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: bool, many: bool,
-                 column_scale: Optional[str] = None) -> dict:
+                 column_scale: Optional[str] = None, tta_scales: tuple[float, ...] = (1.0,)) -> dict:
     from pipelines.detector.infer import choose_column_scale, detect_image
     from pipelines.detector.inputs import read_for_detector
 
     inp = read_for_detector(p, channel=channel, index=index, freq=freq)
     scale = column_scale if column_scale is not None else "1"
     factor = choose_column_scale(mdl, inp.image) if scale == "auto" else float(scale)
-    det = detect_image(mdl, inp.image, thr, column_scale=factor)
+    det = detect_image(mdl, inp.image, thr, column_scales=tta_scales, column_scale=factor)
     in_file = inp.mapping.to_file(det.boxes)
     boxes = []
     for d, f in zip(det.as_list(), in_file):
@@ -157,7 +185,7 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
     res = {"file": str(p), "kind": inp.kind, "shape": list(inp.shape), "image_shape": list(inp.image.shape),
            "dt": inp.dt, "trace_spacing": inp.spacing, "frequency": inp.frequency, "boxes": boxes,
            "score_threshold": mdl.score_threshold if thr is None else thr, "column_scale": factor,
-           "warnings": list(inp.warnings)}
+           "tta_scales": list(tta_scales), "warnings": list(inp.warnings)}
     if inp.radargram is not None:
         res["radargram"] = list(inp.radargram)
     for w in inp.warnings:

@@ -279,3 +279,30 @@ def test_fusing_a_scale_with_itself_gives_the_single_detection_back():
     assert len(one.boxes) and np.allclose(two.boxes, one.boxes) and np.allclose(two.scores, one.scores)
     wide = detect_image(model, gray, column_scales=(0.8, 1.25))  # boxes come back in the input's columns
     assert len(wide.boxes) and wide.boxes[:, 2].max() <= gray.shape[1] + 1e-6
+
+
+def test_detect_cli_fuses_the_test_time_scales_it_is_given(tmp_path):
+    """`acgpr detect --tta-scales 0.8,1,1.25` reports the library's fused multi-scale detection
+    of the picture (boxes on IECAS_0090's labelled hyperbolas) and names the factors; a bad
+    list gets one error naming the option."""
+    import cv2
+    import json
+
+    from cli import run_cli
+    from pipelines.detector.boxes import iou_matrix
+    from pipelines.detector.infer import detect_image
+    from pipelines.detector.model_file import load_detector
+    from pipelines.detector.pgpr import read_labels
+
+    r = run_cli("detect", str(PGPR_IMAGE), "--json", "--no-overlay", "--tta-scales", "0.8,1,1.25")
+    assert r.returncode == 0, r.stderr
+    (res,) = json.loads(r.stdout)["results"]
+    assert res["tta_scales"] == [0.8, 1.0, 1.25]
+    got = np.array([[b["x0"], b["y0"], b["x1"], b["y1"]] for b in res["boxes"]]).reshape(-1, 4)
+    gray = cv2.imread(str(PGPR_IMAGE), cv2.IMREAD_GRAYSCALE)
+    lib = detect_image(load_detector(), gray, column_scales=(0.8, 1.0, 1.25))
+    assert got.shape == lib.boxes.shape and np.allclose(got, lib.boxes, atol=1e-6)
+    truth, _ = read_labels(PGPR_IMAGE.with_suffix(".txt"), gray.shape[1], gray.shape[0])
+    assert (iou_matrix(truth, got) >= 0.5).any(axis=1).sum() >= 4
+    bad = run_cli("detect", str(PGPR_IMAGE), "--no-overlay", "--tta-scales", "0.8,x")
+    assert bad.returncode == 2 and "--tta-scales must be comma-separated factors" in bad.stderr

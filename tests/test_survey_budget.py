@@ -75,10 +75,28 @@ def test_the_budget_declares_what_the_judge_holds_then(budget, success):
     assert trunc and not term and info["truncation_reason"] == "step budget"
     assert info["budget_declared"] and info["declared"] and info["step_budget"] == budget
     assert info["success"] is success and info["success"] == steps[-1][4]["declare_success"]
-    # the reward: the move's own (gain) plus the declaration's bonus or penalty
+    # the reward: the move's own gain (at the budgeted step cost) plus the declaration's bonus or penalty
     plain = moves(crossing_env(), budget)[-1]
-    assert r == pytest.approx(plain[1] + (cfg.success_bonus if success else -cfg.failure_penalty))
+    assert r == pytest.approx(plain[1] + cfg.step_cost - cfg.budget_step_cost
+                              + (cfg.success_bonus if success else -cfg.failure_penalty))
     assert plain[4]["declare_success"] is success  # the unbudgeted episode agrees at that step
+
+
+@pytest.mark.parametrize("budget_step_cost", [0.0, 0.3])
+def test_a_budgeted_episode_pays_the_budget_step_cost_not_the_step_cost(budget_step_cost):
+    """gain rewards telescope: summed over a budgeted episode they are Phi_T minus
+    budget_step_cost a step, plus the budget's declaration; unbudgeted, step_cost a step."""
+    site = synthetic_site(material="metal", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)
+    cfg = SurveyConfig(detect_threshold=0.5, step_cost=0.05, budget_step_cost=budget_step_cost)
+    env = SurveyEnv(sites=[site], perception=stub((0.9, 0.05, 0.05)), config=cfg)
+    for budget, cost in ((4, budget_step_cost), (None, 0.05)):
+        steps = moves(env, 4, budget=budget)
+        phi = cfg.eta * env._r_i + cfg.rho * env._r_m
+        bonus = cfg.success_bonus if budget is not None else 0.0  # the 4th move crosses the apex
+        assert sum(s[1] for s in steps[1:]) == pytest.approx(phi - 4 * cost + bonus)
+        assert steps[-1][4]["declare_reward"] == pytest.approx(-cost + cfg.success_bonus)
+    with pytest.raises(ValueError, match="budget_step_cost"):
+        SurveyConfig(budget_step_cost=-0.1)
 
 
 def test_declaring_on_the_last_budgeted_step_is_an_ordinary_declaration():

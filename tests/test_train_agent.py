@@ -579,3 +579,15 @@ def test_window_agreement_fuses_and_measures_correlated_errors_on_known_sites():
     g = mod.agreement(mixed + [(0, np.array([unsure]))], min_windows=3)  # the one-window site is left out
     assert (g["sites"], g["fused"], g["majority"]) == (1, 1.0, 0.0)
     assert mod.agreement([(0, np.array([right]))], min_windows=3) == {"sites": 0}
+
+
+def test_the_budget_step_cost_identifies_only_a_budgeted_training():
+    from pipelines.agents.run_config import stage_config
+
+    base = preset("quick")
+    priced = apply_overrides(base, {"survey.budget_step_cost": 0.05})
+    assert stage_config(priced, "dqn", "gain", "decay") == stage_config(base, "dqn", "gain", "decay")
+    fractions = (0.15, 0.3, 1.0)
+    assert stage_config(priced, "dqn", "gain", "decay", fractions)["survey"]["budget_step_cost"] == 0.05
+    assert stage_config(priced, "dqn", "gain", "decay", fractions) != stage_config(base, "dqn", "gain", "decay",
+                                                                                  fractions)

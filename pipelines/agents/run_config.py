@@ -104,6 +104,8 @@ def agent_dir(run_dir: str | Path, policy: str, reward: str, epsilon: str) -> Pa
 
 #: survey fields that act only with ``survey.evidence``: left out of a stage's identity without it
 EVIDENCE_ONLY_FIELDS = ("belief_gate", "belief_probabilities")
+#: survey fields that act only in episodes with a step budget: left out of an unbudgeted run's identity
+BUDGET_ONLY_FIELDS = ("budget_step_cost",)
 
 
 def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str,
@@ -111,12 +113,12 @@ def stage_config(cfg: PipelineConfig, policy: str, reward: str, epsilon: str,
     """What identifies a train-agent run (its manifest's config): the policy, reward and
     exploration, the survey and the agent sections, the step budgets its episodes draw from
     (fractions of the raster's survey; None: unbudgeted, and no key); a setting that cannot
-    act (a belief's gate without ``evidence``) is left out, so it does not retrain a run it
-    would not change."""
+    act (a belief's gate without ``evidence``, a budget's step cost without budgets) is left
+    out, so it does not retrain a run it would not change."""
     survey = config_dict(cfg.survey)
-    if not cfg.survey.evidence:
-        for k in EVIDENCE_ONLY_FIELDS:
-            survey.pop(k, None)
+    idle = (() if cfg.survey.evidence else EVIDENCE_ONLY_FIELDS) + (() if budget_fractions else BUDGET_ONLY_FIELDS)
+    for k in idle:
+        survey.pop(k, None)
     out = {"policy": policy, "reward": reward, "epsilon": epsilon, "survey": survey, "agent": config_dict(cfg.agent)}
     if budget_fractions:
         out["step_budget_fractions"] = [float(f) for f in budget_fractions]

@@ -59,6 +59,10 @@ class SurveyConfig:
     """subtracted on a failed declaration"""
     step_cost: float = 0.02
     """per step (``gain`` only)"""
+    budget_step_cost: float = 0.0
+    """per step of an episode with a step budget (``gain`` only; :mod:`pipelines.survey.env`
+    doc, "Step budget"): there the budget limits the steps, and a price per step would only
+    buy an early declaration"""
     exit_penalty: float = 2.0
     """subtracted on the step that leaves the area (:mod:`pipelines.survey.env` doc)"""
     percept_obs: bool = True
@@ -118,7 +122,7 @@ class SurveyConfig:
         if self.min_line_traces < 2:
             raise ValueError(f"survey min_line_traces must be at least 2 (got {self.min_line_traces})")
         for name in ("drain_per_metre", "drain_per_trace", "success_bonus", "failure_penalty", "step_cost",
-                     "exit_penalty"):
+                     "budget_step_cost", "exit_penalty"):
             if getattr(self, name) < 0:
                 raise ValueError(f"survey {name} must be >= 0 (got {getattr(self, name)})")
         if not 0 <= self.start_margin < 0.5:

@@ -128,7 +128,10 @@ budget), declared in the observation space from the start. Every step's info als
 budget-blind policy's success under every budget can be read off one unbudgeted episode
 (:mod:`pipelines.evaluate.budgets`). A sequence ``step_budget=(n1, n2, ..., None)`` draws each
 episode's budget from it at reset (uniformly, with the env's seeded RNG, after every other
-draw of the reset; None: no budget), as a budget-aware agent is trained.
+draw of the reset; None: no budget), as a budget-aware agent is trained. In an episode with a
+budget the ``gain`` reward's step costs ``budget_step_cost`` (default 0) instead of
+``step_cost``: the budget is what limits the steps, and a price on each step taught the DQN to
+declare before its budget ran out (measured: docs/experiments.md, 2026-12-24 night).
 """
 
 from __future__ import annotations
@@ -405,7 +408,7 @@ class SurveyEnv(gym.Env):
         elif c.reward == "combined":
             reward = phi
         else:
-            reward = phi - self._phi - c.step_cost
+            reward = phi - self._phi - self._step_cost()
         self._phi = phi
         confident = (self._belief.confidence if c.evidence else
                      (self._percept.confidence if self._percept.classified else 0.0)) >= c.detect_threshold
@@ -531,10 +534,16 @@ class SurveyEnv(gym.Env):
         ``apex_trace``, ``true_material``) for training and analysis, never in the observation."""
         return self._declare_reward(self._judge())
 
+    def _step_cost(self) -> float:
+        """The gain reward's cost of a step: ``budget_step_cost`` in an episode with a step
+        budget, else ``step_cost``."""
+        c = self.config
+        return float(c.step_cost if self._budget is None else c.budget_step_cost)
+
     def _declare_reward(self, success: bool) -> float:
         c = self.config
         phi = c.eta * self._r_i + c.rho * self._r_m
-        base = {"roi": self._r_i, "class": self._r_m, "combined": phi}.get(c.reward, -c.step_cost)
+        base = {"roi": self._r_i, "class": self._r_m, "combined": phi}.get(c.reward, -self._step_cost())
         return float(base + (c.success_bonus if success else -c.failure_penalty))
 
     # --- observation and info ----------------------------------------------------------
