@@ -137,6 +137,34 @@ def test_side_by_side_shifts_the_boxes_with_their_crops():
     assert np.array_equal(right, b)
 
 
+def test_copy_paste_puts_the_donor_hyperbola_inside_its_new_box_and_leaves_its_bands_behind():
+    """A hyperbola cut out of a line with bright horizontal bands, pasted into a line that has a
+    box already: the pasted curve lies in the appended box (its own rows, new columns), nothing
+    of the donor's bands comes along, and the old box is not covered."""
+    from pipelines.detector.augment import donors_from, paste_donors
+
+    src, box = _hyperbola_image(320, (150.0, 60.0))
+    src[80:84] = 230  # a flat reflection across the donor's whole line, over its hyperbola's legs
+    (d,) = donors_from(src, box, np.array([1]))
+    assert d.row0 == int(box[0, 1]) - 6 and d.cls == 1 and d.patch.max() == 255 - 128
+    assert np.abs(d.patch[80 - d.row0:84 - d.row0]).max() == 0  # the band is the rows' median: gone
+    dst, old = _hyperbola_image(480, (80.0, 120.0))
+    rng = np.random.default_rng(0)
+    out, boxes, classes = paste_donors(dst, old, np.array([0]), [d], rng, n=1)
+    assert len(boxes) == 2 and list(classes) == [0, 1] and np.allclose(boxes[0], old[0])
+    nb = boxes[1]
+    assert np.allclose(nb[[1, 3]], box[0, [1, 3]]) and np.isclose(nb[2] - nb[0], box[0, 2] - box[0, 0])
+    diff = out.astype(float) - dst.astype(float)
+    rows, cols = np.nonzero(diff > 60)  # the pasted curve
+    assert len(cols) > 100
+    assert cols.min() >= nb[0] - 1 and cols.max() <= nb[2] + 1 and rows.min() >= nb[1] - 1 and rows.max() <= nb[3] + 1
+    assert np.abs(diff[:d.row0]).max() == 0 and np.abs(diff[80:84]).max() <= 1  # no band came along
+    ix = max(0.0, min(nb[2], old[0, 2]) - max(nb[0], old[0, 0]))
+    assert ix * (min(nb[3], old[0, 3]) - max(nb[1], old[0, 1])) <= 0.1 * (nb[2] - nb[0]) * (nb[3] - nb[1])
+    same, sb, _ = paste_donors(dst, old, np.array([0]), [], rng, n=2)  # no donors: unchanged
+    assert np.array_equal(same, dst) and np.allclose(sb, old)
+
+
 def test_background_plane_removes_flat_reflections():
     img = np.full((256, 96), 128, np.uint8)
     img[40:44] = 220  # a flat reflection across the line
@@ -212,6 +240,29 @@ def test_a_short_dense_training_with_every_augmentation_learns(tmp_path):
     model, hist = train_detector(src, DetectorRun(cfg, steps=30, learning_rate=3e-3, seed=0))
     assert hist[-1]["giou"] < hist[0]["giou"] or hist[-1]["heatmap"] < hist[0]["heatmap"]
     assert model.stem[0].in_channels == 2 and model.box_head == "dense"
+
+
+def test_a_training_example_with_copy_paste_holds_the_pasted_hyperbola_as_an_object():
+    """With copy_paste_prob 1 the example's centre heatmap has one more object (a donor of the
+    source's own labelled images); simulated sources give no donors."""
+    from dataclasses import replace
+
+    from pipelines.config import DetectorConfig
+    from pipelines.detector.pgpr import PgprImage
+    from pipelines.detector.train import ImageSource, MixedSource, SimSource, _example, source_donors
+
+    img, box = _hyperbola_image(160, (80.0, 60.0))
+    src = ImageSource([PgprImage(img, box, np.array([0]), "h", "sim")])
+    fake_sim = SimSource([{"traces": np.zeros((4, 4)), "spacing": 1.0, "dt": 1.0, "boxes_m": np.zeros((0, 4)),
+                           "classes": np.zeros(0)}])
+    donors = source_donors(MixedSource([src, fake_sim], [1, 1]))
+    assert len(donors) == 1 and donors[0].cls == 0
+    counts = {}
+    for p in (0.0, 1.0):
+        cfg = replace(DetectorConfig(), box_head="dense", crop_width=480, width_scale=(1.0, 1.0), copy_paste_prob=p)
+        _, t = _example(src, cfg, np.random.default_rng(1), 2, donors=donors)
+        counts[p] = int((t["heatmap"] == 1.0).sum())
+    assert counts[0.0] == 1 and counts[1.0] in (2, 3)  # one or two pasted, where the crop has room
 
 
 def test_box_fusion_averages_what_the_runs_agree_on_and_discounts_the_rest():

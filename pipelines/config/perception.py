@@ -98,8 +98,13 @@ class DetectorConfig:
     """largest random shift of a training example in time (rows, either way; 0 = none)"""
     vertical_scale: tuple[float, float] = (1.0, 1.0)
     """(min, max) range of its random stretch in time"""
+    copy_paste_prob: float = 0.0
+    """probability that a training example gets one or two labelled hyperbolas of the real
+    training lines pasted in where it holds no box (their rows' bands removed, edges tapered;
+    pipelines.detector.augment.paste_donors)"""
     augment_off_fraction: float = 0.0
-    """the last fraction of each run's steps trained without the mosaic and the vertical jitter"""
+    """the last fraction of each run's steps trained without the mosaic, the vertical jitter and
+    the copy-paste"""
     instrument_lines: int = 0
     """simulated rebar rows recorded by other instruments' profiles (1-2.6 GHz,
     pipelines.detector.instruments) mixed into the real training images (0: none); simulated
@@ -114,8 +119,8 @@ class DetectorConfig:
             raise ValueError(f"detector.ema_decay must lie in [0, 1) (got {self.ema_decay})")
         if self.instrument_lines < 0 or not 0 <= self.instrument_fraction < 1:
             raise ValueError("detector.instrument_lines must be >= 0 and instrument_fraction in [0, 1)")
-        if not 0 <= self.mosaic_prob <= 1 or not 0 <= self.augment_off_fraction <= 1:
-            raise ValueError("detector.mosaic_prob and detector.augment_off_fraction must lie in [0, 1]")
+        if not all(0 <= v <= 1 for v in (self.mosaic_prob, self.copy_paste_prob, self.augment_off_fraction)):
+            raise ValueError("detector.mosaic_prob, copy_paste_prob and augment_off_fraction must lie in [0, 1]")
         if not 0 < self.vertical_scale[0] <= self.vertical_scale[1] or self.capacity <= 0 or self.width < 1:
             raise ValueError("detector.vertical_scale must be 0 < min <= max; detector.capacity and width positive")
         for f in self.real_fractions:

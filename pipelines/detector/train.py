@@ -9,8 +9,9 @@ A *source* yields training examples (uint8 image (256, W), boxes (N, 4) pixels, 
 in width, cropped to ``crop_width`` columns and photometrically augmented (:mod:`.augment`),
 then encoded as CenterNet targets (:mod:`.targets`; the dense head's too, :mod:`.dense`).
 With ``mosaic_prob`` an example is two or three such crops side by side, and with
-``vertical_shift`` / ``vertical_scale`` it is moved and stretched in time; both are switched off
-for the last ``augment_off_fraction`` of the steps. Losses (:mod:`.losses`): CenterNet's
+``vertical_shift`` / ``vertical_scale`` it is moved and stretched in time; with ``copy_paste_prob``
+one or two labelled hyperbolas of the real training images are pasted in (:func:`.augment.paste_donors`);
+all three are switched off for the last ``augment_off_fraction`` of the steps. Losses (:mod:`.losses`): CenterNet's
 penalty-reduced focal loss on the centre heatmap (alpha 2, beta 4, normalised by the number of
 objects), then either L1 on log box size and on the centre offset at the centre cells, or the
 dense head's GIoU over each box's Gaussian area. Adam with a cosine learning rate; with
@@ -33,7 +34,7 @@ from torch.nn import functional as F
 
 from pipelines.config import DetectorConfig
 
-from .augment import photometric, random_crop, rescale_width, side_by_side, vertical_jitter
+from .augment import donors_from, paste_donors, photometric, random_crop, rescale_width, side_by_side, vertical_jitter
 from .dense import encode_dense_targets
 from .losses import dense_boxes, focal_loss, giou_loss
 from .metrics import average_precision
@@ -127,9 +128,20 @@ def _crop(source, cfg: DetectorConfig, rng: np.random.Generator, width: int):
     return random_crop(img, boxes, classes, width, rng)
 
 
-def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: int, strong: bool = True):
-    """One training example (planes (C, rows, crop_width), targets); ``strong``: the mosaic and
-    the vertical jitter are on."""
+def source_donors(source) -> list:
+    """The copy-paste donors (:func:`.augment.donors_from`) of every labelled image of ``source``'s
+    :class:`ImageSource` parts (through a :class:`MixedSource`); simulated sources give none."""
+    if isinstance(source, MixedSource):
+        return [d for s in source.sources for d in source_donors(s)]
+    if isinstance(source, ImageSource):
+        return [d for im in source.images for d in donors_from(im.image, im.boxes, im.classes)]
+    return []
+
+
+def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: int, strong: bool = True,
+             donors: Sequence = ()):
+    """One training example (planes (C, rows, crop_width), targets); ``strong``: the mosaic, the
+    vertical jitter and the copy-paste (of ``donors``) are on."""
     if strong and cfg.mosaic_prob and rng.random() < cfg.mosaic_prob:
         k = int(rng.integers(2, 4))
         cuts = np.sort(rng.choice(np.arange(1, cfg.crop_width // STRIDE), size=k - 1, replace=False)) * STRIDE
@@ -137,6 +149,9 @@ def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: i
         img, boxes, classes = side_by_side([_crop(source, cfg, rng, int(w)) for w in widths])
     else:
         img, boxes, classes = _crop(source, cfg, rng, cfg.crop_width)
+    if strong and donors and cfg.copy_paste_prob and rng.random() < cfg.copy_paste_prob:
+        img, boxes, classes = paste_donors(img, boxes, classes, list(donors), rng, int(rng.integers(1, 3)),
+                                           cfg.width_scale)
     if strong and (cfg.vertical_shift or cfg.vertical_scale != (1.0, 1.0)):
         img, boxes = vertical_jitter(img, boxes, rng.uniform(-cfg.vertical_shift, cfg.vertical_shift),
                                      rng.uniform(*cfg.vertical_scale))
@@ -149,8 +164,8 @@ def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: i
     return input_planes(img, cfg.background_plane), t
 
 
-def _batch(source, cfg, rng, n_classes, strong: bool = True):
-    xs, ts = zip(*[_example(source, cfg, rng, n_classes, strong) for _ in range(cfg.batch_size)])
+def _batch(source, cfg, rng, n_classes, strong: bool = True, donors: Sequence = ()):
+    xs, ts = zip(*[_example(source, cfg, rng, n_classes, strong, donors) for _ in range(cfg.batch_size)])
     x = torch.from_numpy(np.stack(xs))
     t = {k: torch.from_numpy(np.stack([d[k] for d in ts])) for k in ts[0]}
     return x, t
@@ -211,6 +226,7 @@ def train_detector(source, run: DetectorRun, val_images: Sequence = (), model: C
     model = model if model is not None else new_model(cfg, n_classes)
     ema = copy.deepcopy(model) if cfg.ema_decay else None
     strong_steps = int(round(run.steps * (1.0 - cfg.augment_off_fraction)))
+    donors = source_donors(source) if cfg.copy_paste_prob else []
     opt = torch.optim.Adam(model.parameters(), lr=run.learning_rate, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * min(s, run.steps) / max(run.steps, 1))))
@@ -219,7 +235,7 @@ def train_detector(source, run: DetectorRun, val_images: Sequence = (), model: C
     running: dict[str, float] = {}
     for step in range(1, run.steps + 1):
         model.train()
-        x, t = _batch(source, cfg, rng, n_classes, strong=step <= strong_steps)
+        x, t = _batch(source, cfg, rng, n_classes, strong=step <= strong_steps, donors=donors)
         loss, parts = _loss(model(x), t, cfg)
         opt.zero_grad()
         loss.backward()
