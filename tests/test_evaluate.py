@@ -322,6 +322,13 @@ def test_run_smoke_budgeted_comparison(smoke_pipeline):
     md = (report / "report.md").read_text()
     assert "1b. Success against a step budget" in md and f"figures/{BUDGET_FIGURE}" in md
     assert "What this resolves" in md and "unbudgeted episode" in md
+    # the second column: the same episodes judged by the fused belief (the smoke run's judge is the window)
+    sj = bd["second_judge"]
+    assert sj["judge"] == "fused belief" and bd["judge"] == "last window" and set(sj["methods"]) == set(bd["methods"])
+    assert sj["methods"]["oracle"]["rates"] == oracle["rates"]  # the best window is judged by the window
+    for key, c in sj["methods"].items():
+        assert len(c["rates"]) == len(fr) and all(lo <= r <= hi for r, (lo, hi) in zip(c["rates"], c["ci"])), key
+    assert len(sj["mcnemar"]) == len(tests) and "judged by the fused belief instead" in md
 
 
 def _status(stdout: str) -> dict[str, str]:

@@ -139,3 +139,22 @@ def test_a_sequence_of_budgets_is_drawn_per_episode_after_every_other_draw():
     for bad in ((), (3, 0), (2.5,)):
         with pytest.raises(ValueError, match="budget"):
             SurveyEnv(sites=sites, perception=stub((0.9, 0.05, 0.05)), step_budget=bad)
+
+
+def test_each_judge_reports_its_verdict_whichever_the_env_uses():
+    """Along the same moves: without evidence, declare_success is the window's verdict and the
+    belief fused beside the episode gives, step for step, what an env judging by the belief
+    (survey.evidence) declares; with evidence the roles swap."""
+
+    def run(evidence):
+        site = synthetic_site(material="metal", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)
+        env = SurveyEnv(sites=[site], perception=stub((0.9, 0.05, 0.05)),
+                        config=SurveyConfig(detect_threshold=0.5, evidence=evidence))
+        return [s[4] for s in moves(env, 12)][1:]
+
+    plain, fused = run(False), run(True)
+    assert len(plain) == len(fused) > 6
+    for a, b in zip(plain, fused):
+        assert a["declare_success"] == a["declare_success_window"] == b["declare_success_window"]
+        assert a["declare_success_belief"] == b["declare_success_belief"] == b["declare_success"]
+    assert any(a["declare_success"] for a in plain) and any(b["declare_success"] for b in fused)

@@ -216,6 +216,9 @@ class CutRaster(RasterSurvey):
         percepts = [per.perceive(b, s.dt) for _, b, _, _ in pieces]
         best, best_points, best_freq, success, success_metal, pred, confidence, views = _declare_offline(
             s, per, c, pieces, percepts)
+        other = bool(_declare_offline(s, per, replace(c, evidence=not c.evidence), pieces, percepts)[3])
+        by_judge = {"success_belief": bool(success), "success_window": other} if c.evidence else \
+            {"success_window": bool(success), "success_belief": other}
         hits = [False] * len(lines)
         oracle = False  # some classified window would win a declaration (the best any choice of window does)
         for (k, _, pts, f), p in zip(pieces, percepts):
@@ -226,7 +229,8 @@ class CutRaster(RasterSurvey):
         steps, dist, traces = int(info.get("steps", 0)), float(info.get("distance_m", 0.0)), int(info.get("traces", 0))
         return {
             "site": int(site), "scene_id": int(s.scene_id), **scene_factors(s),
-            "declared": True, "success": bool(success), "success_metal": bool(success_metal), "truncated": False,
+            "declared": True, "success": bool(success), **by_judge, "success_metal": bool(success_metal),
+            "truncated": False,
             "truncation_reason": None, "predicted_material": pred,
             "material_correct": None if pred is None else pred == s.material,
             "confidence": float(confidence), "views": int(views), "steps": steps, "distance_m": dist,

@@ -39,7 +39,7 @@ from .statistics import (bootstrap_replicates, discordant_counts, holm, mcnemar_
                          site_groups)
 
 __all__ = ["DEFAULT_FRACTIONS", "budget_steps", "raster_full_steps", "comparison_budgets", "outcomes_from_record",
-           "success_matrix", "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
+           "success_matrix", "JUDGES", "record_episode", "outcomes_under_budgets", "area_under_curve", "success_curve", "budget_to_match",
            "compare_methods"]
 
 #: The budgets of the comparison, as fractions of the raster's full-survey steps.
@@ -113,25 +113,45 @@ def outcomes_from_record(declare_success, final_success: bool, declared: bool, b
     return out
 
 
-def success_matrix(records: list[dict], budgets) -> np.ndarray:
+#: the judges a record is scored by: the env's own, the last window's, the fused belief's
+JUDGES = ("env", "window", "belief")
+
+
+def success_matrix(records: list[dict], budgets, judge: str = "env") -> np.ndarray:
     """(episodes, budgets) bool: :func:`outcomes_from_record` of each of ``records``
-    (:func:`record_episode`'s dicts)."""
-    return np.array([outcomes_from_record(r["declare_success"], r["success"], r["declared"], budgets)
+    (:func:`record_episode`'s dicts) as ``judge`` (one of :data:`JUDGES`) would score them."""
+    if judge not in JUDGES:
+        raise ValueError(f"judge must be one of {', '.join(JUDGES)} (got {judge!r})")
+    key = "" if judge == "env" else f"_{judge}"
+    return np.array([outcomes_from_record(r[f"declare_success{key}"], r[f"success{key}"], r["declared"], budgets)
                      for r in records], dtype=bool).reshape(len(records), -1)
 
 
 def record_episode(env, policy, site: int, seed: int, options: dict | None = None) -> dict:
     """One episode of an online ``policy`` (``act(obs, info)``, optional ``reset(env, obs,
     info)``) on ``env``'s site ``site`` reset with ``seed`` (evaluation protocol,
-    :mod:`pipelines.agents.evaluate`), keeping every step's ``declare_success``: ``{"site",
-    "seed", "steps", "declared", "success", "truncated", "truncation_reason",
-    "declare_success" (T,) bool}``."""
-    flags: list[bool] = []
+    :mod:`pipelines.agents.evaluate`), keeping every step's ``declare_success`` and each judge's
+    (``declare_success_window``, ``_belief``): ``{"site", "seed", "steps", "declared", "success",
+    "truncated", "truncation_reason", "declare_success" (T,) bool, "declare_success_window" (T,),
+    "declare_success_belief" (T,), "success_window", "success_belief"}``; a judge's ``success_*``
+    is its verdict on the episode's declaration (the declaring step's state: declaring moves
+    nothing), False when the episode did not declare."""
+    keys = ("declare_success", "declare_success_window", "declare_success_belief")
+    flags: dict[str, list[bool]] = {k: [] for k in keys}
+
+    def keep(i: dict) -> None:
+        for k in keys:
+            flags[k].append(bool(i[k]))
+
     info, _, terminated, truncated = play_episode(getattr(env, "unwrapped", env), policy, site, seed, options,
-                                                  on_step=lambda i: flags.append(bool(i["declare_success"])))
-    return {"site": int(site), "seed": int(seed), "steps": int(info["steps"]), "declared": bool(info["declared"]),
-            "success": bool(info["success"]), "truncated": bool(truncated and not terminated),
-            "truncation_reason": info["truncation_reason"], "declare_success": np.array(flags, dtype=bool)}
+                                                  on_step=keep)
+    declared = bool(info["declared"])
+    out = {"site": int(site), "seed": int(seed), "steps": int(info["steps"]), "declared": declared,
+           "success": bool(info["success"]), "truncated": bool(truncated and not terminated),
+           "truncation_reason": info["truncation_reason"], **{k: np.array(v, dtype=bool) for k, v in flags.items()}}
+    for judge in ("window", "belief"):
+        out[f"success_{judge}"] = bool(declared and flags[f"declare_success_{judge}"][-1])
+    return out
 
 
 def outcomes_under_budgets(env, policy, budgets, n_episodes: int, seed: int = 10_000) -> tuple[np.ndarray, np.ndarray]:

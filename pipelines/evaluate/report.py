@@ -187,6 +187,7 @@ def _budgets(metrics: dict) -> list[Block]:
                     + [f"{m['area']:.3f} [{m['area_ci'][0]:.3f}-{m['area_ci'][1]:.3f}]", _pct(m["mean_rate"], 1),
                        "not reached" if m["budget_to_match"] is None else f"{m['budget_to_match']:g}"])
     b.append(("table", header, rows))
+    b += _second_judge_table(bd)
     b.append(("img", "budget_curves.png", "Success rate against the step budget per method (bars: 95 % site-bootstrap "
                                           "interval; methods offset sideways at each budget)."))
     tests = bd.get("mcnemar") or []
@@ -229,6 +230,22 @@ def _budgets(metrics: dict) -> list[Block]:
                                       f"({'DQN better' if t['b'] > t['c'] else 'DQN worse'})" for t in sig)
                       if sig else "") + "."))
     return b
+
+
+def _second_judge_table(bd: dict) -> list[Block]:
+    """Section 1b's second column: the same episodes judged by the other judge (the fused belief
+    when the run's own is the last window)."""
+    sj = bd.get("second_judge")
+    if not sj:
+        return []
+    fr = bd["fractions"]
+    rows = [[bd["methods"][k].get("label", k)] + [f"{_pct(r)} [{_ci(ci)}]" for r, ci in zip(m["rates"], m["ci"])]
+            + [f"{m['area']:.3f}"] for k, m in ((k, sj["methods"][k]) for k in sj.get("order") or sj["methods"])]
+    text = (f"The same episodes judged by the {sj['judge']} instead (each step's verdict of that judge on a "
+            "declaration then, `info[\"declare_success_belief\"]` / `[\"declare_success_window\"]`; without "
+            "`survey.evidence` the belief is fused beside the episode and read by nothing else, so every trajectory "
+            "is the one above). Success rate [95 % CI] at each budget and the area:")
+    return [("p", text), ("table", ["method"] + [f"{f:g}" for f in fr] + ["area"], rows)]
 
 
 def _sweeps(metrics: dict, cfg: PipelineConfig) -> list[Block]:

@@ -136,7 +136,9 @@ def _cut_task(cfg: PipelineConfig, run_dir: str, freq: int | None, cycle: bool, 
     policy = CutRaster(spacing=a.raster_spacing, window=a.raster_window, freq=freq, cycle=cycle)
     S = len(env.sites)
     ok = np.zeros((S, len(budgets)), dtype=bool)
+    other = np.zeros((S, len(budgets)), dtype=bool)
     orc = np.zeros((S, len(budgets)), dtype=bool)
+    second = _second_judge(env)
     for s in range(S):
         per = env.perception
         env.perception = memo_perception(per)  # one memo per site: the budgets' surveys are prefixes
@@ -144,10 +146,17 @@ def _cut_task(cfg: PipelineConfig, run_dir: str, freq: int | None, cycle: bool, 
             for j in sorted(range(len(budgets)), key=lambda j: -budgets[j]):  # longest first
                 row = policy.with_budget(int(budgets[j])).run_episode(env, site=s, seed=a.eval_seed + s)
                 ok[s, j], orc[s, j] = bool(row["success"]), bool(row["oracle_success"])
+                other[s, j] = bool(row[f"success_{second}"])
         finally:
             env.perception = per
-    return {"success": ok, "oracle": orc if oracle else None, "seconds": time.perf_counter() - t,
-            "cpu_s": time.process_time() - cpu}
+    return {"success": ok, "success_second": other, "oracle": orc if oracle else None,
+            "seconds": time.perf_counter() - t, "cpu_s": time.process_time() - cpu}
+
+
+def _second_judge(env) -> str:
+    """The judge of the comparison's second column: the fused belief's when the env's own is
+    the last window's, else the last window's."""
+    return "window" if env.config.evidence else "belief"
 
 
 def _online_policy(method: str, cfg: PipelineConfig, run_dir: str, env, confusion):
@@ -179,7 +188,9 @@ def _online_task(cfg: PipelineConfig, run_dir: str, method: str, budgets: list[i
     for r in records:
         if r["truncated"]:
             reasons[str(r["truncation_reason"])] = reasons.get(str(r["truncation_reason"]), 0) + 1
-    return {"success": success_matrix(records, budgets), "full_success": np.array([r["success"] for r in records]),
+    return {"success": success_matrix(records, budgets),
+            "success_second": success_matrix(records, budgets, _second_judge(env)),
+            "full_success": np.array([r["success"] for r in records]),
             "steps": float(np.mean([r["steps"] for r in records])), "truncations": reasons,
             "seconds": time.perf_counter() - t, "cpu_s": time.process_time() - cpu}
 
@@ -196,14 +207,29 @@ def _budgeted_task(cfg: PipelineConfig, run_dir: str, budgets: list[int]) -> dic
     policy = load_policy(Path(run_dir) / budget_agent_dir(cfg.survey.reward), env, cfg)
     sites, seeds = _episodes(cfg, len(env.sites))
     ok = np.zeros((len(sites), len(budgets)), dtype=bool)
+    other = np.zeros((len(sites), len(budgets)), dtype=bool)
     steps = np.zeros(len(budgets))
+    second = _second_judge(env)
     for j, n in enumerate(budgets):
         for i, (s, sd) in enumerate(zip(sites, seeds)):
             r = record_episode(env, policy, int(s), int(sd), {"step_budget": int(n)})
-            ok[i, j] = bool(r["success"])
+            ok[i, j], other[i, j] = bool(r["success"]), bool(r[f"success_{second}"])
             steps[j] += r["steps"] / len(sites)
-    return {"success": ok, "steps": steps.tolist(), "seconds": time.perf_counter() - t,
+    return {"success": ok, "success_second": other, "steps": steps.tolist(), "seconds": time.perf_counter() - t,
             "cpu_s": time.process_time() - cpu}
+
+
+def _matrices(by: dict, cut_keys: list[str], sites: np.ndarray, key: str) -> dict:
+    """Each method's success matrix (episodes, budgets) of the tasks' results ``by`` (method ->
+    result), judged by the env's judge (``key`` "success") or the second one ("success_second");
+    the cut rasters' per-site rows spread to the episodes; the oracle (some recorded window would
+    win, the same under either judge) from the middle frequency's cut raster."""
+    out = {m: r[key] for m, r in by.items() if m not in cut_keys}
+    for m in cut_keys:
+        out[m] = by[m][key][sites]
+        if by[m]["oracle"] is not None:
+            out["oracle"] = by[m]["oracle"][sites]
+    return out
 
 
 def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callable[[str], None] | None = None,
@@ -238,22 +264,14 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
     n = max(1, int(e.workers if workers is None else workers))
     results = run_tasks(tasks, min(n, len(tasks)), scheduler)
     by = {t.key.split(":", 1)[1]: r for t, r in zip(tasks, results)}
-    matrices, seconds, extra = {}, {}, {}
+    seconds, extra = {m: r["seconds"] for m, r in by.items()}, {}
     cpu = sum(r["cpu_s"] for r in results)
     for m in ONLINE:
-        matrices[m] = by[m]["success"]
-        seconds[m] = by[m]["seconds"]
         extra[m] = {"mean_steps_unbudgeted": by[m]["steps"], "truncations_unbudgeted": by[m]["truncations"],
                     "success_unbudgeted": float(np.mean(by[m]["full_success"]))}
     if budget_agent:
-        matrices["dqn_budget"] = by["dqn_budget"]["success"]
-        seconds["dqn_budget"] = by["dqn_budget"]["seconds"]
         extra["dqn_budget"] = {"mean_steps_per_budget": by["dqn_budget"]["steps"]}
-    for key, k, cyc in cut:
-        matrices[key] = by[key]["success"][sites]
-        seconds[key] = by[key]["seconds"]
-        if by[key]["oracle"] is not None:
-            matrices["oracle"] = by[key]["oracle"][sites]
+    matrices = _matrices(by, [key for key, _, _ in cut], sites, "success")
     freq_mhz = [float(v) / 1e6 for v in env.sites[0].frequencies]
     labels = {**BUDGET_LABELS, **{f"cut_raster_f{k}": f"cut raster, {freq_mhz[k]:g} MHz" for k in range(F)}}
     order = (["dqn_budget"] if budget_agent else []) + ["dqn"] + [f"cut_raster_f{k}" for k in range(F)] + \
@@ -262,6 +280,11 @@ def run_budget_comparison(cfg: PipelineConfig, run_dir: str | Path, log: Callabl
     subject = "dqn_budget" if budget_agent else "dqn"
     out = compare_methods({m: matrices[m] for m in order}, sites, fractions, reference=reference, subject=subject,
                           exclude=("oracle",), n_boot=e.budget_bootstrap, seed=e.seed)
+    second = _matrices(by, [key for key, _, _ in cut], sites, "success_second")
+    out["second_judge"] = {"judge": "fused belief" if _second_judge(env) == "belief" else "last window",
+                           **compare_methods({m: second[m] for m in order}, sites, fractions, reference=reference,
+                                             subject=subject, exclude=("oracle",), n_boot=e.budget_bootstrap,
+                                             seed=e.seed)}
     for m, d in out["methods"].items():
         d["label"] = labels[m]
         d["seconds"] = seconds.get(m, seconds.get(reference) if m == "oracle" else None)

@@ -124,7 +124,8 @@ n-th step is an ordinary one. With ``budget_obs`` (default: on when the construc
 fraction of the episode's budget, (n - steps) / n (of ``max_steps`` when the episode has no
 budget), declared in the observation space from the start. Every step's info also carries
 ``declare_success`` (whether a declaration now would succeed; ground truth, like
-``declare_reward``) and ``step_budget`` (the episode's budget or None), from which a
+``declare_reward``; ``declare_success_window`` and ``declare_success_belief`` say it for each judge,
+the last window's and the fused belief's, whichever the env's own is) and ``step_budget`` (the episode's budget or None), from which a
 budget-blind policy's success under every budget can be read off one unbudgeted episode
 (:mod:`pipelines.evaluate.budgets`). A sequence ``step_budget=(n1, n2, ..., None)`` draws each
 episode's budget from it at reset (uniformly, with the env's seeded RNG, after every other
@@ -381,6 +382,7 @@ class SurveyEnv(gym.Env):
         self._s_next = 0.0
         self._percept = Percept.empty(self.perception.n_classes)
         self._belief = Belief(self.perception.n_classes, self.perception.tempering, gate=c.belief_gate)
+        self._shadow_belief = self._belief  # without ``evidence``: fused for the belief judge's verdict only
         self._line_index = 0
         self._r_i = self._r_m = 0.0
         self._phi = 0.0
@@ -491,10 +493,13 @@ class SurveyEnv(gym.Env):
         else:
             self._percept = self.perception.perceive(self.line_bscan(), self._site.dt)
         p = self._percept
-        if c.evidence and p.classified and p.box is not None:
+        if p.classified and p.box is not None:
             view = View(self._line_index, int(self._freq), p.box, self.line_points(),
                         np.log(np.clip(p.probabilities, 1e-12, None)), float(p.r_i))
-            self._belief = self._belief.with_view(view)
+            if c.evidence:
+                self._belief = self._belief.with_view(view)
+            else:
+                self._shadow_belief = self._shadow_belief.with_view(view)
         self._r_i = float(p.r_i)
         if not p.classified:
             self._r_m = 0.0
@@ -526,6 +531,17 @@ class SurveyEnv(gym.Env):
         p = self._percept
         return judge_window(self._site, self.line_points(), self._freq, p.box, self.declared_material(),
                             p.confidence, c.detect_threshold, metal_only)
+
+    def judges_now(self) -> tuple[bool, bool]:
+        """(last window, fused belief): each judge's verdict on a declaration now, whichever the
+        env's own is (``evidence``); without ``evidence`` the belief is fused beside the episode,
+        read by nothing but this. ``info["declare_success_window"]`` / ``["declare_success_belief"]``."""
+        c, p = self.config, self._percept
+        k = p.predicted_index
+        window = judge_window(self._site, self.line_points(), self._freq, p.box,
+                              None if k is None else self.perception.classes[k], p.confidence, c.detect_threshold)
+        belief = self._belief if c.evidence else self._shadow_belief
+        return window, judge_belief(self._site, belief, self.perception.classes, c.detect_threshold)
 
     def declare_reward(self) -> float:
         """The reward a declaration in the current state would earn (the declare action's
@@ -654,6 +670,7 @@ class SurveyEnv(gym.Env):
             "truncation_reason": reason,
             "declare_reward": self._declare_reward(success_now),
             "declare_success": bool(success_now),
+            **dict(zip(("declare_success_window", "declare_success_belief"), map(bool, self.judges_now()))),
             "budget_declared": bool(budget_declared),
             "step_budget": self._budget,
         }
