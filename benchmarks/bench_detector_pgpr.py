@@ -27,7 +27,7 @@ from pathlib import Path
 
 from pipelines.artefacts import ArtefactError
 from pipelines.detector.infer import detect_image
-from pipelines.detector.metrics import detection_report
+from pipelines.detector.metrics import detection_report, miss_breakdown
 from pipelines.detector.model_file import load_detector
 from pipelines.vocabulary import DETECTOR_CLASSES
 from pipelines.detector.pgpr import load_split
@@ -65,8 +65,12 @@ def score_split(model, images, column_scales=(1.0,), column_scale="1") -> dict:
                          column_scale=column_scale if column_scale == "auto" else float(column_scale))
         preds.append((d.boxes, d.classes, d.scores))
     seconds = time.perf_counter() - t0
-    rep = detection_report(preds, [(im.boxes, im.classes) for im in images], DETECTOR_CLASSES, model.score_threshold)
+    truths = [(im.boxes, im.classes) for im in images]
+    rep = detection_report(preds, truths, DETECTOR_CLASSES, model.score_threshold)
     rep["seconds_per_image"] = seconds / max(1, len(images))
+    rep["misses"] = miss_breakdown(preds, truths, model.score_threshold)
+    for m in rep["misses"]["misses"]:
+        m["image"] = images[m["image"]].name
     return rep
 
 
@@ -84,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="score the split resampled along the line by each factor (e.g. 0.25 0.5 1 2 4)")
     ap.add_argument("--tta-scales", type=float, nargs="+", default=[1.0],
                     help="the detector's own column scales, fused (detect_image's column_scales)")
+    ap.add_argument("--misses", action="store_true", help="also print why each missed label is missed")
     ap.add_argument("--column-scale", default="1",
                     help="resample each image along the line by this factor first, or 'auto' (the detector's "
                          "own choice, detect_image's column_scale)")
@@ -127,7 +132,19 @@ def main(argv: list[str] | None = None) -> int:
               f"AP@[.5:.95] {_fmt(c['ap50_95'])} ({c['truths']} labels)")
     print(f"one-to-one at IoU 0.3: recall {_fmt(o['recall'])}, precision {_fmt(o['precision'])}, steel vs pipe on "
           f"matched boxes {_fmt(o['class_accuracy'])}")
+    if args.misses:
+        _print_misses(rep["misses"], model.score_threshold)
     return 0
+
+
+def _print_misses(m: dict, threshold: float) -> None:
+    """The missed labels by reason (metrics.miss_breakdown), then one line each."""
+    print(f"missed at IoU 0.5: {m['truths'] - m['found']} of {m['truths']} labels: {m['under_threshold']} with a box "
+          f"of the right place scored under {threshold:.3f}, {m['taken']} whose box another label took, {m['loose']} "
+          f"with a box at IoU 0.3-0.5, {m['none']} with nothing near")
+    for x in sorted(m["misses"], key=lambda x: (x["reason"], x["image"])):
+        print(f"  {x['image']:<12} {DETECTOR_CLASSES[x['class']]:<6} {x['reason']:<16} IoU {x['iou']:.2f} score "
+              f"{x['score']:.2f}  box {x['width']:.0f} x {x['height']:.0f} px")
 
 
 if __name__ == "__main__":

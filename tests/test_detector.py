@@ -59,6 +59,27 @@ def test_metrics_known_partial_case():
     assert o["recall"] == 0.5 and o["precision"] == 1.0 and o["class_accuracy"] == 0.0
 
 
+def test_miss_breakdown_names_why_each_label_is_missed():
+    """Five steel labels on one image: one found, one whose good box scores under the threshold,
+    one whose best box is loose (IoU 0.4), one whose box another label took, one with nothing near;
+    a pipe label with a steel box on it is missed ('none' for its class)."""
+    from pipelines.detector.metrics import miss_breakdown
+
+    truths = np.array([[0, 0, 10, 10], [20, 0, 30, 10], [40, 0, 50, 10], [60, 0, 70, 10], [61, 0, 71, 10],
+                       [100, 0, 110, 10], [120, 0, 130, 10]], float)
+    tcls = np.array([0, 0, 0, 0, 0, 0, 1])
+    boxes = np.array([[0, 0, 10, 10], [20, 0, 30, 10], [40, 0, 45, 8], [60.5, 0, 70.5, 10], [120, 0, 130, 10]], float)
+    scores = np.array([0.9, 0.3, 0.8, 0.7, 0.9])
+    classes = np.array([0, 0, 0, 0, 0])
+    m = miss_breakdown([(boxes, classes, scores)], [(truths, tcls)], score_threshold=0.5)
+    assert (m["truths"], m["found"]) == (7, 2)  # label 0 and one of the pair at 60-71
+    assert (m["under_threshold"], m["taken"], m["loose"], m["none"]) == (1, 1, 1, 2)
+    reasons = {(x["class"], x["reason"]) for x in m["misses"]}
+    assert reasons == {(0, "under_threshold"), (0, "taken"), (0, "loose"), (0, "none"), (1, "none")}
+    pr = precision_recall([(boxes, classes, scores)], [(truths, tcls)], 2, score_threshold=0.5)
+    assert m["found"] == round(pr["recall"] * m["truths"])
+
+
 def test_targets_encode_decode_round_trip():
     boxes = np.array([[40.0, 20.0, 120.0, 52.0], [200.0, 60.0, 240.0, 84.0]])
     classes = np.array([0, 1])

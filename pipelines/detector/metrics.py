@@ -39,7 +39,8 @@ from typing import Literal
 
 from .boxes import iou_matrix
 
-__all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "apex_coverage", "detection_report"]
+__all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "apex_coverage", "miss_breakdown",
+           "detection_report"]
 
 IOU_THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2))
 #: COCOeval's IoU thresholds, recall sampling points and detections per image and class.
@@ -161,6 +162,43 @@ def one_to_one(preds, truths, score_threshold: float, iou_t: float = 0.3) -> dic
             "precision": matched / n_det if n_det else None,
             "class_accuracy": right / matched if matched else None, "matched": matched,
             "detections": n_det, "truths": n_true}
+
+
+def miss_breakdown(preds, truths, score_threshold: float, iou_t: float = 0.5, loose_iou: float = 0.3) -> dict:
+    """Why each labelled box the detections scoring >= ``score_threshold`` miss at ``iou_t`` (the
+    same per-class greedy matching as the precision and recall) is missed, from every detection
+    (any score) of its class: ``under_threshold`` (a box at IoU >= ``iou_t`` scored below the
+    threshold), ``taken`` (such a box above it, matched to another label), ``loose`` (the best box
+    at ``loose_iou`` <= IoU < ``iou_t``), ``none``. Returns {"truths", "found", counts of each,
+    "misses": [{"image", "class", "reason", "iou", "score", "width", "height"}]}."""
+    out = {"truths": 0, "found": 0, "under_threshold": 0, "taken": 0, "loose": 0, "none": 0, "misses": []}
+    for n, ((pb, pc, ps), (tb, tc)) in enumerate(zip(preds, truths)):
+        pb = np.asarray(pb, dtype=np.float64).reshape(-1, 4)
+        pc, ps = np.asarray(pc).reshape(-1), np.asarray(ps, dtype=np.float64).reshape(-1)
+        tb, tc = np.asarray(tb, dtype=np.float64).reshape(-1, 4), np.asarray(tc).reshape(-1)
+        out["truths"] += len(tb)
+        for cls in np.unique(tc):
+            ti, pi = np.flatnonzero(tc == cls), np.flatnonzero(pc == cls)
+            iou = iou_matrix(pb[pi], tb[ti]) if len(pi) else np.zeros((0, len(ti)))
+            used, owner = np.zeros(len(ti), dtype=bool), {}
+            for k in np.argsort(-ps[pi], kind="stable"):
+                if ps[pi[k]] < score_threshold:
+                    break
+                cand = np.where(~used, iou[k], -1.0)
+                j = int(np.argmax(cand))
+                if cand[j] >= iou_t:
+                    used[j], owner[k] = True, j
+            out["found"] += int(used.sum())
+            for j in np.flatnonzero(~used):
+                k = int(np.argmax(iou[:, j])) if len(pi) else -1
+                best, score = (float(iou[k, j]), float(ps[pi[k]])) if k >= 0 else (0.0, 0.0)
+                reason = ("none" if best < loose_iou else "loose" if best < iou_t
+                          else "under_threshold" if score < score_threshold else "taken")
+                out[reason] += 1
+                b = tb[ti[j]]
+                out["misses"].append({"image": n, "class": int(cls), "reason": reason, "iou": best, "score": score,
+                                      "width": float(b[2] - b[0]), "height": float(b[3] - b[1])})
+    return out
 
 
 def apex_coverage(pred_boxes, apexes, slack: float = 0.0) -> dict:
