@@ -31,6 +31,9 @@ def train_detector(
     ship: bool = typer.Option(False, "--ship", help="Copy the fine-tuned model and its card into the package "
                                                     "(pipelines/detector/models/)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Print training progress."),
+    rescore: bool = typer.Option(False, "--rescore", help="Do not train: score the run's trained model on P-GPR "
+                                                          "val again as the stage does today (box suppression, "
+                                                          "threshold), rewriting its model file, card and metrics."),
 ) -> None:
     """Train the learned detector on P-GPR train (after pretraining on simulated walls unless
     detector.pretrain_steps = 0) and score every experiment on P-GPR val."""
@@ -39,6 +42,14 @@ def train_detector(
     from pipelines.stages import StageContext, stage
     from pipelines.stages.train_detector import ship_model
 
+    if rescore:
+        from pipelines.stages.train_detector import rescore_stage
+
+        stage_dir = RunLayout(data_dir / (run or preset)).detector
+        rescore_stage(stage_dir, "acgpr " + " ".join(sys.argv[1:]), say=typer.echo)
+        if ship:
+            typer.echo(f"  shipped -> {ship_model(stage_dir)}")
+        return
     cfg = resolve_config(preset, config, set_)
     ctx = StageContext(RunLayout(data_dir / (run or preset)), force=force,
                        log=(lambda msg: typer.echo(msg, err=True)) if progress else (lambda msg: None))

@@ -388,7 +388,8 @@ def test_train_detector_is_a_stage_like_the_others(tmp_path):
     model = load_detector(out / "model.npz")
     image = np.full((256, 320), 128, dtype=np.uint8)
     det = detect_image(model, image, score_threshold=0.0, max_boxes=5)
-    assert det.boxes.shape == (5, 4) and np.all((det.scores >= 0) & (det.scores <= 1))
+    assert 1 <= len(det.boxes) <= 5 and np.all((det.scores >= 0) & (det.scores <= 1))
+    assert model.meta["box_nms_iou"] == 0.7 and _no_overlap(det, 0.7)
     assert "skipped (current)" in run_cli("train-detector", *train).stdout
     r = run_cli("train-detector", "--preset", "smoke", "--run", "p", "--data-dir", str(data), "--no-progress")
     assert r.returncode == 2 and "wall" in r.stderr and "Traceback" not in r.stderr
@@ -417,9 +418,42 @@ def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_
     model = load_detector(out / "model.npz")
     assert model.meta["box_head"] == "dense" and "ltrb.w" in model.weights and "size.w" not in model.weights
     det = detect_image(model, np.full((256, 320), 128, dtype=np.uint8), score_threshold=0.0, max_boxes=3)
-    assert det.boxes.shape == (3, 4)
+    assert 1 <= len(det.boxes) <= 3 and _no_overlap(det, model.meta["box_nms_iou"])
     card = (out / "model_card.md").read_text()
     assert "No simulation" in card and "4 steps" in card and "EMA 0.999" in card
     assert "1 simulated lab-slab rebar rows" in card and model.meta["training"]["instrument_lines"] == 1
     assert (out / "instrument_lines_1_seed0.npz").exists()  # kept for the next training in this directory
     assert not (data / "long" / "scenes").exists()
+    # --rescore: scored again without training; the model keeps its weights and the stage stays current
+    args = ("train-detector", "--preset", "pgpr-long", "--run", "long", "--data-dir", str(data), "--no-progress",
+            "--set", "detector.finetune_steps=4", "--set", "detector.eval_every=2", "--set",
+            "detector.batch_size=2", "--set", "detector.experiments=true", "--set", "detector.real_fractions=[0.5]",
+            "--set", "detector.instrument_lines=1", "--set", f"detector.pgpr_root={tmp_path / 'pgpr'}")
+    r = run_cli(*args, "--rescore")
+    assert r.returncode == 0 and "re-scored: threshold" in r.stdout, r.stderr[-2000:]
+    again = load_detector(out / "model.npz")
+    assert all(np.array_equal(again.weights[k], model.weights[k]) for k in model.weights)
+    after = json.loads((out / "metrics.json").read_text())
+    assert after["rescored"]["box_nms_iou"] == 0.7 and after["score_threshold"] == again.meta["score_threshold"]
+    assert "Re-scored without retraining" in (out / "model_card.md").read_text()
+    assert "skipped (current)" in run_cli(*args).stdout
+
+
+def _no_overlap(det, iou: float) -> bool:
+    """No two boxes of one class overlap by IoU >= ``iou`` (what the box suppression leaves)."""
+    o = iou_matrix(det.boxes, det.boxes)
+    same = det.classes[:, None] == det.classes[None, :]
+    return not np.any((o >= iou) & same & ~np.eye(len(det.boxes), dtype=bool))
+
+
+def test_per_class_box_suppression_drops_overlapping_boxes_of_a_class_only():
+    from pipelines.detector.boxes import nms_per_class
+
+    boxes = np.array([[0, 0, 10, 10], [0.5, 0, 10.5, 10], [0, 0, 10, 10], [30, 0, 40, 10], [3, 0, 13, 10]], float)
+    classes = np.array([0, 0, 1, 0, 0])
+    scores = np.array([0.6, 0.9, 0.5, 0.4, 0.8])
+    keep = nms_per_class(boxes, classes, scores, 0.7)
+    # box 1 (0.9) suppresses box 0 (IoU 0.905) but not box 4 (IoU 0.60); the pipe box and the far box stay
+    assert list(keep) == [1, 4, 2, 3]
+    assert list(nms_per_class(boxes, classes, scores, 0.5)) == [1, 2, 3]
+    assert nms_per_class(np.zeros((0, 4)), np.zeros(0, int), np.zeros(0), 0.7).size == 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["iou_matrix", "from_yolo", "to_yolo", "box_areas", "fuse_boxes"]
+__all__ = ["iou_matrix", "from_yolo", "to_yolo", "box_areas", "fuse_boxes", "nms_per_class"]
 
 
 def box_areas(boxes: np.ndarray) -> np.ndarray:
@@ -42,6 +42,22 @@ def to_yolo(boxes: np.ndarray, classes: np.ndarray, width: int, height: int) -> 
     return np.column_stack([np.asarray(classes, dtype=np.float64), (b[:, 0] + b[:, 2]) / 2 / width,
                             (b[:, 1] + b[:, 3]) / 2 / height, (b[:, 2] - b[:, 0]) / width,
                             (b[:, 3] - b[:, 1]) / height])
+
+
+def nms_per_class(boxes: np.ndarray, classes: np.ndarray, scores: np.ndarray, iou: float) -> np.ndarray:
+    """Indices (int64, by falling score) of the boxes (N, 4) kept by greedy non-maximum suppression
+    within each class: a box is dropped when it overlaps a kept box of its class by IoU >= ``iou``
+    (a heatmap's peak suppression keeps only local maxima, so a wide hyperbola can still hold two
+    peaks a few cells apart, each with its box)."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    c = np.asarray(classes).reshape(-1)
+    order = np.argsort(-np.asarray(scores, dtype=np.float64).reshape(-1), kind="stable")
+    overlap = iou_matrix(b, b) if len(b) else np.zeros((0, 0))
+    keep: list[int] = []
+    for i in order:
+        if not any(c[j] == c[i] and overlap[i, j] >= iou for j in keep):
+            keep.append(int(i))
+    return np.array(keep, dtype=np.int64)
 
 
 def fuse_boxes(boxes: np.ndarray, classes: np.ndarray, scores: np.ndarray, n_runs: int,

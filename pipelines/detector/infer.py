@@ -13,10 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .boxes import nms_per_class
 from .layout import IMAGE_ROWS, STRIDE_MAX, input_planes, pad_planes
 from .model_file import DetectorModel
 from .numpy_net import forward
 from .targets import decode_heads, merge_flipped
+
+#: The per-class box suppression IoU the train-detector stage writes into a model's meta
+#: (``box_nms_iou``; YOLOv8's default): a model file without the key decodes without it.
+BOX_NMS_IOU = 0.7
 
 __all__ = ["Detections", "detect_image", "choose_column_scale", "AUTO_SCALES"]
 
@@ -44,6 +49,8 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     model's). Images of another height are resized to 256 rows and the boxes mapped back.
     ``flip_average``: also run the left-right mirror and merge the two (:func:`.targets.merge_flipped`;
     a hyperbola is symmetric); default: the model's ``meta["flip_average"]`` (chosen on val).
+    With ``meta["box_nms_iou"]`` > 0 (the shipped model: :data:`BOX_NMS_IOU`) the decoded boxes go
+    through per-class non-maximum suppression at that IoU (:func:`.boxes.nms_per_class`).
     ``column_scales``: run the detector on the image resampled along the line by each factor and
     fuse the boxes (:func:`.boxes.fuse_boxes`); the cost grows with the sum of the factors.
     ``column_scale``: resample the image along the line by this factor first (boxes come back in
@@ -75,6 +82,9 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
         out = merge_flipped(out, forward(model.weights, np.ascontiguousarray(x[:, :, ::-1])))
     thr = model.score_threshold if score_threshold is None else float(score_threshold)
     boxes, classes, scores = decode_heads(out, thr, max_boxes, image_shape=(IMAGE_ROWS, cols))
+    if float(model.meta.get("box_nms_iou", 0.0)) > 0:
+        keep = nms_per_class(boxes, classes, scores, float(model.meta["box_nms_iou"]))
+        boxes, classes, scores = boxes[keep], classes[keep], scores[keep]
     if rows != IMAGE_ROWS and len(boxes):
         boxes = boxes * np.array([1.0, rows / IMAGE_ROWS, 1.0, rows / IMAGE_ROWS])
     return Detections(boxes, classes, scores, model.classes)

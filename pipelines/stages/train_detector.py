@@ -51,7 +51,7 @@ from pipelines.readers.pgpr import default_pgpr_root
 
 OUTPUTS = ("model.npz", "model_card.md", "metrics.json", "examples.png")
 
-__all__ = ["run_train_detector", "choose_threshold", "entropy_predictions", "ship_model"]
+__all__ = ["run_train_detector", "choose_threshold", "entropy_predictions", "ship_model", "rescore_stage"]
 
 
 def choose_threshold(preds, truths, grid=np.round(np.arange(0.05, 0.951, 0.025), 3)) -> float:
@@ -85,15 +85,16 @@ def entropy_predictions(images) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
     return out
 
 
-def _predict_all(model, images, flip: bool = False):
+def _predict_all(model, images, flip: bool = False, box_nms_iou: float = 0.0):
     """Predictions (boxes, classes, scores >= 0.01) of a trained CenterNet on every image, through
-    the numpy inference ``acgpr detect`` uses (weights exported as they are shipped)."""
+    the numpy inference ``acgpr detect`` uses (weights exported as they are shipped; per-class box
+    suppression at ``box_nms_iou``, 0: none)."""
     from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import DetectorModel
     from pipelines.detector.numpy_net import export_weights
 
     m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01,
-                                                           **_input_meta(model)})
+                                                           "box_nms_iou": box_nms_iou, **_input_meta(model)})
     out = []
     for im in images:
         d = detect_image(m, im.image, 0.01, flip_average=flip)
@@ -109,11 +110,14 @@ def _input_meta(model) -> dict:
 def _score(model, images) -> tuple[dict, float, bool]:
     """The P-GPR report of ``model`` at its best operating point on ``images`` (the val split):
     with or without the left-right mirror average, whichever gives the higher mAP@0.5, and the
-    score threshold of the highest F1. Returns (report, threshold, flip_average)."""
+    score threshold of the highest F1, boxes suppressed as the shipped model's are (BOX_NMS_IOU).
+    Returns (report, threshold, flip_average)."""
+    from pipelines.detector.infer import BOX_NMS_IOU
+
     truths = [(im.boxes, im.classes) for im in images]
     best = None
     for flip in (False, True):
-        preds = _predict_all(model, images, flip)
+        preds = _predict_all(model, images, flip, BOX_NMS_IOU)
         thr = choose_threshold(preds, truths)
         rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
         rep["flip_average"] = flip
@@ -202,7 +206,9 @@ def _plot_examples(model, images, threshold: float, out: Path, flip: bool = Fals
     picks = images[:n]
     fig = new_figure(11, 2.4 * len(picks))
     axes = np.atleast_1d(fig.subplots(len(picks), 1))
-    preds = _predict_all(model, picks, flip)
+    from pipelines.detector.infer import BOX_NMS_IOU
+
+    preds = _predict_all(model, picks, flip, BOX_NMS_IOU)
     for ax, im, (b, c, s) in zip(axes, picks, preds):
         ax.imshow(im.image, cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
         for box in im.boxes:
@@ -484,8 +490,10 @@ def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: 
                 shipped: str = "sim_then_real") -> dict:
     """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time;
     ``shipped``: its experiment's name)."""
+    from pipelines.detector.infer import BOX_NMS_IOU
+
     return {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c,
-            "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
+            "box_nms_iou": BOX_NMS_IOU, "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
             "training": {"sim_records": len(runs.data.sim_train), "real_images": len(runs.data.real_train),
                          "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
                          "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,
@@ -493,6 +501,47 @@ def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: 
                          "instrument_lines": len(runs.data.instrument_lines),
                          "instrument_fraction": runs.dcfg.instrument_fraction,
                          "val_map50": runs.experiments[shipped]["val"]["map50"]}}
+
+
+def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None] = lambda msg: None) -> dict:
+    """Re-score a trained stage's model on P-GPR val as the stage would score it today, without
+    retraining: its box suppression set to :data:`~pipelines.detector.infer.BOX_NMS_IOU`, the score
+    threshold chosen again (highest F1) with the model's mirror average; ``model.npz``, the card,
+    ``metrics.json`` (the shipped experiment's val report) and the manifest rewritten. For a
+    change of decoding (the weights are the stage's, so a retraining at the same config and
+    seed gives the same). Returns the new val report."""
+    from pipelines.detector.infer import BOX_NMS_IOU, detect_image
+    from pipelines.detector.model_file import DetectorModel, load_detector, save_detector
+
+    stage_dir = Path(stage_dir)
+    manifest = json.loads((stage_dir / "manifest.json").read_text())
+    metrics = json.loads((stage_dir / "metrics.json").read_text())
+    model = load_detector(stage_dir / "model.npz")
+    meta = {k: v for k, v in model.meta.items() if k not in ("format", "version")}
+    meta["box_nms_iou"] = BOX_NMS_IOU
+    scoring = DetectorModel(model.weights, {**meta, "score_threshold": 0.01})
+    val = load_split(Path(metrics["pgpr_root"]), "val")
+    truths = [(im.boxes, im.classes) for im in val]
+    preds = [(d.boxes, d.classes, d.scores) for d in (detect_image(scoring, im.image, 0.01) for im in val)]
+    meta["score_threshold"] = thr = choose_threshold(preds, truths)
+    rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
+    rep["flip_average"] = bool(meta.get("flip_average", False))
+    metrics["experiments"][metrics["shipped"]]["val"] = rep
+    metrics["score_threshold"] = thr
+    metrics["rescored"] = {"box_nms_iou": BOX_NMS_IOU, "command": command, "written": time.strftime("%Y-%m-%d"),
+                           "commit": _git_commit()}
+    old_card = (stage_dir / "model_card.md").read_text()
+    made_by = old_card.split("## Made by", 1)[1].split("`")[1] if "## Made by" in old_card else "unknown"
+    save_detector(stage_dir / "model.npz", model.weights, meta)
+    (stage_dir / "model_card.md").write_text(_card(meta, metrics, made_by) + f"\nRe-scored without retraining "
+                                             f"(per-class box suppression at IoU {BOX_NMS_IOU}, the threshold chosen "
+                                             f"again on val): `{command}`, acgpr commit {_git_commit()}.\n")
+    save_json(stage_dir / "metrics.json", metrics)
+    write_stage_manifest(stage_dir, "train-detector", manifest["config"], manifest["inputs"], list(OUTPUTS),
+                         timings=manifest.get("timings", {}))
+    say(f"{stage_dir}: re-scored: threshold {thr:.3f}, P-GPR val mAP@0.5 {rep['map50']:.3f}, P {rep['precision']:.3f}, "
+        f"R {rep['recall']:.3f}")
+    return rep
 
 
 def ship_model(stage_dir: str | Path) -> Path:
