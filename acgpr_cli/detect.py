@@ -49,8 +49,9 @@ def detect(
                                                     "header."),
     tta_scales: Optional[str] = typer.Option(None, "--tta-scales",
                                              help="Test-time augmentation: detect at each of these column "
-                                                  "factors (e.g. 0.8,1,1.25) and fuse the boxes (one detection's "
-                                                  "cost per factor; P-GPR val: docs/results.md section 5)."),
+                                                  "factors and fuse the boxes (one detection's cost per factor; "
+                                                  "default: the model's, the shipped one 0.8,1,1.25; 1 = one "
+                                                  "detection; P-GPR val: docs/results.md section 5)."),
 ) -> None:
     """Find hyperbolas (steel rebar or pipe) in each file; print boxes, classes and scores (or
     JSON) and draw an overlay. A file that cannot be read gets one error line; the others still
@@ -122,13 +123,13 @@ def _check_column_scale(column_scale: Optional[str]) -> None:
         raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
 
 
-def _parse_tta_scales(text: Optional[str]) -> tuple[float, ...]:
-    """``--tta-scales`` "0.8,1,1.25" -> (0.8, 1.0, 1.25); (1.0,) when not given; ConfigError
+def _parse_tta_scales(text: Optional[str]) -> Optional[tuple[float, ...]]:
+    """``--tta-scales`` "0.8,1,1.25" -> (0.8, 1.0, 1.25); None (the model's) when not given; ConfigError
     naming the option unless every item is a factor in [0.05, 20]."""
     from pipelines.config import ConfigError
 
     if text is None:
-        return (1.0,)
+        return None
     try:
         scales = tuple(float(x) for x in text.split(",") if x.strip())
     except ValueError:
@@ -169,7 +170,7 @@ def _target(p: Path, out: Optional[Path], many: bool) -> Path:
 
 
 def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: bool, many: bool,
-                 column_scale: Optional[str] = None, tta_scales: tuple[float, ...] = (1.0,)) -> dict:
+                 column_scale: Optional[str] = None, tta_scales: Optional[tuple[float, ...]] = None) -> dict:
     from pipelines.detector.infer import choose_column_scale, detect_image
     from pipelines.detector.inputs import read_for_detector
 
@@ -185,7 +186,8 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
     res = {"file": str(p), "kind": inp.kind, "shape": list(inp.shape), "image_shape": list(inp.image.shape),
            "dt": inp.dt, "trace_spacing": inp.spacing, "frequency": inp.frequency, "boxes": boxes,
            "score_threshold": mdl.score_threshold if thr is None else thr, "column_scale": factor,
-           "tta_scales": list(tta_scales), "warnings": list(inp.warnings)}
+           "tta_scales": [float(f) for f in (mdl.meta.get("column_scales", [1.0]) if tta_scales is None
+                                             else tta_scales)], "warnings": list(inp.warnings)}
     if inp.radargram is not None:
         res["radargram"] = list(inp.radargram)
     for w in inp.warnings:

@@ -56,7 +56,7 @@ def resampled(images, factor: float):
     return out
 
 
-def score_split(model, images, column_scales=(1.0,), column_scale="1") -> dict:
+def score_split(model, images, column_scales=None, column_scale="1") -> dict:
     """detection_report of ``model`` on ``images`` (PgprImage list), with seconds per image."""
     t0 = time.perf_counter()
     preds = []
@@ -74,6 +74,10 @@ def score_split(model, images, column_scales=(1.0,), column_scale="1") -> dict:
     return rep
 
 
+def _scales(values) -> tuple[float, ...] | None:
+    return None if values is None else tuple(values)
+
+
 def _fmt(v) -> str:
     return "  n/a" if v is None else f"{v:.3f}"
 
@@ -86,8 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--resample", type=float, nargs="+", default=None,
                     help="score the split resampled along the line by each factor (e.g. 0.25 0.5 1 2 4)")
-    ap.add_argument("--tta-scales", type=float, nargs="+", default=[1.0],
-                    help="the detector's own column scales, fused (detect_image's column_scales)")
+    ap.add_argument("--tta-scales", type=float, nargs="+", default=None,
+                    help="the detector's column scales, fused (detect_image's column_scales; default: the model's)")
     ap.add_argument("--misses", action="store_true", help="also print why each missed label is missed")
     ap.add_argument("--column-scale", default="1",
                     help="resample each image along the line by this factor first, or 'auto' (the detector's "
@@ -105,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
               f"column scale {args.column_scale}")
         print(f"{'factor':>7} {'mAP@0.5':>8} {'mAP@.5:.95':>10} {'precision':>9} {'recall':>7} {'s / image':>9}")
         for f in args.resample:
-            r = score_split(model, resampled(images, f), tuple(args.tta_scales), args.column_scale)
+            r = score_split(model, resampled(images, f), _scales(args.tta_scales), args.column_scale)
             rows[f] = {k: r[k] for k in ("map50", "map50_95", "precision", "recall", "seconds_per_image")}
             print(f"{f:>7g} {_fmt(r['map50']):>8} {_fmt(r['map50_95']):>10} {_fmt(r['precision']):>9} "
                   f"{_fmt(r['recall']):>7} {r['seconds_per_image']:>9.3f}")
@@ -113,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"split": args.split, "model": str(model.path), "tta_scales": args.tta_scales,
                               "resampled": rows}, indent=1))
         return 0
-    rep = score_split(model, images, tuple(args.tta_scales), args.column_scale)
+    rep = score_split(model, images, _scales(args.tta_scales), args.column_scale)
     if args.json:
         print(json.dumps({"split": args.split, "model": str(model.path), **rep}, indent=1))
         return 0

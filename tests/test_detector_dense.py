@@ -325,7 +325,7 @@ def test_fusing_a_scale_with_itself_gives_the_single_detection_back():
 
     model = load_detector()
     gray = cv2.imread(str(PGPR_IMAGE), cv2.IMREAD_GRAYSCALE)
-    one = detect_image(model, gray)
+    one = detect_image(model, gray, column_scales=(1.0,))
     two = detect_image(model, gray, column_scales=(1.0, 1.0))
     assert len(one.boxes) and np.allclose(two.boxes, one.boxes) and np.allclose(two.scores, one.scores)
     wide = detect_image(model, gray, column_scales=(0.8, 1.25))  # boxes come back in the input's columns
@@ -355,5 +355,17 @@ def test_detect_cli_fuses_the_test_time_scales_it_is_given(tmp_path):
     assert got.shape == lib.boxes.shape and np.allclose(got, lib.boxes, atol=1e-6)
     truth, _ = read_labels(PGPR_IMAGE.with_suffix(".txt"), gray.shape[1], gray.shape[0])
     assert (iou_matrix(truth, got) >= 0.5).any(axis=1).sum() >= 4
+    # the shipped model's default path is these scales; "1" runs one detection; a file without the key, one
+    (default,) = json.loads(run_cli("detect", str(PGPR_IMAGE), "--json", "--no-overlay").stdout)["results"]
+    assert default["tta_scales"] == [0.8, 1.0, 1.25] and default["boxes"] == res["boxes"]
+    (single,) = json.loads(run_cli("detect", str(PGPR_IMAGE), "--json", "--no-overlay", "--tta-scales", "1").stdout)[
+        "results"]
+    one = detect_image(load_detector(), gray, column_scales=(1.0,))
+    assert single["tta_scales"] == [1.0] and len(single["boxes"]) == len(one.boxes)
+    from pipelines.detector.model_file import DetectorModel
+
+    bare = load_detector()
+    bare = DetectorModel(bare.weights, {k: v for k, v in bare.meta.items() if k != "column_scales"})
+    assert np.allclose(detect_image(bare, gray).boxes, one.boxes)
     bad = run_cli("detect", str(PGPR_IMAGE), "--no-overlay", "--tta-scales", "0.8,x")
     assert bad.returncode == 2 and "--tta-scales must be comma-separated factors" in bad.stderr

@@ -22,6 +22,10 @@ from .targets import decode_heads, merge_flipped
 #: The per-class box suppression IoU the train-detector stage writes into a model's meta
 #: (``box_nms_iou``; YOLOv8's default): a model file without the key decodes without it.
 BOX_NMS_IOU = 0.7
+#: The column factors the stage writes into a model's meta (``column_scales``): every detection
+#: runs at each, boxes fused (test-time augmentation; about 3 x one scale's cost; P-GPR val in
+#: docs/results.md section 5). A model file without the key runs one scale.
+DEFAULT_TTA_SCALES: tuple[float, ...] = (0.8, 1.0, 1.25)
 
 __all__ = ["Detections", "detect_image", "choose_column_scale", "AUTO_SCALES"]
 
@@ -44,7 +48,7 @@ class Detections:
 
 def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float | None = None,
                  max_boxes: int = 100, flip_average: bool | None = None,
-                 column_scales: tuple[float, ...] = (1.0,), column_scale: float | str = 1.0) -> Detections:
+                 column_scales: tuple[float, ...] | None = None, column_scale: float | str = 1.0) -> Detections:
     """Boxes of one uint8 image (rows, columns) scoring >= ``score_threshold`` (default: the
     model's). Images of another height are resized to 256 rows and the boxes mapped back.
     ``flip_average``: also run the left-right mirror and merge the two (:func:`.targets.merge_flipped`;
@@ -52,19 +56,23 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     With ``meta["box_nms_iou"]`` > 0 (the shipped model: :data:`BOX_NMS_IOU`) the decoded boxes go
     through per-class non-maximum suppression at that IoU (:func:`.boxes.nms_per_class`).
     ``column_scales``: run the detector on the image resampled along the line by each factor and
-    fuse the boxes (:func:`.boxes.fuse_boxes`); the cost grows with the sum of the factors.
+    fuse the boxes (:func:`.boxes.fuse_boxes`); the cost grows with the sum of the factors; default:
+    the model's ``meta["column_scales"]`` (the shipped model: :data:`DEFAULT_TTA_SCALES`), one
+    scale for a model file without it.
     ``column_scale``: resample the image along the line by this factor first (boxes come back in
     the input's pixels), or ``"auto"``: the factor of :data:`AUTO_SCALES` whose detections score
     highest (:func:`choose_column_scale`), for a picture whose column spacing is unknown."""
+    scales = tuple(float(f) for f in (model.meta.get("column_scales", (1.0,)) if column_scales is None
+                                      else column_scales))
     if column_scale == "auto":
         column_scale = choose_column_scale(model, image, flip_average)
     if isinstance(column_scale, str) or not 0.05 <= float(column_scale) <= 20:
         raise ValueError(f"column_scale must be 'auto' or a factor in [0.05, 20] (got {column_scale!r})")
     if float(column_scale) != 1.0:
         return _detect_resampled(model, np.asarray(image), float(column_scale), score_threshold, max_boxes,
-                                 flip_average, column_scales)
-    if tuple(column_scales) != (1.0,):
-        return _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, tuple(column_scales))
+                                 flip_average, scales)
+    if scales != (1.0,):
+        return _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, scales)
     import cv2
 
     img = np.asarray(image)
@@ -126,7 +134,7 @@ def choose_column_scale(model: DetectorModel, image: np.ndarray, flip_average: b
     img = np.asarray(image)
     best, best_score, at_one = 1.0, -1.0, None
     for f in scales:
-        d = detect_image(model, _resample_columns(img, f), 0.01, 20, flip_average)
+        d = detect_image(model, _resample_columns(img, f), 0.01, 20, flip_average, (1.0,))
         top = float(np.sort(d.scores)[::-1][:3].mean()) if len(d.scores) else 0.0
         if f == 1.0:
             at_one = top
@@ -144,7 +152,7 @@ def _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, s
         raise ValueError(f"column scales must lie in [0.05, 20] (got {scales})")
     img = np.asarray(image)
     parts = [_detect_resampled(model, img, f, 0.01, max_boxes, flip_average) if f != 1.0
-             else detect_image(model, img, 0.01, max_boxes, flip_average) for f in scales]
+             else detect_image(model, img, 0.01, max_boxes, flip_average, (1.0,)) for f in scales]
     boxes, classes, scores = fuse_boxes(np.concatenate([p.boxes for p in parts]),
                                         np.concatenate([p.classes for p in parts]),
                                         np.concatenate([p.scores for p in parts]), len(scales))

@@ -85,16 +85,17 @@ def entropy_predictions(images) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
     return out
 
 
-def _predict_all(model, images, flip: bool = False, box_nms_iou: float = 0.0):
+def _predict_all(model, images, flip: bool = False, box_nms_iou: float = 0.0, column_scales=(1.0,)):
     """Predictions (boxes, classes, scores >= 0.01) of a trained CenterNet on every image, through
     the numpy inference ``acgpr detect`` uses (weights exported as they are shipped; per-class box
-    suppression at ``box_nms_iou``, 0: none)."""
+    suppression at ``box_nms_iou``, 0: none; boxes of ``column_scales`` fused)."""
     from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import DetectorModel
     from pipelines.detector.numpy_net import export_weights
 
     m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01,
-                                                           "box_nms_iou": box_nms_iou, **_input_meta(model)})
+                                                           "box_nms_iou": box_nms_iou,
+                                                           "column_scales": list(column_scales), **_input_meta(model)})
     out = []
     for im in images:
         d = detect_image(m, im.image, 0.01, flip_average=flip)
@@ -110,14 +111,14 @@ def _input_meta(model) -> dict:
 def _score(model, images) -> tuple[dict, float, bool]:
     """The P-GPR report of ``model`` at its best operating point on ``images`` (the val split):
     with or without the left-right mirror average, whichever gives the higher mAP@0.5, and the
-    score threshold of the highest F1, boxes suppressed as the shipped model's are (BOX_NMS_IOU).
-    Returns (report, threshold, flip_average)."""
-    from pipelines.detector.infer import BOX_NMS_IOU
+    score threshold of the highest F1, decoded as the shipped model is (box suppression at
+    BOX_NMS_IOU, the boxes of DEFAULT_TTA_SCALES fused). Returns (report, threshold, flip_average)."""
+    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES
 
     truths = [(im.boxes, im.classes) for im in images]
     best = None
     for flip in (False, True):
-        preds = _predict_all(model, images, flip, BOX_NMS_IOU)
+        preds = _predict_all(model, images, flip, BOX_NMS_IOU, DEFAULT_TTA_SCALES)
         thr = choose_threshold(preds, truths)
         rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
         rep["flip_average"] = flip
@@ -149,6 +150,13 @@ def _sim_val_images(records, seed: int, n: int = 48):
 
 def _f(v) -> str:
     return "n/a" if v is None else f"{v:.3f}"
+
+
+def _scales_note(meta: dict) -> str:
+    """The card's words on the model's decoding beyond one detection: column scales, box suppression."""
+    scales, nms = meta.get("column_scales", [1.0]), meta.get("box_nms_iou", 0)
+    out = f", boxes of column scales {', '.join(f'{f:g}' for f in scales)} fused" if list(scales) != [1.0] else ""
+    return out + (f", per-class box suppression at IoU {nms:g}" if nms else "")
 
 
 def _card(meta: dict, metrics: dict, cmd: str) -> str:
@@ -183,7 +191,8 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
              f"{', weights averaged (EMA ' + str(t['ema_decay']) + ')' if t.get('ema_decay') else ''}).", "",
              "## P-GPR val (56 images; checkpoint and threshold chosen on it)", "",
              f"Score threshold {meta['score_threshold']:.3f}"
-             f"{' (the image and its left-right mirror averaged)' if meta.get('flip_average') else ''}: "
+             f"{' (the image and its left-right mirror averaged)' if meta.get('flip_average') else ''}"
+             f"{_scales_note(meta)}: "
              f"precision {_f(c['precision'])}, recall "
              f"{_f(c['recall'])} at IoU 0.5; mAP@0.5 {_f(c['map50'])}, mAP@[0.5:0.95] {_f(c['map50_95'])}; "
              f"one-to-one at IoU 0.3: recall {_f(o['recall'])}, precision {_f(o['precision'])}, steel vs pipe "
@@ -206,9 +215,9 @@ def _plot_examples(model, images, threshold: float, out: Path, flip: bool = Fals
     picks = images[:n]
     fig = new_figure(11, 2.4 * len(picks))
     axes = np.atleast_1d(fig.subplots(len(picks), 1))
-    from pipelines.detector.infer import BOX_NMS_IOU
+    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES
 
-    preds = _predict_all(model, picks, flip, BOX_NMS_IOU)
+    preds = _predict_all(model, picks, flip, BOX_NMS_IOU, DEFAULT_TTA_SCALES)
     for ax, im, (b, c, s) in zip(axes, picks, preds):
         ax.imshow(im.image, cmap="gray", vmin=0, vmax=255, aspect="auto", interpolation="nearest")
         for box in im.boxes:
@@ -490,10 +499,10 @@ def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: 
                 shipped: str = "sim_then_real") -> dict:
     """model.npz's metadata of the shipped model ``model_c`` (``seconds``: its training time;
     ``shipped``: its experiment's name)."""
-    from pipelines.detector.infer import BOX_NMS_IOU
+    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES
 
     return {"classes": list(DETECTOR_CLASSES), "score_threshold": thr_c, "flip_average": flip_c,
-            "box_nms_iou": BOX_NMS_IOU, "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
+            "box_nms_iou": BOX_NMS_IOU, "column_scales": list(DEFAULT_TTA_SCALES), "width": model_c.width, "stride": 4, "image_rows": 256, **_input_meta(model_c),
             "training": {"sim_records": len(runs.data.sim_train), "real_images": len(runs.data.real_train),
                          "seconds": seconds, "written": time.strftime("%Y-%m-%d"), "commit": _git_commit(),
                          "machine": "2 CPU cores", "pretrain_steps": runs.pre_cfg.steps,
@@ -505,12 +514,13 @@ def _model_meta(runs: _Trainings, model_c, thr_c: float, flip_c: bool, seconds: 
 
 def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None] = lambda msg: None) -> dict:
     """Re-score a trained stage's model on P-GPR val as the stage would score it today, without
-    retraining: its box suppression set to :data:`~pipelines.detector.infer.BOX_NMS_IOU`, the score
-    threshold chosen again (highest F1) with the model's mirror average; ``model.npz``, the card,
+    retraining: its box suppression set to :data:`~pipelines.detector.infer.BOX_NMS_IOU` and its
+    column scales to ``DEFAULT_TTA_SCALES``, the score threshold chosen again (highest F1) with the
+    model's mirror average; ``model.npz``, the card,
     ``metrics.json`` (the shipped experiment's val report) and the manifest rewritten. For a
     change of decoding (the weights are the stage's, so a retraining at the same config and
     seed gives the same). Returns the new val report."""
-    from pipelines.detector.infer import BOX_NMS_IOU, detect_image
+    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES, detect_image
     from pipelines.detector.model_file import DetectorModel, load_detector, save_detector
 
     stage_dir = Path(stage_dir)
@@ -518,7 +528,7 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     metrics = json.loads((stage_dir / "metrics.json").read_text())
     model = load_detector(stage_dir / "model.npz")
     meta = {k: v for k, v in model.meta.items() if k not in ("format", "version")}
-    meta["box_nms_iou"] = BOX_NMS_IOU
+    meta["box_nms_iou"], meta["column_scales"] = BOX_NMS_IOU, list(DEFAULT_TTA_SCALES)
     scoring = DetectorModel(model.weights, {**meta, "score_threshold": 0.01})
     val = load_split(Path(metrics["pgpr_root"]), "val")
     truths = [(im.boxes, im.classes) for im in val]
@@ -528,14 +538,15 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     rep["flip_average"] = bool(meta.get("flip_average", False))
     metrics["experiments"][metrics["shipped"]]["val"] = rep
     metrics["score_threshold"] = thr
-    metrics["rescored"] = {"box_nms_iou": BOX_NMS_IOU, "command": command, "written": time.strftime("%Y-%m-%d"),
+    metrics["rescored"] = {"box_nms_iou": BOX_NMS_IOU, "column_scales": list(DEFAULT_TTA_SCALES), "command": command, "written": time.strftime("%Y-%m-%d"),
                            "commit": _git_commit()}
     old_card = (stage_dir / "model_card.md").read_text()
     made_by = old_card.split("## Made by", 1)[1].split("`")[1] if "## Made by" in old_card else "unknown"
     save_detector(stage_dir / "model.npz", model.weights, meta)
     (stage_dir / "model_card.md").write_text(_card(meta, metrics, made_by) + f"\nRe-scored without retraining "
-                                             f"(per-class box suppression at IoU {BOX_NMS_IOU}, the threshold chosen "
-                                             f"again on val): `{command}`, acgpr commit {_git_commit()}.\n")
+                                             f"(per-class box suppression at IoU {BOX_NMS_IOU}, the boxes of column "
+                                             f"scales {', '.join(f'{f:g}' for f in DEFAULT_TTA_SCALES)} fused, the "
+                                             f"threshold chosen again on val): `{command}`, acgpr commit {_git_commit()}.\n")
     save_json(stage_dir / "metrics.json", metrics)
     write_stage_manifest(stage_dir, "train-detector", manifest["config"], manifest["inputs"], list(OUTPUTS),
                          timings=manifest.get("timings", {}))
