@@ -59,10 +59,10 @@ class SurveyConfig:
     """subtracted on a failed declaration"""
     step_cost: float = 0.02
     """per step (``gain`` only)"""
-    budget_step_cost: float = 0.0
+    budget_step_cost: float = 0.02
     """per step of an episode with a step budget (``gain`` only; :mod:`pipelines.survey.env`
-    doc, "Step budget"): there the budget limits the steps, and a price per step would only
-    buy an early declaration"""
+    doc, "Step budget"); 0 was tried for the budget-aware DQN and did not help it (docs/experiments.md,
+    2026-12-24 late night)"""
     exit_penalty: float = 2.0
     """subtracted on the step that leaves the area (:mod:`pipelines.survey.env` doc)"""
     percept_obs: bool = True

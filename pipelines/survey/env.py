@@ -130,9 +130,8 @@ budget-blind policy's success under every budget can be read off one unbudgeted 
 (:mod:`pipelines.evaluate.budgets`). A sequence ``step_budget=(n1, n2, ..., None)`` draws each
 episode's budget from it at reset (uniformly, with the env's seeded RNG, after every other
 draw of the reset; None: no budget), as a budget-aware agent is trained. In an episode with a
-budget the ``gain`` reward's step costs ``budget_step_cost`` (default 0) instead of
-``step_cost``: the budget is what limits the steps, and a price on each step taught the DQN to
-declare before its budget ran out (measured: docs/experiments.md, 2026-12-24 night).
+budget the ``gain`` reward's step costs ``budget_step_cost`` (default 0.02, as ``step_cost``)
+instead of ``step_cost``.
 """
 
 from __future__ import annotations
