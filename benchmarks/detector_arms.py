@@ -20,7 +20,8 @@ model file (for ``detector_instruments.py --model``). ``--threads`` sets torch's
 at one thread each are faster in all than one at a time on both: torch's two threads lose
 much of their gain on small convolutions). ``--val`` also scores every training on P-GPR val. Printed: one
 row per arm (mean +- sd over seeds and folds of mAP@0.5 and mAP@[.5:.95] on the held-out block;
-val mAP@0.5 when asked) and the seconds of each training. An arm ``name=k=v,k=v`` sets
+val mAP@0.5 when asked) and the seconds of each training; ``--merge A.json B.json`` prints the
+table of earlier runs kept in several ``--out`` files. An arm ``name=k=v,k=v`` sets
 ``detector.k = v`` (the ``--set`` syntax, items separated by semicolons).
 """
 
@@ -80,7 +81,7 @@ def score(model, images) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--arm", action="append", required=True)
+    ap.add_argument("--arm", action="append", default=[])
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -93,7 +94,14 @@ def main() -> None:
     ap.add_argument("--save-models", default="", help="write each training's model file here")
     ap.add_argument("--root", default="")
     ap.add_argument("--out", default="")
+    ap.add_argument("--merge", nargs="+", default=[], help="print the table of these --out files' runs together "
+                                                           "(arms by name; no training)")
     args = ap.parse_args()
+    if args.merge:
+        print_table(merge_results([json.loads(Path(f).read_text()) for f in args.merge]), args.steps)
+        return
+    if not args.arm:
+        raise SystemExit("give at least one --arm (or --merge FILES)")
 
     root = Path(args.root) if args.root else default_pgpr_root()
     train, val = load_split(root, "train"), load_split(root, "val")
@@ -151,10 +159,26 @@ def main() -> None:
     print_table(results, args.steps)
 
 
+def merge_results(parts: list[dict]) -> dict:
+    """Several ``--out`` files' results (arm -> {"sets", "runs"}) as one: each arm's runs
+    together, a (fold, seed, steps) run kept once (the first file's)."""
+    out: dict = {}
+    for part in parts:
+        for name, r in part.items():
+            arm = out.setdefault(name, {"sets": r.get("sets", {}), "runs": []})
+            seen = {(x["fold"], x["seed"], x["steps"]) for x in arm["runs"]}
+            arm["runs"] += [x for x in r["runs"] if (x["fold"], x["seed"], x["steps"]) not in seen]
+    return out
+
+
 def print_table(results: dict, steps: int) -> None:
-    """One row per arm: mean +- sd over its runs of ``steps`` steps."""
-    print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run |")
-    print("|---|---|---|---|---|---|---|")
+    """One row per arm: mean +- sd over its runs of ``steps`` steps, and (with a ``base`` arm) the
+    mean +- sd of its paired differences to the base on the same (fold, seed): folds differ in
+    difficulty far more than seeds do, so the pairs are what compare arms."""
+    print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run "
+          f"| held-out mAP@0.5 - base (pairs) | val mAP@0.5 - base |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    base = {(x["fold"], x["seed"]): x for x in results.get("base", {}).get("runs", []) if x["steps"] == steps}
     for name, r in results.items():
         rr = [x for x in r["runs"] if x["steps"] == steps]
         if not rr:
@@ -166,8 +190,12 @@ def print_table(results: dict, steps: int) -> None:
 
         def ms(a):
             return "-" if not a.size else f"{a.mean():.3f} +- {a.std(ddof=1) if a.size > 1 else 0:.3f}"
+        pairs = [(x, base[(x["fold"], x["seed"])]) for x in rr if (x["fold"], x["seed"]) in base]
+        d_f = np.array([x["fold_score"]["map50"] - b["fold_score"]["map50"] for x, b in pairs])
+        d_v = np.array([x["val"]["map50"] - b["val"]["map50"] for x, b in pairs if "val" in x and "val" in b])
+        paired = "-" if name == "base" or not d_f.size else f"{ms(d_f)} ({d_f.size})"
         print(f"| {name} | {len(rr)} | {ms(f50)} | {ms(f95)} | {ms(v50)} | {ms(v95)} | "
-              f"{np.mean([x['seconds'] for x in rr]):.0f} |")
+              f"{np.mean([x['seconds'] for x in rr]):.0f} | {paired} | {'-' if name == 'base' else ms(d_v)} |")
 
 
 if __name__ == "__main__":

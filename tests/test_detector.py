@@ -457,3 +457,33 @@ def test_per_class_box_suppression_drops_overlapping_boxes_of_a_class_only():
     assert list(keep) == [1, 4, 2, 3]
     assert list(nms_per_class(boxes, classes, scores, 0.5)) == [1, 2, 3]
     assert nms_per_class(np.zeros((0, 4)), np.zeros(0, int), np.zeros(0), 0.7).size == 0
+
+
+def test_the_arms_table_merges_runs_and_pairs_each_arm_with_the_base(capsys):
+    """benchmarks/detector_arms.py --merge: runs of several files joined by arm (a run kept once),
+    and each arm's difference to the base taken on the same fold and seed."""
+    import importlib.util
+    import sys
+
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    spec = importlib.util.spec_from_file_location("detector_arms", folder / "detector_arms.py")
+    arms = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(folder))
+    try:
+        spec.loader.exec_module(arms)
+    finally:
+        sys.path.remove(str(folder))
+
+    def run(fold, seed, held, val):
+        return {"fold": fold, "seed": seed, "steps": 10, "seconds": 1.0,
+                "fold_score": {"map50": held, "map50_95": held / 2}, "val": {"map50": val, "map50_95": val / 2}}
+
+    a = {"base": {"sets": {}, "runs": [run(0, 0, 0.5, 0.7)]}, "x": {"sets": {"k": "1"}, "runs": [run(0, 0, 0.6, 0.8)]}}
+    b = {"base": {"sets": {}, "runs": [run(1, 1, 0.9, 0.7), run(0, 0, 0.0, 0.0)]},
+         "x": {"sets": {"k": "1"}, "runs": [run(1, 1, 0.8, 0.9)]}}
+    merged = arms.merge_results([a, b])
+    assert [r["fold_score"]["map50"] for r in merged["base"]["runs"]] == [0.5, 0.9]  # the duplicate (0, 0) dropped
+    arms.print_table(merged, 10)
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| x |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "2" and cells[7] == "0.000 +- 0.141 (2)" and cells[8] == "0.150 +- 0.071"
