@@ -11,6 +11,7 @@ after each call.
 
 ``run_script(*args)`` runs the installed script in a subprocess, for what only a real process
 shows (the entry point itself, the modules a command imports, signals, parallel processes).
+``load_benchmark(name)`` imports a script of ``benchmarks/`` as a module, for its functions.
 """
 
 from __future__ import annotations
@@ -65,3 +66,18 @@ def run_script(*args: str, env: dict[str, str] | None = None, timeout: float = 3
     """The installed ``acgpr`` console script in a subprocess."""
     return subprocess.run(["acgpr", *args], capture_output=True, text=True, timeout=timeout, cwd=cwd,
                           env={**os.environ, **(env or {})})
+
+
+def load_benchmark(name: str):
+    """The module of ``benchmarks/<name>.py`` (its folder on sys.path while it loads, as when run)."""
+    import importlib.util
+
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(folder))
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(folder))
+    return mod

@@ -462,17 +462,9 @@ def test_per_class_box_suppression_drops_overlapping_boxes_of_a_class_only():
 def test_the_arms_table_merges_runs_and_pairs_each_arm_with_the_base(capsys):
     """benchmarks/detector_arms.py --merge: runs of several files joined by arm (a run kept once),
     and each arm's difference to the base taken on the same fold and seed."""
-    import importlib.util
-    import sys
+    from cli import load_benchmark
 
-    folder = Path(__file__).resolve().parents[1] / "benchmarks"
-    spec = importlib.util.spec_from_file_location("detector_arms", folder / "detector_arms.py")
-    arms = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, str(folder))
-    try:
-        spec.loader.exec_module(arms)
-    finally:
-        sys.path.remove(str(folder))
+    arms = load_benchmark("detector_arms")
 
     def run(fold, seed, held, val):
         return {"fold": fold, "seed": seed, "steps": 10, "seconds": 1.0,

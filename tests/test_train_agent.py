@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from cli import run_cli
+from cli import load_benchmark, run_cli
 from conftest import copy_smoke_run
 import torch
 
@@ -415,24 +415,8 @@ def test_sb3_has_its_own_learning_rate_and_exploration_when_set():
         apply_overrides(base, {"agent.sb3_exploration_fraction": 0})
 
 
-def _benchmark(name: str):
-    """The module of ``benchmarks/<name>.py`` (its folder on sys.path while it loads, as when run)."""
-    import importlib.util
-    import sys
-
-    folder = Path(__file__).resolve().parents[1] / "benchmarks"
-    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, str(folder))
-    try:
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(folder))
-    return mod
-
-
 def test_agent_variants_script_reads_named_override_sets():
-    mod = _benchmark("agent_variants")
+    mod = load_benchmark("agent_variants")
     assert mod.parse_variant("lr 1e-4:agent.sb3_learning_rate=1e-4; agent.sb3_exploration_fraction = 0.25") == (
         "lr 1e-4", {"agent.sb3_learning_rate": "1e-4", "agent.sb3_exploration_fraction": "0.25"})
     for bad in ("no-colon", "name:", "name:key-without-value"):
@@ -447,7 +431,7 @@ def test_agent_variants_script_reads_named_override_sets():
 
 
 def test_stopping_rule_script_replays_each_threshold_on_the_greedy_path():
-    mod = _benchmark("stopping_rule")
+    mod = load_benchmark("stopping_rule")
     # episode 1: declaring pays only at step 3 (margin -0.6); episode 2: greedy declares at step 2 and loses
     eps = [{"margins": [-2.0, -1.2, -0.6, -0.9], "declare_rewards": [-2.0, -2.0, 10.0, -2.0]},
            {"margins": [-0.4, 0.5], "declare_rewards": [10.0, -2.0]}]
@@ -463,7 +447,7 @@ def test_success_ceiling_sees_wins_only_on_the_lines_that_cross_the_pipe():
 
     from pipelines.survey import Perception, SurveyConfig, SurveyEnv, synthetic_site
 
-    mod = _benchmark("success_ceiling")
+    mod = load_benchmark("success_ceiling")
     # the axis runs north through the centre: the 90-degree line drives along it, the others cross it
     site = synthetic_site(material="metal", axis_point=(1.5, 1.5), axis_angle=math.pi / 2)
     metal = np.array([0.9, 0.05, 0.05])
@@ -490,7 +474,7 @@ def test_success_ceiling_sees_wins_only_on_the_lines_that_cross_the_pipe():
 
 
 def test_success_ceilings_learned_selector_ranks_a_known_rule():
-    mod = _benchmark("success_ceiling")
+    mod = load_benchmark("success_ceiling")
     rng = np.random.default_rng(0)
     x = rng.normal(size=(400, 3))
     y = (x[:, 1] - 0.5 * x[:, 2] > 0).astype(float)
@@ -501,7 +485,7 @@ def test_success_ceilings_learned_selector_ranks_a_known_rule():
 def test_survey_classifier_scores_windows_with_any_model():
     import torch
 
-    mod = _benchmark("survey_classifier")
+    mod = load_benchmark("survey_classifier")
     classes = ["metal", "pvc", "concrete"]
     bright, dark = np.ones((64, 64)), np.zeros((64, 64))
 
@@ -527,7 +511,7 @@ def test_survey_classifier_scores_windows_with_any_model():
 def test_survey_classifier_saves_a_run_with_its_weights_beside_the_original(tmp_path):
     import torch
 
-    mod = _benchmark("survey_classifier")
+    mod = load_benchmark("survey_classifier")
     run = tmp_path / "run"
     for d, f in (("scenes", "manifest.json"), ("roi", "roi.json"), ("classifier", "model.pt"), ("agent", "x")):
         (run / d).mkdir(parents=True)
@@ -561,7 +545,7 @@ def test_the_belief_settings_identify_a_run_only_when_the_belief_is_kept():
 
 
 def test_window_agreement_fuses_and_measures_correlated_errors_on_known_sites():
-    mod = _benchmark("window_agreement")
+    mod = load_benchmark("window_agreement")
     right, wrong, unsure = [0.7, 0.2, 0.1], [0.2, 0.7, 0.1], [0.34, 0.33, 0.33]
     # independent errors: each site has 2 of 3 windows right -> fused and majority right everywhere
     indep = [(0, np.array([right, right, wrong])) for _ in range(4)]
