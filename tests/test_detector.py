@@ -437,6 +437,8 @@ def test_the_long_preset_trains_on_real_labels_alone_without_a_wall_dataset(tmp_
     assert after["rescored"]["box_nms_iou"] == 0.7 and after["score_threshold"] == again.meta["score_threshold"]
     assert "Re-scored without retraining" in (out / "model_card.md").read_text()
     assert "skipped (current)" in run_cli(*args).stdout
+    r = run_cli("train-detector", "--preset", "pgpr-long", "--run", "none", "--data-dir", str(data), "--rescore")
+    assert r.returncode == 2 and "no trained detector stage to re-score" in r.stderr and "Traceback" not in r.stderr
 
 
 def _no_overlap(det, iou: float) -> bool:

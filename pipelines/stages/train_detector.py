@@ -524,6 +524,11 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     from pipelines.detector.model_file import DetectorModel, load_detector, save_detector
 
     stage_dir = Path(stage_dir)
+    needed = ("manifest.json", "metrics.json", "model.npz", "model_card.md")
+    missing = [n for n in needed if not (stage_dir / n).is_file()]
+    if missing:
+        raise ArtefactError(f"{stage_dir}: no trained detector stage to re-score (missing {', '.join(missing)}); "
+                            "train it first with acgpr train-detector")
     manifest = json.loads((stage_dir / "manifest.json").read_text())
     metrics = json.loads((stage_dir / "metrics.json").read_text())
     model = load_detector(stage_dir / "model.npz")
