@@ -171,7 +171,7 @@ def _target(p: Path, out: Optional[Path], many: bool) -> Path:
 
 def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: bool, many: bool,
                  column_scale: Optional[str] = None, tta_scales: Optional[tuple[float, ...]] = None) -> dict:
-    from pipelines.detector.infer import choose_column_scale, detect_image
+    from pipelines.detector.infer import choose_column_scale, detect_image, model_scales
     from pipelines.detector.inputs import read_for_detector
 
     inp = read_for_detector(p, channel=channel, index=index, freq=freq)
@@ -186,8 +186,7 @@ def _learned_one(mdl, p: Path, channel: int, index, freq, thr, out, overlay: boo
     res = {"file": str(p), "kind": inp.kind, "shape": list(inp.shape), "image_shape": list(inp.image.shape),
            "dt": inp.dt, "trace_spacing": inp.spacing, "frequency": inp.frequency, "boxes": boxes,
            "score_threshold": mdl.score_threshold if thr is None else thr, "column_scale": factor,
-           "tta_scales": [float(f) for f in (mdl.meta.get("column_scales", [1.0]) if tta_scales is None
-                                             else tta_scales)], "warnings": list(inp.warnings)}
+           "tta_scales": list(model_scales(mdl, tta_scales)), "warnings": list(inp.warnings)}
     if inp.radargram is not None:
         res["radargram"] = list(inp.radargram)
     for w in inp.warnings:

@@ -27,7 +27,7 @@ BOX_NMS_IOU = 0.7
 #: docs/results.md section 5). A model file without the key runs one scale.
 DEFAULT_TTA_SCALES: tuple[float, ...] = (0.8, 1.0, 1.25)
 
-__all__ = ["Detections", "detect_image", "choose_column_scale", "AUTO_SCALES"]
+__all__ = ["Detections", "detect_image", "model_scales", "choose_column_scale", "AUTO_SCALES"]
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,13 @@ class Detections:
                 for b, c, s in zip(self.boxes, self.classes, self.scores)]
 
 
+def model_scales(model: DetectorModel, column_scales: tuple[float, ...] | None = None) -> tuple[float, ...]:
+    """The column factors a detection runs at: ``column_scales``, or when None the model's
+    ``meta["column_scales"]`` (one scale for a model file without it)."""
+    return tuple(float(f) for f in (model.meta.get("column_scales", (1.0,)) if column_scales is None
+                                    else column_scales))
+
+
 def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float | None = None,
                  max_boxes: int = 100, flip_average: bool | None = None,
                  column_scales: tuple[float, ...] | None = None, column_scale: float | str = 1.0) -> Detections:
@@ -62,8 +69,7 @@ def detect_image(model: DetectorModel, image: np.ndarray, score_threshold: float
     ``column_scale``: resample the image along the line by this factor first (boxes come back in
     the input's pixels), or ``"auto"``: the factor of :data:`AUTO_SCALES` whose detections score
     highest (:func:`choose_column_scale`), for a picture whose column spacing is unknown."""
-    scales = tuple(float(f) for f in (model.meta.get("column_scales", (1.0,)) if column_scales is None
-                                      else column_scales))
+    scales = model_scales(model, column_scales)
     if column_scale == "auto":
         column_scale = choose_column_scale(model, image, flip_average)
     if isinstance(column_scale, str) or not 0.05 <= float(column_scale) <= 20:

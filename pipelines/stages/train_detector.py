@@ -89,18 +89,22 @@ def _predict_all(model, images, flip: bool = False, box_nms_iou: float = 0.0, co
     """Predictions (boxes, classes, scores >= 0.01) of a trained CenterNet on every image, through
     the numpy inference ``acgpr detect`` uses (weights exported as they are shipped; per-class box
     suppression at ``box_nms_iou``, 0: none; boxes of ``column_scales`` fused)."""
-    from pipelines.detector.infer import detect_image
     from pipelines.detector.model_file import DetectorModel
     from pipelines.detector.numpy_net import export_weights
 
     m = DetectorModel(export_weights(model.state_dict()), {"classes": list(DETECTOR_CLASSES), "score_threshold": 0.01,
                                                            "box_nms_iou": box_nms_iou,
                                                            "column_scales": list(column_scales), **_input_meta(model)})
-    out = []
-    for im in images:
-        d = detect_image(m, im.image, 0.01, flip_average=flip)
-        out.append((d.boxes, d.classes, d.scores))
-    return out
+    return _predictions(m, images, flip)
+
+
+def _predictions(m, images, flip: bool | None = None) -> list:
+    """(boxes, classes, scores >= 0.01) of a model file's model ``m`` on every image, decoded as
+    its meta says (``flip``: the mirror average, None: the meta's)."""
+    from pipelines.detector.infer import detect_image
+
+    return [(d.boxes, d.classes, d.scores) for d in (detect_image(m, im.image, 0.01, flip_average=flip)
+                                                      for im in images)]
 
 
 def _input_meta(model) -> dict:
@@ -520,7 +524,7 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     ``metrics.json`` (the shipped experiment's val report) and the manifest rewritten. For a
     change of decoding (the weights are the stage's, so a retraining at the same config and
     seed gives the same). Returns the new val report."""
-    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES, detect_image
+    from pipelines.detector.infer import BOX_NMS_IOU, DEFAULT_TTA_SCALES
     from pipelines.detector.model_file import DetectorModel, load_detector, save_detector
 
     stage_dir = Path(stage_dir)
@@ -534,10 +538,9 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     model = load_detector(stage_dir / "model.npz")
     meta = {k: v for k, v in model.meta.items() if k not in ("format", "version")}
     meta["box_nms_iou"], meta["column_scales"] = BOX_NMS_IOU, list(DEFAULT_TTA_SCALES)
-    scoring = DetectorModel(model.weights, {**meta, "score_threshold": 0.01})
     val = load_split(Path(metrics["pgpr_root"]), "val")
     truths = [(im.boxes, im.classes) for im in val]
-    preds = [(d.boxes, d.classes, d.scores) for d in (detect_image(scoring, im.image, 0.01) for im in val)]
+    preds = _predictions(DetectorModel(model.weights, meta), val)
     meta["score_threshold"] = thr = choose_threshold(preds, truths)
     rep = detection_report(preds, truths, DETECTOR_CLASSES, thr)
     rep["flip_average"] = bool(meta.get("flip_average", False))

@@ -524,23 +524,27 @@ class SurveyEnv(gym.Env):
     def _judge(self, metal_only: bool = False) -> bool:
         """Success of a declaration now (module doc; :mod:`pipelines.survey.judge`); with
         ``metal_only`` the material counts as right when metal vs non-metal is."""
+        return self._judge_belief(metal_only) if self.config.evidence else self._judge_window(metal_only)
+
+    def _judge_window(self, metal_only: bool = False) -> bool:
+        """The last window's test: its RoI holds the apex and its predicted material is right."""
+        c, p = self.config, self._percept
+        k = p.predicted_index
+        return judge_window(self._site, self.line_points(), self._freq, p.box,
+                            None if k is None else self.perception.classes[k], p.confidence, c.detect_threshold,
+                            metal_only)
+
+    def _judge_belief(self, metal_only: bool = False) -> bool:
+        """The fused belief's test (without ``evidence``: the belief fused beside the episode)."""
         c = self.config
-        if c.evidence:
-            return judge_belief(self._site, self._belief, self.perception.classes, c.detect_threshold, metal_only)
-        p = self._percept
-        return judge_window(self._site, self.line_points(), self._freq, p.box, self.declared_material(),
-                            p.confidence, c.detect_threshold, metal_only)
+        belief = self._belief if c.evidence else self._shadow_belief
+        return judge_belief(self._site, belief, self.perception.classes, c.detect_threshold, metal_only)
 
     def judges_now(self) -> tuple[bool, bool]:
         """(last window, fused belief): each judge's verdict on a declaration now, whichever the
         env's own is (``evidence``); without ``evidence`` the belief is fused beside the episode,
         read by nothing but this. ``info["declare_success_window"]`` / ``["declare_success_belief"]``."""
-        c, p = self.config, self._percept
-        k = p.predicted_index
-        window = judge_window(self._site, self.line_points(), self._freq, p.box,
-                              None if k is None else self.perception.classes[k], p.confidence, c.detect_threshold)
-        belief = self._belief if c.evidence else self._shadow_belief
-        return window, judge_belief(self._site, belief, self.perception.classes, c.detect_threshold)
+        return self._judge_window(), self._judge_belief()
 
     def declare_reward(self) -> float:
         """The reward a declaration in the current state would earn (the declare action's
@@ -638,7 +642,8 @@ class SurveyEnv(gym.Env):
     def _info(self, declared: bool, success: bool, reason: str | None, budget_declared: bool = False) -> dict:
         p = self._percept
         crossed, apex_trace, apex_sample = self._apex()
-        success_now = self._judge()
+        window_now, belief_now = self.judges_now()  # the env's own verdict is one of them
+        success_now = belief_now if self.config.evidence else window_now
         return {
             "detected_box": p.box,
             "predicted_material": None if p.predicted_index is None else self.perception.classes[p.predicted_index],
@@ -669,7 +674,8 @@ class SurveyEnv(gym.Env):
             "truncation_reason": reason,
             "declare_reward": self._declare_reward(success_now),
             "declare_success": bool(success_now),
-            **dict(zip(("declare_success_window", "declare_success_belief"), map(bool, self.judges_now()))),
+            "declare_success_window": bool(window_now),
+            "declare_success_belief": bool(belief_now),
             "budget_declared": bool(budget_declared),
             "step_budget": self._budget,
         }
