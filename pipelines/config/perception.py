@@ -80,9 +80,13 @@ class DetectorConfig:
     """seed of the pretraining; the fine-tuning uses seed + 1"""
     box_head: str = "centre"
     """"centre": CenterNet's size and offset at the centre cell; "dense": distances to the four
-    sides learnt over a Gaussian area with a GIoU loss (pipelines.detector.dense)"""
+    sides learnt over a Gaussian area with a GIoU loss (pipelines.detector.dense); "dense_iou": the
+    dense head with an IoU branch that learns how well each cell's box fits, which decoding
+    multiplies into the score (pipelines.detector.targets.decode)"""
     giou_weight: float = 5.0
     """weight of the dense head's GIoU loss beside the heatmap's focal loss"""
+    iou_weight: float = 1.0
+    """weight of the IoU branch's binary cross-entropy (box_head "dense_iou")"""
     ema_decay: float = 0.0
     """decay of the exponential moving average of the weights that is scored and kept (0 = none;
     the decay ramps up as min(decay, (1 + step) / (10 + step)))"""
@@ -113,8 +117,8 @@ class DetectorConfig:
     """the share of training draws taken from those lines"""
 
     def __post_init__(self):
-        if self.box_head not in ("centre", "dense"):
-            raise ValueError(f"detector.box_head must be 'centre' or 'dense' (got {self.box_head!r})")
+        if self.box_head not in ("centre", "dense", "dense_iou"):
+            raise ValueError(f"detector.box_head must be 'centre', 'dense' or 'dense_iou' (got {self.box_head!r})")
         if not 0 <= self.ema_decay < 1:
             raise ValueError(f"detector.ema_decay must lie in [0, 1) (got {self.ema_decay})")
         if self.instrument_lines < 0 or not 0 <= self.instrument_fraction < 1:

@@ -17,7 +17,9 @@ TRAINED_COLUMN_SPACING = 0.0014
 #: 30 for train's two devices, 29 for val's), where a B-scan file's direct wave is brought.
 TRAINED_DIRECT_WAVE_ROW = 29
 #: The box heads' output layers, by the network's ``box_head`` (:mod:`.network`).
-BOX_HEADS = {"centre": ("size", "offset"), "dense": ("ltrb",)}
+BOX_HEADS = {"centre": ("size", "offset"), "dense": ("ltrb",), "dense_iou": ("ltrb", "iou")}
+#: Output channels of each box-head layer.
+HEAD_CHANNELS = {"size": 2, "offset": 2, "ltrb": 4, "iou": 1}
 
 
 def normalise_image(u8: np.ndarray) -> np.ndarray:

@@ -1,13 +1,15 @@
 """The detector's training losses (torch): CenterNet's penalty-reduced focal loss on the centre
-heatmap and the generalised IoU loss of the dense box head (:mod:`.dense`)."""
+heatmap, the generalised IoU loss of the dense box head (:mod:`.dense`) and the binary
+cross-entropy of its IoU branch."""
 
 from __future__ import annotations
 
 import torch
+from torch.nn import functional as F
 
 from .layout import STRIDE
 
-__all__ = ["focal_loss", "giou_loss", "dense_boxes"]
+__all__ = ["focal_loss", "giou_loss", "dense_boxes", "box_iou_giou", "iou_branch_loss"]
 
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -33,9 +35,9 @@ def dense_boxes(ltrb: torch.Tensor) -> torch.Tensor:
     return torch.stack([px - d[:, 0], py - d[:, 1], px + d[:, 2], py + d[:, 3]], dim=1)
 
 
-def giou_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """Weighted mean of 1 - GIoU between boxes ``pred`` and ``target`` (B, 4, h, w) (x0, y0, x1, y1)
-    with cell weights (B, h, w) (0: no box there); divided by the weights' sum (at least 1e-6)."""
+def box_iou_giou(pred: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """IoU and generalised IoU (both (B, h, w)) of boxes ``pred`` and ``target`` (B, 4, h, w)
+    (x0, y0, x1, y1) cell by cell."""
     x0 = torch.maximum(pred[:, 0], target[:, 0])
     y0 = torch.maximum(pred[:, 1], target[:, 1])
     x1 = torch.minimum(pred[:, 2], target[:, 2])
@@ -46,8 +48,29 @@ def giou_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) ->
     union = (area_p + area_t - inter).clamp(min=1e-6)
     hull = ((torch.maximum(pred[:, 2], target[:, 2]) - torch.minimum(pred[:, 0], target[:, 0])) *
             (torch.maximum(pred[:, 3], target[:, 3]) - torch.minimum(pred[:, 1], target[:, 1]))).clamp(min=1e-6)
-    giou = inter / union - (hull - union) / hull
+    iou = inter / union
+    return iou, iou - (hull - union) / hull
+
+
+def giou_loss(pred: torch.Tensor, target: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Weighted mean of 1 - GIoU between boxes ``pred`` and ``target`` (B, 4, h, w) (x0, y0, x1, y1)
+    with cell weights (B, h, w) (0: no box there); divided by the weights' sum (at least 1e-6)."""
+    _, giou = box_iou_giou(pred, target)
     mask = weight > 0
     if not bool(mask.any()):
         return pred.sum() * 0.0
     return ((1.0 - giou) * weight)[mask].sum() / weight.sum().clamp(min=1e-6)
+
+
+def iou_branch_loss(iou_logits: torch.Tensor, pred: torch.Tensor, target: torch.Tensor,
+                    weight: torch.Tensor) -> torch.Tensor:
+    """Weighted mean binary cross-entropy of the IoU branch's logits (B, 1, h, w) against the IoU
+    of each cell's predicted box ``pred`` with its target box (both (B, 4, h, w)), over the cells
+    with ``weight`` (B, h, w) > 0. The IoU is a target only: no gradient reaches the boxes
+    through it (IoU-aware detectors' quality branch)."""
+    mask = weight > 0
+    if not bool(mask.any()):
+        return iou_logits.sum() * 0.0
+    iou, _ = box_iou_giou(pred.detach(), target)
+    bce = F.binary_cross_entropy_with_logits(iou_logits[:, 0], iou.clamp(0, 1), reduction="none")
+    return (bce * weight)[mask].sum() / weight.sum().clamp(min=1e-6)

@@ -10,7 +10,10 @@ with :func:`.train.pad_to_stride`). Output at stride :data:`STRIDE` = 4: ``heatm
   centre cell only;
 - ``"dense"`` (TTFNet / FCOS style): ``ltrb`` (B, 4, H/4, W/4) = log of the distances in output
   cells from the cell's centre to the box's left, top, right and bottom sides, learnt over a
-  Gaussian area round the centre with a GIoU loss (:mod:`.dense`).
+  Gaussian area round the centre with a GIoU loss (:mod:`.dense`);
+- ``"dense_iou"``: the dense head and ``iou`` (B, 1, H/4, W/4), the logit of the IoU of the cell's
+  own box with the box it learns (an IoU-aware score: decoding ranks a box by its centre
+  probability and how well it is expected to fit, :func:`.targets.decode`).
 
 Decoding and the training targets are numpy (:mod:`.targets`, :mod:`.dense`).
 
@@ -27,7 +30,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .layout import BOX_HEADS, STRIDE, STRIDE_MAX, normalise_image
+from .layout import BOX_HEADS, HEAD_CHANNELS, STRIDE, STRIDE_MAX, normalise_image
 
 ENCODER = (16, 32, 64, 96, 128)
 
@@ -40,7 +43,7 @@ def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
 
 class CenterNet(nn.Module):
     """See the module docstring. ``n_classes``: 2 (steel, pipe); ``width``: decoder channels;
-    ``box_head``: "centre" or "dense"; ``in_channels``: input planes; ``capacity``: multiplier of
+    ``box_head``: "centre", "dense" or "dense_iou"; ``in_channels``: input planes; ``capacity``: multiplier of
     the encoder's channels (1 = 16-32-64-96-128)."""
 
     def __init__(self, n_classes: int = 2, width: int = 48, box_head: str = "centre", in_channels: int = 1,
@@ -62,11 +65,8 @@ class CenterNet(nn.Module):
         self.fuse = _block(width, width)
         self.head = _block(width, width)
         self.heatmap = nn.Conv2d(width, n_classes, 1)
-        if box_head == "centre":
-            self.size = nn.Conv2d(width, 2, 1)
-            self.offset = nn.Conv2d(width, 2, 1)
-        else:
-            self.ltrb = nn.Conv2d(width, 4, 1)
+        for name in BOX_HEADS[box_head]:
+            setattr(self, name, nn.Conv2d(width, HEAD_CHANNELS[name], 1))
         nn.init.constant_(self.heatmap.bias, -2.19)  # prior 0.1, CenterNet's focal-loss start
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -21,7 +21,7 @@ LATERALS = ("lat5", "lat4", "lat3", "lat2")
 #: Output layers of the CenterNet box head (the dense head has ``heatmap`` and ``ltrb``).
 HEADS = ("heatmap", "size", "offset")
 #: Every output layer a model may have.
-ALL_HEADS = ("heatmap", "size", "offset", "ltrb")
+ALL_HEADS = ("heatmap", "size", "offset", "ltrb", "iou")
 
 
 def heads_of(weights: dict) -> tuple[str, ...]:
@@ -76,7 +76,8 @@ def _up2(x: np.ndarray) -> np.ndarray:
 def forward(weights: dict[str, np.ndarray], image: np.ndarray) -> dict[str, np.ndarray]:
     """Head outputs for one normalised image (H, W) or its planes (C, H, W) float32 (H, W multiples
     of 32; :func:`pipelines.detector.layout.input_planes`): ``heatmap`` logits (K, H/4, W/4) and
-    the box head's layers (``size`` and ``offset`` (2, H/4, W/4), or ``ltrb`` (4, H/4, W/4))."""
+    the box head's layers (``size`` and ``offset`` (2, H/4, W/4), or ``ltrb`` (4, H/4, W/4) and with
+    the IoU branch ``iou`` (1, H/4, W/4))."""
     x = np.asarray(image, dtype=np.float32)
     x = x[None] if x.ndim == 2 else x
 

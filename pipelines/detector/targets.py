@@ -14,7 +14,12 @@ import numpy as np
 
 from .layout import STRIDE
 
-__all__ = ["encode_targets", "decode", "decode_heads", "nms_peaks", "merge_flipped"]
+__all__ = ["encode_targets", "decode", "decode_heads", "nms_peaks", "merge_flipped", "IOU_SCORE_POWER"]
+
+#: With an IoU branch (box head "dense_iou") a box's score is p ** (1 - a) * q ** a, p its centre
+#: probability and q its predicted IoU, a = 0.5 (the geometric mean, as IoU-aware single-stage
+#: detectors rank their boxes; not tuned here).
+IOU_SCORE_POWER = 0.5
 
 
 def encode_targets(boxes: np.ndarray, classes: np.ndarray, n_classes: int, out_h: int, out_w: int) -> dict:
@@ -58,7 +63,7 @@ def merge_flipped(out: dict, out_flipped: dict) -> dict:
     the network gave them) merged into one: heatmap probabilities averaged (returned as
     logits), box sizes averaged, centre offsets averaged with the mirror's x offset read as
     1 - x (a centre at cell j + u in the mirror is at cell w - 1 - j + 1 - u here). A dense
-    head's ``ltrb`` is merged by :func:`.dense.merge_flipped_ltrb`."""
+    head's ``ltrb`` is merged by :func:`.dense.merge_flipped_ltrb`, an IoU branch's logits averaged."""
     f = {k: np.asarray(v, dtype=np.float64)[..., ::-1] for k, v in out_flipped.items()}
     p = 0.5 * (1.0 / (1.0 + np.exp(-np.asarray(out["heatmap"], dtype=np.float64)))
                + 1.0 / (1.0 + np.exp(-f["heatmap"])))
@@ -66,7 +71,10 @@ def merge_flipped(out: dict, out_flipped: dict) -> dict:
     if "ltrb" in out:
         from .dense import merge_flipped_ltrb
 
-        return {"heatmap": np.log(p / (1 - p)), "ltrb": merge_flipped_ltrb(out["ltrb"], out_flipped["ltrb"])}
+        merged = {"heatmap": np.log(p / (1 - p)), "ltrb": merge_flipped_ltrb(out["ltrb"], out_flipped["ltrb"])}
+        if "iou" in out:
+            merged["iou"] = 0.5 * (np.asarray(out["iou"], dtype=np.float64) + f["iou"])
+        return merged
     offset = np.asarray(out["offset"], dtype=np.float64).copy()
     offset[0] = 0.5 * (offset[0] + 1.0 - f["offset"][0])
     offset[1] = 0.5 * (offset[1] + f["offset"][1])
@@ -77,21 +85,29 @@ def merge_flipped(out: dict, out_flipped: dict) -> dict:
 def decode_heads(out: dict, score_threshold: float = 0.05, max_boxes: int = 100,
                  image_shape: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`decode` of one image's head outputs ``out`` (name -> (C, h, w) array) of either box
-    head: ``size`` + ``offset`` (CenterNet) or ``ltrb`` (dense, :mod:`.dense`)."""
+    head: ``size`` + ``offset`` (CenterNet) or ``ltrb`` (dense, :mod:`.dense`), with ``iou`` when
+    the dense head has its IoU branch."""
     if "ltrb" in out:
-        return decode(out["heatmap"], None, None, score_threshold, max_boxes, image_shape, ltrb=out["ltrb"])
+        return decode(out["heatmap"], None, None, score_threshold, max_boxes, image_shape, ltrb=out["ltrb"],
+                      iou_logits=out.get("iou"))
     return decode(out["heatmap"], out["size"], out["offset"], score_threshold, max_boxes, image_shape)
 
 
 def decode(heatmap_logits: np.ndarray, size: np.ndarray | None, offset: np.ndarray | None,
            score_threshold: float = 0.05, max_boxes: int = 100, image_shape: tuple[int, int] | None = None,
-           ltrb: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           ltrb: np.ndarray | None = None,
+           iou_logits: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One image's head outputs (K, h, w), (2, h, w), (2, h, w) -> (boxes (N, 4) in pixels,
     classes (N,), scores (N,)), sorted by score, at most ``max_boxes`` with score >= the
     threshold; boxes clipped to ``image_shape`` (rows, columns) when given. With ``ltrb`` (4, h, w)
-    (the dense head) the boxes are read from it at the peaks and ``size`` / ``offset`` are unused."""
+    (the dense head) the boxes are read from it at the peaks and ``size`` / ``offset`` are unused.
+    With ``iou_logits`` (1, h, w) (the IoU branch) the peaks are found on the centre probability
+    and scored p ** (1 - a) q ** a (:data:`IOU_SCORE_POWER`)."""
     prob = 1.0 / (1.0 + np.exp(-np.asarray(heatmap_logits, dtype=np.float64)))
     peaks = nms_peaks(prob)
+    if iou_logits is not None:
+        q = 1.0 / (1.0 + np.exp(-np.asarray(iou_logits, dtype=np.float64)))
+        peaks = peaks ** (1.0 - IOU_SCORE_POWER) * q ** IOU_SCORE_POWER
     flat = peaks.reshape(-1)
     keep = np.flatnonzero(flat >= score_threshold)
     keep = keep[np.argsort(-flat[keep], kind="stable")][:max_boxes]

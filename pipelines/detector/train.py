@@ -36,7 +36,7 @@ from pipelines.config import DetectorConfig
 
 from .augment import donors_from, paste_donors, photometric, random_crop, rescale_width, side_by_side, vertical_jitter
 from .dense import encode_dense_targets
-from .losses import dense_boxes, focal_loss, giou_loss
+from .losses import dense_boxes, focal_loss, giou_loss, iou_branch_loss
 from .metrics import average_precision
 from .layout import STRIDE, STRIDE_MAX, input_planes, pad_planes
 from .network import CenterNet
@@ -159,7 +159,7 @@ def _example(source, cfg: DetectorConfig, rng: np.random.Generator, n_classes: i
     img = pad_to_stride(img)
     oh, ow = img.shape[0] // STRIDE, img.shape[1] // STRIDE
     t = encode_targets(boxes, classes, n_classes, oh, ow)
-    if cfg.box_head == "dense":
+    if cfg.box_head != "centre":
         t.update(encode_dense_targets(boxes, oh, ow))
     return input_planes(img, cfg.background_plane), t
 
@@ -174,9 +174,15 @@ def _batch(source, cfg, rng, n_classes, strong: bool = True, donors: Sequence = 
 def _loss(out: dict, t: dict, cfg: DetectorConfig) -> tuple[torch.Tensor, dict]:
     heat = focal_loss(out["heatmap"], t["heatmap"])
     if "ltrb" in out:
-        box = giou_loss(dense_boxes(out["ltrb"]), t["box"], t["box_weight"])
+        pred = dense_boxes(out["ltrb"])
+        box = giou_loss(pred, t["box"], t["box_weight"])
         total = heat + cfg.giou_weight * box
-        return total, {"heatmap": float(heat.detach()), "giou": float(box.detach())}
+        parts = {"heatmap": float(heat.detach()), "giou": float(box.detach())}
+        if "iou" in out:
+            quality = iou_branch_loss(out["iou"], pred, t["box"], t["box_weight"])
+            total = total + cfg.iou_weight * quality
+            parts["iou"] = float(quality.detach())
+        return total, parts
     m = t["mask"].unsqueeze(1).float()
     n = m.sum().clamp(min=1.0)
     size = (F.l1_loss(out["size"], t["size"], reduction="none") * m).sum() / n

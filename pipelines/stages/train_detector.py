@@ -168,8 +168,9 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
     o = c["one_to_one_iou30"]
     real_only = meta["training"]["pretrain_steps"] == 0
     t = meta["training"]
-    head = ("dense box head (distances to the four sides, GIoU loss)" if meta.get("box_head") == "dense"
-            else "CenterNet size and offset head")
+    head = {"dense": "dense box head (distances to the four sides, GIoU loss)",
+            "dense_iou": "dense box head (distances to the four sides, GIoU loss) with an IoU branch in the score"
+            }.get(meta.get("box_head"), "CenterNet size and offset head")
     lines = ["# acgpr B-scan detector (CenterNet, P-GPR " + ("trained" if real_only else "fine-tuned") + ")", "",
              "What: boxes around hyperbolas in 8-bit GPR B-scan images (256 rows over 8 ns, columns along the "
              "line), class steel (rebar) or pipe, with a score. Network: a compact CenterNet heatmap with a "
