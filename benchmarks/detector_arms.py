@@ -98,6 +98,9 @@ def main() -> None:
                                                            "(arms by name; no training)")
     args = ap.parse_args()
     if args.merge:
+        missing = [f for f in args.merge if not Path(f).is_file()]
+        if missing:
+            raise SystemExit(f"--merge: no such file: {', '.join(missing)}")
         print_table(merge_results([json.loads(Path(f).read_text()) for f in args.merge]), args.steps)
         return
     if not args.arm:
