@@ -369,3 +369,22 @@ def test_detect_cli_fuses_the_test_time_scales_it_is_given(tmp_path):
     assert np.allclose(detect_image(bare, gray).boxes, one.boxes)
     bad = run_cli("detect", str(PGPR_IMAGE), "--no-overlay", "--tta-scales", "0.8,x")
     assert bad.returncode == 2 and "--tta-scales must be comma-separated factors" in bad.stderr
+
+
+def test_the_scale_search_takes_the_middle_of_a_plateau_over_a_lone_peak():
+    from pipelines.detector.infer import AUTO_MARGIN, AUTO_SCALES, pick_column_scale
+
+    grid = AUTO_SCALES  # 0.25 ... 4, 1 in the middle
+    assert grid[4] == 1.0
+    # a plateau over 0.25-0.5 beats a lone spike at 4 that scores higher alone
+    r = np.array([0.80, 0.82, 0.80, 0.40, 0.30, 0.30, 0.30, 0.30, 0.90])
+    assert pick_column_scale(grid, r) == grid[1]
+    # a flat rating everywhere, or one that beats 1 by less than the margin, keeps 1
+    assert pick_column_scale(grid, np.full(9, 0.5)) == 1.0
+    r = np.full(9, 0.5)
+    r[6] = 0.5 + 2 * AUTO_MARGIN * 0.9  # smoothed: 0.5 + 0.9 margin at 2, 0.5 at 1
+    assert pick_column_scale(grid, r) == 1.0
+    r[6] = 0.5 + 2.2 * AUTO_MARGIN
+    assert pick_column_scale(grid, r) == grid[6]
+    # the ends repeat: a rising edge at the grid's end picks the end
+    assert pick_column_scale(grid, np.linspace(0.1, 0.9, 9)) == grid[-1]

@@ -27,7 +27,7 @@ BOX_NMS_IOU = 0.7
 #: docs/results.md section 5). A model file without the key runs one scale.
 DEFAULT_TTA_SCALES: tuple[float, ...] = (0.8, 1.0, 1.25)
 
-__all__ = ["Detections", "detect_image", "model_scales", "choose_column_scale", "AUTO_SCALES"]
+__all__ = ["Detections", "detect_image", "model_scales", "choose_column_scale", "pick_column_scale", "AUTO_SCALES"]
 
 
 @dataclass(frozen=True)
@@ -133,22 +133,33 @@ def _detect_resampled(model, img: np.ndarray, factor: float, score_threshold, ma
 
 def choose_column_scale(model: DetectorModel, image: np.ndarray, flip_average: bool | None = None,
                         scales: tuple[float, ...] = AUTO_SCALES, margin: float = AUTO_MARGIN) -> float:
-    """The factor of ``scales`` to resample ``image`` along the line by before detecting: the one
-    whose three best detections have the highest mean score; 1 unless another beats it by
-    ``margin``. A hyperbola scores highest at the column spacing the model was trained on, so
-    this finds the spacing of a picture that has no header (cost: one detection per factor)."""
+    """The factor of ``scales`` (ascending, a geometric grid) to resample ``image`` along the line
+    by before detecting. Each factor is rated by the mean score of its three best detections, the
+    ratings smoothed along the grid with weights 1/4, 1/2, 1/4 (the ends repeated): a hyperbola
+    scores highest near the column spacing the model was trained on, over a plateau as wide as
+    its training's column rescaling, so the plateau's middle is taken rather than a lone peak.
+    The best smoothed factor wins unless it beats 1 by less than ``margin`` (cost: one detection
+    per factor)."""
     img = np.asarray(image)
-    best, best_score, at_one = 1.0, -1.0, None
-    for f in scales:
+    grid = tuple(float(f) for f in scales)
+    tops = []
+    for f in grid:
         d = detect_image(model, _resample_columns(img, f), 0.01, 20, flip_average, (1.0,))
-        top = float(np.sort(d.scores)[::-1][:3].mean()) if len(d.scores) else 0.0
-        if f == 1.0:
-            at_one = top
-        if top > best_score:
-            best, best_score = float(f), top
-    if at_one is not None and best_score < at_one + margin:
+        tops.append(float(np.sort(d.scores)[::-1][:3].mean()) if len(d.scores) else 0.0)
+    return pick_column_scale(grid, np.array(tops), margin)
+
+
+def pick_column_scale(scales: tuple[float, ...], ratings: np.ndarray, margin: float = AUTO_MARGIN) -> float:
+    """:func:`choose_column_scale`'s choice from each factor's rating (the same length as
+    ``scales``, ascending): the best of the ratings smoothed 1/4, 1/2, 1/4 along the grid, or 1
+    (when among ``scales``) unless the best beats 1's smoothed rating by ``margin``."""
+    r = np.asarray(ratings, dtype=np.float64)
+    padded = np.concatenate([r[:1], r, r[-1:]])
+    smooth = 0.25 * padded[:-2] + 0.5 * padded[1:-1] + 0.25 * padded[2:]
+    best = int(np.argmax(smooth))
+    if 1.0 in scales and smooth[best] < smooth[scales.index(1.0)] + margin:
         return 1.0
-    return best
+    return float(scales[best])
 
 
 def _detect_multiscale(model, image, score_threshold, max_boxes, flip_average, scales) -> Detections:
