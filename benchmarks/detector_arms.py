@@ -92,16 +92,14 @@ def main() -> None:
     ap.add_argument("--val", action="store_true")
     ap.add_argument("--cache", default="data/arms", help="where an arm's simulated instrument lines are kept")
     ap.add_argument("--save-models", default="", help="write each training's model file here")
+    ap.add_argument("--reference", default="base", help="the arm the paired differences are taken to")
     ap.add_argument("--root", default="")
     ap.add_argument("--out", default="")
     ap.add_argument("--merge", nargs="+", default=[], help="print the table of these --out files' runs together "
                                                            "(arms by name; no training)")
     args = ap.parse_args()
     if args.merge:
-        missing = [f for f in args.merge if not Path(f).is_file()]
-        if missing:
-            raise SystemExit(f"--merge: no such file: {', '.join(missing)}")
-        print_table(merge_results([json.loads(Path(f).read_text()) for f in args.merge]), args.steps)
+        print_merged(args.merge, args.steps, args.reference)
         return
     if not args.arm:
         raise SystemExit("give at least one --arm (or --merge FILES)")
@@ -162,6 +160,14 @@ def main() -> None:
     print_table(results, args.steps)
 
 
+def print_merged(files: list[str], steps: int, reference: str) -> None:
+    """``--merge``: the table of these ``--out`` files' runs together (one error naming a missing file)."""
+    missing = [f for f in files if not Path(f).is_file()]
+    if missing:
+        raise SystemExit(f"--merge: no such file: {', '.join(missing)}")
+    print_table(merge_results([json.loads(Path(f).read_text()) for f in files]), steps, reference)
+
+
 def merge_results(parts: list[dict]) -> dict:
     """Several ``--out`` files' results (arm -> {"sets", "runs"}) as one: each arm's runs
     together, a (fold, seed, steps) run kept once (the first file's)."""
@@ -174,31 +180,38 @@ def merge_results(parts: list[dict]) -> dict:
     return out
 
 
-def print_table(results: dict, steps: int) -> None:
-    """One row per arm: mean +- sd over its runs of ``steps`` steps, and (with a ``base`` arm) the
-    mean +- sd of its paired differences to the base on the same (fold, seed): folds differ in
-    difficulty far more than seeds do, so the pairs are what compare arms."""
+def _ms(a: np.ndarray) -> str:
+    return "-" if not a.size else f"{a.mean():.3f} +- {a.std(ddof=1) if a.size > 1 else 0:.3f}"
+
+
+def _paired(runs: list, ref: dict, split: str, metric: str) -> np.ndarray:
+    """``metric`` on ``split`` ("fold_score" or "val") of each run minus the reference run of the
+    same (fold, seed)."""
+    return np.array([x[split][metric] - ref[(x["fold"], x["seed"])][split][metric] for x in runs
+                     if (x["fold"], x["seed"]) in ref and split in x and split in ref[(x["fold"], x["seed"])]])
+
+
+def print_table(results: dict, steps: int, reference: str = "base") -> None:
+    """One row per arm: mean +- sd over its runs of ``steps`` steps, and (with a ``reference``
+    arm, the base by default) the mean +- sd of its paired differences to the reference on the
+    same (fold, seed): folds differ in difficulty far more than seeds do, so the pairs are what
+    compare arms."""
     print(f"\n| arm | runs | held-out mAP@0.5 | held-out mAP@[.5:.95] | val mAP@0.5 | val mAP@[.5:.95] | s / run "
-          f"| held-out mAP@0.5 - base (pairs) | val mAP@0.5 - base |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    base = {(x["fold"], x["seed"]): x for x in results.get("base", {}).get("runs", []) if x["steps"] == steps}
+          f"| held-out mAP@0.5 - {reference} (pairs) | held-out mAP@[.5:.95] - {reference} "
+          f"| val mAP@0.5 - {reference} | val mAP@[.5:.95] - {reference} |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    ref = {(x["fold"], x["seed"]): x for x in results.get(reference, {}).get("runs", []) if x["steps"] == steps}
     for name, r in results.items():
         rr = [x for x in r["runs"] if x["steps"] == steps]
         if not rr:
             continue
-        f50 = np.array([x["fold_score"]["map50"] for x in rr])
-        f95 = np.array([x["fold_score"]["map50_95"] for x in rr])
-        v50 = np.array([x["val"]["map50"] for x in rr if "val" in x])
-        v95 = np.array([x["val"]["map50_95"] for x in rr if "val" in x])
-
-        def ms(a):
-            return "-" if not a.size else f"{a.mean():.3f} +- {a.std(ddof=1) if a.size > 1 else 0:.3f}"
-        pairs = [(x, base[(x["fold"], x["seed"])]) for x in rr if (x["fold"], x["seed"]) in base]
-        d_f = np.array([x["fold_score"]["map50"] - b["fold_score"]["map50"] for x, b in pairs])
-        d_v = np.array([x["val"]["map50"] - b["val"]["map50"] for x, b in pairs if "val" in x and "val" in b])
-        paired = "-" if name == "base" or not d_f.size else f"{ms(d_f)} ({d_f.size})"
-        print(f"| {name} | {len(rr)} | {ms(f50)} | {ms(f95)} | {ms(v50)} | {ms(v95)} | "
-              f"{np.mean([x['seconds'] for x in rr]):.0f} | {paired} | {'-' if name == 'base' else ms(d_v)} |")
+        cols = [np.array([x[split][m] for x in rr if split in x]) for split in ("fold_score", "val")
+                for m in ("map50", "map50_95")]
+        diffs = [_paired(rr, ref, split, m) for split in ("fold_score", "val") for m in ("map50", "map50_95")]
+        shown = ["-" if name == reference else (f"{_ms(d)} ({d.size})" if i == 0 and d.size else _ms(d))
+                 for i, d in enumerate(diffs)]
+        print(f"| {name} | {len(rr)} | {' | '.join(_ms(c) for c in cols)} | "
+              f"{np.mean([x['seconds'] for x in rr]):.0f} | {' | '.join(shown)} |")
 
 
 if __name__ == "__main__":

@@ -480,4 +480,9 @@ def test_the_arms_table_merges_runs_and_pairs_each_arm_with_the_base(capsys):
     arms.print_table(merged, 10)
     row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| x |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[1] == "2" and cells[7] == "0.000 +- 0.141 (2)" and cells[8] == "0.150 +- 0.071"
+    assert cells[1] == "2" and cells[7] == "0.000 +- 0.141 (2)" and cells[8] == "0.000 +- 0.071"
+    assert cells[9] == "0.150 +- 0.071" and cells[10] == "0.075 +- 0.035"
+    arms.print_table(merged, 10, reference="x")  # differences to another arm: base - x on the same pairs
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| base |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[7] == "0.000 +- 0.141 (2)" and cells[9] == "-0.150 +- 0.071"
