@@ -18,8 +18,6 @@ BLOCKS: tuple[tuple[str, int], ...] = (
     ("stem", 2), ("enc2.0", 2), ("enc2.1", 1), ("enc3.0", 2), ("enc3.1", 1), ("enc4.0", 2), ("enc4.1", 1),
     ("enc5.0", 2), ("enc5.1", 1), ("fuse", 1), ("head", 1))
 LATERALS = ("lat5", "lat4", "lat3", "lat2")
-#: Output layers of the CenterNet box head (the dense head has ``heatmap`` and ``ltrb``).
-HEADS = ("heatmap", "size", "offset")
 #: Every output layer a model may have.
 ALL_HEADS = ("heatmap", "size", "offset", "ltrb", "iou")
 
