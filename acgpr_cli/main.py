@@ -23,7 +23,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "train-classifier": ("train_classifier", "train_classifier", "Train the material CNN: data/RUN/classifier."),
     "train-detector": ("train_detector", "train_detector",
                        "Train the learned B-scan detector on P-GPR (pgpr: sim-pretrained; pgpr-long: the shipped "
-                       "model): data/RUN/detector."),
+                       "model; finetune: the shipped model on your labels): data/RUN/detector."),
     "detect": ("detect", "detect", "Find hyperbolas (steel / pipe) in B-scan files with the learned detector."),
     "train-agent": ("train_agent", "train_agent", "Train the survey agents: data/RUN/agent."),
     "evaluate": ("evaluate", "evaluate", "The paper's experiments and the report: data/RUN/report."),

@@ -19,8 +19,10 @@ def _f(v) -> str:
 
 @user_errors
 def train_detector(
-    preset: str = typer.Option("pgpr", help="Preset: pgpr (simulation pretraining, ~20 min) or pgpr-long (the "
-                                            "shipped model: real labels only, the dense head, ~1 h)."),
+    preset: str = typer.Option("pgpr", help="Preset: pgpr (simulation pretraining, ~20 min), pgpr-long (the "
+                                            "shipped model: real labels only, the dense head, ~1 h) or finetune "
+                                            "(the shipped model fine-tuned on the labelled folder "
+                                            "detector.pgpr_root, P-GPR's layout, <= 20 min)."),
     run: Optional[str] = typer.Option(None, help="Run name: reads DATA_DIR/RUN/scenes (acgpr generate --preset "
                                                  "pgpr; not needed by pgpr-long), writes DATA_DIR/RUN/detector "
                                                  "(default: the preset name)."),
@@ -58,7 +60,7 @@ def train_detector(
     typer.echo(f"train-detector: {summary['stage_dir']} {'skipped (current)' if summary['skipped'] else 'trained'}")
     for name, e in ex.items():
         v = e["val"]
-        typer.echo(f"  {name:22s} P-GPR val: mAP@0.5 {_f(v['map50'])}, P {_f(v['precision'])}, R {_f(v['recall'])} "
+        typer.echo(f"  {name:22s} val: mAP@0.5 {_f(v['map50'])}, P {_f(v['precision'])}, R {_f(v['recall'])} "
                    f"(IoU 0.5, score {v['score_threshold']:.3f}); one-to-one IoU 0.3: R "
                    f"{_f(v['one_to_one_iou30']['recall'])}, P {_f(v['one_to_one_iou30']['precision'])}")
     if ship:

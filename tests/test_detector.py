@@ -486,3 +486,17 @@ def test_the_arms_table_merges_runs_and_pairs_each_arm_with_the_base(capsys):
     row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("| base |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[7] == "0.000 +- 0.141 (2)" and cells[9] == "-0.150 +- 0.071"
+
+
+def test_the_score_threshold_is_the_middle_of_a_tied_run_of_best_f1():
+    """One hyperbola found at score 0.49 and one stray box at 0.21: every threshold from 0.225
+    to 0.475 gives F1 = 1 (the stray box dropped, the hit kept); the choice is that run's middle,
+    0.35, not its lower edge. A unique best stays where it is."""
+    from pipelines.stages.train_detector import choose_threshold
+
+    truth = [(np.array([[10.0, 10.0, 50.0, 40.0]]), np.array([0]))]
+    preds = [(np.array([[10.0, 10.0, 50.0, 40.0], [100.0, 10.0, 140.0, 40.0]]), np.array([0, 0]),
+              np.array([0.49, 0.21]))]
+    assert choose_threshold(preds, truth) == pytest.approx(0.35)
+    grid = np.array([0.1, 0.3, 0.5, 0.7])
+    assert choose_threshold(preds, truth, grid) == pytest.approx(0.3)

@@ -73,7 +73,20 @@ class DetectorConfig:
     """run the real-only and fewer-labels experiments too (False: pretrain and fine-tune only,
     the shipped model)"""
     pgpr_root: str = ""
-    """P-GPR ("" = $ACGPR_PGPR_ROOT or shared/datasets/p-gpr beside the checkout)"""
+    """the labelled images: P-GPR ("" = $ACGPR_PGPR_ROOT or shared/datasets/p-gpr beside the
+    checkout) or any folder in its layout (``train/`` and ``val/``, each ``images/`` and ``labels/``
+    of YOLO text rows, class 0 steel, 1 pipe), e.g. a user's own labels"""
+    init_model: str = ""
+    """a detector model file to start from ("shipped": the package's; "" = random weights, or the
+    simulation pretraining): the fine-tuning of a trained model on new labels
+    (pipelines.detector.warm_start); needs pretrain_steps = 0, experiments = false and the
+    network fields (box_head, background_plane, capacity, width) equal to the file's"""
+    replay_root: str = ""
+    """a second labelled folder in P-GPR's layout whose train images are mixed into the training
+    draws at ``replay_fraction`` ("" = none): what the starting model was trained on (P-GPR for
+    the shipped model), so that a fine-tuning on new labels keeps what it could do"""
+    replay_fraction: float = 0.5
+    """the share of training draws taken from ``replay_root``'s train images"""
     threads: int = 0
     """torch CPU threads (0 = torch's default)"""
     seed: int = 0
@@ -132,6 +145,13 @@ class DetectorConfig:
                 raise ValueError(f"detector.real_fractions must lie in (0, 1) (got {f})")
         if self.crop_width % 32 or self.crop_width < 64:
             raise ValueError(f"detector.crop_width must be a multiple of 32, at least 64 (got {self.crop_width})")
+        if not 0 <= self.replay_fraction < 1 or (
+                self.replay_root and self.instrument_lines and self.replay_fraction + self.instrument_fraction >= 1):
+            raise ValueError("detector.replay_fraction must lie in [0, 1), and with instrument lines "
+                             "replay_fraction + instrument_fraction below 1")
+        if self.init_model and (self.pretrain_steps or self.experiments):
+            raise ValueError("detector.init_model fine-tunes a trained model: it needs detector.pretrain_steps = 0 "
+                             "and detector.experiments = false")
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The named presets (smoke, quick, standard, pgpr, pgpr-long, paper) as data: what each changes from the
+"""The named presets (smoke, quick, standard, pgpr, pgpr-long, finetune, paper) as data: what each changes from the
 dataclass defaults, in the tables of a TOML file (``section -> field -> value``; an embedded
 config's changes as a nested table, or a whole config value). The dataclass defaults are the
 paper world at the quick preset's scale before the utilities world (what ``--preset quick
@@ -59,6 +59,16 @@ PGPR_LONG_DETECTOR: dict[str, Any] = {
     "mosaic_prob": 0.3, "vertical_shift": 12.0, "vertical_scale": (0.9, 1.1), "augment_off_fraction": 0.15,
     "width_scale": (0.7, 1.4), "eval_every": 500, "experiments": False, "max_seconds": 10_800.0}
 
+#: Fine-tuning the shipped detector on a user's own labels (``acgpr train-detector --preset finetune
+#: --set detector.pgpr_root=DIR``, DIR in P-GPR's layout; issue #31 item 1): the shipped model's
+#: weights as the start (its network fields, batch norms frozen), the long schedule's augmentation,
+#: a quarter of its learning rate, 1,500 steps, training capped at 18 minutes so the whole
+#: command stays within 20 (docs/results.md section 5, "Fine-tuning on your own labels").
+FINETUNE_DETECTOR: dict[str, Any] = {
+    **{k: PGPR_LONG_DETECTOR[k] for k in ("pretrain_steps", "box_head", "ema_decay", "mosaic_prob", "vertical_shift",
+                                          "vertical_scale", "augment_off_fraction", "width_scale", "experiments")},
+    "init_model": "shipped", "finetune_steps": 1500, "finetune_lr": 5e-4, "eval_every": 250, "max_seconds": 1080.0}
+
 CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "smoke": {
         "generate": {"scenes_per_material": 4, "n_traces": 12, "n_samples": 128,
@@ -100,6 +110,10 @@ CHANGES: dict[str, dict[str, dict[str, Any]]] = {
     "pgpr-long": {
         "generate": {"family": "wall"},
         "detector": PGPR_LONG_DETECTOR,
+    },
+    "finetune": {
+        "generate": {"family": "wall"},
+        "detector": FINETUNE_DETECTOR,
     },
     "paper": {
         "generate": {"scenes_per_material": 4480, "n_traces": 64, "n_samples": 512,

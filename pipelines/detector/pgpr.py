@@ -10,11 +10,11 @@ import numpy as np
 
 from pipelines.artefacts import ArtefactError
 
-from .boxes import from_yolo
+from .boxes import from_yolo, to_yolo
 from pipelines.readers.pgpr import read_gray_image, read_yolo_rows
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
-__all__ = ["PgprImage", "load_split", "read_labels"]
+__all__ = ["PgprImage", "load_split", "read_labels", "save_split"]
 
 
 @dataclass(frozen=True)
@@ -48,3 +48,23 @@ def load_split(root: str | Path, split: str) -> list[PgprImage]:
     if not out:
         raise ArtefactError(f"{folder}: no images")
     return out
+
+
+def save_split(root: str | Path, split: str, images) -> Path:
+    """Write labelled images (``image`` uint8 (rows, columns), ``boxes`` (N, 4) pixels,
+    ``classes`` (N,), ``name``) as a split of a folder in P-GPR's layout, the inverse of
+    :func:`load_split`: ``root/split/images/<name>.png`` and ``root/split/labels/<name>.txt``
+    (YOLO rows ``class cx cy w h``, normalised). Returns the split's folder."""
+    import cv2
+
+    folder = Path(root) / split
+    (folder / "images").mkdir(parents=True, exist_ok=True)
+    (folder / "labels").mkdir(parents=True, exist_ok=True)
+    for im in images:
+        h, w = im.image.shape
+        if not cv2.imwrite(str(folder / "images" / f"{im.name}.png"), np.ascontiguousarray(im.image, dtype=np.uint8)):
+            raise ArtefactError(f"{folder / 'images' / im.name}.png: could not be written")
+        rows = to_yolo(im.boxes, im.classes, w, h)
+        (folder / "labels" / f"{im.name}.txt").write_text(
+            "".join(f"{int(r[0])} {r[1]:.6f} {r[2]:.6f} {r[3]:.6f} {r[4]:.6f}\n" for r in rows))
+    return folder

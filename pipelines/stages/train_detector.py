@@ -55,16 +55,30 @@ __all__ = ["run_train_detector", "choose_threshold", "entropy_predictions", "shi
 
 
 def choose_threshold(preds, truths, grid=np.round(np.arange(0.05, 0.951, 0.025), 3)) -> float:
-    """The score threshold with the highest F1 of precision and recall at IoU 0.5 (ties: the lower)."""
+    """The score threshold with the highest F1 of precision and recall at IoU 0.5. When several
+    neighbouring thresholds tie (a small or easy validation set), the middle of the longest run
+    of them: the threshold farthest from where F1 drops on either side, not the run's lowest edge
+    (which would keep every weak box the set happened not to hold)."""
     from pipelines.detector.metrics import precision_recall
 
-    best, best_f1 = float(grid[0]), -1.0
-    for t in grid:
+    f1 = np.zeros(len(grid))
+    for i, t in enumerate(grid):
         pr = precision_recall(preds, truths, len(DETECTOR_CLASSES), float(t), 0.5)
         p, r = pr["precision"] or 0.0, pr["recall"] or 0.0
-        f1 = 2 * p * r / (p + r) if p + r > 0 else 0.0
-        if f1 > best_f1 + 1e-12:
-            best, best_f1 = float(t), f1
+        f1[i] = 2 * p * r / (p + r) if p + r > 0 else 0.0
+    return float(grid[_middle_of_longest_run(f1 >= f1.max() - 1e-12)])
+
+
+def _middle_of_longest_run(on: np.ndarray) -> int:
+    """Index of the middle (the lower of two middles) of the longest run of True in ``on`` (the first such run)."""
+    best, start, best_len = 0, None, 0
+    for i, v in enumerate(list(on) + [False]):
+        if v and start is None:
+            start = i
+        elif not v and start is not None:
+            if i - start > best_len:
+                best, best_len = start + (i - start - 1) // 2, i - start
+            start = None
     return best
 
 
@@ -163,38 +177,62 @@ def _scales_note(meta: dict) -> str:
     return out + (f", per-class box suppression at IoU {nms:g}" if nms else "")
 
 
+PGPR_CREDIT = ("P-GPR: Yue, Qin, Zhu, Ye, Wang, 'P-GPR: a Ground Penetrating Radar Dataset for Pipeline Detection', "
+               "CIKM '26; licensed CC BY 4.0 (https://creativecommons.org/licenses/by/4.0/).")
+
+
+def _data_lines(meta: dict) -> list[str]:
+    """The card's "Training data" bullets."""
+    t = meta["training"]
+    real_only, init, labels = t["pretrain_steps"] == 0, t.get("init_model"), t.get("labels", "P-GPR")
+    if init:
+        lines = [f"- Starting point: the detector model `{init}` (its own card says what it was trained on; the "
+                 f"shipped one: P-GPR, 191 images). {PGPR_CREDIT} Weights derived from the shipped model are "
+                 "derived from it.",
+                 f"- Fine-tuning: the train split of {labels} ({t['real_images']} images), batch norms frozen at the "
+                 "starting model's (pipelines.detector.warm_start)."]
+    else:
+        lines = [("- No simulation pretraining: trained from random weights (simulation pretraining gave nothing at "
+                  "the short schedule with all 191 images, docs/experiments.md)." if real_only else
+                  f"- Pretraining: {t['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
+                  "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
+                  "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
+                  "column spacing, gain, polarity, noise, banding, blur and gray mapping."),
+                 f"- {'Training' if real_only else 'Fine-tuning'}: {labels} train split ({t['real_images']} images). "
+                 f"{PGPR_CREDIT} These weights are derived from it."]
+    if t.get("replay_images"):
+        lines.append(f"- Replayed: {t['replay_images']} train images of {t['replay_labels']}, "
+                     f"{t['replay_fraction']:.0%} of the training draws.")
+    if t.get("instrument_lines"):
+        lines.append(f"- Other instruments: {t['instrument_lines']} simulated lab-slab rebar rows recorded by 1-2.6 GHz "
+                     f"instrument profiles and read as field files (pipelines.detector.instruments), "
+                     f"{t.get('instrument_fraction', 0):.0%} of the training draws.")
+    lines.append("- No downloaded weights: the network starts from " +
+                 ("the model file's weights." if init else "random initialisation."))
+    return lines
+
+
 def _card(meta: dict, metrics: dict, cmd: str) -> str:
     c = metrics["experiments"][metrics["shipped"]]["val"]
     o = c["one_to_one_iou30"]
-    real_only = meta["training"]["pretrain_steps"] == 0
     t = meta["training"]
+    real_only, labels = t["pretrain_steps"] == 0, t.get("labels", "P-GPR")
     head = {"dense": "dense box head (distances to the four sides, GIoU loss)",
             "dense_iou": "dense box head (distances to the four sides, GIoU loss) with an IoU branch in the score"
             }.get(meta.get("box_head"), "CenterNet size and offset head")
-    lines = ["# acgpr B-scan detector (CenterNet, P-GPR " + ("trained" if real_only else "fine-tuned") + ")", "",
+    how = (f"fine-tuned on {labels}" if t.get("init_model") else
+           "P-GPR " + ("trained" if real_only else "fine-tuned"))
+    lines = [f"# acgpr B-scan detector (CenterNet, {how})", "",
              "What: boxes around hyperbolas in 8-bit GPR B-scan images (256 rows over 8 ns, columns along the "
              "line), class steel (rebar) or pipe, with a score. Network: a compact CenterNet heatmap with a "
              f"{head}{', a background-removed second input plane' if meta.get('background_plane') else ''}.", "",
-             "## Training data", "",
-             ("- No simulation pretraining: trained from random weights (simulation pretraining gave nothing at "
-              "the short schedule with all 191 images, docs/experiments.md)." if real_only else
-              f"- Pretraining: {t['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
-              "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
-              "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
-              "column spacing, gain, polarity, noise, banding, blur and gray mapping."),
-             f"- {'Training' if real_only else 'Fine-tuning'}: P-GPR train split ({meta['training']['real_images']} images). P-GPR: Yue, Qin, Zhu, Ye, "
-             "Wang, 'P-GPR: a Ground Penetrating Radar Dataset for Pipeline Detection', CIKM '26; licensed CC BY 4.0 "
-             "(https://creativecommons.org/licenses/by/4.0/). These weights are derived from it.",
-             *([f"- Other instruments: {t['instrument_lines']} simulated lab-slab rebar rows recorded by 1-2.6 GHz "
-                f"instrument profiles and read as field files (pipelines.detector.instruments), "
-                f"{t.get('instrument_fraction', 0):.0%} of the training draws."] if t.get("instrument_lines") else []),
-             "- No downloaded weights: the network starts from random initialisation.", "",
+             "## Training data", "", *_data_lines(meta), "",
              "## Made by", "", f"`{cmd}`", "",
              f"acgpr commit {t.get('commit', 'unknown')}, {t['written']}; {t['seconds']:.0f} s of training on "
              f"{t['machine']} ({'' if real_only else str(t['pretrain_steps']) + ' pretraining + '}"
              f"{t['finetune_steps']} {'' if real_only else 'fine-tuning '}steps"
              f"{', weights averaged (EMA ' + str(t['ema_decay']) + ')' if t.get('ema_decay') else ''}).", "",
-             "## P-GPR val (56 images; checkpoint and threshold chosen on it)", "",
+             f"## {labels} val ({metrics.get('images', 56)} images; checkpoint and threshold chosen on it)", "",
              f"Score threshold {meta['score_threshold']:.3f}"
              f"{' (the image and its left-right mirror averaged)' if meta.get('flip_average') else ''}"
              f"{_scales_note(meta)}: "
@@ -206,7 +244,9 @@ def _card(meta: dict, metrics: dict, cmd: str) -> str:
     for name, v in c["per_class"].items():
         lines.append(f"| {name} | {_f(v['precision'])} | {_f(v['recall'])} | {_f(v['ap50'])} | {_f(v['ap50_95'])} |")
     lines += ["", f"Limits: trained on one indoor site's two 1.6 GHz devices{'' if real_only else ' and on simulated walls'}"
-              f"{' and simulated rebar rows' if t.get('instrument_lines') else ''}; other antennas, media and time windows need a B-scan resampled to 256 rows over 8 ns "
+              f"{' and simulated rebar rows' if t.get('instrument_lines') else ''}"
+              f"{' before the fine-tuning on ' + labels if t.get('init_model') else ''}; other antennas, media and "
+              "time windows need a B-scan resampled to 256 rows over 8 ns "
               "(acgpr detect does that from a file's header) and may need fine-tuning.", ""]
     return "\n".join(lines)
 
@@ -260,12 +300,20 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     run_dir = Path(run_dir)
     scenes = RunLayout(run_dir).scenes
     root = _check_sources(cfg, run_dir, scenes)
+    init = _init_model(dcfg)
     real_only = dcfg.pretrain_steps == 0
     stage_dir = run_dir / DETECTOR_DIR
     stage_cfg = {"detector": config_dict(dcfg), "walls": config_dict(cfg.walls)}
     inputs = {"pgpr_train_val": _pgpr_digest(root)}
     if not real_only:
         inputs[f"{SCENES_DIR}/{MANIFEST}"] = sha256_of(scenes / MANIFEST)
+    if init is not None:
+        inputs["init_model"] = sha256_of(init.path)
+    replay_root = Path(dcfg.replay_root)
+    if dcfg.replay_root:
+        if not replay_root.is_dir():
+            raise ArtefactError(f"{replay_root}: detector.replay_root is not a folder")
+        inputs["replay_train_val"] = _pgpr_digest(replay_root)
     if not force and stage_is_current(stage_dir, stage_cfg, inputs):
         say(f"{stage_dir}: current for this dataset and config; nothing to do (--force retrains)")
         return {"stage_dir": stage_dir, "skipped": True,
@@ -275,9 +323,12 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     t_start = time.perf_counter()
     data = _load_images(None if real_only else scenes, root, say)
     data.instrument_lines = instrument_lines(dcfg, stage_dir, say)
-    runs = _Trainings(dcfg, data, say)
+    if dcfg.replay_root:
+        data.replay = load_split(replay_root, "train")
+        say(f"replay: {len(data.replay)} train images of {_labels_name(replay_root)} at {dcfg.replay_fraction:.0%}")
+    runs = _Trainings(dcfg, data, say, init)
     if real_only:
-        t_pre, shipped = 0.0, "real_only"
+        t_pre, shipped = 0.0, "fine_tuned" if init is not None else "real_only"
         model_c, t_c, thr_c, flip_c = runs.real_only_all()
     else:
         t_pre, shipped = runs.pretrain(), "sim_then_real"
@@ -295,6 +346,12 @@ def run_train_detector(cfg: PipelineConfig, run_dir: str | Path, force: bool = F
     stage_dir.mkdir(parents=True, exist_ok=True)
     (stage_dir / "manifest.json").unlink(missing_ok=True)
     meta = _model_meta(runs, model_c, thr_c, flip_c, t_pre + t_c, shipped)
+    meta["training"]["labels"] = _labels_name(root)
+    if data.replay:
+        meta["training"].update(replay_images=len(data.replay), replay_labels=_labels_name(replay_root),
+                                replay_fraction=dcfg.replay_fraction)
+    if init is not None:
+        meta["training"]["init_model"] = "shipped" if dcfg.init_model == "shipped" else init.path.name
     save_detector(stage_dir / "model.npz", export_weights(model_c.state_dict()), meta)
     (stage_dir / "model_card.md").write_text(_card(meta, metrics, command))
     save_json(stage_dir / "metrics.json", metrics)
@@ -319,6 +376,31 @@ def _check_sources(cfg: PipelineConfig, run_dir: Path, scenes: Path) -> Path:
     return root
 
 
+def _init_model(dcfg):
+    """The model file ``detector.init_model`` names (None when empty), after checking that the
+    section's network fields are the file's (ConfigError naming those that differ)."""
+    if not dcfg.init_model:
+        return None
+    from pipelines.detector.model_file import load_detector
+    from pipelines.detector.warm_start import architecture_of
+
+    model = load_detector(None if dcfg.init_model == "shipped" else dcfg.init_model)
+    arch = architecture_of(model)
+    diffs = [f"detector.{k} = {getattr(dcfg, k)!r}, the file {getattr(arch, k)!r}"
+             for k in ("box_head", "background_plane", "capacity", "width") if getattr(dcfg, k) != getattr(arch, k)]
+    if diffs:
+        raise ConfigError(f"{model.path}: detector.init_model's network differs from the [detector] section "
+                          f"({'; '.join(diffs)}): set those fields to the file's")
+    if arch.n_classes != len(DETECTOR_CLASSES):
+        raise ConfigError(f"{model.path}: {arch.n_classes} classes, the detector trains {len(DETECTOR_CLASSES)}")
+    return model
+
+
+def _labels_name(root: Path) -> str:
+    """How the card names the labelled images: "P-GPR" for P-GPR's root, else the folder's path."""
+    return "P-GPR" if root.resolve() == default_pgpr_root().resolve() else f"`{root}`"
+
+
 @dataclass
 class _TrainingData:
     """The stage's training and scoring data."""
@@ -328,6 +410,7 @@ class _TrainingData:
     real_train: list  # P-GPR train images, :func:`~pipelines.detector.pgpr.load_split`
     real_val: list  # P-GPR val images
     instrument_lines: list = field(default_factory=list)  # :func:`~pipelines.detector.instruments.instrument_examples`
+    replay: list = field(default_factory=list)  # the train images of ``detector.replay_root``
 
 
 def _load_images(scenes: Path | None, root: Path, say: Callable[[str], None]) -> _TrainingData:
@@ -338,7 +421,7 @@ def _load_images(scenes: Path | None, root: Path, say: Callable[[str], None]) ->
     sim_train = wall_records(scenes, "train") if scenes is not None else []
     sim_val = (wall_records(scenes, "val") or sim_train[-4:]) if scenes is not None else []
     real_train, real_val = load_split(root, "train"), load_split(root, "val")
-    say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; P-GPR: {len(real_train)} train, "
+    say(f"simulated walls: {len(sim_train)} train, {len(sim_val)} val; {_labels_name(root)}: {len(real_train)} train, "
         f"{len(real_val)} val images")
     return _TrainingData(sim_train, sim_val, real_train, real_val)
 
@@ -368,10 +451,10 @@ class _Trainings:
     """The experiments' trainings, each scored on P-GPR val as it ends; ``experiments`` holds
     their records (metrics.json's), by name, in the order they ran."""
 
-    def __init__(self, dcfg, data: _TrainingData, say: Callable[[str], None]):
+    def __init__(self, dcfg, data: _TrainingData, say: Callable[[str], None], init=None):
         from pipelines.detector.train import DetectorRun
 
-        self.dcfg, self.data, self.say = dcfg, data, say
+        self.dcfg, self.data, self.say, self.init = dcfg, data, say, init  # init: a DetectorModel to start from
         self.pre_cfg = DetectorRun(dcfg, steps=dcfg.pretrain_steps, learning_rate=dcfg.pretrain_lr, seed=dcfg.seed)
         self.fine_cfg = DetectorRun(dcfg, steps=dcfg.finetune_steps, learning_rate=dcfg.finetune_lr,
                                     seed=dcfg.seed + 1)
@@ -403,13 +486,20 @@ class _Trainings:
 
     def source(self, images):
         """``images`` as a training source, with the simulated instrument lines mixed in at
-        ``instrument_fraction`` when there are any."""
+        ``instrument_fraction`` and the replayed images at ``replay_fraction`` when there are any."""
         from pipelines.detector.train import ImageSource, MixedSource
 
-        if not self.data.instrument_lines:
-            return ImageSource(images)
-        f = self.dcfg.instrument_fraction
-        return MixedSource([ImageSource(images), ImageSource(self.data.instrument_lines)], [1.0 - f, f])
+        parts, weights = [ImageSource(images)], [1.0]
+        if self.data.instrument_lines:
+            parts.append(ImageSource(self.data.instrument_lines))
+            weights.append(self.dcfg.instrument_fraction)
+        if self.data.replay:
+            parts.append(ImageSource(self.data.replay))
+            weights.append(self.dcfg.replay_fraction)
+        if len(parts) == 1:
+            return parts[0]
+        weights[0] = 1.0 - sum(weights[1:])
+        return MixedSource(parts, weights)
 
     def finetune(self, images, seed_offset: int = 0):
         """The pretrained network fine-tuned on ``images``: (model, history)."""
@@ -441,17 +531,26 @@ class _Trainings:
         return model_c, t_c, thr_c, flip_c
 
     def real_only_all(self) -> tuple[Any, float, float, bool]:
-        """(b) without simulation (``pretrain_steps`` = 0): random weights trained on all P-GPR train
-        images for ``finetune_steps`` at ``finetune_lr``, recorded as ``real_only`` (the shipped
-        model). Returns (model, seconds, score threshold, flip_average)."""
+        """(b) without simulation (``pretrain_steps`` = 0): random weights (or the ``init`` model
+        file's) trained on all train images for ``finetune_steps`` at ``finetune_lr``, recorded as
+        ``real_only`` (``fine_tuned``), the shipped model. Returns (model, seconds, score threshold,
+        flip_average)."""
         from pipelines.detector.train import train_detector
+        from pipelines.detector.warm_start import model_from_file
 
-        self.say(f"(b) real only, from random weights, {self.fine_cfg.steps} steps")
+        start = model_from_file(self.init) if self.init is not None else None
+        self.say(f"(b) {'from ' + str(self.init.path) if start is not None else 'real only, from random weights'}, "
+                 f"{self.fine_cfg.steps} steps")
         t = time.perf_counter()
-        model, hist = train_detector(self.source(self.data.real_train), self.fine_cfg, self.data.real_val, log=self.say)
+        model, hist = train_detector(self.source(self.data.real_train), self.fine_cfg, self.data.real_val, model=start,
+                                     log=self.say)
         sec = time.perf_counter() - t
-        thr, flip = self.record("real_only", model, hist, sec, "random weights, trained on all P-GPR train images "
-                                                               "(no simulation)")
+        if start is not None:
+            thr, flip = self.record("fine_tuned", model, hist, sec, f"{self.init.path.name} fine-tuned on all train "
+                                                                    "images (batch norms frozen)")
+        else:
+            thr, flip = self.record("real_only", model, hist, sec, "random weights, trained on all P-GPR train images "
+                                                                   "(no simulation)")
         return model, sec, thr, flip
 
     def label_experiments(self, t_pre: float) -> None:
