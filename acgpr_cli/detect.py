@@ -10,7 +10,7 @@ from typing import List, Optional
 
 import typer
 
-from .errors import USER_ERRORS, user_errors
+from .errors import config_error, user_error_types, user_errors
 
 
 def _num(v):
@@ -57,7 +57,6 @@ def detect(
     JSON) and draw an overlay. A file that cannot be read gets one error line; the others still
     get their results (exit code 2 when any failed)."""
     from pipelines.artefacts import ArtefactError
-    from pipelines.config import ConfigError
 
     scales = _checked_options(detector, score_threshold, channel, max_rois, column_scale, tta_scales)
     from pipelines.detector.inputs import expand_inputs
@@ -65,7 +64,7 @@ def detect(
     paths = expand_inputs(list(files))
     many = len(paths) > 1
     if many and out is not None and out.suffix.lower() == ".png":
-        raise ConfigError(f"--out {out}: several inputs need a directory for their overlays, not one PNG")
+        raise config_error(f"--out {out}: several inputs need a directory for their overlays, not one PNG")
     if detector == "entropy":
         results, errors = _entropy(paths, run, data_dir, index, freq, max_rois, out, overlay, many)
     else:
@@ -77,7 +76,7 @@ def detect(
             try:
                 results.append(_learned_one(mdl, p, channel, index, freq, score_threshold, out, overlay, many,
                                             column_scale, scales))
-            except USER_ERRORS as exc:
+            except user_error_types() as exc:  # evaluated only when an exception comes
                 errors.append({"file": str(p), "error": str(exc)})
         if not results and errors and len(paths) == 1:
             raise ArtefactError(errors[0]["error"])
@@ -95,23 +94,21 @@ def detect(
 
 def _checked_options(detector: str, score_threshold, channel: int, max_rois: int, column_scale, tta_scales):
     """ConfigError naming the first bad option of ``acgpr detect``; else the test-time scales."""
-    from pipelines.config import ConfigError
 
     if detector not in ("learned", "entropy"):
-        raise ConfigError(f"--detector must be learned or entropy (got '{detector}')")
+        raise config_error(f"--detector must be learned or entropy (got '{detector}')")
     if score_threshold is not None and not 0 <= score_threshold <= 1:
-        raise ConfigError(f"--score-threshold must lie in [0, 1] (got {score_threshold})")
+        raise config_error(f"--score-threshold must lie in [0, 1] (got {score_threshold})")
     if channel < 0:
-        raise ConfigError(f"--channel must be >= 0 (got {channel})")
+        raise config_error(f"--channel must be >= 0 (got {channel})")
     if max_rois < 1:
-        raise ConfigError(f"--max-rois must be at least 1 (got {max_rois})")
+        raise config_error(f"--max-rois must be at least 1 (got {max_rois})")
     _check_column_scale(column_scale)
     return _parse_tta_scales(tta_scales)
 
 
 def _check_column_scale(column_scale: Optional[str]) -> None:
     """ConfigError unless ``column_scale`` is None, 'auto' or a factor in [0.05, 20]."""
-    from pipelines.config import ConfigError
 
     if column_scale is None or column_scale == "auto":
         return
@@ -120,13 +117,12 @@ def _check_column_scale(column_scale: Optional[str]) -> None:
     except ValueError:
         factor = float("nan")
     if not 0.05 <= factor <= 20:
-        raise ConfigError(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
+        raise config_error(f"--column-scale must be 'auto' or a factor in [0.05, 20] (got '{column_scale}')")
 
 
 def _parse_tta_scales(text: Optional[str]) -> Optional[tuple[float, ...]]:
     """``--tta-scales`` "0.8,1,1.25" -> (0.8, 1.0, 1.25); None (the model's) when not given; ConfigError
     naming the option unless every item is a factor in [0.05, 20]."""
-    from pipelines.config import ConfigError
 
     if text is None:
         return None
@@ -135,7 +131,7 @@ def _parse_tta_scales(text: Optional[str]) -> Optional[tuple[float, ...]]:
     except ValueError:
         scales = ()
     if not scales or not all(0.05 <= f <= 20 for f in scales):
-        raise ConfigError(f"--tta-scales must be comma-separated factors in [0.05, 20] (got '{text}')")
+        raise config_error(f"--tta-scales must be comma-separated factors in [0.05, 20] (got '{text}')")
     return scales
 
 
@@ -228,6 +224,6 @@ def _entropy(paths, run, data_dir, index, freq, max_rois, out, overlay, many):
                 plot_detection(found, target, title=f"{p.name} ({kind})", dt_known=dt is not None)
                 res["overlay"] = str(target)
             results.append(res)
-        except USER_ERRORS as exc:
+        except user_error_types() as exc:  # evaluated only when an exception comes
             errors.append({"file": str(p), "error": str(exc)})
     return results, errors

@@ -24,6 +24,13 @@ def user_error_types() -> tuple[type[Exception], ...]:
     return (ConfigError, ModelError, ArtefactError, FileNotFoundError, IsADirectoryError, PermissionError)
 
 
+def config_error(message: str) -> Exception:
+    """A ConfigError (a bad option) with ``message``; its class imported only now (module docstring)."""
+    from pipelines.config import ConfigError
+
+    return ConfigError(message)
+
+
 def __getattr__(name: str):
     if name == "USER_ERRORS":  # imported when asked for (module docstring)
         return user_error_types()

@@ -68,6 +68,20 @@ def test_simulate_errors_still_read_plainly_without_heavy_imports(tmp_path):
     assert code == 2 and "Invalid value for '-n'" in out  # Typer's own message (pydantic's text)
 
 
+def test_detect_on_a_picture_imports_neither_torch_nor_the_settings(tmp_path):
+    """`acgpr detect` on a P-GPR image: the numpy network, cv2 for the picture, no torch, no
+    matplotlib and no settings layer (whose import the 1 s budget of one detection cannot spare);
+    a bad option still reads as one plain error."""
+    image = ROOT / "tests" / "data" / "pgpr" / "IECAS_0090.png"
+    code, modules, out = loaded_by("detect", str(image), "-o", str(tmp_path / "o.png"), cwd=tmp_path)
+    assert code == 0 and "box(es)" in out and (tmp_path / "o.png").is_file(), out
+    assert "pipelines.detector.numpy_net" in modules
+    assert not top_level(modules) & {"torch", "matplotlib", "scipy", "gymnasium", "pydantic"}
+    assert "pipelines.config" not in modules and "pipelines.physics.model" not in modules
+    code, modules, out = loaded_by("detect", str(image), "--score-threshold", "2", cwd=tmp_path)
+    assert code == 2 and "error: --score-threshold must lie in [0, 1]" in out and "Traceback" not in out
+
+
 def test_help_imports_no_command(tmp_path):
     code, modules, out = loaded_by("--help", cwd=tmp_path)
     assert code == 0 and "simulate" in out

@@ -29,10 +29,17 @@ from typing import Literal
 import numpy as np
 
 from pipelines.artefacts import ArtefactError, load_npz
-from pipelines.config import ConfigError
 from pipelines.vocabulary import IMAGE_SUFFIXES
 
 from .picture import decode_image
+
+
+def _option_error(message: str) -> Exception:
+    """A ConfigError (a bad --index / --freq), its settings layer imported only when one is raised:
+    ``acgpr detect`` reads pictures through this module and has no other use for the settings."""
+    from pipelines.config import ConfigError
+
+    return ConfigError(message)
 
 __all__ = ["load_bscan", "image_to_bscan", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
 
@@ -108,7 +115,7 @@ def _npz_names(path: Path) -> set[str]:
 
 def _no_scene_options(path: Path, index: int | None, freq: int | None) -> None:
     if index is not None or freq is not None:
-        raise ConfigError(f"--index/--freq select a scene of a generated dataset; {path} is not a dataset "
+        raise _option_error(f"--index/--freq select a scene of a generated dataset; {path} is not a dataset "
                           f"shard or scenes directory")
 
 
@@ -151,12 +158,12 @@ def _load_shard(path: Path, index: int | None, freq: int | None) -> tuple[np.nda
         shard, data, pos = find_scene(path, int(index))
     except ArtefactError as exc:
         if "out of range" in str(exc) or "is not in this shard" in str(exc):
-            raise ConfigError(f"--index {index}: {exc}") from None
+            raise _option_error(f"--index {index}: {exc}") from None
         raise
     n_freq = int(data["traces"].shape[1])
     k = n_freq // 2 if freq is None else int(freq)
     if not 0 <= k < n_freq:
-        raise ConfigError(f"--freq {k} is out of range: {shard} has {n_freq} frequencies (0 to {n_freq - 1})")
+        raise _option_error(f"--freq {k} is out of range: {shard} has {n_freq} frequencies (0 to {n_freq - 1})")
     return _checked(shard, np.asarray(data["traces"][pos, k]), f"scene {index} traces"), _dt(shard, data), "shard"
 
 
