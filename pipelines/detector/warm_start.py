@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipelines.artefacts import ArtefactError
+
 from .model_file import DetectorModel
 from .network import ENCODER, CenterNet
 
@@ -77,7 +79,7 @@ def model_from_file(model: DetectorModel) -> CenterNet:
         for name, module in list(net.named_modules()):
             if isinstance(module, nn.Sequential) and len(module) == 3 and isinstance(module[1], nn.BatchNorm2d):
                 if module[0].weight.shape != w[f"{name}.w"].shape:
-                    raise ValueError(f"{model.path}: block {name} has weights {w[f'{name}.w'].shape}, the network "
+                    raise ArtefactError(f"{model.path}: block {name} has weights {w[f'{name}.w'].shape}, the network "
                                      f"{tuple(module[0].weight.shape)}")
                 module[0].weight.copy_(torch.from_numpy(w[f"{name}.w"]))
                 module[1] = FrozenNorm(w[f"{name}.b"])

@@ -26,7 +26,11 @@ IoU 0.5) are chosen on P-GPR val, so its val numbers are a selection's, not a he
 
 With ``detector.pretrain_steps = 0`` (the ``pgpr-long`` preset) there is no simulation: no wall
 dataset is read, the shipped model is (b) ``real_only`` trained for ``finetune_steps`` at
-``finetune_lr``, and the fewer-labels experiments are real-only too.
+``finetune_lr``, and the fewer-labels experiments are real-only too. With ``detector.init_model``
+as well (the ``finetune`` preset: a user's own labels in ``detector.pgpr_root``) that training
+starts from a model file's weights (:mod:`pipelines.detector.warm_start`) and is recorded as
+``fine_tuned``; ``detector.replay_root`` mixes a second labelled folder's train images into the
+draws (what the starting model was trained on, so that it is kept).
 """
 
 from __future__ import annotations
@@ -187,8 +191,8 @@ def _data_lines(meta: dict) -> list[str]:
     real_only, init, labels = t["pretrain_steps"] == 0, t.get("init_model"), t.get("labels", "P-GPR")
     if init:
         lines = [f"- Starting point: the detector model `{init}` (its own card says what it was trained on; the "
-                 f"shipped one: P-GPR, 191 images). {PGPR_CREDIT} Weights derived from the shipped model are "
-                 "derived from it.",
+                 f"shipped one: P-GPR, 191 images). {PGPR_CREDIT} The shipped model's weights are derived from "
+                 "P-GPR, and so are these.",
                  f"- Fine-tuning: the train split of {labels} ({t['real_images']} images), batch norms frozen at the "
                  "starting model's (pipelines.detector.warm_start)."]
     else:
