@@ -500,3 +500,5 @@ def test_the_score_threshold_is_the_middle_of_a_tied_run_of_best_f1():
     assert choose_threshold(preds, truth) == pytest.approx(0.35)
     grid = np.array([0.1, 0.3, 0.5, 0.7])
     assert choose_threshold(preds, truth, grid) == pytest.approx(0.3)
+    miss = [(np.array([[100.0, 10.0, 140.0, 40.0]]), np.array([0]), np.array([0.6]))]
+    assert choose_threshold(miss, truth) == pytest.approx(0.05)  # nothing right anywhere: the lowest

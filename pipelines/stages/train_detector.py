@@ -62,7 +62,7 @@ def choose_threshold(preds, truths, grid=np.round(np.arange(0.05, 0.951, 0.025),
     """The score threshold with the highest F1 of precision and recall at IoU 0.5. When several
     neighbouring thresholds tie (a small or easy validation set), the middle of the longest run
     of them: the threshold farthest from where F1 drops on either side, not the run's lowest edge
-    (which would keep every weak box the set happened not to hold)."""
+    (which would keep every weak box the set happened not to hold). F1 = 0 everywhere: the lowest."""
     from pipelines.detector.metrics import precision_recall
 
     f1 = np.zeros(len(grid))
@@ -70,6 +70,8 @@ def choose_threshold(preds, truths, grid=np.round(np.arange(0.05, 0.951, 0.025),
         pr = precision_recall(preds, truths, len(DETECTOR_CLASSES), float(t), 0.5)
         p, r = pr["precision"] or 0.0, pr["recall"] or 0.0
         f1[i] = 2 * p * r / (p + r) if p + r > 0 else 0.0
+    if f1.max() <= 0:  # nothing right at any threshold: keep the most boxes to look at
+        return float(grid[0])
     return float(grid[_middle_of_longest_run(f1 >= f1.max() - 1e-12)])
 
 
@@ -662,8 +664,8 @@ def rescore_stage(stage_dir: str | Path, command: str, say: Callable[[str], None
     save_json(stage_dir / "metrics.json", metrics)
     write_stage_manifest(stage_dir, "train-detector", manifest["config"], manifest["inputs"], list(OUTPUTS),
                          timings=manifest.get("timings", {}))
-    say(f"{stage_dir}: re-scored: threshold {thr:.3f}, P-GPR val mAP@0.5 {rep['map50']:.3f}, P {rep['precision']:.3f}, "
-        f"R {rep['recall']:.3f}")
+    say(f"{stage_dir}: re-scored: threshold {thr:.3f}, P-GPR val mAP@0.5 {_f(rep['map50'])}, P {_f(rep['precision'])}, "
+        f"R {_f(rep['recall'])}")
     return rep
 
 
