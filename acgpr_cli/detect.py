@@ -94,7 +94,6 @@ def detect(
 
 def _checked_options(detector: str, score_threshold, channel: int, max_rois: int, column_scale, tta_scales):
     """ConfigError naming the first bad option of ``acgpr detect``; else the test-time scales."""
-
     if detector not in ("learned", "entropy"):
         raise config_error(f"--detector must be learned or entropy (got '{detector}')")
     if score_threshold is not None and not 0 <= score_threshold <= 1:
@@ -109,7 +108,6 @@ def _checked_options(detector: str, score_threshold, channel: int, max_rois: int
 
 def _check_column_scale(column_scale: Optional[str]) -> None:
     """ConfigError unless ``column_scale`` is None, 'auto' or a factor in [0.05, 20]."""
-
     if column_scale is None or column_scale == "auto":
         return
     try:
@@ -123,7 +121,6 @@ def _check_column_scale(column_scale: Optional[str]) -> None:
 def _parse_tta_scales(text: Optional[str]) -> Optional[tuple[float, ...]]:
     """``--tta-scales`` "0.8,1,1.25" -> (0.8, 1.0, 1.25); None (the model's) when not given; ConfigError
     naming the option unless every item is a factor in [0.05, 20]."""
-
     if text is None:
         return None
     try:

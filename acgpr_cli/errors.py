@@ -15,7 +15,7 @@ import typer
 
 
 def user_error_types() -> tuple[type[Exception], ...]:
-    """The errors a user can cause (also as ``USER_ERRORS``): a bad setting, model or artefact,
+    """The errors a user can cause: a bad setting, model or artefact,
     a missing or unreadable file."""
     from pipelines.artefacts import ArtefactError
     from pipelines.config import ConfigError
@@ -29,12 +29,6 @@ def config_error(message: str) -> Exception:
     from pipelines.config import ConfigError
 
     return ConfigError(message)
-
-
-def __getattr__(name: str):
-    if name == "USER_ERRORS":  # imported when asked for (module docstring)
-        return user_error_types()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def user_errors(fn):

@@ -33,14 +33,6 @@ from pipelines.vocabulary import IMAGE_SUFFIXES
 
 from .picture import decode_image
 
-
-def _option_error(message: str) -> Exception:
-    """A ConfigError (a bad --index / --freq), its settings layer imported only when one is raised:
-    ``acgpr detect`` reads pictures through this module and has no other use for the settings."""
-    from pipelines.config import ConfigError
-
-    return ConfigError(message)
-
 __all__ = ["load_bscan", "image_to_bscan", "GPRMAX_SUFFIXES", "GPRMAX_EXTRA_HINT"]
 
 GPRMAX_SUFFIXES = (".out", ".h5", ".hdf5")
@@ -113,10 +105,18 @@ def _npz_names(path: Path) -> set[str]:
         raise ArtefactError(f"{path}: not a readable .npz file ({exc})") from exc
 
 
+def _option_error(message: str) -> Exception:
+    """A ConfigError (a bad --index / --freq), its settings layer imported only when one is raised:
+    ``acgpr detect`` reads pictures through this module and has no other use for the settings."""
+    from pipelines.config import ConfigError
+
+    return ConfigError(message)
+
+
 def _no_scene_options(path: Path, index: int | None, freq: int | None) -> None:
     if index is not None or freq is not None:
         raise _option_error(f"--index/--freq select a scene of a generated dataset; {path} is not a dataset "
-                          f"shard or scenes directory")
+                            f"shard or scenes directory")
 
 
 def _dt(path: Path, data: dict) -> float:
