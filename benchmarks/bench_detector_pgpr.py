@@ -7,6 +7,7 @@ published baselines (its README: test split, COCO-pretrained detectors).
     python benchmarks/bench_detector_pgpr.py --resample 0.25 0.5 1 2 4             # val resampled along the line
     python benchmarks/bench_detector_pgpr.py --resample 0.25 4 --tta-scales 0.5 1 2  # with multi-scale inference
     python benchmarks/bench_detector_pgpr.py --resample 0.25 0.5 1 2 4 --column-scale auto  # the scale search
+    python benchmarks/bench_detector_pgpr.py --misses --box-errors   # why labels are missed; each side's error
 
 Prints precision and recall at the model's score threshold and IoU 0.5, mAP@0.5 and
 mAP@[0.5:0.95] (all-points, and by COCO's definition beside them), per class, the one-to-one match at IoU 0.3 with steel-vs-pipe accuracy on
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from pipelines.artefacts import ArtefactError
 from pipelines.detector.infer import detect_image
-from pipelines.detector.metrics import detection_report, miss_breakdown
+from pipelines.detector.metrics import BOX_SIDES, box_side_errors, detection_report, miss_breakdown
 from pipelines.detector.model_file import load_detector
 from pipelines.vocabulary import DETECTOR_CLASSES
 from pipelines.detector.pgpr import load_split
@@ -71,6 +72,8 @@ def score_split(model, images, column_scales=None, column_scale="1") -> dict:
     rep["misses"] = miss_breakdown(preds, truths, model.score_threshold)
     for m in rep["misses"]["misses"]:
         m["image"] = images[m["image"]].name
+    sides = box_side_errors(preds, truths, model.score_threshold)
+    rep["box_side_errors"] = {k: v for k, v in sides.items() if k != "errors"}
     return rep
 
 
@@ -93,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tta-scales", type=float, nargs="+", default=None,
                     help="the detector's column scales, fused (detect_image's column_scales; default: the model's)")
     ap.add_argument("--misses", action="store_true", help="also print why each missed label is missed")
+    ap.add_argument("--box-errors", action="store_true",
+                    help="also print each side's error of the matched boxes (metrics.box_side_errors)")
     ap.add_argument("--column-scale", default="1",
                     help="resample each image along the line by this factor first, or 'auto' (the detector's "
                          "own choice, detect_image's column_scale)")
@@ -138,7 +143,20 @@ def main(argv: list[str] | None = None) -> int:
           f"matched boxes {_fmt(o['class_accuracy'])}")
     if args.misses:
         _print_misses(rep["misses"], model.score_threshold)
+    if args.box_errors:
+        _print_box_errors(rep["box_side_errors"])
     return 0
+
+
+def _print_box_errors(e: dict) -> None:
+    """Each side's signed error of the matched boxes, as a fraction of the label's width or height."""
+    print(f"matched boxes at IoU 0.5: {e['pairs']} pairs, mean IoU {_fmt(e['iou_mean'])}; each side's error "
+          f"(predicted - labelled) / the label's width (left, right) or height (top, bottom):")
+    for side in BOX_SIDES:
+        v = e[side]
+        if v is not None:
+            print(f"  {side:<7} mean {v['mean']:+.3f}  median {v['median']:+.3f}  sd {v['sd']:.3f}  "
+                  f"mean |error| {v['mean_abs']:.3f}")
 
 
 def _print_misses(m: dict, threshold: float) -> None:

@@ -80,6 +80,27 @@ def test_miss_breakdown_names_why_each_label_is_missed():
     assert m["found"] == round(pr["recall"] * m["truths"])
 
 
+def test_box_side_errors_measures_each_side_of_the_matched_pairs():
+    """Two labels 20 x 10 px: one box whose right side is 4 px (0.2 of the width) too far out, one
+    whose bottom is 2 px (0.2 of the height) short; a third box under the threshold and a fourth
+    of the wrong class are not pairs."""
+    from pipelines.detector.metrics import box_side_errors
+
+    truths = np.array([[0, 0, 20, 10], [40, 0, 60, 10]], float)
+    tcls = np.array([0, 0])
+    boxes = np.array([[0, 0, 24, 10], [40, 0, 60, 8], [0, 0, 20, 10], [40, 0, 60, 10]], float)
+    scores = np.array([0.9, 0.8, 0.2, 0.95])
+    classes = np.array([0, 0, 0, 1])
+    e = box_side_errors([(boxes, classes, scores)], [(truths, tcls)], score_threshold=0.5)
+    assert e["pairs"] == 2
+    np.testing.assert_allclose(e["errors"], [[0, 0, 0.2, 0], [0, 0, 0, -0.2]], atol=1e-12)
+    assert e["right"]["mean"] == pytest.approx(0.1) and e["bottom"]["mean"] == pytest.approx(-0.1)
+    assert e["left"]["sd"] == 0 and e["right"]["mean_abs"] == pytest.approx(0.1)
+    assert e["iou_mean"] == pytest.approx((200 / 240 + 160 / 200) / 2)
+    none = box_side_errors([(boxes, classes, scores)], [(truths, tcls)], score_threshold=0.99)
+    assert none["pairs"] == 0 and none["left"] is None and none["iou_mean"] is None
+
+
 def test_targets_encode_decode_round_trip():
     boxes = np.array([[40.0, 20.0, 120.0, 52.0], [200.0, 60.0, 240.0, 84.0]])
     classes = np.array([0, 1])
@@ -343,6 +364,11 @@ def test_pgpr_benchmark_script_scores_a_split(tmp_path):
     rep = json.loads(r.stdout)
     assert rep["images"] == 1 and rep["split"] == "val"
     assert rep["one_to_one_iou30"]["recall"] >= 0.5 and 0 <= rep["map50"] <= 1
+    sides = rep["box_side_errors"]
+    assert sides["pairs"] >= 1 and 0.5 <= sides["iou_mean"] <= 1 and abs(sides["bottom"]["mean"]) < 1
+    r = subprocess.run([sys.executable, str(script), "--root", str(tmp_path), "--box-errors"], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and f"{sides['pairs']} pairs" in r.stdout and "  bottom  mean" in r.stdout, r.stderr
     r = subprocess.run([sys.executable, str(script), "--root", str(tmp_path), "--split", "test"], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 2 and r.stderr.startswith("error: ") and "Traceback" not in r.stderr

@@ -40,7 +40,7 @@ from typing import Literal
 from .boxes import iou_matrix
 
 __all__ = ["average_precision", "coco_map", "precision_recall", "one_to_one", "apex_coverage", "miss_breakdown",
-           "detection_report"]
+           "box_side_errors", "detection_report"]
 
 IOU_THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2))
 #: COCOeval's IoU thresholds, recall sampling points and detections per image and class.
@@ -164,6 +164,32 @@ def one_to_one(preds, truths, score_threshold: float, iou_t: float = 0.3) -> dic
             "detections": n_det, "truths": n_true}
 
 
+def _greedy_matches(pb, pc, ps, tb, tc, score_threshold: float, iou_t: float):
+    """Per class of one image's truths: (class, truth indices ti, prediction indices pi, IoU
+    (len(pi), len(ti)), owner {k: j}: prediction pi[k] matched to truth ti[j]), by the precision
+    and recall's greedy matching (falling score, from ``score_threshold``, best unmatched IoU >=
+    ``iou_t``)."""
+    for cls in np.unique(tc):
+        ti, pi = np.flatnonzero(tc == cls), np.flatnonzero(pc == cls)
+        iou = iou_matrix(pb[pi], tb[ti]) if len(pi) else np.zeros((0, len(ti)))
+        used, owner = np.zeros(len(ti), dtype=bool), {}
+        for k in np.argsort(-ps[pi], kind="stable"):
+            if ps[pi[k]] < score_threshold:
+                break
+            cand = np.where(~used, iou[k], -1.0)
+            j = int(np.argmax(cand))
+            if cand[j] >= iou_t:
+                used[j], owner[k] = True, j
+        yield int(cls), ti, pi, iou, owner
+
+
+def _image_arrays(pred, truth):
+    (pb, pc, ps), (tb, tc) = pred, truth
+    return (np.asarray(pb, dtype=np.float64).reshape(-1, 4), np.asarray(pc).reshape(-1),
+            np.asarray(ps, dtype=np.float64).reshape(-1), np.asarray(tb, dtype=np.float64).reshape(-1, 4),
+            np.asarray(tc).reshape(-1))
+
+
 def miss_breakdown(preds, truths, score_threshold: float, iou_t: float = 0.5, loose_iou: float = 0.3) -> dict:
     """Why each labelled box the detections scoring >= ``score_threshold`` miss at ``iou_t`` (the
     same per-class greedy matching as the precision and recall) is missed, from every detection
@@ -172,32 +198,49 @@ def miss_breakdown(preds, truths, score_threshold: float, iou_t: float = 0.5, lo
     at ``loose_iou`` <= IoU < ``iou_t``), ``none``. Returns {"truths", "found", counts of each,
     "misses": [{"image", "class", "reason", "iou", "score", "width", "height"}]}."""
     out = {"truths": 0, "found": 0, "under_threshold": 0, "taken": 0, "loose": 0, "none": 0, "misses": []}
-    for n, ((pb, pc, ps), (tb, tc)) in enumerate(zip(preds, truths)):
-        pb = np.asarray(pb, dtype=np.float64).reshape(-1, 4)
-        pc, ps = np.asarray(pc).reshape(-1), np.asarray(ps, dtype=np.float64).reshape(-1)
-        tb, tc = np.asarray(tb, dtype=np.float64).reshape(-1, 4), np.asarray(tc).reshape(-1)
+    for n, (pred, truth) in enumerate(zip(preds, truths)):
+        pb, pc, ps, tb, tc = _image_arrays(pred, truth)
         out["truths"] += len(tb)
-        for cls in np.unique(tc):
-            ti, pi = np.flatnonzero(tc == cls), np.flatnonzero(pc == cls)
-            iou = iou_matrix(pb[pi], tb[ti]) if len(pi) else np.zeros((0, len(ti)))
-            used, owner = np.zeros(len(ti), dtype=bool), {}
-            for k in np.argsort(-ps[pi], kind="stable"):
-                if ps[pi[k]] < score_threshold:
-                    break
-                cand = np.where(~used, iou[k], -1.0)
-                j = int(np.argmax(cand))
-                if cand[j] >= iou_t:
-                    used[j], owner[k] = True, j
-            out["found"] += int(used.sum())
-            for j in np.flatnonzero(~used):
+        for cls, ti, pi, iou, owner in _greedy_matches(pb, pc, ps, tb, tc, score_threshold, iou_t):
+            out["found"] += len(owner)
+            for j in sorted(set(range(len(ti))) - set(owner.values())):
                 k = int(np.argmax(iou[:, j])) if len(pi) else -1
                 best, score = (float(iou[k, j]), float(ps[pi[k]])) if k >= 0 else (0.0, 0.0)
                 reason = ("none" if best < loose_iou else "loose" if best < iou_t
                           else "under_threshold" if score < score_threshold else "taken")
                 out[reason] += 1
                 b = tb[ti[j]]
-                out["misses"].append({"image": n, "class": int(cls), "reason": reason, "iou": best, "score": score,
+                out["misses"].append({"image": n, "class": cls, "reason": reason, "iou": best, "score": score,
                                       "width": float(b[2] - b[0]), "height": float(b[3] - b[1])})
+    return out
+
+
+#: The sides of a box in the order of its coordinates (x0, y0, x1, y1).
+BOX_SIDES = ("left", "top", "right", "bottom")
+
+
+def box_side_errors(preds, truths, score_threshold: float, iou_t: float = 0.5) -> dict:
+    """Where matched boxes miss their labels' extents: for every pair of the precision and recall's
+    matching (score >= ``score_threshold``, IoU >= ``iou_t``, same class), each side's signed error
+    (predicted minus labelled, in pixels) as a fraction of the label's width (left, right) or height
+    (top, bottom). A systematic bias shows as a mean away from 0, disagreement about extents as
+    spread. Returns {"pairs", "iou_mean", "errors": (pairs, 4) array, and per side of
+    :data:`BOX_SIDES` {"mean", "sd", "median", "mean_abs"}} (None for no pair)."""
+    errs, ious = [], []
+    for pred, truth in zip(preds, truths):
+        pb, pc, ps, tb, tc = _image_arrays(pred, truth)
+        for _cls, ti, pi, iou, owner in _greedy_matches(pb, pc, ps, tb, tc, score_threshold, iou_t):
+            for k, j in owner.items():
+                t, p = tb[ti[j]], pb[pi[k]]
+                scale = np.array([t[2] - t[0], t[3] - t[1]] * 2)
+                errs.append((p - t) / scale)
+                ious.append(iou[k, j])
+    e = np.array(errs, dtype=np.float64).reshape(-1, 4)
+    out = {"pairs": len(e), "iou_mean": float(np.mean(ious)) if ious else None, "errors": e}
+    for i, side in enumerate(BOX_SIDES):
+        col = e[:, i]
+        out[side] = ({"mean": float(col.mean()), "sd": float(col.std()), "median": float(np.median(col)),
+                      "mean_abs": float(np.abs(col).mean())} if len(col) else None)
     return out
 
 
