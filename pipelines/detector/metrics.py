@@ -51,6 +51,21 @@ COCO_MAX_DETS = 100
 Interpolation = Literal["all_points", "coco"]
 
 
+def _greedy_match(iou: np.ndarray, iou_t: float, coco: bool = False) -> np.ndarray:
+    """The one matching every figure here rests on, for one image and class: the predictions (the
+    rows of ``iou`` (D, M), in falling score) each take the unmatched truth of highest IoU >=
+    ``iou_t`` (``coco``: the last of equally good ones). Returns (D,) the truth each prediction
+    took, -1 for none."""
+    match = np.full(iou.shape[0], -1, dtype=np.int64)
+    used = np.zeros(iou.shape[1], dtype=bool)
+    for k in range(iou.shape[0] if iou.shape[1] else 0):
+        cand = np.where(~used, iou[k], -1.0)
+        j = len(cand) - 1 - int(np.argmax(cand[::-1])) if coco else int(np.argmax(cand))
+        if cand[j] >= iou_t:
+            used[j], match[k] = True, j
+    return match
+
+
 def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.inf, coco: bool = False):
     """Score-sorted (scores, true-positive flags) of class ``cls`` and the number of truths.
     ``coco``: COCOeval's rules (the module doc): the 100 best detections per image, the last of
@@ -67,16 +82,8 @@ def _match_class(preds, truths, cls: int, iou_t: float, min_score: float = -np.i
         if coco:
             order = order[:COCO_MAX_DETS]
         iou = iou_matrix(pbox[order], tbox) if len(tbox) else np.zeros((len(order), 0))
-        used = np.zeros(len(tbox), dtype=bool)
-        for k, i in enumerate(order):
-            hit = False
-            if len(tbox):
-                cand = np.where(~used, iou[k], -1.0)
-                j = len(cand) - 1 - int(np.argmax(cand[::-1])) if coco else int(np.argmax(cand))
-                if cand[j] >= iou_t:
-                    used[j] = hit = True
-            scores.append(psc[i])
-            tps.append(hit)
+        scores.extend(psc[order])
+        tps.extend(_greedy_match(iou, iou_t, coco) >= 0)
     scores = np.asarray(scores, dtype=np.float64)
     tps = np.asarray(tps, dtype=bool)
     order = np.argsort(-scores, kind="stable")
@@ -168,22 +175,18 @@ def _greedy_matches(pb, pc, ps, tb, tc, score_threshold: float, iou_t: float):
     """Per class of one image's truths: (class, truth indices ti, prediction indices pi, IoU
     (len(pi), len(ti)), owner {k: j}: prediction pi[k] matched to truth ti[j]), by the precision
     and recall's greedy matching (falling score, from ``score_threshold``, best unmatched IoU >=
-    ``iou_t``)."""
+    ``iou_t``, :func:`_greedy_match`)."""
     for cls in np.unique(tc):
         ti, pi = np.flatnonzero(tc == cls), np.flatnonzero(pc == cls)
         iou = iou_matrix(pb[pi], tb[ti]) if len(pi) else np.zeros((0, len(ti)))
-        used, owner = np.zeros(len(ti), dtype=bool), {}
-        for k in np.argsort(-ps[pi], kind="stable"):
-            if ps[pi[k]] < score_threshold:
-                break
-            cand = np.where(~used, iou[k], -1.0)
-            j = int(np.argmax(cand))
-            if cand[j] >= iou_t:
-                used[j], owner[k] = True, j
+        order = np.argsort(-ps[pi], kind="stable")
+        order = order[ps[pi[order]] >= score_threshold]
+        owner = {int(k): int(j) for k, j in zip(order, _greedy_match(iou[order], iou_t)) if j >= 0}
         yield int(cls), ti, pi, iou, owner
 
 
 def _image_arrays(pred, truth):
+    """One image's (boxes, classes, scores) and (boxes, classes) as float64 / flat arrays."""
     (pb, pc, ps), (tb, tc) = pred, truth
     return (np.asarray(pb, dtype=np.float64).reshape(-1, 4), np.asarray(pc).reshape(-1),
             np.asarray(ps, dtype=np.float64).reshape(-1), np.asarray(tb, dtype=np.float64).reshape(-1, 4),
