@@ -63,6 +63,7 @@ typedef struct {
     float dbx, dby, db, inv_dx, inv_dy;
     vf *ez, *hx, *hy, *tz;
     vf *phx[2][2], *phy[2][2]; /* [side][0 = E, 1 = H] */
+    const struct RowPml *rows; /* rows 1 .. nx - 1: their PML terms (row_pml), made once per group */
 } Lanes;
 
 /* One trace lane's probes and source: node indices and its source's values (NULL: unused). */
@@ -210,6 +211,12 @@ typedef struct {
     int hx_js, ez_js;
 } SpanPml;
 
+/* Row i's PML terms (row_pml): the x slab's flags (HYX, EZX) and both sides' SpanPml. */
+typedef struct RowPml {
+    int xflags;
+    SpanPml side[2];
+} RowPml;
+
 enum { HXY = 1, EZY = 2, HYX = 4, EZX = 8, DEB = 16 };
 
 /* H then E of every node of row i over columns ja..jb (1 <= i < nx, 1 <= ja, jb < ny, at most
@@ -329,10 +336,42 @@ static int row_pml(const Lanes *g, int i, SpanPml side[2]) {
     return xflags;
 }
 
+/* Column 0 of row i (1 <= i < nx), as fdtd2d.c's h_row and e_row do it there: hx with its
+ * y-PML term (left slab, its first column), hy with its x-PML term, and ez only its x-PML term
+ * (the boundary's ez has no curl update). */
+static inline void edge_first(const Lanes *g, int i, int xflags, const SpanPml *q) {
+    const int ny = g->ny, T = g->T;
+    const size_t o = NODE(i, 0);
+    vf *restrict ezr = g->ez + o, *restrict hxr = g->hx + o, *restrict hyr = g->hy + o;
+    const vf e = ezr[0], e1 = ezr[1], en = g->ez[NODE(i + 1, 0)];
+    const float db = g->db;
+    vf hx = hxr[0] - g->dby * (e1 - e);
+    vf hy = hyr[0] + g->dbx * (en - e);
+    if (xflags & HYX) {
+        const vf de = (en - e) * g->inv_dx, p = q->hy_xphi[0];
+        hy += db * (q->hy_x[0] * de + q->hy_x[1] * p);
+        q->hy_xphi[0] = q->hy_x[2] * p - q->hy_x[3] * de;
+    }
+    if (T > 0) {
+        const float *c = g->pml + ((size_t)(2 * 2 + 1) * 4) * T;
+        vf *restrict pr = g->phy[0][1] + (size_t)i * T;
+        const vf de = (e1 - e) * g->inv_dy, p = pr[0];
+        hx -= db * (c[0] * de + c[T] * p);
+        pr[0] = c[2 * T] * p - c[3 * T] * de;
+    }
+    hxr[0] = hx;
+    hyr[0] = hy;
+    if (xflags & EZX) {
+        const vf dh = (hy - g->hy[NODE(i - 1, 0)]) * g->inv_dx, p = q->ez_xphi[0];
+        ezr[0] += g->cb[o] * (q->ez_x[0] * dh + q->ez_x[1] * p);
+        q->ez_xphi[0] = q->ez_x[2] * p - q->ez_x[3] * dh;
+    }
+}
+
 /* Row i over columns j0..j1 as fdtd2d.c's h_row then e_row, node by node in spans of one
- * PML structure: [0] and [ny] by the generic passes, [1, T-1] with both y-slab terms, [T]
- * with ez's only, [T+1, ny-T-1] with none, [ny-T, ny-1] with both (row 0, row nx and
- * multi-pole media take the generic passes). */
+ * PML structure: [0] by edge_first, [1, T-1] with both y-slab terms, [T] with ez's only,
+ * [T+1, ny-T-1] with none, [ny-T, ny-1] with both, [ny] only hy's curl (its other terms fall
+ * outside fdtd2d.c's loops); row 0, row nx and multi-pole media take the generic passes. */
 static void row_update(const Lanes *g, int i, int j0, int j1) {
     const int nx = g->nx, ny = g->ny, T = g->T;
     if (i == 0 || i == nx || g->P > 1) {
@@ -340,16 +379,19 @@ static void row_update(const Lanes *g, int i, int j0, int j1) {
         if (i < nx) e_row(g, i, j0, j1);
         return;
     }
-    SpanPml side[2];
-    const int xflags = T > 0 ? row_pml(g, i, side) : 0;
-    if (j0 == 0) { h_row(g, i, 0, 0); e_row(g, i, 0, 0); }
+    const RowPml *rp = g->rows + i;
+    const int xflags = rp->xflags;
+    if (j0 == 0) edge_first(g, i, xflags, &rp->side[0]);
     if (T > 0) {
-        span_row(g, i, MAX(j0, 1), MIN(j1, T - 1), HXY | EZY, xflags, &side[0]);
-        span_row(g, i, MAX(j0, T), MIN(j1, T), EZY, xflags, &side[0]);
+        span_row(g, i, MAX(j0, 1), MIN(j1, T - 1), HXY | EZY, xflags, &rp->side[0]);
+        span_row(g, i, MAX(j0, T), MIN(j1, T), EZY, xflags, &rp->side[0]);
     }
-    span_row(g, i, MAX(j0, T > 0 ? T + 1 : 1), MIN(j1, ny - T - 1), 0, xflags, &side[0]);
-    if (T > 0) span_row(g, i, MAX(j0, ny - T), MIN(j1, ny - 1), HXY | EZY, xflags, &side[1]);
-    if (j1 == ny) { h_row(g, i, ny, ny); e_row(g, i, ny, ny); }
+    span_row(g, i, MAX(j0, T > 0 ? T + 1 : 1), MIN(j1, ny - T - 1), 0, xflags, &rp->side[0]);
+    if (T > 0) span_row(g, i, MAX(j0, ny - T), MIN(j1, ny - 1), HXY | EZY, xflags, &rp->side[1]);
+    if (j1 == ny) {
+        vf *hyr = g->hy + NODE(i, ny);
+        *hyr += g->dbx * (g->ez[NODE(i + 1, ny)] - g->ez[NODE(i, ny)]);
+    }
 }
 
 /* Rows and, per row, the hull of columns that step n must update (every lane's cone). */
@@ -453,8 +495,17 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
         for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phx[s][part] = q; q += (size_t)T * ny; }
         for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phy[s][part] = q; q += (size_t)T * nx; }
     }
+    RowPml *rows = calloc((size_t)(nx + 1), sizeof *rows); /* no PML: every row's flags zero */
+    if (!rows) {
+        free(raw[0]); free(raw[1]); free(raw[2]);
+        return 1;
+    }
+    if (T > 0)
+        for (int i = 1; i < nx; i++) rows[i].xflags = row_pml(&g, i, rows[i].side);
+    g.rows = rows;
     const int k = MAX(1, MIN(depth, 64));
     for (int n0 = 0; n0 < n_iter; n0 += k) sweep(&g, p, n0, MIN(k, n_iter - n0), n_iter, cone);
+    free(rows);
     free(raw[0]); free(raw[1]); free(raw[2]);
     return 0;
 }
@@ -498,7 +549,7 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
             }
             Lanes g = {nx, ny, P, T, ca + m * N, cb + m * N, P > 0 ? zt + m * (size_t)P * N : NULL,
                        e0eqt2, eqt, pml + m * 32 * (size_t)T, cbx + m * N, cby + m * N, dbx, dby, db, inv_dx, inv_dy,
-                       NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}};
+                       NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}, NULL};
             failures += run_group(g, &p, n_iter, cone, depth);
         }
 #ifdef __SSE__
