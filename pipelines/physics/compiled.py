@@ -120,21 +120,25 @@ def trace_set(compiled: list[CompiledModel], n_traces: int) -> TraceSet:
         wave = m.waveforms[s.waveform]
         t_half = (np.arange(cm.iterations) + 0.5) * cm.dt
         w = waveform_values(wave, t_half).astype(np.float32)
-        for n in range(n_traces):
-            sp = (s.x + n * m.src_step[0], s.y + n * m.src_step[1])
-            rp = (r.x + n * m.rx_step[0], r.y + n * m.rx_step[1])
-            si = (round_half_down(sp[0] / cm.dx), round_half_down(sp[1] / cm.dy))
-            ri = (round_half_down(rp[0] / cm.dx), round_half_down(rp[1] / cm.dy))
-            for what, (i, j), pos in (("source", si, sp), ("receiver", ri, rp)):
-                if not (0 < i < cm.nx and 0 < j < cm.ny):
-                    raise ModelError(f"trace {n + 1}: {what} at ({pos[0]:g}, {pos[1]:g}) m is "
-                                     f"outside the domain {m.domain} m")
-            cb = cm.coeffs.cb[si]
-            vals.append((cb * w * np.float32(1.0 / (cm.dx * cm.dy))).astype(np.float32))
-            idx.append(k)
-            src.append(si)
-            rx.append(ri)
-            spos.append(sp)
-            rpos.append(rp)
-    return TraceSet(np.array(idx), np.array(src), np.array(rx), np.stack(vals),
-                    np.array(spos), np.array(rpos))
+        n = np.arange(n_traces, dtype=np.float64)
+        sp = np.stack([s.x + n * m.src_step[0], s.y + n * m.src_step[1]], axis=1)
+        rp = np.stack([r.x + n * m.rx_step[0], r.y + n * m.rx_step[1]], axis=1)
+        cell = np.array([cm.dx, cm.dy])
+        si = np.asarray(round_half_down(sp / cell)).reshape(n_traces, 2)
+        ri = np.asarray(round_half_down(rp / cell)).reshape(n_traces, 2)
+        inside = [np.all((ix > 0) & (ix < (cm.nx, cm.ny)), axis=1) for ix in (si, ri)]
+        bad = ~(inside[0] & inside[1])
+        if bad.any():
+            k_bad = int(np.argmax(bad))
+            what, pos = ("source", sp[k_bad]) if not inside[0][k_bad] else ("receiver", rp[k_bad])
+            raise ModelError(f"trace {k_bad + 1}: {what} at ({pos[0]:g}, {pos[1]:g}) m is "
+                             f"outside the domain {m.domain} m")
+        cb = cm.coeffs.cb[si[:, 0], si[:, 1]]
+        vals.append((cb[:, None] * w[None, :] * np.float32(1.0 / (cm.dx * cm.dy))).astype(np.float32))
+        idx.append(np.full(n_traces, k))
+        src.append(si)
+        rx.append(ri)
+        spos.append(sp)
+        rpos.append(rp)
+    return TraceSet(np.concatenate(idx), np.concatenate(src), np.concatenate(rx), np.concatenate(vals),
+                    np.concatenate(spos), np.concatenate(rpos))

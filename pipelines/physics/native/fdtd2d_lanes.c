@@ -234,22 +234,33 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
     vf *restrict tz = (flags & DEB) ? g->tz + o : NULL;
     const float *restrict z = (flags & DEB) ? g->zt + o : NULL;
     const float ep = (flags & DEB) ? g->e0eqt2[0] : 0.0f, eq = (flags & DEB) ? g->eqt[0] : 0.0f;
+    /* the PML terms' pointers and coefficients as locals: stores through the vf pointers could
+     * alias *q's float fields, so that read inside the loop they would be reloaded at every node */
+    const float hyx0 = q->hy_x[0], hyx1 = q->hy_x[1], hyx2 = q->hy_x[2], hyx3 = q->hy_x[3];
+    const float ezx0 = q->ez_x[0], ezx1 = q->ez_x[1], ezx2 = q->ez_x[2], ezx3 = q->ez_x[3];
+    vf *restrict hy_xphi = (flags & HYX) ? q->hy_xphi : NULL, *restrict ez_xphi = (flags & EZX) ? q->ez_xphi : NULL;
+    const int hx_js = (flags & HXY) ? q->hx_js : 0, ez_js = (flags & EZY) ? q->ez_js : 0;
+    vf *restrict hx_yphi = (flags & HXY) ? q->hx_yphi : NULL, *restrict ez_yphi = (flags & EZY) ? q->ez_yphi : NULL;
+    const float *restrict hy0 = (flags & HXY) ? q->hx_y[0] : NULL, *restrict hy1 = (flags & HXY) ? q->hx_y[1] : NULL;
+    const float *restrict hy2 = (flags & HXY) ? q->hx_y[2] : NULL, *restrict hy3 = (flags & HXY) ? q->hx_y[3] : NULL;
+    const float *restrict ey0 = (flags & EZY) ? q->ez_y[0] : NULL, *restrict ey1 = (flags & EZY) ? q->ez_y[1] : NULL;
+    const float *restrict ey2 = (flags & EZY) ? q->ez_y[2] : NULL, *restrict ey3 = (flags & EZY) ? q->ez_y[3] : NULL;
     vf e_next = ezr[ja], hx_prev = hxr[ja - 1];
     for (int j = ja; j <= jb; j++) {
         const vf e = e_next;
         e_next = ezr[j + 1];
         vf hx = hxr[j] - dby * (e_next - e);
         if (flags & HXY) {
-            const int r = j - q->hx_js;
-            const vf de = (e_next - e) * idy, p = q->hx_yphi[r];
-            hx -= db * (q->hx_y[0][r] * de + q->hx_y[1][r] * p);
-            q->hx_yphi[r] = q->hx_y[2][r] * p - q->hx_y[3][r] * de;
+            const int r = j - hx_js;
+            const vf de = (e_next - e) * idy, p = hx_yphi[r];
+            hx -= db * (hy0[r] * de + hy1[r] * p);
+            hx_yphi[r] = hy2[r] * p - hy3[r] * de;
         }
         vf hy = hyr[j] + dbx * (ezn[j] - e);
         if (flags & HYX) {
-            const vf de = (ezn[j] - e) * idx, p = q->hy_xphi[j];
-            hy += db * (q->hy_x[0] * de + q->hy_x[1] * p);
-            q->hy_xphi[j] = q->hy_x[2] * p - q->hy_x[3] * de;
+            const vf de = (ezn[j] - e) * idx, p = hy_xphi[j];
+            hy += db * (hyx0 * de + hyx1 * p);
+            hy_xphi[j] = hyx2 * p - hyx3 * de;
         }
         hxr[j] = hx;
         hyr[j] = hy;
@@ -263,15 +274,15 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
             en = car[j] * e + cbx[j] * (hy - hyp[j]) - cby[j] * (hx - hx_prev);
         }
         if (flags & EZX) {
-            const vf dh = (hy - hyp[j]) * idx, p = q->ez_xphi[j];
-            en += cbr[j] * (q->ez_x[0] * dh + q->ez_x[1] * p);
-            q->ez_xphi[j] = q->ez_x[2] * p - q->ez_x[3] * dh;
+            const vf dh = (hy - hyp[j]) * idx, p = ez_xphi[j];
+            en += cbr[j] * (ezx0 * dh + ezx1 * p);
+            ez_xphi[j] = ezx2 * p - ezx3 * dh;
         }
         if (flags & EZY) {
-            const int r = j - q->ez_js;
-            const vf dh = (hx - hx_prev) * idy, p = q->ez_yphi[r];
-            en -= cbr[j] * (q->ez_y[0][r] * dh + q->ez_y[1][r] * p);
-            q->ez_yphi[r] = q->ez_y[2][r] * p - q->ez_y[3][r] * dh;
+            const int r = j - ez_js;
+            const vf dh = (hx - hx_prev) * idy, p = ez_yphi[r];
+            en -= cbr[j] * (ey0[r] * dh + ey1[r] * p);
+            ez_yphi[r] = ey2[r] * p - ey3[r] * dh;
         }
         ezr[j] = en;
         hx_prev = hx;
