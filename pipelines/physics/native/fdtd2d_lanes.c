@@ -64,6 +64,7 @@ typedef struct {
     vf *ez, *hx, *hy, *tz;
     vf *phx[2][2], *phy[2][2]; /* [side][0 = E, 1 = H] */
     const struct RowPml *rows; /* rows 1 .. nx - 1: their PML terms (row_pml), made once per group */
+    const float *ycoef; /* the y slabs' coefficients interleaved, [side][0 = E, 1 = H][T][RA-1, RB, RE, RF] */
 } Lanes;
 
 /* One trace lane's probes and source: node indices and its source's values (NULL: unused). */
@@ -206,7 +207,7 @@ static void e_row(const Lanes *g, int i, int j0, int j1) {
 typedef struct {
     float hy_x[4], ez_x[4];   /* [RA-1, RB, RE, RF] of the row's x slab */
     vf *hy_xphi, *ez_xphi;    /* phi of the row, indexed by column */
-    const float *hx_y[4], *ez_y[4]; /* per column, indexed by column - hx_js / ez_js */
+    const float *hx_y, *ez_y; /* [T][4] (Lanes.ycoef), indexed by column - hx_js / ez_js */
     vf *hx_yphi, *ez_yphi;    /* phi of the row, indexed as the coefficients */
     int hx_js, ez_js;
 } SpanPml;
@@ -241,10 +242,9 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
     vf *restrict hy_xphi = (flags & HYX) ? q->hy_xphi : NULL, *restrict ez_xphi = (flags & EZX) ? q->ez_xphi : NULL;
     const int hx_js = (flags & HXY) ? q->hx_js : 0, ez_js = (flags & EZY) ? q->ez_js : 0;
     vf *restrict hx_yphi = (flags & HXY) ? q->hx_yphi : NULL, *restrict ez_yphi = (flags & EZY) ? q->ez_yphi : NULL;
-    const float *restrict hy0 = (flags & HXY) ? q->hx_y[0] : NULL, *restrict hy1 = (flags & HXY) ? q->hx_y[1] : NULL;
-    const float *restrict hy2 = (flags & HXY) ? q->hx_y[2] : NULL, *restrict hy3 = (flags & HXY) ? q->hx_y[3] : NULL;
-    const float *restrict ey0 = (flags & EZY) ? q->ez_y[0] : NULL, *restrict ey1 = (flags & EZY) ? q->ez_y[1] : NULL;
-    const float *restrict ey2 = (flags & EZY) ? q->ez_y[2] : NULL, *restrict ey3 = (flags & EZY) ? q->ez_y[3] : NULL;
+    /* one pointer for a y slab's four coefficients of a column: fewer live pointers than the loop
+     * has registers for (four arrays each spilled them to the stack) */
+    const float *restrict hyc = (flags & HXY) ? q->hx_y : NULL, *restrict eyc = (flags & EZY) ? q->ez_y : NULL;
     vf e_next = ezr[ja], hx_prev = hxr[ja - 1];
     for (int j = ja; j <= jb; j++) {
         const vf e = e_next;
@@ -253,8 +253,9 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
         if (flags & HXY) {
             const int r = j - hx_js;
             const vf de = (e_next - e) * idy, p = hx_yphi[r];
-            hx -= db * (hy0[r] * de + hy1[r] * p);
-            hx_yphi[r] = hy2[r] * p - hy3[r] * de;
+            const float *c = hyc + 4 * (size_t)r;
+            hx -= db * (c[0] * de + c[1] * p);
+            hx_yphi[r] = c[2] * p - c[3] * de;
         }
         vf hy = hyr[j] + dbx * (ezn[j] - e);
         if (flags & HYX) {
@@ -281,8 +282,9 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
         if (flags & EZY) {
             const int r = j - ez_js;
             const vf dh = (hx - hx_prev) * idy, p = ez_yphi[r];
-            en -= cbr[j] * (ey0[r] * dh + ey1[r] * p);
-            ez_yphi[r] = ey2[r] * p - ey3[r] * dh;
+            const float *c = eyc + 4 * (size_t)r;
+            en -= cbr[j] * (c[0] * dh + c[1] * p);
+            ez_yphi[r] = c[2] * p - c[3] * dh;
         }
         ezr[j] = en;
         hx_prev = hx;
@@ -334,11 +336,8 @@ static int row_pml(const Lanes *g, int i, SpanPml side[2]) {
         if (re >= 0 && re < T) xflags |= EZX;
     }
     for (int s = 0; s < 2; s++) {
-        const float *ch = g->pml + ((size_t)((2 + s) * 2 + 1) * 4) * T, *ce = g->pml + ((size_t)((2 + s) * 2) * 4) * T;
-        for (int c = 0; c < 4; c++) {
-            side[s].hx_y[c] = ch + (size_t)c * T;
-            side[s].ez_y[c] = ce + (size_t)c * T;
-        }
+        side[s].hx_y = g->ycoef + (size_t)(s * 2 + 1) * T * 4;
+        side[s].ez_y = g->ycoef + (size_t)(s * 2) * T * 4;
         side[s].hx_js = s == 0 ? 0 : ny - T;
         side[s].ez_js = s == 0 ? 1 : ny - T;
         side[s].hx_yphi = g->phy[s][1] + (size_t)i * T;
@@ -507,16 +506,24 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
         for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phy[s][part] = q; q += (size_t)T * nx; }
     }
     RowPml *rows = calloc((size_t)(nx + 1), sizeof *rows); /* no PML: every row's flags zero */
-    if (!rows) {
+    float *ycoef = malloc(sizeof(float) * 16 * (size_t)MAX(T, 1));
+    if (!rows || !ycoef) {
+        free(rows); free(ycoef);
         free(raw[0]); free(raw[1]); free(raw[2]);
         return 1;
     }
+    for (int s = 0; s < 2; s++)
+        for (int part = 0; part < 2; part++)
+            for (int r = 0; r < T; r++)
+                for (int c = 0; c < 4; c++)
+                    ycoef[((size_t)(s * 2 + part) * T + r) * 4 + c] = g.pml[((size_t)((2 + s) * 2 + part) * 4 + c) * T + r];
+    g.ycoef = ycoef;
     if (T > 0)
         for (int i = 1; i < nx; i++) rows[i].xflags = row_pml(&g, i, rows[i].side);
     g.rows = rows;
     const int k = MAX(1, MIN(depth, 64));
     for (int n0 = 0; n0 < n_iter; n0 += k) sweep(&g, p, n0, MIN(k, n_iter - n0), n_iter, cone);
-    free(rows);
+    free(rows); free(ycoef);
     free(raw[0]); free(raw[1]); free(raw[2]);
     return 0;
 }
@@ -560,7 +567,7 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
             }
             Lanes g = {nx, ny, P, T, ca + m * N, cb + m * N, P > 0 ? zt + m * (size_t)P * N : NULL,
                        e0eqt2, eqt, pml + m * 32 * (size_t)T, cbx + m * N, cby + m * N, dbx, dby, db, inv_dx, inv_dy,
-                       NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}, NULL};
+                       NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}, NULL, NULL};
             failures += run_group(g, &p, n_iter, cone, depth);
         }
 #ifdef __SSE__
