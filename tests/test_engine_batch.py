@@ -1,5 +1,6 @@
 """Batching: a B-scan run as one batch equals the same traces run one by one."""
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -61,6 +62,41 @@ def test_memory_budget_chunks_give_the_same_traces():
     chunked = simulate(model, n_traces=7, memory_budget=1)  # one trace per chunk
     np.testing.assert_array_equal(whole.traces, chunked.traces)
 
+
+
+
+def test_trace_set_places_every_trace_and_names_the_first_to_leave_the_domain():
+    """trace_set's cells against a per-trace recomputation, and the first trace whose source
+    or receiver steps out of the grid named (the receiver, 4 cm ahead, leaves first)."""
+    from pipelines.physics.cells import round_half_down
+    from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.model import ModelError
+
+    model = cylinder_bscan_2d()
+    cm = compile_model(model)
+    s, r = model.sources[0], model.receivers[0]
+
+    def cell(x, y):
+        return round_half_down(x / cm.dx), round_half_down(y / cm.dy)
+
+    def inside(ij):
+        return 0 < ij[0] < cm.nx and 0 < ij[1] < cm.ny
+
+    def src_at(n):
+        return s.x + n * model.src_step[0], s.y + n * model.src_step[1]
+
+    def rx_at(n):
+        return r.x + n * model.rx_step[0], r.y + n * model.rx_step[1]
+
+    first_out = next(n for n in range(10_000) if not (inside(cell(*src_at(n))) and inside(cell(*rx_at(n)))))
+    assert inside(cell(*src_at(first_out)))  # this model's receiver, ahead of the source, leaves first
+    ts = trace_set([cm], first_out)
+    assert len(ts.model_index) == first_out
+    for n in (0, first_out // 2, first_out - 1):
+        assert tuple(ts.src[n]) == cell(*src_at(n)) and tuple(ts.rx[n]) == cell(*rx_at(n))
+    x, y = rx_at(first_out)
+    with pytest.raises(ModelError, match=rf"^trace {first_out + 1}: receiver at \({x:g}, {y:g}\) m is outside"):
+        trace_set([cm], first_out + 1)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -75,6 +75,10 @@ def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
     # every trace carries its own echo: neighbouring lanes are not copies of one another
     assert np.abs(ref["Ez"]).max() > 0.1
     assert np.abs(np.diff(ref["Ez"], axis=0)).max() > 1e-4 * np.abs(ref["Ez"]).max()
+    if case == "quick":  # the air above the soil: the rows' pole-free columns take the spans without the pole
+        zt = cm.coeffs.zt[0]
+        last_pole = np.array([np.flatnonzero(row).max() for row in zt[1:-1]])
+        assert zt.shape[1] - 1 - last_pole.max() > cm.model.pml_cells + 1  # the top slab and interior columns
     if case == "two-pole":  # the second pole is a medium of its own, not an exact no-op
         assert not np.array_equal(ref["Ez"], run_native([_quick_scene()], ts, kernel="trace")["Ez"])
 

@@ -63,7 +63,7 @@ typedef struct {
     float dbx, dby, db, inv_dx, inv_dy;
     vf *ez, *hx, *hy, *tz;
     vf *phx[2][2], *phy[2][2]; /* [side][0 = E, 1 = H] */
-    const struct RowPml *rows; /* rows 1 .. nx - 1: their PML terms (row_pml), made once per group */
+    const struct RowPlan *rows; /* rows 1 .. nx - 1: their PML terms and poles (row_pml), made once per group */
     const float *ycoef; /* the y slabs' coefficients interleaved, [side][0 = E, 1 = H][T][RA-1, RB, RE, RF] */
 } Lanes;
 
@@ -212,11 +212,14 @@ typedef struct {
     int hx_js, ez_js;
 } SpanPml;
 
-/* Row i's PML terms (row_pml): the x slab's flags (HYX, EZX) and both sides' SpanPml. */
-typedef struct RowPml {
-    int xflags;
+/* Row i's plan, made once per group: the x slab's flags (HYX, EZX) and both sides' SpanPml
+ * (row_pml), and with one Debye pole the last column whose node has one (zt != 0; -1: none).
+ * Beyond it the pole's update is skipped: with zt = 0 the node's pole state stays +0, its
+ * phi is +0 and ez - cb * (+0) is ez, so the samples keep their bits. */
+typedef struct RowPlan {
+    int xflags, pole_hi;
     SpanPml side[2];
-} RowPml;
+} RowPlan;
 
 enum { HXY = 1, EZY = 2, HYX = 4, EZX = 8, DEB = 16 };
 
@@ -291,7 +294,8 @@ static inline __attribute__((always_inline)) void span(const Lanes *g, int i, in
     }
 }
 
-/* span() with the row's x-slab flags as constants, so that each case compiles to its own loop. */
+/* span() with the row's flags as constants, so that each case compiles to its own loop; yflags
+ * carries HXY, EZY and DEB. */
 static void span_row(const Lanes *g, int i, int ja, int jb, int yflags, int xflags, const SpanPml *q) {
     if (ja > jb) return;
 #define SPAN_X(Y)                                                                 \
@@ -301,8 +305,7 @@ static void span_row(const Lanes *g, int i, int ja, int jb, int yflags, int xfla
     case EZX: span(g, i, ja, jb, (Y) | EZX, q); break;                            \
     default: span(g, i, ja, jb, (Y) | HYX | EZX, q); break;                       \
     }
-    const int y = yflags | (g->P ? DEB : 0);
-    switch (y) {
+    switch (yflags) {
     case 0: SPAN_X(0); break;
     case EZY: SPAN_X(EZY); break;
     case HXY | EZY: SPAN_X(HXY | EZY); break;
@@ -344,6 +347,17 @@ static int row_pml(const Lanes *g, int i, SpanPml side[2]) {
         side[s].ez_yphi = g->phy[s][0] + (size_t)i * T;
     }
     return xflags;
+}
+
+/* Columns ja..jb of row i in spans of one structure: with one Debye pole, the columns up to
+ * pole_hi with the pole's update and those beyond without (RowPlan). */
+static void pole_split(const Lanes *g, int i, int ja, int jb, int yflags, int xflags, const SpanPml *q, int pole_hi) {
+    if (g->P == 0) {
+        span_row(g, i, ja, jb, yflags, xflags, q);
+        return;
+    }
+    span_row(g, i, ja, MIN(jb, pole_hi), yflags | DEB, xflags, q);
+    span_row(g, i, MAX(ja, pole_hi + 1), jb, yflags, xflags, q);
 }
 
 /* Column 0 of row i (1 <= i < nx), as fdtd2d.c's h_row and e_row do it there: hx with its
@@ -389,15 +403,15 @@ static void row_update(const Lanes *g, int i, int j0, int j1) {
         if (i < nx) e_row(g, i, j0, j1);
         return;
     }
-    const RowPml *rp = g->rows + i;
+    const RowPlan *rp = g->rows + i;
     const int xflags = rp->xflags;
     if (j0 == 0) edge_first(g, i, xflags, &rp->side[0]);
     if (T > 0) {
-        span_row(g, i, MAX(j0, 1), MIN(j1, T - 1), HXY | EZY, xflags, &rp->side[0]);
-        span_row(g, i, MAX(j0, T), MIN(j1, T), EZY, xflags, &rp->side[0]);
+        pole_split(g, i, MAX(j0, 1), MIN(j1, T - 1), HXY | EZY, xflags, &rp->side[0], rp->pole_hi);
+        pole_split(g, i, MAX(j0, T), MIN(j1, T), EZY, xflags, &rp->side[0], rp->pole_hi);
     }
-    span_row(g, i, MAX(j0, T > 0 ? T + 1 : 1), MIN(j1, ny - T - 1), 0, xflags, &rp->side[0]);
-    if (T > 0) span_row(g, i, MAX(j0, ny - T), MIN(j1, ny - 1), HXY | EZY, xflags, &rp->side[1]);
+    pole_split(g, i, MAX(j0, T > 0 ? T + 1 : 1), MIN(j1, ny - T - 1), 0, xflags, &rp->side[0], rp->pole_hi);
+    if (T > 0) pole_split(g, i, MAX(j0, ny - T), MIN(j1, ny - 1), HXY | EZY, xflags, &rp->side[1], rp->pole_hi);
     if (j1 == ny) {
         vf *hyr = g->hy + NODE(i, ny);
         *hyr += g->dbx * (g->ez[NODE(i + 1, ny)] - g->ez[NODE(i, ny)]);
@@ -505,7 +519,7 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
         for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phx[s][part] = q; q += (size_t)T * ny; }
         for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phy[s][part] = q; q += (size_t)T * nx; }
     }
-    RowPml *rows = calloc((size_t)(nx + 1), sizeof *rows); /* no PML: every row's flags zero */
+    RowPlan *rows = calloc((size_t)(nx + 1), sizeof *rows); /* no PML: every row's flags zero */
     float *ycoef = malloc(sizeof(float) * 16 * (size_t)MAX(T, 1));
     if (!rows || !ycoef) {
         free(rows); free(ycoef);
@@ -518,8 +532,13 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
                 for (int c = 0; c < 4; c++)
                     ycoef[((size_t)(s * 2 + part) * T + r) * 4 + c] = g.pml[((size_t)((2 + s) * 2 + part) * 4 + c) * T + r];
     g.ycoef = ycoef;
-    if (T > 0)
-        for (int i = 1; i < nx; i++) rows[i].xflags = row_pml(&g, i, rows[i].side);
+    for (int i = 1; i < nx; i++) {
+        if (T > 0) rows[i].xflags = row_pml(&g, i, rows[i].side);
+        rows[i].pole_hi = -1;
+        if (P == 1)
+            for (int j = ny; j >= 0; j--)
+                if (g.zt[NODE(i, j)] != 0.0f) { rows[i].pole_hi = j; break; }
+    }
     g.rows = rows;
     const int k = MAX(1, MIN(depth, 64));
     for (int n0 = 0; n0 < n_iter; n0 += k) sweep(&g, p, n0, MIN(k, n_iter - n0), n_iter, cone);
