@@ -364,7 +364,7 @@ static void pole_split(const Lanes *g, int i, int ja, int jb, int yflags, int xf
  * y-PML term (left slab, its first column), hy with its x-PML term, and ez only its x-PML term
  * (the boundary's ez has no curl update). */
 static inline void edge_first(const Lanes *g, int i, int xflags, const SpanPml *q) {
-    const int ny = g->ny, T = g->T;
+    const int ny = g->ny, T = g->T; /* q: the row's left side (RowPlan.side[0]) */
     const size_t o = NODE(i, 0);
     vf *restrict ezr = g->ez + o, *restrict hxr = g->hx + o, *restrict hyr = g->hy + o;
     const vf e = ezr[0], e1 = ezr[1], en = g->ez[NODE(i + 1, 0)];
@@ -376,12 +376,11 @@ static inline void edge_first(const Lanes *g, int i, int xflags, const SpanPml *
         hy += db * (q->hy_x[0] * de + q->hy_x[1] * p);
         q->hy_xphi[0] = q->hy_x[2] * p - q->hy_x[3] * de;
     }
-    if (T > 0) {
-        const float *c = g->pml + ((size_t)(2 * 2 + 1) * 4) * T;
-        vf *restrict pr = g->phy[0][1] + (size_t)i * T;
-        const vf de = (e1 - e) * g->inv_dy, p = pr[0];
-        hx -= db * (c[0] * de + c[T] * p);
-        pr[0] = c[2 * T] * p - c[3 * T] * de;
+    if (T > 0) { /* the left slab's first column: hx_js = 0 */
+        const float *c = q->hx_y;
+        const vf de = (e1 - e) * g->inv_dy, p = q->hx_yphi[0];
+        hx -= db * (c[0] * de + c[1] * p);
+        q->hx_yphi[0] = c[2] * p - c[3] * de;
     }
     hxr[0] = hx;
     hyr[0] = hy;
