@@ -17,7 +17,9 @@
  * that does H and then E node by node (the per-node order of fdtd2d.c's h_row then e_row:
  * hx, its y-PML term; hy, its x-PML term; ez with its Debye part, its x-PML term, its y-PML
  * term), so a node's fields are loaded once per step. cbx = cb * inv_dx and cby = cb * inv_dy
- * come in as arrays, the float32 products fdtd2d.c forms node by node.
+ * come in as arrays, the float32 products fdtd2d.c forms node by node. What a row's spans need
+ * that does not change from step to step (its PML descriptors, its last column with a Debye
+ * pole) is made once per group (RowPlan; docs/roofline.md section 5a).
  *
  * Time blocking (``depth`` > 1): ``depth`` time steps share one sweep over the rows, step
  * n + s working ROW_LAG * s rows behind step n, and at each position the earlier step goes
