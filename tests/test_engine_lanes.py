@@ -150,3 +150,23 @@ def test_bad_kernel_settings_are_refused():
         run_native([cm], ts, kernel="lanes", time_block=65)
     with pytest.raises(ValueError, match="lanes must be one of"):
         run_native([cm], ts, kernel="lanes", lanes=3)
+
+
+def test_kernel_ab_script_compares_a_revision_with_the_working_tree():
+    """benchmarks/kernel_ab.py against HEAD: both kernels built and timed on the benchmark model,
+    the samples the same bits (the working tree's kernel is HEAD's or keeps its bits); a
+    revision git does not know gets one error naming it."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    script = [sys.executable, str(root / "benchmarks" / "kernel_ab.py")]
+    out = subprocess.run([*script, "--against", "HEAD", "--rounds", "1"], capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0, out.stderr
+    assert "cylinder_Bscan_2D, 60 traces" in out.stdout and "cylinder_Bscan_2D, 64 traces" in out.stdout
+    assert "samples the same bits in every model: True" in out.stdout
+    bad = subprocess.run([*script, "--against", "no-such-rev"], capture_output=True, text=True, cwd=root)
+    assert bad.returncode != 0 and "no-such-rev" in bad.stderr and "Traceback" not in bad.stderr
