@@ -21,7 +21,6 @@ import ctypes
 import subprocess
 import tempfile
 import time
-import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -75,16 +74,11 @@ def models(quick_scenes: int) -> list[tuple[str, object, object]]:
     bench = compile_model(cylinder_bscan_2d())
     out = [(f"cylinder_Bscan_2D, {n} traces", bench, trace_set([bench], n)) for n in (60, 64)]
     if quick_scenes:
+        from kernels import scene_models  # benchmarks/kernels.py, beside this script
         from pipelines.config import resolve_config
-        from pipelines.scenes import sample_scenes
-        from pipelines.scenes.build import build_scene_models
 
         gcfg = resolve_config("quick").generate
-        specs = sample_scenes(gcfg)
-        for spec in specs[:: max(1, len(specs) // quick_scenes)][:quick_scenes]:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                built = [compile_model(m) for m in build_scene_models(spec, gcfg)]
+        for spec, built in scene_models(gcfg, quick_scenes):
             for f, cm in zip(gcfg.frequencies, built):
                 out.append((f"quick scene {spec.scene_id}, {f / 1e6:.0f} MHz ({cm.nx} x {cm.ny})", cm,
                             trace_set([cm], gcfg.n_traces)))

@@ -37,6 +37,20 @@ def cone_share(nx: int, ny: int, iterations: int, src: np.ndarray, rx: np.ndarra
     return done / (len(src) * (nx + 1) * (ny + 1) * iterations)
 
 
+def scene_models(gcfg, scenes: int):
+    """(spec, compiled models, one per frequency) of ``scenes`` scenes spread evenly over the
+    dataset that the generate config ``gcfg`` samples (every ``len // scenes``-th)."""
+    from pipelines.physics.compiled import compile_model
+    from pipelines.scenes import sample_scenes
+    from pipelines.scenes.build import build_scene_models
+
+    specs = sample_scenes(gcfg)
+    for spec in specs[:: max(1, len(specs) // max(1, scenes))][:scenes]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield spec, [compile_model(m) for m in build_scene_models(spec, gcfg)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="quick")
@@ -45,23 +59,17 @@ def main() -> None:
     args = ap.parse_args()
 
     from pipelines.config import resolve_config
-    from pipelines.physics.compiled import compile_model, trace_set
+    from pipelines.physics.compiled import trace_set
     from pipelines.physics.solver_native import native_available, run_native
-    from pipelines.scenes import sample_scenes
-    from pipelines.scenes.build import build_scene_models
 
     if not native_available():
         raise SystemExit("error: the native kernel could not be built (no C compiler?); nothing to compare")
     gcfg = resolve_config(args.preset).generate
-    specs = sample_scenes(gcfg)
-    picked = specs[:: max(1, len(specs) // max(1, args.scenes))][: args.scenes]
     ways = [(k, c) for k in ("lanes", "trace") for c in (False, True)]
     seconds = {w: 0.0 for w in ways}
-    same, shares, weights, cells = True, [], [], 0.0
-    for spec in picked:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            models = [compile_model(m) for m in build_scene_models(spec, gcfg)]
+    same, shares, weights, cells, picked = True, [], [], 0.0, 0
+    for _, models in scene_models(gcfg, args.scenes):
+        picked += 1
         for cm in models:
             ts = trace_set([cm], gcfg.n_traces)
             out = {}
@@ -75,7 +83,7 @@ def main() -> None:
             weights.append((cm.nx + 1) * (cm.ny + 1) * cm.iterations)
             cells += cm.nx * cm.ny * cm.iterations * gcfg.n_traces * args.rounds
     skipped = 1.0 - float(np.average(shares, weights=weights))
-    print(f"{len(picked)} scenes x {len(gcfg.frequencies)} frequencies x {gcfg.n_traces} traces, "
+    print(f"{picked} scenes x {len(gcfg.frequencies)} frequencies x {gcfg.n_traces} traces, "
           f"{args.rounds} rounds each way; the light cone skips {skipped:.0%} of the node updates")
     base = seconds[("trace", False)]
     for w in ways:
