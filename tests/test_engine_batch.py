@@ -1,7 +1,11 @@
 """Batching: a B-scan run as one batch equals the same traces run one by one."""
 
 import re
+import subprocess
+import sys
+import textwrap
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +15,7 @@ from pipelines.physics.model import Material
 from pipelines.physics.simulate import simulate, simulate_many
 from pipelines.physics.solver_native import native_available
 
+ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ["torch"] + (["native"] if native_available() else [])
 
 
@@ -101,13 +106,44 @@ def test_trace_set_places_every_trace_and_names_the_first_to_leave_the_domain():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_run_leaves_the_callers_float_mode_alone(backend):
-    """Both solvers flush subnormals to zero during their run only: afterwards the calling
-    thread still tells 5e-324 from 0 (a model check misread such a value after a simulation)."""
+    """After a run the calling thread still tells 5e-324 from 0 (the native kernel flushes
+    subnormals during its run only; a model check misread such a value after a simulation)."""
     m = cylinder_bscan_2d()
     m.time_window = 1e-9
     simulate(m, n_traces=2, backend=backend)
     tiny = float("5e-324")
     assert tiny > 0.0 and tiny * 2 > tiny
+
+
+_ORDER_SCRIPT = textwrap.dedent("""
+    import sys
+    from dataclasses import replace
+    import numpy as np
+    from pipelines.physics.examples import cylinder_bscan_2d
+    from pipelines.physics.simulate import simulate
+    n = int(sys.argv[1])
+    model = cylinder_bscan_2d()
+    simulate(model, n_traces=2, backend="native")  # the OpenMP pool is created outside a torch run
+    batch = simulate(model, n_traces=n, backend="torch").traces
+    def single(k):
+        src, rx = model.sources[0], model.receivers[0]
+        return replace(model, sources=[replace(src, x=src.x + k * model.src_step[0])],
+                       receivers=[replace(rx, x=rx.x + k * model.rx_step[0])],
+                       src_step=(0.0, 0.0), rx_step=(0.0, 0.0))
+    singles = np.stack([simulate(single(k), backend="torch").traces[0] for k in range(n)])
+    print(np.abs(batch - singles).max() / np.abs(batch).max())
+""")
+
+
+@pytest.mark.skipif(not native_available(), reason="native kernel unavailable")
+def test_torch_batch_equals_single_runs_after_a_native_run_in_the_same_process():
+    """The torch backend's samples do not depend on what the process ran before. It used to
+    flush subnormals on its calling thread only; after a native run had created the shared
+    OpenMP pool, the pool's worker did not flush and an 8-trace batch differed from single runs
+    by 1e-8 of the peak (docs/robustness.md, "The torch CPU backend's float mode")."""
+    out = subprocess.run([sys.executable, "-c", _ORDER_SCRIPT, "8"], capture_output=True, text=True,
+                         cwd=ROOT, check=True)
+    assert float(out.stdout.split()[-1]) == 0.0
 
 
 @pytest.mark.skipif(not native_available(), reason="native kernel unavailable")

@@ -26,17 +26,12 @@ def _stack(arrays: list[np.ndarray], index: np.ndarray, device) -> torch.Tensor:
 def run_torch(models: list[CompiledModel], traces: TraceSet, device: str = "cpu") -> dict[str, np.ndarray]:
     """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
 
-    On the CPU, subnormal floats are flushed to zero during the run only (decaying fields
-    reach them and would slow every step); the process's float mode is reset afterwards."""
-    dev = torch.device(device)
-    flush = dev.type == "cpu"
-    if flush:
-        torch.set_flush_denormal(True)
-    try:
-        return _run_torch(models, traces, dev)
-    finally:
-        if flush:
-            torch.set_flush_denormal(False)
+    The float mode is left as the process has it: subnormals are not flushed. Flushing with
+    ``torch.set_flush_denormal`` sets only the calling thread, while the OpenMP pool's threads
+    keep the mode of the thread that created them, so a run's low bits would depend on what the
+    process ran before (docs/robustness.md, "The torch CPU backend's float mode"); not flushing
+    cost nothing measurable on a quick-preset scene or a 60 ns cylinder model."""
+    return _run_torch(models, traces, torch.device(device))
 
 
 def _run_torch(models: list[CompiledModel], traces: TraceSet, dev) -> dict[str, np.ndarray]:
