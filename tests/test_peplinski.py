@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import types
 
 import numpy as np
@@ -51,6 +52,38 @@ def test_vectorised_equals_scalar():
         one = peplinski_at(0.3, 0.1, 1.8, 2.66, float(mv[idx]))
         for a, b in zip(arr, one):
             assert a[idx] == pytest.approx(b, rel=1e-14)
+
+
+def _peplinski_in_python_floats(sand, clay, rho_b, rho_s, mv):
+    """The Peplinski mixture of the module restated with Python floats only, every power
+    through the C library's pow: what numpy's float64 power gives on a CPU without AVX-512."""
+    from pipelines.physics.peplinski import ALPHA, MIXING_FREQUENCY
+
+    eps_sand = (1.01 + 0.44 * rho_s) ** 2 - 0.062
+    beta1 = 1.2748 - 0.519 * sand - 0.152 * clay
+    beta2 = 1.33797 - 0.603 * sand - 0.166 * clay
+    sigma_f = 0.0467 + 0.2204 * rho_b - 0.411 * sand + 0.6614 * clay
+    wt = 2.0 * math.pi * MIXING_FREQUENCY * TAU_WATER
+    eps_w = EPS_INF_WATER + (EPS_S_WATER - EPS_INF_WATER) / (1.0 + wt * wt)
+    base = 1.0 + (rho_b / rho_s) * (eps_sand ** ALPHA - 1.0)
+    eps_real = 1.15 * (base + mv ** beta1 * eps_w ** ALPHA - mv) ** (1.0 / ALPHA) - 0.68
+    weight = mv ** (beta2 / ALPHA)
+    eps_inf = eps_real - weight * (EPS_S_WATER - EPS_INF_WATER)
+    return eps_inf, eps_real - eps_inf, weight * sigma_f * (rho_s - rho_b) / (rho_s * mv)
+
+
+def test_arrays_give_the_same_bits_as_python_floats_on_any_cpu():
+    # numpy's float64 power is a SIMD routine on AVX-512 CPUs that differs in the last bit from
+    # the C library's pow for some inputs (docs/robustness.md, "The same numbers on every CPU"):
+    # the soils' values, and with them scene line lengths and truth times, moved between machines
+    mv = np.linspace(0.001, 0.4, 2_000)
+    for sand, clay, rho_b in [(0.5, 0.5, 2.0), (0.9, 0.05, 1.6), (0.1, 0.9, 1.9), (0.7022, 0.1047, 1.8)]:
+        got = peplinski_at(sand, clay, rho_b, 2.66, mv)
+        for k in (0, 17, 999, 1999):
+            assert peplinski_at(sand, clay, rho_b, 2.66, float(mv[k]))[0] == got[0][k]
+        want = [_peplinski_in_python_floats(sand, clay, rho_b, 2.66, float(m)) for m in mv]
+        for part in range(3):
+            np.testing.assert_array_equal(got[part], [w[part] for w in want])
 
 
 def test_bins_are_midpoints():

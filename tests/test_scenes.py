@@ -307,3 +307,54 @@ def test_deep_pipe_in_wet_soil_is_flagged_out_of_window():
     s = _spec("wet_sand", mv_lo=0.25, mv_hi=0.25, sand=0.9, clay=0.05, depth=0.5)
     g = ground_truth(s, CFG, CFG.frequencies[0])
     assert not g.in_window and g.box_index[3] == CFG.n_samples - 1
+
+
+_SCENES_DIGEST_SCRIPT = """
+import hashlib, json
+from dataclasses import asdict
+from pipelines.config import GenerateConfig
+from pipelines.config.presets import preset
+from pipelines.scenes import ground_truth, sample_scenes
+h = hashlib.sha256()
+for g in (GenerateConfig(), preset("smoke").generate, preset("quick").generate, preset("pgpr").generate):
+    specs = sample_scenes(g)
+    h.update(json.dumps([asdict(s) for s in specs]).encode())
+    for s in specs[::25]:
+        for f in g.frequencies:
+            h.update(json.dumps(asdict(ground_truth(s, g, f)), default=str).encode())
+print(h.hexdigest())
+"""
+
+
+def _avx512_dispatch_targets() -> list[str]:
+    """numpy's runtime SIMD targets of the AVX-512 family that this CPU can run."""
+    try:
+        from numpy._core import _multiarray_umath as mu
+    except ImportError:  # numpy 1.x
+        from numpy.core import _multiarray_umath as mu
+    return [t for t in mu.__cpu_dispatch__ if (t == "X86_V4" or t.startswith("AVX512")) and mu.__cpu_features__.get(t)]
+
+
+def test_scenes_and_truth_are_the_same_bits_with_and_without_numpy_s_avx512_routines():
+    """Every preset's scene specs and ground truth do not depend on the CPU's SIMD width.
+    numpy dispatches some float64 routines (power, exp, log) to AVX-512 code that differs in the
+    last bit from the C library's; the Peplinski powers took that path and moved scene line
+    lengths and truth times between machines (docs/robustness.md, "The same numbers on every
+    CPU"). With those targets switched off, numpy computes what it computes on an AVX2 CPU."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    targets = _avx512_dispatch_targets()
+    if not targets:
+        pytest.skip("this CPU runs no AVX-512 numpy routines: both runs would take the same code")
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    digests = []
+    for disabled in ("", " ".join(targets)):
+        run_env = {**env, "NPY_DISABLE_CPU_FEATURES": disabled} if disabled else env
+        out = subprocess.run([sys.executable, "-c", _SCENES_DIGEST_SCRIPT], capture_output=True, text=True,
+                             cwd=root, env=run_env, check=True)
+        digests.append(out.stdout.split()[-1])
+    assert digests[0] == digests[1]

@@ -57,6 +57,18 @@ def _water_real_permittivity(frequency: float = MIXING_FREQUENCY) -> float:
     return EPS_INF_WATER + (EPS_S_WATER - EPS_INF_WATER) / (1.0 + wt * wt)
 
 
+def _libm_power(base: np.ndarray, exponent: float) -> np.ndarray:
+    """``base ** exponent`` element by element through the C library's ``pow`` (``math.pow``).
+
+    numpy's own float64 power takes a SIMD routine where the CPU has AVX-512 and the C
+    library's ``pow`` where it has not; the two differ in the last bit for some inputs, which
+    moved scene line lengths and ground-truth times between machines (docs/robustness.md,
+    "The same numbers on every CPU"). ``base``: float64, any shape; returns float64 of its shape.
+    """
+    flat = [math.pow(float(b), exponent) for b in base.ravel()]
+    return np.array(flat, dtype=np.float64).reshape(base.shape)
+
+
 def _check_finite(**values: float) -> None:
     for key, value in values.items():
         try:
@@ -126,10 +138,10 @@ def peplinski_at(sand: float, clay: float, bulk_density: float, sand_density: fl
     eps_w = _water_real_permittivity()
     # Power-law mixture (1.4-18 GHz form), then the linear shift to 0.3-1.3 GHz.
     base = 1.0 + (bulk_density / sand_density) * (eps_sand ** ALPHA - 1.0)
-    eps_real = (base + m ** beta1 * eps_w ** ALPHA - m) ** (1.0 / ALPHA)
+    eps_real = _libm_power(base + _libm_power(m, beta1) * eps_w ** ALPHA - m, 1.0 / ALPHA)
     eps_real = 1.15 * eps_real - 0.68
     # Part of the mixture that relaxes like free water.
-    water_weight = m ** (beta2 / ALPHA)
+    water_weight = _libm_power(m, beta2 / ALPHA)
     eps_inf = eps_real - water_weight * (EPS_S_WATER - EPS_INF_WATER)
     delta_eps = eps_real - eps_inf
     sigma = water_weight * sigma_f * (sand_density - bulk_density) / (sand_density * m)

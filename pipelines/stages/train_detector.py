@@ -198,8 +198,9 @@ def _data_lines(meta: dict) -> list[str]:
                  f"- Fine-tuning: the train split of {labels} ({t['real_images']} images), batch norms frozen at the "
                  "starting model's (pipelines.detector.warm_start)."]
     else:
-        lines = [("- No simulation pretraining: trained from random weights (simulation pretraining gave nothing at "
-                  "the short schedule with all 191 images, docs/experiments.md)." if real_only else
+        lines = [("- No simulation pretraining: trained from random weights (with all 191 images simulation "
+                  "pretraining gave nothing at the short schedule nor at the long one, docs/results.md "
+                  "section 5)." if real_only else
                   f"- Pretraining: {t['sim_records']} simulated indoor walls (acgpr generate --preset pgpr: "
                   "reinforced concrete with one or two rebar layers, lightweight brick with mortar joints, plaster and "
                   "tile layers, water-filled PPR pipes and air-filled PVC conduits, 1.6 GHz), rendered with randomised "
