@@ -60,7 +60,7 @@ def lanes_kernel(fn):
     from pipelines.physics import solver_native
 
     saved = solver_native.load_lanes_kernel
-    solver_native.load_lanes_kernel = lambda lanes=8: fn
+    solver_native.load_lanes_kernel = lambda lanes: fn
     try:
         yield
     finally:
@@ -85,9 +85,9 @@ def models(quick_scenes: int) -> list[tuple[str, object, object]]:
     return out
 
 
-def compare(kernels: dict, cases: list, rounds: int, light_cone: bool) -> list[dict]:
+def compare(kernels: dict, cases: list, rounds: int, light_cone: bool, lanes: int = 8) -> list[dict]:
     """Per case: the best seconds of each kernel over ``rounds`` alternating rounds and whether
-    their samples are the same bits."""
+    their samples are the same bits; ``lanes``: the width both kernels were built for."""
     from pipelines.physics.solver_native import run_native
 
     rows = []
@@ -99,7 +99,7 @@ def compare(kernels: dict, cases: list, rounds: int, light_cone: bool) -> list[d
             for k in (names if r % 2 == 0 else names[::-1]):
                 with lanes_kernel(kernels[k]):
                     t = time.perf_counter()
-                    out[k] = run_native([cm], ts, light_cone=light_cone, kernel="lanes")
+                    out[k] = run_native([cm], ts, light_cone=light_cone, kernel="lanes", lanes=lanes)
                     best[k] = min(best[k], time.perf_counter() - t)
         same = all(np.array_equal(out[names[0]][c], out[names[1]][c]) for c in ("Ez", "Hx", "Hy"))
         cells = cm.nx * cm.ny * cm.iterations * len(ts.model_index)
@@ -114,7 +114,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=7, help="timed runs of each kernel per model")
     ap.add_argument("--quick-scenes", type=int, default=0, help="quick-preset scenes to add (all frequencies)")
     ap.add_argument("--light-cone", action="store_true", help="time with the light cone (default: whole grid)")
-    ap.add_argument("--lanes", type=int, default=8, choices=(4, 8))
+    ap.add_argument("--lanes", type=int, default=8, choices=(4, 8, 16))
     args = ap.parse_args()
     if args.rounds < 1:
         raise SystemExit("error: --rounds must be at least 1")
@@ -126,7 +126,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         base = build(source_at(args.against, Path(tmp)), args.lanes)
     kernels = {args.against: base, "working tree": build(ROOT / SOURCE, args.lanes)}
-    rows = compare(kernels, models(args.quick_scenes), args.rounds, args.light_cone)
+    rows = compare(kernels, models(args.quick_scenes), args.rounds, args.light_cone, args.lanes)
     grid = "light cone" if args.light_cone else "whole grid"
     print(f"lanes kernel ({args.lanes} lanes, {grid}), best of {args.rounds} alternating rounds; Gcells/s")
     print(f"{'model':44s} {args.against[:12]:>12s} {'working tree':>12s}  speed-up  same bits")

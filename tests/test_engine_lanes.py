@@ -61,6 +61,8 @@ def _same(a: dict, b: dict) -> bool:
     ("quick", 11, True, 5, 8),    # 336 steps in sweeps of 5: a short last one
     ("quick", 9, True, 3, 4),     # the kernel built for 4 lanes: groups of 3 + 3 + 3
     ("two-pole", 9, True, 4, 8),  # two poles of their own take the generic passes
+    ("bench", 29, True, 4, 16),   # 16 lanes (one 512-bit vector with AVX-512): groups of 14 and 15
+    ("quick", 16, False, 4, 16),  # a full group of 16 with the Debye pole's fused pass
 ])
 def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
     from pipelines.physics.compiled import trace_set
@@ -138,6 +140,25 @@ def test_kernel_and_time_block_rules(monkeypatch):
     assert sn.time_block_for(658, 528, 1, 1) == sn.TIME_BLOCK_STREAMED
 
 
+def test_lane_width_rule(monkeypatch):
+    """16 lanes where the build has 512-bit vectors and the groups give every thread one, three
+    quarters full on average; 8 otherwise, and always 8 where the build has 256-bit vectors."""
+    import pipelines.physics.solver_native as sn
+
+    def index(*counts):
+        return np.repeat(np.arange(len(counts)), counts)
+
+    monkeypatch.setattr(sn, "wide_lanes", lambda: 16)
+    assert sn.lanes_for(index(64), 2) == 16 and sn.lanes_for(index(60), 2) == 16  # 4 groups of 16 / 15
+    assert sn.lanes_for(index(16), 2) == 8       # one group of 16 would leave a thread idle
+    assert sn.lanes_for(index(16), 1) == 16
+    assert sn.lanes_for(index(16, 16, 16), 2) == 16  # the generate stage's 3 frequencies
+    assert sn.lanes_for(index(8, 8), 2) == 8     # two groups of 8 in 16 lanes: half idle
+    assert sn.lanes_for(index(13, 13), 2) == 16  # 26 of 32 lanes busy
+    monkeypatch.setattr(sn, "wide_lanes", lambda: 8)
+    assert sn.lanes_for(index(64), 2) == 8
+
+
 def test_bad_kernel_settings_are_refused():
     from pipelines.physics.compiled import trace_set
     from pipelines.physics.solver_native import run_native
@@ -170,3 +191,21 @@ def test_kernel_ab_script_compares_a_revision_with_the_working_tree():
     assert "samples the same bits in every model: True" in out.stdout
     bad = subprocess.run([*script, "--against", "no-such-rev"], capture_output=True, text=True, cwd=root)
     assert bad.returncode != 0 and "no-such-rev" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_lane_widths_script_times_8_and_16_lanes_to_the_same_bits():
+    """benchmarks/lane_widths.py on the benchmark model and one quick scene (one round): both
+    widths timed, every model's samples the same bits; a bad count gets one error line."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    script = [sys.executable, str(root / "benchmarks" / "lane_widths.py")]
+    out = subprocess.run([*script, "--quick-scenes", "1", "--rounds", "1"], capture_output=True, text=True,
+                         cwd=root)
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if line.startswith(("cylinder", "quick scene"))]
+    assert len(rows) == 4 and all(line.endswith("True") for line in rows), out.stdout
+    bad = subprocess.run([*script, "--rounds", "0"], capture_output=True, text=True, cwd=root)
+    assert bad.returncode != 0 and "--rounds" in bad.stderr and "Traceback" not in bad.stderr

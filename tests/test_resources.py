@@ -91,10 +91,12 @@ def test_estimate_counts_cells_poles_traces_and_grows_with_them():
     big = resources.estimate_resources(probe_model(2000, 1500), 1)
     assert 90 < big.compile_bytes / e1.compile_bytes < 110
     # torch keeps every trace of a chunk in flight; native only its threads' traces (the lanes
-    # kernel: a group of LANES traces per thread), one per thread below 4 traces a model
+    # kernel: a group of 8 or 16 traces per thread, lanes_for), one per thread below 4 traces a model
     t = resources.estimate_resources(m, 64, backend="torch")
     n = resources.estimate_resources(m, 64, backend="native", threads=2)
-    assert t.fields_bytes > n.fields_bytes and n.in_flight == 2 * resources.LANES and t.in_flight == 64
+    from pipelines.physics.solver_native import lanes_for
+
+    assert t.fields_bytes > n.fields_bytes and n.in_flight == 2 * lanes_for([0] * 64, 2) and t.in_flight == 64
     assert resources.estimate_resources(m, 3, backend="native", threads=2).in_flight == 2
     # a compiled model is not rasterised again
     from pipelines.physics.compiled import compile_model

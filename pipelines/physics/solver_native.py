@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, load_kernel, load_lanes_kernel
+from .native import LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, lane_width, load_kernel, load_lanes_kernel, wide_lanes
 from .pml import oriented, slab_regions
 
 
@@ -65,13 +65,13 @@ def last_level_cache() -> int:
     return max(sizes) or _FALLBACK_L3
 
 
-def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int) -> int:
+def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int, lanes: int = LANES) -> int:
     """Time steps per sweep for ``groups_at_once`` lane groups running together on an
     (nx, ny)-cell grid with ``poles`` Debye poles: :data:`TIME_BLOCK_CACHED` while their fields
-    (Ez, Hx, Hy and one array per pole, ``LANES`` float32 per node) fit in half the last-level
+    (Ez, Hx, Hy and one array per pole, ``lanes`` float32 per node) fit in half the last-level
     cache, :data:`TIME_BLOCK_STREAMED` when they stream from memory (measured in
     docs/roofline.md)."""
-    field_bytes = (3 + poles) * (nx + 1) * (ny + 1) * 4 * LANES * max(1, groups_at_once)
+    field_bytes = (3 + poles) * (nx + 1) * (ny + 1) * 4 * lanes * max(1, groups_at_once)
     return TIME_BLOCK_CACHED if field_bytes <= last_level_cache() // 2 else TIME_BLOCK_STREAMED
 
 
@@ -82,15 +82,27 @@ def choose_kernel(traces: TraceSet) -> str:
     return "lanes" if len(traces.model_index) >= LANE_KERNEL_MIN_TRACES * models else "trace"
 
 
+def lanes_for(model_index: np.ndarray, threads: int) -> int:
+    """Traces per lane group for a run of ``model_index`` (B,) on ``threads`` threads:
+    :func:`~pipelines.physics.native.wide_lanes` (16 on a CPU with AVX-512) when its groups
+    give every thread one at least and are three quarters full on average, else :data:`LANES`
+    (8), so that no thread idles for want of a group. Every lane does the same operations at any width: the samples are the same bits."""
+    wide = wide_lanes()
+    if wide == LANES:
+        return LANES
+    return lane_width(wide, len(lane_groups(model_index, wide)) - 1, len(model_index), threads)
+
+
 def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True,
-               kernel: str = "auto", time_block: int = 0, lanes: int = LANES) -> dict[str, np.ndarray]:
+               kernel: str = "auto", time_block: int = 0, lanes: int = 0) -> dict[str, np.ndarray]:
     """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
 
     light_cone: update, at each step, only the nodes the source can have reached and that can
     still reach the receiver (native/fdtd2d.c; docs/design.md section 3, "Light cone"); the receiver's
     samples are bit for bit those of the whole-grid update (``False``), in fewer node updates.
     kernel: "lanes" (native/fdtd2d_lanes.c: up to ``lanes`` traces of one model per SIMD
-    group, ``time_block`` time steps per sweep of the rows; 0 = :func:`time_block_for`),
+    group, 0 = :func:`lanes_for`; ``time_block`` time steps per sweep of the rows, 0 =
+    :func:`time_block_for`),
     "trace" (native/fdtd2d.c: one trace per task, one step per sweep) or "auto"
     (:func:`choose_kernel`); the samples are the same bits (docs/roofline.md).
     """
@@ -98,8 +110,11 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
         raise ValueError(f"kernel must be one of {', '.join(KERNELS)} (got '{kernel}')")
     if not 0 <= int(time_block) <= 64:
         raise ValueError(f"time_block must be 1 to 64 time steps, or 0 for the default (got {time_block})")
-    if lanes not in LANE_WIDTHS:
-        raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))} (got {lanes})")
+    if lanes and lanes not in LANE_WIDTHS:
+        raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))}, or 0 to choose (got {lanes})")
+    from .resources import native_threads
+
+    lanes = lanes or lanes_for(traces.model_index, _threads or native_threads())
     chosen = choose_kernel(traces) if kernel == "auto" else kernel
     if chosen == "lanes" and load_lanes_kernel(lanes) is None and kernel == "auto":
         chosen = "trace"  # the lanes build failed where the trace kernel's did not
@@ -118,10 +133,8 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     else:
         starts = lane_groups(traces.model_index, lanes)
         if not time_block:
-            from .resources import native_threads
-
             running = min(len(starts) - 1, _threads or native_threads())
-            time_block = time_block_for(a.nx, a.ny, a.P, running)
+            time_block = time_block_for(a.nx, a.ny, a.P, running, lanes)
         cbx, cby = _stack(models, "cbx"), _stack(models, "cby")
         failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
                       int(time_block), _threads, _ptr(out))

@@ -20,8 +20,9 @@ LANES_SOURCE = Path(__file__).with_name("fdtd2d_lanes.c")
 #: traces a model needs (on average in a run) for the lanes kernel to be chosen.
 LANES = 8
 LANE_KERNEL_MIN_TRACES = LANES // 2
-#: Lane counts the lanes kernel may be built for (``lanes`` of :func:`load_lanes_kernel`).
-LANE_WIDTHS: tuple[int, ...] = (4, 8)
+#: Lane counts the lanes kernel may be built for (``lanes`` of :func:`load_lanes_kernel`); 16
+#: (one 512-bit vector) is chosen where the CPU has AVX-512 (:func:`wide_lanes`).
+LANE_WIDTHS: tuple[int, ...] = (4, 8, 16)
 #: -ffp-contract=off: no multiply-add is fused into an FMA by any compiler (GCC's ISO mode
 #: already does not; clang's default does), so every kernel rounds as the torch solver does.
 FLAGS = ["-O3", "-march=native", "-fopenmp", "-std=c99", "-ffp-contract=off"]
@@ -54,3 +55,26 @@ def load_lanes_kernel(lanes: int = LANES):
     fn.argtypes = [i, p, i, i, i, p, p, p, p, p, f, f, f, i, p, p, p, i, p, p, p, p, f, f, i, i, i, p]
     fn.restype = ctypes.c_int
     return fn
+
+
+@lru_cache(maxsize=1)
+def wide_lanes() -> int:
+    """16 where the lanes kernel's build has 512-bit vectors (``-march=native`` on a CPU with
+    AVX-512), else :data:`LANES`; a group of 16 traces then takes one register per field where
+    8 took half of one (docs/roofline.md section 5b). :data:`LANES` when it cannot be built."""
+    lib = load_library(LANES_SOURCE, [*FLAGS, f"-DLANES={LANES}"])
+    if lib is None:
+        return LANES
+    fn = lib.acgpr_fdtd2d_lanes_vector_floats
+    fn.argtypes, fn.restype = [], ctypes.c_int
+    return 16 if fn() >= 16 else LANES
+
+
+def lane_width(wide: int, wide_groups: int, traces: int, threads: int) -> int:
+    """Traces per lane group for a run of ``traces`` traces on ``threads`` threads that
+    ``wide``-lane groups (:func:`wide_lanes`) would cut into ``wide_groups`` groups: ``wide``
+    when the groups give every thread one and are three quarters full on average (idle lanes
+    cost as much as busy ones), else :data:`LANES`, so that no thread waits for want of a group."""
+    if wide > LANES and wide_groups >= max(1, threads) and traces >= 0.75 * wide_groups * wide:
+        return wide
+    return LANES

@@ -548,6 +548,16 @@ static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) 
     return 0;
 }
 
+/* Floats in this build's widest vector register: 16 where the compiler targets AVX-512
+ * (-march=native on such a CPU), else 8. The library picks 16 lanes from it (native/__init__.py). */
+int acgpr_fdtd2d_lanes_vector_floats(void) {
+#if defined(__AVX512F__)
+    return 16;
+#else
+    return 8;
+#endif
+}
+
 int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, int n_iter,
                            const int32_t *model_index, const float *ca, const float *cb,
                            const float *cbx, const float *cby, float dbx, float dby, float db, int P, const float *e0eqt2,
