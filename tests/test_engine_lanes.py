@@ -143,19 +143,20 @@ def test_kernel_and_time_block_rules(monkeypatch):
 def test_lane_width_rule(monkeypatch):
     """16 lanes where the build has 512-bit vectors and the groups give every thread one, three
     quarters full on average; 8 otherwise, and always 8 where the build has 256-bit vectors."""
+    import pipelines.physics.native as native
     import pipelines.physics.solver_native as sn
 
     def index(*counts):
         return np.repeat(np.arange(len(counts)), counts)
 
-    monkeypatch.setattr(sn, "wide_lanes", lambda: 16)
+    monkeypatch.setattr(native, "wide_lanes", lambda: 16)
     assert sn.lanes_for(index(64), 2) == 16 and sn.lanes_for(index(60), 2) == 16  # 4 groups of 16 / 15
     assert sn.lanes_for(index(16), 2) == 8       # one group of 16 would leave a thread idle
     assert sn.lanes_for(index(16), 1) == 16
     assert sn.lanes_for(index(16, 16, 16), 2) == 16  # the generate stage's 3 frequencies
     assert sn.lanes_for(index(8, 8), 2) == 8     # two groups of 8 in 16 lanes: half idle
     assert sn.lanes_for(index(13, 13), 2) == 16  # 26 of 32 lanes busy
-    monkeypatch.setattr(sn, "wide_lanes", lambda: 8)
+    monkeypatch.setattr(native, "wide_lanes", lambda: 8)
     assert sn.lanes_for(index(64), 2) == 8
 
 

@@ -94,7 +94,7 @@ def test_estimate_counts_cells_poles_traces_and_grows_with_them():
     # kernel: a group of 8 or 16 traces per thread, lanes_for), one per thread below 4 traces a model
     t = resources.estimate_resources(m, 64, backend="torch")
     n = resources.estimate_resources(m, 64, backend="native", threads=2)
-    from pipelines.physics.solver_native import lanes_for
+    from pipelines.physics.native import lanes_for
 
     assert t.fields_bytes > n.fields_bytes and n.in_flight == 2 * lanes_for([0] * 64, 2) and t.in_flight == 64
     assert resources.estimate_resources(m, 3, backend="native", threads=2).in_flight == 2

@@ -133,7 +133,8 @@ def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None,
     threads = max(1, min(native_threads(), result.traces))
     ceilings = "given" if machine else "the best measured here" if cache else "measured now"
     machine = machine or machine_ceilings(native_threads(), cache)
-    from .solver_native import lanes_for, time_block_for
+    from .native import lanes_for
+    from .solver_native import time_block_for
 
     model = cylinder_bscan_2d()
     nx, ny = model.shape

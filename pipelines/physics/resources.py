@@ -23,7 +23,7 @@ T PML cells, I iterations, B traces in all, b traces per chunk, k traces in flig
   trace-lanes form (chunks of at least 4 traces a model) adds cbx and cby, ``N (16 + 4 P)``
   per model, and keeps L = 8 traces in flight per thread (k = L min(ceil(b / L),
   threads), the idle lanes of a part group included; L = 16 where the kernel runs 16 lanes,
-  ``solver_native.lanes_for``); the torch
+  ``native.lanes_for``); the torch
   backend keeps all b traces in flight and its temporaries, ``N (40 + 8 P)`` per trace;
 * the batch: source values and the recorded Ez, Hx, Hy of all B traces (kept, gathered and
   concatenated), ``28 B I``, plus ``12 b I`` for one chunk's output;
@@ -43,7 +43,7 @@ import re
 from dataclasses import dataclass
 from typing import Optional, Sequence, Union
 
-from .native import LANE_KERNEL_MIN_TRACES, lane_width, wide_lanes
+from .native import LANE_KERNEL_MIN_TRACES, lanes_for
 
 from .model import Box, Cylinder, Mask, MaterialMap, Model, ModelError
 
@@ -248,15 +248,6 @@ def native_threads() -> int:
 # --------------------------------------------------------------------------- grid sizes
 
 
-def _lanes_of_chunk(b: int, n_traces: int, threads: int) -> int:
-    """The lane width ``solver_native.lanes_for`` picks for a chunk of ``b`` traces,
-    ``n_traces`` a model, laid out model by model (:func:`~pipelines.physics.native.lane_width`)."""
-    wide = wide_lanes()
-    full, rest = divmod(b, max(1, n_traces))
-    groups = full * -(-n_traces // wide) + -(-rest // wide)
-    return lane_width(wide, groups, b, threads)
-
-
 def grid_cells(length: float, d: float, axis: str = "x") -> int:
     """Whole cells of size d in length (as Model.shape), refusing non-finite or absurd sizes."""
     if not (isinstance(length, (int, float)) and isinstance(d, (int, float))):
@@ -364,7 +355,7 @@ def estimate_grids(grids: Sequence[GridSize], n_traces: int = 1, backend: str = 
             # the trace-lanes kernel (taken whenever the chunk's fewest possible models average 4
             # traces): each thread's group holds `lanes` traces' fields, full or not; each model's
             # traces form their own groups, at most ceil(b / lanes) + models_in_chunk - 1 of them
-            lanes = _lanes_of_chunk(b, n_traces, threads)
+            lanes = lanes_for([k // max(1, n_traces) for k in range(b)], threads)  # laid out model by model
             k = min(-(-b // lanes) + models_in_chunk - 1, threads) * lanes
             mats = models_in_chunk * g.nodes * (16 + 4 * poles)
             fields = k * 4 * g.nodes * (3 + poles)

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, lane_width, load_kernel, load_lanes_kernel, wide_lanes
+from .native import (LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, lane_groups, lanes_for, load_kernel,
+                     load_lanes_kernel)
 from .pml import oriented, slab_regions
 
 
@@ -82,17 +83,6 @@ def choose_kernel(traces: TraceSet) -> str:
     return "lanes" if len(traces.model_index) >= LANE_KERNEL_MIN_TRACES * models else "trace"
 
 
-def lanes_for(model_index: np.ndarray, threads: int) -> int:
-    """Traces per lane group for a run of ``model_index`` (B,) on ``threads`` threads:
-    :func:`~pipelines.physics.native.wide_lanes` (16 on a CPU with AVX-512) when its groups
-    give every thread one at least and are three quarters full on average, else :data:`LANES`
-    (8), so that no thread idles for want of a group. Every lane does the same operations at any width: the samples are the same bits."""
-    wide = wide_lanes()
-    if wide == LANES:
-        return LANES
-    return lane_width(wide, len(lane_groups(model_index, wide)) - 1, len(model_index), threads)
-
-
 def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True,
                kernel: str = "auto", time_block: int = 0, lanes: int = 0) -> dict[str, np.ndarray]:
     """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
@@ -101,7 +91,7 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     still reach the receiver (native/fdtd2d.c; docs/design.md section 3, "Light cone"); the receiver's
     samples are bit for bit those of the whole-grid update (``False``), in fewer node updates.
     kernel: "lanes" (native/fdtd2d_lanes.c: up to ``lanes`` traces of one model per SIMD
-    group, 0 = :func:`lanes_for`; ``time_block`` time steps per sweep of the rows, 0 =
+    group, 0 = :func:`~pipelines.physics.native.lanes_for`; ``time_block`` time steps per sweep of the rows, 0 =
     :func:`time_block_for`),
     "trace" (native/fdtd2d.c: one trace per task, one step per sweep) or "auto"
     (:func:`choose_kernel`); the samples are the same bits (docs/roofline.md).
@@ -114,8 +104,10 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
         raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))}, or 0 to choose (got {lanes})")
     from .resources import native_threads
 
-    lanes = lanes or lanes_for(traces.model_index, _threads or native_threads())
+    threads = _threads or native_threads()
     chosen = choose_kernel(traces) if kernel == "auto" else kernel
+    if chosen == "lanes" and not lanes:
+        lanes = lanes_for(traces.model_index, threads)
     if chosen == "lanes" and load_lanes_kernel(lanes) is None and kernel == "auto":
         chosen = "trace"  # the lanes build failed where the trace kernel's did not
     kernel = chosen
@@ -133,7 +125,7 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     else:
         starts = lane_groups(traces.model_index, lanes)
         if not time_block:
-            running = min(len(starts) - 1, _threads or native_threads())
+            running = min(len(starts) - 1, threads)
             time_block = time_block_for(a.nx, a.ny, a.P, running, lanes)
         cbx, cby = _stack(models, "cbx"), _stack(models, "cby")
         failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
@@ -142,19 +134,6 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
         what = "lane groups" if kernel == "lanes" else "traces"
         raise MemoryError(f"the native kernel could not allocate the fields of {failures} {what}")
     return {"Ez": out[:, 0].copy(), "Hx": out[:, 1].copy(), "Hy": out[:, 2].copy()}
-
-
-def lane_groups(model_index: np.ndarray, lanes: int) -> np.ndarray:
-    """Group boundaries, int32 (G + 1,): runs of consecutive traces of one model, cut into
-    groups of at most ``lanes`` traces of as even a size as the run allows (a run of 12
-    traces gives 6 + 6, not 8 + 4)."""
-    index = np.asarray(model_index)
-    cuts = [0] + [k for k in range(1, len(index)) if index[k] != index[k - 1]] + [len(index)]
-    starts = [0]
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        groups = -(-(b - a) // lanes)
-        starts.extend(a + ((b - a) * (g + 1)) // groups for g in range(groups))
-    return np.array(starts, dtype=np.int32)
 
 
 @dataclass

@@ -11,6 +11,9 @@ from __future__ import annotations
 import ctypes
 from functools import lru_cache
 from pathlib import Path
+from typing import Sequence
+
+import numpy as np
 
 from pipelines.native_build import load_library
 
@@ -70,11 +73,27 @@ def wide_lanes() -> int:
     return 16 if fn() >= 16 else LANES
 
 
-def lane_width(wide: int, wide_groups: int, traces: int, threads: int) -> int:
-    """Traces per lane group for a run of ``traces`` traces on ``threads`` threads that
-    ``wide``-lane groups (:func:`wide_lanes`) would cut into ``wide_groups`` groups: ``wide``
-    when the groups give every thread one and are three quarters full on average (idle lanes
-    cost as much as busy ones), else :data:`LANES`, so that no thread waits for want of a group."""
-    if wide > LANES and wide_groups >= max(1, threads) and traces >= 0.75 * wide_groups * wide:
-        return wide
-    return LANES
+def lane_groups(model_index: Sequence[int], lanes: int) -> np.ndarray:
+    """Group boundaries, int32 (G + 1,): runs of consecutive traces of one model, cut into
+    groups of at most ``lanes`` traces of as even a size as the run allows (a run of 12
+    traces gives 6 + 6, not 8 + 4)."""
+    index = np.asarray(model_index)
+    cuts = [0] + [k for k in range(1, len(index)) if index[k] != index[k - 1]] + [len(index)]
+    starts = [0]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        groups = -(-(b - a) // lanes)
+        starts.extend(a + ((b - a) * (g + 1)) // groups for g in range(groups))
+    return np.array(starts, dtype=np.int32)
+
+
+def lanes_for(model_index: Sequence[int], threads: int) -> int:
+    """Traces per lane group for a run of the traces ``model_index`` (B,) on ``threads``
+    threads: :func:`wide_lanes` (16 on a CPU with AVX-512) when its groups give every thread
+    one and are three quarters full on average (idle lanes cost as much as busy ones), else
+    :data:`LANES`, so that no thread waits for want of a group. Every lane does the same
+    operations at any width: the samples are the same bits."""
+    wide = wide_lanes()
+    if wide == LANES:
+        return LANES
+    groups = len(lane_groups(model_index, wide)) - 1
+    return wide if groups >= max(1, threads) and len(model_index) >= 0.75 * groups * wide else LANES
