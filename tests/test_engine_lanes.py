@@ -85,6 +85,33 @@ def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
         assert not np.array_equal(ref["Ez"], run_native([_quick_scene()], ts, kernel="trace")["Ez"])
 
 
+@pytest.mark.parametrize("case,n,cone,block,lanes,threads", [
+    ("bench", 8, False, 1, 8, 2),    # one group whose sweeps two threads share, one step each
+    ("bench", 8, True, 5, 8, 2),     # the light cone; 637 steps in sweeps of 5 (a short last one)
+    ("quick", 11, True, 16, 16, 2),  # the Debye pole's fused pass at 16 lanes, 16 steps a sweep
+    ("quick", 7, False, 3, 8, 3),    # a crew of three, one step each
+    ("two-pole", 6, True, 4, 8, 2),  # the generic passes of two poles
+    ("no-pml", 12, True, 16, 8, 4),  # two groups of 6, a crew of two on each
+    ("bench", 5, True, 1, 8, 3),     # one step a sweep for three members: two of them only pass it on
+])
+def test_threads_sharing_a_group_s_sweeps_give_the_same_bits(case, n, cone, block, lanes, threads):
+    """Fewer groups than threads: the members of each group's crew split every sweep's steps
+    and hand rows on (native/fdtd2d_lanes.c, docs/roofline.md section 5c); each receiver's bits
+    are the one-trace kernel's, whatever the crew, the time block or more threads than cores."""
+    from pipelines.physics.compiled import trace_set
+    from pipelines.physics.native import crew_size, lane_groups
+    from pipelines.physics.solver_native import run_native
+
+    cm = {"bench": _bench_model, "no-pml": _no_pml}.get(case, _quick_scene)()
+    cm = _two_poles(cm) if case == "two-pole" else cm
+    ts = trace_set([cm], n)
+    assert crew_size(len(lane_groups(ts.model_index, lanes)) - 1, threads) >= 2
+    ref = run_native([cm], ts, light_cone=False, kernel="trace")
+    got = run_native([cm], ts, light_cone=cone, kernel="lanes", time_block=block, lanes=lanes, threads=threads)
+    assert _same(got, ref)
+    assert np.abs(np.diff(ref["Ez"], axis=0)).max() > 1e-4 * np.abs(ref["Ez"]).max()
+
+
 def test_lanes_keep_models_apart_and_fill_part_groups():
     """Two models of one grid batched together (3 and 1 traces: a group of one trace runs with
     seven idle lanes), on one thread and on the default: each trace's bits as alone."""
@@ -138,11 +165,22 @@ def test_kernel_and_time_block_rules(monkeypatch):
     # pole: 44.6 MB a group, streamed
     assert sn.time_block_for(120, 105, 0, 2) == sn.TIME_BLOCK_CACHED
     assert sn.time_block_for(658, 528, 1, 1) == sn.TIME_BLOCK_STREAMED
+    assert sn.time_block_for(120, 105, 0, 1, crew=2) == sn.TIME_BLOCK_STREAMED  # fewer hand-overs
+
+
+@pytest.mark.parametrize("groups,threads,crew", [(1, 1, 1), (1, 2, 2), (2, 2, 1), (1, 3, 3), (2, 4, 2),
+                                                 (2, 5, 2), (3, 4, 1), (3, 2, 1), (0, 2, 2)])
+def test_crew_rule(groups, threads, crew):
+    """Threads share a group's sweeps only where each group gets at least two."""
+    from pipelines.physics.native import crew_size
+
+    assert crew_size(groups, threads) == crew
 
 
 def test_lane_width_rule(monkeypatch):
-    """16 lanes where the build has 512-bit vectors and the groups give every thread one, three
-    quarters full on average; 8 otherwise, and always 8 where the build has 256-bit vectors."""
+    """16 lanes where the build has 512-bit vectors and the groups, three quarters full on
+    average, give every thread one or are shared by crews of threads; 8 otherwise, and always 8
+    where the build has 256-bit vectors."""
     import pipelines.physics.native as native
     import pipelines.physics.solver_native as sn
 
@@ -151,8 +189,10 @@ def test_lane_width_rule(monkeypatch):
 
     monkeypatch.setattr(native, "wide_lanes", lambda: 16)
     assert sn.lanes_for(index(64), 2) == 16 and sn.lanes_for(index(60), 2) == 16  # 4 groups of 16 / 15
-    assert sn.lanes_for(index(16), 2) == 8       # one group of 16 would leave a thread idle
+    assert sn.lanes_for(index(16), 2) == 16      # one group of 16, its sweeps shared by both threads
     assert sn.lanes_for(index(16), 1) == 16
+    assert sn.lanes_for(index(16, 16), 3) == 8   # 2 groups of 16 leave a thread idle, 4 of 8 do not
+    assert sn.lanes_for(index(10), 2) == 8       # 10 of 16 lanes busy
     assert sn.lanes_for(index(16, 16, 16), 2) == 16  # the generate stage's 3 frequencies
     assert sn.lanes_for(index(8, 8), 2) == 8     # two groups of 8 in 16 lanes: half idle
     assert sn.lanes_for(index(13, 13), 2) == 16  # 26 of 32 lanes busy
@@ -172,6 +212,8 @@ def test_bad_kernel_settings_are_refused():
         run_native([cm], ts, kernel="lanes", time_block=65)
     with pytest.raises(ValueError, match="lanes must be one of"):
         run_native([cm], ts, kernel="lanes", lanes=3)
+    with pytest.raises(ValueError, match="threads must be >= 0"):
+        run_native([cm], ts, threads=-1)
 
 
 def test_kernel_ab_script_compares_a_revision_with_the_working_tree():
@@ -210,3 +252,21 @@ def test_lane_widths_script_times_8_and_16_lanes_to_the_same_bits():
     assert len(rows) == 4 and all(line.endswith("True") for line in rows), out.stdout
     bad = subprocess.run([*script, "--rounds", "0"], capture_output=True, text=True, cwd=root)
     assert bad.returncode != 0 and "--rounds" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_crews_script_times_both_ways_to_the_same_bits():
+    """benchmarks/crews.py on one quick scene (one round): each frequency timed three ways, the
+    samples the same bits; a bad count gets one error line."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    script = [sys.executable, str(root / "benchmarks" / "crews.py")]
+    out = subprocess.run([*script, "--scenes", "1", "--rounds", "1"], capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if line.strip().startswith("scene ")]
+    assert len(rows) == 3 and all(line.rstrip().endswith("x") for line in rows), out.stdout
+    assert "samples identical all three ways: True" in out.stdout
+    bad = subprocess.run([*script, "--threads", "1"], capture_output=True, text=True, cwd=root)
+    assert bad.returncode != 0 and "--threads" in bad.stderr and "Traceback" not in bad.stderr

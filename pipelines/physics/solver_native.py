@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .compiled import CompiledModel, TraceSet
-from .native import (LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, lane_groups, lanes_for, load_kernel,
-                     load_lanes_kernel)
+from .native import (LANE_KERNEL_MIN_TRACES, LANE_WIDTHS, LANES, crew_size, lane_groups, lanes_for,
+                     load_kernel, load_lanes_kernel)
 from .pml import oriented, slab_regions
 
 
@@ -66,12 +66,15 @@ def last_level_cache() -> int:
     return max(sizes) or _FALLBACK_L3
 
 
-def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int, lanes: int = LANES) -> int:
+def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int, lanes: int = LANES, crew: int = 1) -> int:
     """Time steps per sweep for ``groups_at_once`` lane groups running together on an
     (nx, ny)-cell grid with ``poles`` Debye poles: :data:`TIME_BLOCK_CACHED` while their fields
     (Ez, Hx, Hy and one array per pole, ``lanes`` float32 per node) fit in half the last-level
     cache, :data:`TIME_BLOCK_STREAMED` when they stream from memory (measured in
-    docs/roofline.md)."""
+    docs/roofline.md); :data:`TIME_BLOCK_STREAMED` also where ``crew`` threads share each
+    group's sweeps (fewer hand-overs between them; docs/roofline.md section 5c)."""
+    if crew > 1:
+        return TIME_BLOCK_STREAMED
     field_bytes = (3 + poles) * (nx + 1) * (ny + 1) * 4 * lanes * max(1, groups_at_once)
     return TIME_BLOCK_CACHED if field_bytes <= last_level_cache() // 2 else TIME_BLOCK_STREAMED
 
@@ -84,7 +87,8 @@ def choose_kernel(traces: TraceSet) -> str:
 
 
 def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool = True,
-               kernel: str = "auto", time_block: int = 0, lanes: int = 0) -> dict[str, np.ndarray]:
+               kernel: str = "auto", time_block: int = 0, lanes: int = 0,
+               threads: int = 0) -> dict[str, np.ndarray]:
     """Run the traces; returns Ez, Hx, Hy at the receivers, float32 (B, iterations).
 
     light_cone: update, at each step, only the nodes the source can have reached and that can
@@ -94,7 +98,9 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     group, 0 = :func:`~pipelines.physics.native.lanes_for`; ``time_block`` time steps per sweep of the rows, 0 =
     :func:`time_block_for`),
     "trace" (native/fdtd2d.c: one trace per task, one step per sweep) or "auto"
-    (:func:`choose_kernel`); the samples are the same bits (docs/roofline.md).
+    (:func:`choose_kernel`); the samples are the same bits (docs/roofline.md). threads: OpenMP
+    threads of this run (0: the process's, :func:`set_native_threads`); the samples do not
+    depend on it.
     """
     if kernel not in KERNELS:
         raise ValueError(f"kernel must be one of {', '.join(KERNELS)} (got '{kernel}')")
@@ -102,9 +108,12 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
         raise ValueError(f"time_block must be 1 to 64 time steps, or 0 for the default (got {time_block})")
     if lanes and lanes not in LANE_WIDTHS:
         raise ValueError(f"lanes must be one of {', '.join(map(str, LANE_WIDTHS))}, or 0 to choose (got {lanes})")
+    if int(threads) < 0:
+        raise ValueError(f"threads must be >= 0 (got {threads})")
     from .resources import native_threads
 
-    threads = _threads or native_threads()
+    asked = int(threads) or _threads
+    threads = asked or native_threads()
     chosen = choose_kernel(traces) if kernel == "auto" else kernel
     if chosen == "lanes" and not lanes:
         lanes = lanes_for(traces.model_index, threads)
@@ -121,15 +130,15 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
               _ptr(a.e0eqt2), _ptr(a.eqt), _ptr(a.zt), a.T, _ptr(a.pml), _ptr(a.src), _ptr(a.rx),
               _ptr(a.src_values), a.inv_dx, a.inv_dy, int(bool(light_cone)))
     if kernel == "trace":
-        failures = fn(B, *shared, _threads, _ptr(out))
+        failures = fn(B, *shared, asked, _ptr(out))
     else:
         starts = lane_groups(traces.model_index, lanes)
         if not time_block:
-            running = min(len(starts) - 1, threads)
-            time_block = time_block_for(a.nx, a.ny, a.P, running, lanes)
+            groups = len(starts) - 1
+            time_block = time_block_for(a.nx, a.ny, a.P, min(groups, threads), lanes, crew_size(groups, threads))
         cbx, cby = _stack(models, "cbx"), _stack(models, "cby")
         failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
-                      int(time_block), _threads, _ptr(out))
+                      int(time_block), asked, _ptr(out))
     if failures:
         what = "lane groups" if kernel == "lanes" else "traces"
         raise MemoryError(f"the native kernel could not allocate the fields of {failures} {what}")

@@ -86,14 +86,25 @@ def lane_groups(model_index: Sequence[int], lanes: int) -> np.ndarray:
     return np.array(starts, dtype=np.int32)
 
 
+def crew_size(groups: int, threads: int) -> int:
+    """Threads that share each lane group's sweeps when a run of ``groups`` groups has
+    ``threads`` threads: ``threads // groups`` where that is at least 2, else 1 (one thread per
+    group at a time). The kernel's own rule (fdtd2d_lanes.c, docs/roofline.md section 5c); the
+    samples do not depend on it."""
+    groups, threads = max(1, int(groups)), max(1, int(threads))
+    return threads // groups if threads >= 2 * groups else 1
+
+
 def lanes_for(model_index: Sequence[int], threads: int) -> int:
     """Traces per lane group for a run of the traces ``model_index`` (B,) on ``threads``
-    threads: :func:`wide_lanes` (16 on a CPU with AVX-512) when its groups give every thread
-    one and are three quarters full on average (idle lanes cost as much as busy ones), else
-    :data:`LANES`, so that no thread waits for want of a group. Every lane does the same
-    operations at any width: the samples are the same bits."""
+    threads: :func:`wide_lanes` (16 on a CPU with AVX-512) when its groups are three quarters
+    full on average (idle lanes cost as much as busy ones) and either give every thread one or
+    are few enough for the threads to share them (:func:`crew_size`), else :data:`LANES`, so
+    that no thread waits for want of a group. Every lane does the same operations at any
+    width: the samples are the same bits."""
     wide = wide_lanes()
     if wide == LANES:
         return LANES
     groups = len(lane_groups(model_index, wide)) - 1
-    return wide if groups >= max(1, threads) and len(model_index) >= 0.75 * groups * wide else LANES
+    busy = groups >= max(1, threads) or crew_size(groups, threads) > 1
+    return wide if busy and len(model_index) >= 0.75 * groups * wide else LANES

@@ -38,6 +38,8 @@
  * The PML slabs must not meet (2 T < min(nx, ny), as compile_model requires); a run that
  * breaks this, or a group of more than LANES traces, is refused (counted as failed).
  */
+#define _POSIX_C_SOURCE 200809L /* sched_yield under -std=c99 */
+#include <sched.h>
 #include <stdlib.h>
 #include <string.h>
 #include <stdint.h>
@@ -504,48 +506,111 @@ static vf *zeroed(size_t n, void **raw) {
     return (vf *)(((uintptr_t)*raw + 63) & ~(uintptr_t)63);
 }
 
-static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) {
-    const int nx = g.nx, ny = g.ny, T = g.T, P = g.P;
+/* A group's fields, PML memory and row plans (the blocks to free in raw). */
+typedef struct {
+    void *raw[3];
+    RowPlan *rows;
+    float *ycoef;
+} Buffers;
+
+static void free_group(Buffers *b) {
+    free(b->rows); free(b->ycoef);
+    free(b->raw[0]); free(b->raw[1]); free(b->raw[2]);
+    memset(b, 0, sizeof *b);
+}
+
+/* Allocates g's fields (zero) and makes its row plans; returns 1 (nothing held) when memory
+ * runs out. */
+static int alloc_group(Lanes *g, Buffers *b) {
+    const int nx = g->nx, ny = g->ny, T = g->T, P = g->P;
     const size_t N = (size_t)(nx + 1) * (size_t)(ny + 1);
-    void *raw[3] = {NULL, NULL, NULL};
-    vf *fields = zeroed(3 * N, &raw[0]), *tz = P > 0 ? zeroed((size_t)P * N, &raw[1]) : NULL;
-    vf *phi = T > 0 ? zeroed(2 * (size_t)T * (size_t)(ny + nx) * 2, &raw[2]) : NULL;
-    if (!fields || (P > 0 && !tz) || (T > 0 && !phi)) {
-        free(raw[0]); free(raw[1]); free(raw[2]);
+    memset(b, 0, sizeof *b);
+    vf *fields = zeroed(3 * N, &b->raw[0]), *tz = P > 0 ? zeroed((size_t)P * N, &b->raw[1]) : NULL;
+    vf *phi = T > 0 ? zeroed(2 * (size_t)T * (size_t)(ny + nx) * 2, &b->raw[2]) : NULL;
+    b->rows = calloc((size_t)(nx + 1), sizeof *b->rows); /* no PML: every row's flags zero */
+    b->ycoef = malloc(sizeof(float) * 16 * (size_t)MAX(T, 1));
+    if (!fields || (P > 0 && !tz) || (T > 0 && !phi) || !b->rows || !b->ycoef) {
+        free_group(b);
         return 1;
     }
-    g.ez = fields; g.hx = fields + N; g.hy = fields + 2 * N; g.tz = tz;
+    g->ez = fields; g->hx = fields + N; g->hy = fields + 2 * N; g->tz = tz;
     if (T > 0) {
         vf *q = phi;
-        for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phx[s][part] = q; q += (size_t)T * ny; }
-        for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g.phy[s][part] = q; q += (size_t)T * nx; }
-    }
-    RowPlan *rows = calloc((size_t)(nx + 1), sizeof *rows); /* no PML: every row's flags zero */
-    float *ycoef = malloc(sizeof(float) * 16 * (size_t)MAX(T, 1));
-    if (!rows || !ycoef) {
-        free(rows); free(ycoef);
-        free(raw[0]); free(raw[1]); free(raw[2]);
-        return 1;
+        for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g->phx[s][part] = q; q += (size_t)T * ny; }
+        for (int s = 0; s < 2; s++) for (int part = 0; part < 2; part++) { g->phy[s][part] = q; q += (size_t)T * nx; }
     }
     for (int s = 0; s < 2; s++)
         for (int part = 0; part < 2; part++)
             for (int r = 0; r < T; r++)
                 for (int c = 0; c < 4; c++)
-                    ycoef[((size_t)(s * 2 + part) * T + r) * 4 + c] = g.pml[((size_t)((2 + s) * 2 + part) * 4 + c) * T + r];
-    g.ycoef = ycoef;
+                    b->ycoef[((size_t)(s * 2 + part) * T + r) * 4 + c] = g->pml[((size_t)((2 + s) * 2 + part) * 4 + c) * T + r];
+    g->ycoef = b->ycoef;
     for (int i = 1; i < nx; i++) {
-        if (T > 0) rows[i].xflags = row_pml(&g, i, rows[i].side);
-        rows[i].pole_hi = -1;
+        if (T > 0) b->rows[i].xflags = row_pml(g, i, b->rows[i].side);
+        b->rows[i].pole_hi = -1;
         if (P == 1)
             for (int j = ny; j >= 0; j--)
-                if (g.zt[NODE(i, j)] != 0.0f) { rows[i].pole_hi = j; break; }
+                if (g->zt[NODE(i, j)] != 0.0f) { b->rows[i].pole_hi = j; break; }
     }
-    g.rows = rows;
+    g->rows = b->rows;
+    return 0;
+}
+
+static int run_group(Lanes g, const Probes *p, int n_iter, int cone, int depth) {
+    Buffers b;
+    if (alloc_group(&g, &b)) return 1;
     const int k = MAX(1, MIN(depth, 64));
     for (int n0 = 0; n0 < n_iter; n0 += k) sweep(&g, p, n0, MIN(k, n_iter - n0), n_iter, cone);
-    free(rows); free(ycoef);
-    free(raw[0]); free(raw[1]); free(raw[2]);
+    free_group(&b);
     return 0;
+}
+
+/* --- one group, several threads (docs/roofline.md section 5c) ------------------------------
+ * When a run has fewer groups than threads, the threads of a group share its sweeps: of the
+ * k steps of a sweep, member r of m does steps r k / m .. (r + 1) k / m - 1 at every position
+ * w, in the one-thread sweep's order. Member r does position w only once member r - 1 has done
+ * it: what r - 1 does at later positions touches rows above those r reads at w, and each row's
+ * last write by r - 1 is the step r reads, so every read sees the value of the one-thread sweep.
+ * Member 0 does position w of a sweep once the last member has done position w + k of the
+ * sweep before (or all of it): the last step reads row w there, at the latest for row w + 1's E.
+ * Each member posts its positions on its own cache line; the samples are the same bits. */
+typedef struct {
+    long done; /* sweep q's position w done: q * stride + w + 1; monotone */
+    char pad[64 - sizeof(long)];
+} Post;
+
+/* Spins until the post reaches value; yields the core now and then, so that a crew with more
+ * threads than free cores still moves on. */
+static void wait_post(const Post *post, long value) {
+    for (int spins = 1; __atomic_load_n(&post->done, __ATOMIC_ACQUIRE) < value; spins++) {
+        if (spins % 2048 == 0) sched_yield();
+#if defined(__x86_64__) || defined(__i386__)
+        else __builtin_ia32_pause();
+#endif
+    }
+}
+
+static void sweep_member(const Lanes *g, const Probes *p, int n_iter, int cone, int depth, Post *posts,
+                         int r, int m) {
+    const int nx = g->nx, k = MAX(1, MIN(depth, 64));
+    const long stride = (long)nx + 64 + 2; /* beyond any sweep's last position + 1 */
+    const int last_full = nx + ROW_LAG * (k - 1);
+    Cone c[64];
+    long q = 0;
+    for (int n0 = 0; n0 < n_iter; n0 += k, q++) {
+        const int kk = MIN(k, n_iter - n0), s0 = r * kk / m, s1 = (r + 1) * kk / m;
+        for (int s = s0; s < s1; s++) c[s] = cone_of(g, p, n0 + s, n_iter, cone);
+        const int last = nx + ROW_LAG * (kk - 1);
+        for (int w = 0; w <= last; w++) {
+            if (r > 0) wait_post(&posts[r - 1], q * stride + w + 1);
+            else if (q > 0) wait_post(&posts[m - 1], (q - 1) * stride + MIN(w + ROW_LAG * (k - 1) + 1, last_full) + 1);
+            for (int s = s0; s < s1; s++) {
+                const int i = w - ROW_LAG * s;
+                if (i >= 0 && i <= nx) step_row(g, p, &c[s], n0 + s, n_iter, i);
+            }
+            __atomic_store_n(&posts[r].done, q * stride + w + 1, __ATOMIC_RELEASE);
+        }
+    }
 }
 
 /* Floats in this build's widest vector register: 16 where the compiler targets AVX-512
@@ -558,16 +623,108 @@ int acgpr_fdtd2d_lanes_vector_floats(void) {
 #endif
 }
 
+/* n zeroed posts on their own cache lines (free with free_posts). */
+static Post *aligned_posts(int n) {
+    void *raw = calloc((size_t)n + 2, sizeof(Post));
+    if (!raw) return NULL;
+    Post *posts = (Post *)(((uintptr_t)raw + 64 + 63) & ~(uintptr_t)63); /* one line of room for the pointer */
+    ((void **)posts)[-1] = raw;
+    return posts;
+}
+
+static void free_posts(Post *posts) {
+    if (posts) free(((void **)posts)[-1]);
+}
+
+/* Group gi's probes (idle lanes repeat lane 0's, with no source and no output) and Lanes. */
+static int group_of(int gi, const int32_t *group_start, int nx, int ny, int n_iter, const int32_t *model_index,
+                    const float *ca, const float *cb, const float *cbx, const float *cby, float dbx, float dby,
+                    float db, int P, const float *e0eqt2, const float *eqt, const float *zt, int T, const float *pml,
+                    const int32_t *src, const int32_t *rx, const float *src_values, float inv_dx, float inv_dy,
+                    float *out, Probes *p, Lanes *g) {
+    const size_t N = (size_t)(nx + 1) * (size_t)(ny + 1);
+    const int b0 = group_start[gi], nb = group_start[gi + 1] - b0;
+    if (nb < 1 || nb > LANES) return 1; /* a malformed group: refused */
+    const size_t m = (size_t)model_index[b0];
+    memset(p, 0, sizeof *p);
+    p->si_lo = p->ri_lo = nx + 1;
+    p->si_hi = p->ri_hi = -1;
+    for (int l = 0; l < LANES && l < nb; l++) {
+        const int b = b0 + l;
+        p->si[l] = src[2 * b]; p->sj[l] = src[2 * b + 1];
+        p->ri[l] = rx[2 * b]; p->rj[l] = rx[2 * b + 1];
+        p->src[l] = src_values + (size_t)b * n_iter;
+        p->out[l] = out + (size_t)b * 3 * n_iter;
+        p->si_lo = MIN(p->si_lo, p->si[l]); p->si_hi = MAX(p->si_hi, p->si[l]);
+        p->ri_lo = MIN(p->ri_lo, p->ri[l]); p->ri_hi = MAX(p->ri_hi, p->ri[l]);
+    }
+    for (int l = nb; l < LANES; l++) {
+        p->si[l] = p->si[0]; p->sj[l] = p->sj[0]; p->ri[l] = p->ri[0]; p->rj[l] = p->rj[0];
+    }
+    Lanes v = {nx, ny, P, T, ca + m * N, cb + m * N, P > 0 ? zt + m * (size_t)P * N : NULL,
+               e0eqt2, eqt, pml + m * 32 * (size_t)T, cbx + m * N, cby + m * N, dbx, dby, db, inv_dx, inv_dy,
+               NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}, NULL, NULL};
+    *g = v;
+    return 0;
+}
+
+/* threads: the team (0: OpenMP's default). With at least two threads per group the team splits
+ * into one crew per group whose members share its sweeps (sweep_member); else one thread per
+ * group at a time. Returns the groups refused or out of memory (0: all ran). */
 int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, int n_iter,
                            const int32_t *model_index, const float *ca, const float *cb,
                            const float *cbx, const float *cby, float dbx, float dby, float db, int P, const float *e0eqt2,
                            const float *eqt, const float *zt, int T, const float *pml,
                            const int32_t *src, const int32_t *rx, const float *src_values,
                            float inv_dx, float inv_dy, int cone, int depth, int threads, float *out) {
-    const size_t N = (size_t)(nx + 1) * (size_t)(ny + 1);
     int failures = 0;
     if (T < 0 || 2 * T >= MIN(nx, ny)) return G; /* the spans assume slabs that do not meet */
+    if (G < 1) return 0;
     const int team = threads > 0 ? threads : omp_get_max_threads();
+    /* crews only where the runtime will give the whole team (not nested, no dynamic teams) */
+    const int crew = team >= 2 * G && !omp_in_parallel() && !omp_get_dynamic() ? team / G : 1;
+#define GROUP(gi, p, g) group_of((gi), group_start, nx, ny, n_iter, model_index, ca, cb, cbx, cby, dbx, dby, db, P, \
+                                 e0eqt2, eqt, zt, T, pml, src, rx, src_values, inv_dx, inv_dy, out, (p), (g))
+    if (crew > 1) {
+        Probes *probes = calloc((size_t)G, sizeof *probes);
+        Lanes *lanes = calloc((size_t)G, sizeof *lanes);
+        Buffers *buffers = calloc((size_t)G, sizeof *buffers);
+        Post *posts = aligned_posts(G * crew);
+        int *ok = calloc((size_t)G, sizeof *ok);
+        if (!probes || !lanes || !buffers || !posts || !ok) {
+            free(probes); free(lanes); free(buffers); free(ok); free_posts(posts);
+            return G;
+        }
+#pragma omp parallel num_threads(G * crew) reduction(+ : failures)
+        {
+#ifdef __SSE__
+            const unsigned int saved_csr = _mm_getcsr();
+            _mm_setcsr(saved_csr | 0x8040); /* flush-to-zero and denormals-are-zero, as fdtd2d.c */
+#endif
+            const int tid = omp_get_thread_num(), gi = tid / crew, r = tid % crew;
+            if (omp_get_num_threads() != G * crew) { /* the runtime gave another team: one thread runs them all */
+                for (int h = 0; h < G && tid == 0; h++) {
+                    Probes p;
+                    Lanes g;
+                    failures += GROUP(h, &p, &g) ? 1 : run_group(g, &p, n_iter, cone, depth);
+                }
+            } else {
+                if (r == 0) {
+                    ok[gi] = !GROUP(gi, &probes[gi], &lanes[gi]) && !alloc_group(&lanes[gi], &buffers[gi]);
+                    failures += !ok[gi];
+                }
+#pragma omp barrier
+                if (ok[gi]) sweep_member(&lanes[gi], &probes[gi], n_iter, cone, depth, posts + gi * crew, r, crew);
+#pragma omp barrier
+                if (r == 0 && ok[gi]) free_group(&buffers[gi]);
+            }
+#ifdef __SSE__
+            _mm_setcsr(saved_csr);
+#endif
+        }
+        free(probes); free(lanes); free(buffers); free(ok); free_posts(posts);
+        return failures;
+    }
 #pragma omp parallel num_threads(team) reduction(+ : failures)
     {
 #ifdef __SSE__
@@ -576,33 +733,15 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
 #endif
 #pragma omp for schedule(dynamic, 1)
         for (int gi = 0; gi < G; gi++) {
-            const int b0 = group_start[gi], nb = group_start[gi + 1] - b0;
-            if (nb < 1 || nb > LANES) { failures += 1; continue; } /* a malformed group: refused */
-            const size_t m = (size_t)model_index[b0];
             Probes p;
-            memset(&p, 0, sizeof p);
-            p.si_lo = p.ri_lo = nx + 1;
-            p.si_hi = p.ri_hi = -1;
-            for (int l = 0; l < LANES && l < nb; l++) {
-                const int b = b0 + l;
-                p.si[l] = src[2 * b]; p.sj[l] = src[2 * b + 1];
-                p.ri[l] = rx[2 * b]; p.rj[l] = rx[2 * b + 1];
-                p.src[l] = src_values + (size_t)b * n_iter;
-                p.out[l] = out + (size_t)b * 3 * n_iter;
-                p.si_lo = MIN(p.si_lo, p.si[l]); p.si_hi = MAX(p.si_hi, p.si[l]);
-                p.ri_lo = MIN(p.ri_lo, p.ri[l]); p.ri_hi = MAX(p.ri_hi, p.ri[l]);
-            }
-            for (int l = nb; l < LANES; l++) { /* idle lanes: lane 0's probes, no source, no output */
-                p.si[l] = p.si[0]; p.sj[l] = p.sj[0]; p.ri[l] = p.ri[0]; p.rj[l] = p.rj[0];
-            }
-            Lanes g = {nx, ny, P, T, ca + m * N, cb + m * N, P > 0 ? zt + m * (size_t)P * N : NULL,
-                       e0eqt2, eqt, pml + m * 32 * (size_t)T, cbx + m * N, cby + m * N, dbx, dby, db, inv_dx, inv_dy,
-                       NULL, NULL, NULL, NULL, {{NULL, NULL}, {NULL, NULL}}, {{NULL, NULL}, {NULL, NULL}}, NULL, NULL};
+            Lanes g;
+            if (GROUP(gi, &p, &g)) { failures += 1; continue; }
             failures += run_group(g, &p, n_iter, cone, depth);
         }
 #ifdef __SSE__
         _mm_setcsr(saved_csr);
 #endif
     }
+#undef GROUP
     return failures;
 }
