@@ -93,6 +93,8 @@ def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
     ("two-pole", 6, True, 4, 8, 2),  # the generic passes of two poles
     ("no-pml", 12, True, 16, 8, 4),  # two groups of 6, a crew of two on each
     ("bench", 5, True, 1, 8, 3),     # one step a sweep for three members: two of them only pass it on
+    ("quick", 16, True, 64, 16, 2),  # the crews' default: 64 steps a sweep (336 steps: a short last one)
+    ("bench", 16, False, 0, 16, 2),  # the block the library picks for a crew
 ])
 def test_threads_sharing_a_group_s_sweeps_give_the_same_bits(case, n, cone, block, lanes, threads):
     """Fewer groups than threads: the members of each group's crew split every sweep's steps
@@ -165,7 +167,7 @@ def test_kernel_and_time_block_rules(monkeypatch):
     # pole: 44.6 MB a group, streamed
     assert sn.time_block_for(120, 105, 0, 2) == sn.TIME_BLOCK_CACHED
     assert sn.time_block_for(658, 528, 1, 1) == sn.TIME_BLOCK_STREAMED
-    assert sn.time_block_for(120, 105, 0, 1, crew=2) == sn.TIME_BLOCK_STREAMED  # fewer hand-overs
+    assert sn.time_block_for(120, 105, 0, 1, crew=2) == sn.TIME_BLOCK_CREW == 64  # the kernel's most
 
 
 @pytest.mark.parametrize("groups,threads,crew", [(1, 1, 1), (1, 2, 2), (2, 2, 1), (1, 3, 3), (2, 4, 2),

@@ -28,6 +28,9 @@ KERNELS: tuple[str, ...] = ("auto", "lanes", "trace")
 #: Time steps per sweep of the rows while every running group's fields fit in the last-level
 #: cache, and beyond it (docs/roofline.md, "Time blocking").
 TIME_BLOCK_CACHED, TIME_BLOCK_STREAMED = 4, 16
+#: Time steps per sweep where a crew of threads shares each group's sweeps: the most the kernel
+#: takes, so that the members hand rows on less often (docs/roofline.md section 5c).
+TIME_BLOCK_CREW = 64
 _FALLBACK_L3 = 8 << 20
 
 _threads = 0  # OpenMP threads of the kernel's runs in this process; 0 = the runtime's default
@@ -71,10 +74,10 @@ def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int, lanes: int
     (nx, ny)-cell grid with ``poles`` Debye poles: :data:`TIME_BLOCK_CACHED` while their fields
     (Ez, Hx, Hy and one array per pole, ``lanes`` float32 per node) fit in half the last-level
     cache, :data:`TIME_BLOCK_STREAMED` when they stream from memory (measured in
-    docs/roofline.md); :data:`TIME_BLOCK_STREAMED` also where ``crew`` threads share each
-    group's sweeps (fewer hand-overs between them; docs/roofline.md section 5c)."""
+    docs/roofline.md); :data:`TIME_BLOCK_CREW` where ``crew`` threads share each group's
+    sweeps (docs/roofline.md section 5c)."""
     if crew > 1:
-        return TIME_BLOCK_STREAMED
+        return TIME_BLOCK_CREW
     field_bytes = (3 + poles) * (nx + 1) * (ny + 1) * 4 * lanes * max(1, groups_at_once)
     return TIME_BLOCK_CACHED if field_bytes <= last_level_cache() // 2 else TIME_BLOCK_STREAMED
 
