@@ -1,7 +1,7 @@
 """The native FDTD kernels on dataset scenes: trace lanes against one trace per task, each with
 its light cone and over the whole grid.
 
-    python benchmarks/kernels.py [--preset quick] [--scenes 12] [--rounds 2]
+    python benchmarks/kernels.py [--preset quick] [--world quick|paper] [--scenes 12] [--rounds 2]
 
 Builds every ``len(scenes) // --scenes``-th scene of the preset's dataset at each of its
 frequencies (all its traces) and runs each model through both native kernels (trace lanes,
@@ -10,7 +10,9 @@ cone (docs/design.md section 3), the four ways in a rotating order over ``--roun
 Prints the summed seconds and the rate (Gcells/s: whole-grid cells x iterations x traces over
 seconds) of each way, the ratios, the share of node updates the cone skips (counted from the
 grids, the sources and the receivers), and whether every Ez, Hx and Hy sample is the same bits
-all four ways. Nothing is written.
+all four ways. Nothing is written. ``--world paper`` takes the quick preset's generate section
+as it was before the utilities world (the paper world at the quick scale, 32 traces a B-scan:
+what the stage made when issue #34 was filed; the same overrides as benchmarks/generate_stage.py).
 """
 
 from __future__ import annotations
@@ -51,20 +53,41 @@ def scene_models(gcfg, scenes: int):
             yield spec, [compile_model(m) for m in build_scene_models(spec, gcfg)]
 
 
+def generate_config(preset: str, world: str = "quick"):
+    """The generate section of ``preset``, or with ``world="paper"`` the quick preset's at the
+    paper world (generate_stage.paper_world_toml's overrides)."""
+    import tempfile
+    from pathlib import Path
+
+    from pipelines.config import resolve_config
+
+    if world == "quick":
+        return resolve_config(preset).generate
+    if preset != "quick":
+        raise SystemExit(f"error: --world paper is the quick preset's paper world (got --preset {preset})")
+    from generate_stage import paper_world_toml  # benchmarks/generate_stage.py, beside this script
+
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = Path(tmp) / "paper_world.toml"
+        toml.write_text(paper_world_toml())
+        return resolve_config(preset, [toml]).generate
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="quick")
+    ap.add_argument("--world", choices=("quick", "paper"), default="quick",
+                    help="the preset's own world, or the paper world at the quick scale (--preset quick only)")
     ap.add_argument("--scenes", type=int, default=12, help="scenes spread over the dataset")
     ap.add_argument("--rounds", type=int, default=2, help="timed runs of each way per model")
     args = ap.parse_args()
 
-    from pipelines.config import resolve_config
     from pipelines.physics.compiled import trace_set
     from pipelines.physics.solver_native import native_available, run_native
 
     if not native_available():
         raise SystemExit("error: the native kernel could not be built (no C compiler?); nothing to compare")
-    gcfg = resolve_config(args.preset).generate
+    gcfg = generate_config(args.preset, args.world)
     ways = [(k, c) for k in ("lanes", "trace") for c in (False, True)]
     seconds = {w: 0.0 for w in ways}
     same, shares, weights, cells, picked = True, [], [], 0.0, 0

@@ -86,13 +86,13 @@ def test_lanes_give_the_trace_kernel_s_bits(case, n, cone, block, lanes):
 
 
 @pytest.mark.parametrize("case,n,cone,block,lanes,threads", [
-    ("bench", 8, False, 1, 8, 2),    # one group whose sweeps two threads share, one step each
+    ("bench", 8, False, 2, 8, 2),    # one group whose sweeps two threads share, one step each
     ("bench", 8, True, 5, 8, 2),     # the light cone; 637 steps in sweeps of 5 (a short last one)
     ("quick", 11, True, 16, 16, 2),  # the Debye pole's fused pass at 16 lanes, 16 steps a sweep
     ("quick", 7, False, 3, 8, 3),    # a crew of three, one step each
     ("two-pole", 6, True, 4, 8, 2),  # the generic passes of two poles
     ("no-pml", 12, True, 16, 8, 4),  # two groups of 6, a crew of two on each
-    ("bench", 5, True, 1, 8, 3),     # one step a sweep for three members: two of them only pass it on
+    ("bench", 5, True, 4, 8, 3),     # 637 steps in sweeps of 4: the last has one, two members only pass it on
     ("quick", 16, True, 64, 16, 2),  # the crews' default: 64 steps a sweep (336 steps: a short last one)
     ("bench", 16, False, 0, 16, 2),  # the block the library picks for a crew
 ])
@@ -107,7 +107,7 @@ def test_threads_sharing_a_group_s_sweeps_give_the_same_bits(case, n, cone, bloc
     cm = {"bench": _bench_model, "no-pml": _no_pml}.get(case, _quick_scene)()
     cm = _two_poles(cm) if case == "two-pole" else cm
     ts = trace_set([cm], n)
-    assert crew_size(len(lane_groups(ts.model_index, lanes)) - 1, threads) >= 2
+    assert crew_size(len(lane_groups(ts.model_index, lanes)) - 1, threads, block or 64) >= 2
     ref = run_native([cm], ts, light_cone=False, kernel="trace")
     got = run_native([cm], ts, light_cone=cone, kernel="lanes", time_block=block, lanes=lanes, threads=threads)
     assert _same(got, ref)
@@ -170,13 +170,16 @@ def test_kernel_and_time_block_rules(monkeypatch):
     assert sn.time_block_for(120, 105, 0, 1, crew=2) == sn.TIME_BLOCK_CREW == 64  # the kernel's most
 
 
-@pytest.mark.parametrize("groups,threads,crew", [(1, 1, 1), (1, 2, 2), (2, 2, 1), (1, 3, 3), (2, 4, 2),
-                                                 (2, 5, 2), (3, 4, 1), (3, 2, 1), (0, 2, 2)])
-def test_crew_rule(groups, threads, crew):
-    """Threads share a group's sweeps only where each group gets at least two."""
+@pytest.mark.parametrize("groups,threads,steps,crew", [(1, 1, 64, 1), (1, 2, 64, 2), (2, 2, 64, 1), (1, 3, 64, 3),
+                                                       (2, 4, 64, 2), (2, 5, 64, 2), (3, 4, 64, 1), (3, 2, 64, 1),
+                                                       (0, 2, 64, 2), (1, 4, 2, 2), (1, 8, 3, 3), (1, 3, 1, 1),
+                                                       (1, 100, 99, 64)])
+def test_crew_rule(groups, threads, steps, crew):
+    """Threads share a group's sweeps only where each group gets at least two, and a crew has
+    no more members than a sweep has steps (at most 64)."""
     from pipelines.physics.native import crew_size
 
-    assert crew_size(groups, threads) == crew
+    assert crew_size(groups, threads, steps) == crew
 
 
 def test_lane_width_rule(monkeypatch):

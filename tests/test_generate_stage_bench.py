@@ -52,3 +52,23 @@ def test_bad_arguments_get_one_error_line():
     for args in (["--against", "HEAD", "--rounds", "0"], ["--against", "HEAD", "--shards", "2", "--start", "19"]):
         out = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, cwd=ROOT)
         assert out.returncode != 0 and "error:" in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_kernels_script_takes_the_same_paper_world():
+    """benchmarks/kernels.py --world paper times the scenes generate_stage.py's paper world makes
+    (GenerateConfig()'s: 32 traces, the paper's materials); its own world is the preset's."""
+    import importlib.util
+
+    from pipelines.config import GenerateConfig, resolve_config
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        spec = importlib.util.spec_from_file_location("kernels", ROOT / "benchmarks" / "kernels.py")
+        kernels = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(kernels)
+        assert kernels.generate_config("quick", "paper") == GenerateConfig()
+        assert kernels.generate_config("quick") == resolve_config("quick").generate
+        with pytest.raises(SystemExit, match="--world paper"):
+            kernels.generate_config("smoke", "paper")
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))

@@ -86,13 +86,14 @@ def lane_groups(model_index: Sequence[int], lanes: int) -> np.ndarray:
     return np.array(starts, dtype=np.int32)
 
 
-def crew_size(groups: int, threads: int) -> int:
+def crew_size(groups: int, threads: int, steps: int = 64) -> int:
     """Threads that share each lane group's sweeps when a run of ``groups`` groups has
-    ``threads`` threads: ``threads // groups`` where that is at least 2, else 1 (one thread per
+    ``threads`` threads and ``steps`` time steps a sweep: ``threads // groups`` where that is at
+    least 2, at most ``steps`` (a member needs a step of each sweep), else 1 (one thread per
     group at a time). The kernel's own rule (fdtd2d_lanes.c, docs/roofline.md section 5c); the
     samples do not depend on it."""
-    groups, threads = max(1, int(groups)), max(1, int(threads))
-    return threads // groups if threads >= 2 * groups else 1
+    groups, threads, steps = max(1, int(groups)), max(1, int(threads)), max(1, min(int(steps), 64))
+    return min(threads // groups, steps) if threads >= 2 * groups else 1
 
 
 def lanes_for(model_index: Sequence[int], threads: int) -> int:

@@ -582,7 +582,7 @@ typedef struct {
 /* Spins until the post reaches value; yields the core now and then, so that a crew with more
  * threads than free cores still moves on. */
 static void wait_post(const Post *post, long value) {
-    for (int spins = 1; __atomic_load_n(&post->done, __ATOMIC_ACQUIRE) < value; spins++) {
+    for (unsigned spins = 1; __atomic_load_n(&post->done, __ATOMIC_ACQUIRE) < value; spins++) {
         if (spins % 2048 == 0) sched_yield();
 #if defined(__x86_64__) || defined(__i386__)
         else __builtin_ia32_pause();
@@ -593,8 +593,8 @@ static void wait_post(const Post *post, long value) {
 static void sweep_member(const Lanes *g, const Probes *p, int n_iter, int cone, int depth, Post *posts,
                          int r, int m) {
     const int nx = g->nx, k = MAX(1, MIN(depth, 64));
-    const long stride = (long)nx + 64 + 2; /* beyond any sweep's last position + 1 */
     const int last_full = nx + ROW_LAG * (k - 1);
+    const long stride = (long)last_full + 2; /* beyond any sweep's last position + 1 */
     Cone c[64];
     long q = 0;
     for (int n0 = 0; n0 < n_iter; n0 += k, q++) {
@@ -681,8 +681,9 @@ int acgpr_fdtd2d_lanes_run(int G, const int32_t *group_start, int nx, int ny, in
     if (T < 0 || 2 * T >= MIN(nx, ny)) return G; /* the spans assume slabs that do not meet */
     if (G < 1) return 0;
     const int team = threads > 0 ? threads : omp_get_max_threads();
-    /* crews only where the runtime will give the whole team (not nested, no dynamic teams) */
-    const int crew = team >= 2 * G && !omp_in_parallel() && !omp_get_dynamic() ? team / G : 1;
+    /* crews only where the runtime will give the whole team (not nested, no dynamic teams), of
+     * at most one member per step of a sweep (a member without steps would only relay posts) */
+    const int crew = team >= 2 * G && !omp_in_parallel() && !omp_get_dynamic() ? MIN(team / G, MAX(1, MIN(depth, 64))) : 1;
 #define GROUP(gi, p, g) group_of((gi), group_start, nx, ny, n_iter, model_index, ca, cb, cbx, cby, dbx, dby, db, P, \
                                  e0eqt2, eqt, zt, T, pml, src, rx, src_values, inv_dx, inv_dy, out, (p), (g))
     if (crew > 1) {
