@@ -205,6 +205,26 @@ def test_lane_width_rule(monkeypatch):
     assert sn.lanes_for(index(64), 2) == 8
 
 
+def test_lane_plan_counts_the_crews(monkeypatch):
+    """The plan run_native follows and acgpr bench's roofline places: one group for two
+    threads is a crew of two at 64 steps a sweep with both threads busy; two groups one a
+    thread at the cache rule's block; a given block caps the crew (one member a step)."""
+    import pipelines.physics.native as native
+    import pipelines.physics.solver_native as sn
+
+    monkeypatch.setattr(native, "wide_lanes", lambda: 8)
+    monkeypatch.setattr(sn, "last_level_cache", lambda: 32 << 20)
+    one = sn.lane_plan(np.zeros(8, dtype=int), 120, 105, 0, 2)
+    assert (one.lanes, one.groups, one.crew, one.time_block, one.busy_threads) == (8, 1, 2, 64, 2)
+    assert one.starts.tolist() == [0, 8]
+    two = sn.lane_plan(np.zeros(16, dtype=int), 120, 105, 0, 2)
+    assert (two.groups, two.crew, two.time_block, two.busy_threads) == (2, 1, sn.TIME_BLOCK_CACHED, 2)
+    capped = sn.lane_plan(np.zeros(8, dtype=int), 120, 105, 0, 4, time_block=2)
+    assert (capped.crew, capped.time_block, capped.busy_threads) == (2, 2, 2)
+    lone = sn.lane_plan(np.zeros(8, dtype=int), 120, 105, 0, 1)
+    assert (lone.crew, lone.busy_threads, lone.time_block) == (1, 1, sn.TIME_BLOCK_CACHED)
+
+
 def test_bad_kernel_settings_are_refused():
     from pipelines.physics.compiled import trace_set
     from pipelines.physics.solver_native import run_native

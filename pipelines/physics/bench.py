@@ -133,17 +133,14 @@ def bench_roofline(result: BenchResult, machine: MachineRoofline | None = None,
     threads = max(1, min(native_threads(), result.traces))
     ceilings = "given" if machine else "the best measured here" if cache else "measured now"
     machine = machine or machine_ceilings(native_threads(), cache)
-    from .native import lanes_for
-    from .solver_native import time_block_for
+    from .solver_native import lane_plan
 
     model = cylinder_bscan_2d()
     nx, ny = model.shape
     if result.kernel == "lanes":
-        lanes = lanes_for([0] * result.traces, native_threads())
-        groups = -(-result.traces // lanes)
-        threads = max(1, min(native_threads(), groups))
-        k = time_block_for(nx, ny, 0, threads, lanes)
-        bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells, lanes, k, "lanes")
+        plan = lane_plan([0] * result.traces, nx, ny, 0, native_threads())
+        threads = plan.busy_threads
+        bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells, plan.lanes, plan.time_block, "lanes")
     else:
         bound = grid_bound(nx, ny, machine, threads, 0, model.pml_cells)
     gcells = result.mcells_per_second / 1e3

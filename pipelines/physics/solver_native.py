@@ -82,6 +82,38 @@ def time_block_for(nx: int, ny: int, poles: int, groups_at_once: int, lanes: int
     return TIME_BLOCK_CACHED if field_bytes <= last_level_cache() // 2 else TIME_BLOCK_STREAMED
 
 
+@dataclass(frozen=True)
+class LanePlan:
+    """How the lanes kernel runs a set of traces: ``lanes`` traces per group, the groups'
+    boundaries ``starts`` (int32, G + 1: :func:`~pipelines.physics.native.lane_groups`),
+    ``crew`` threads sharing each group's sweeps (1: one thread a group), ``time_block`` steps
+    a sweep, ``busy_threads`` threads at work (at most the run's)."""
+
+    lanes: int
+    starts: np.ndarray
+    crew: int
+    time_block: int
+    busy_threads: int
+
+    @property
+    def groups(self) -> int:
+        return len(self.starts) - 1
+
+
+def lane_plan(model_index: np.ndarray, nx: int, ny: int, poles: int, threads: int, lanes: int = 0,
+              time_block: int = 0) -> LanePlan:
+    """The plan :func:`run_native` follows for traces ``model_index`` (B,) on an (nx, ny)-cell
+    grid with ``poles`` Debye poles and ``threads`` threads; ``lanes`` and ``time_block`` 0 =
+    chosen (:func:`~pipelines.physics.native.lanes_for`, :func:`time_block_for`)."""
+    threads = max(1, int(threads))
+    lanes = lanes or lanes_for(model_index, threads)
+    starts = lane_groups(model_index, lanes)
+    groups = len(starts) - 1
+    crew = crew_size(groups, threads, time_block or TIME_BLOCK_CREW)
+    time_block = time_block or time_block_for(nx, ny, poles, min(groups, threads), lanes, crew)
+    return LanePlan(lanes, starts, crew, time_block, min(threads, groups * crew))
+
+
 def choose_kernel(traces: TraceSet) -> str:
     """"lanes" when the models average at least :data:`LANE_KERNEL_MIN_TRACES` traces each,
     else "trace" (each model's traces are consecutive, as :func:`trace_set` lays them out)."""
@@ -119,7 +151,7 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     threads = asked or native_threads()
     chosen = choose_kernel(traces) if kernel == "auto" else kernel
     if chosen == "lanes" and not lanes:
-        lanes = lanes_for(traces.model_index, threads)
+        lanes = lanes_for(traces.model_index, threads)  # before the build check: the width names the build
     if chosen == "lanes" and load_lanes_kernel(lanes) is None and kernel == "auto":
         chosen = "trace"  # the lanes build failed where the trace kernel's did not
     kernel = chosen
@@ -135,10 +167,8 @@ def run_native(models: list[CompiledModel], traces: TraceSet, light_cone: bool =
     if kernel == "trace":
         failures = fn(B, *shared, asked, _ptr(out))
     else:
-        starts = lane_groups(traces.model_index, lanes)
-        if not time_block:
-            groups = len(starts) - 1
-            time_block = time_block_for(a.nx, a.ny, a.P, min(groups, threads), lanes, crew_size(groups, threads))
+        plan = lane_plan(traces.model_index, a.nx, a.ny, a.P, threads, lanes, time_block)
+        starts, time_block = plan.starts, plan.time_block
         cbx, cby = _stack(models, "cbx"), _stack(models, "cby")
         failures = fn(len(starts) - 1, _ptr(starts), *shared[:6], _ptr(cbx), _ptr(cby), *shared[6:],
                       int(time_block), asked, _ptr(out))
